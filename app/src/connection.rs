@@ -1,0 +1,288 @@
+//! The app's connection to a server: a background task owns the socket, decodes frames off the
+//! UI thread, and hands the view plain data through a newest-wins slot.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use egui::{Color32, ColorImage};
+use omicam::client::{Client, describe_error};
+use omicam::core::now_us;
+use omicam::jpeg::default_codec;
+use omicam_protocol::pb::{self, envelope::Body};
+use tokio::sync::mpsc;
+
+/// How long a connect and handshake may take before the user is told.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// A frame ready to show: images already decoded into egui's format.
+pub struct DecodedFrame {
+    /// Server frame number.
+    pub frame_number: u64,
+    /// The camera view.
+    pub image: ColorImage,
+    /// Mask overlays by class id, coloured, transparent where unset.
+    pub masks: Vec<(u32, ColorImage)>,
+    /// Detections as sent.
+    pub detections: Vec<pb::Detection>,
+    /// Server stats as sent.
+    pub stats: pb::Stats,
+    /// Mirror centre x, y and radius in crop pixels.
+    pub mirror: [f32; 3],
+    /// Capture-to-decoded latency in ms.
+    pub latency_ms: f64,
+    /// Scale of the image relative to the crop (for drawing crop-pixel detections).
+    pub scale: f32,
+}
+
+/// Connection status as the UI sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    /// Connect and handshake in progress.
+    Connecting,
+    /// Handshaken.
+    Connected,
+    /// Ended, with the reason for the user.
+    Closed(String),
+}
+
+/// Client-side measurements over the last second.
+#[derive(Debug, Clone, Default)]
+pub struct LinkStats {
+    /// Frames received per second.
+    pub fps: f64,
+    /// Bytes received per second.
+    pub bytes_per_s: f64,
+    /// Frames received in total.
+    pub frames: u64,
+}
+
+struct Shared {
+    status: Status,
+    welcome: Option<pb::Welcome>,
+    latest: Option<DecodedFrame>,
+    link: LinkStats,
+}
+
+/// Requests the UI can make.
+#[derive(Debug)]
+pub enum Command {
+    /// Change this client's stream settings.
+    SetStream(pb::StreamSettings),
+}
+
+/// A live connection; dropping it disconnects.
+pub struct Connection {
+    addr: String,
+    shared: Arc<Mutex<Shared>>,
+    commands: mpsc::Sender<Command>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for Connection {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+impl Connection {
+    /// Starts connecting to `addr` on `runtime`; `repaint` is called whenever there is news.
+    pub fn start(
+        runtime: &tokio::runtime::Handle,
+        addr: String,
+        client_name: String,
+        repaint: impl Fn() + Send + Sync + 'static,
+    ) -> Self {
+        let shared = Arc::new(Mutex::new(Shared {
+            status: Status::Connecting,
+            welcome: None,
+            latest: None,
+            link: LinkStats::default(),
+        }));
+        let (tx, rx) = mpsc::channel(16);
+        let task_shared = shared.clone();
+        let task_addr = addr.clone();
+        let task = runtime.spawn(async move {
+            let repaint = Arc::new(repaint);
+            let reason =
+                match run(&task_addr, &client_name, &task_shared, rx, repaint.clone()).await {
+                    Ok(()) => "disconnected".to_string(),
+                    Err(e) => e,
+                };
+            tracing::info!("{task_addr}: {reason}");
+            lock(&task_shared).status = Status::Closed(reason);
+            repaint();
+        });
+        Self {
+            addr,
+            shared,
+            commands: tx,
+            task,
+        }
+    }
+
+    /// The address this connection was made to.
+    pub fn addr(&self) -> &str {
+        &self.addr
+    }
+
+    /// Current status.
+    pub fn status(&self) -> Status {
+        lock(&self.shared).status.clone()
+    }
+
+    /// The server's Welcome, once connected.
+    pub fn welcome(&self) -> Option<pb::Welcome> {
+        lock(&self.shared).welcome.clone()
+    }
+
+    /// Takes the newest decoded frame, if one arrived since the last call.
+    pub fn take_frame(&self) -> Option<DecodedFrame> {
+        lock(&self.shared).latest.take()
+    }
+
+    /// Client-side link measurements.
+    pub fn link_stats(&self) -> LinkStats {
+        lock(&self.shared).link.clone()
+    }
+
+    /// Queues a request; false if the connection is gone or its queue is full.
+    pub fn send(&self, cmd: Command) -> bool {
+        self.commands.try_send(cmd).is_ok()
+    }
+}
+
+fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+async fn run(
+    addr: &str,
+    name: &str,
+    shared: &Arc<Mutex<Shared>>,
+    mut commands: mpsc::Receiver<Command>,
+    repaint: Arc<impl Fn() + Send + Sync + 'static>,
+) -> Result<(), String> {
+    let client = Client::connect(addr, name, None, CONNECT_TIMEOUT)
+        .await
+        .map_err(|e| e.to_string())?;
+    let welcome = client.welcome().clone();
+    let colours: Vec<(u32, Color32)> = welcome
+        .classes
+        .iter()
+        .map(|c| {
+            (
+                c.id,
+                Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8),
+            )
+        })
+        .collect();
+    {
+        let mut s = lock(shared);
+        s.status = Status::Connected;
+        s.welcome = Some(welcome);
+    }
+    repaint();
+    let (mut sender, mut receiver) = client.into_parts();
+    let mut window: std::collections::VecDeque<(Instant, usize)> = Default::default();
+    let mut frames = 0u64;
+    loop {
+        tokio::select! {
+            cmd = commands.recv() => match cmd {
+                None => return Ok(()),
+                Some(Command::SetStream(s)) => {
+                    sender
+                        .send(Body::SetStreamSettings(pb::SetStreamSettings { settings: Some(s) }))
+                        .await
+                        .map_err(|e| e.to_string())?;
+                }
+            },
+            msg = receiver.next_message() => {
+                let env = msg.map_err(|e| e.to_string())?;
+                match env.body {
+                    Some(Body::Frame(f)) => {
+                        let len = prost::Message::encoded_len(&f);
+                        let colours = colours.clone();
+                        // Decoding a 791x711 JPEG takes a few ms: never on the UI thread.
+                        let decoded = tokio::task::spawn_blocking(move || decode_frame(f, &colours))
+                            .await
+                            .map_err(|e| e.to_string())?;
+                        let now = Instant::now();
+                        window.push_back((now, len));
+                        while window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
+                            window.pop_front();
+                        }
+                        frames += 1;
+                        let mut s = lock(shared);
+                        match decoded {
+                            Ok(d) => s.latest = Some(d),
+                            Err(e) => tracing::warn!("skipping frame: {e}"),
+                        }
+                        s.link = LinkStats {
+                            fps: window.len() as f64,
+                            bytes_per_s: window.iter().map(|(_, b)| *b as f64).sum(),
+                            frames,
+                        };
+                        drop(s);
+                        repaint();
+                    }
+                    Some(Body::Error(e)) => tracing::warn!("server: {}", describe_error(&e)),
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// Decodes a frame's JPEG and masks into egui images.
+pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedFrame, String> {
+    let (w, h) = (f.width as usize, f.height as usize);
+    let image = if f.jpeg.is_empty() {
+        ColorImage::filled([w.max(1), h.max(1)], Color32::BLACK)
+    } else {
+        let rgb = default_codec()
+            .decode(&f.jpeg)
+            .map_err(|e| format!("frame {}: {e}", f.frame_number))?;
+        ColorImage::from_rgb([rgb.width as usize, rgb.height as usize], &rgb.data)
+    };
+    let mut masks = Vec::new();
+    for m in &f.masks {
+        use std::io::Read;
+        let n = (m.width * m.height) as usize;
+        let mut bytes = Vec::with_capacity(n);
+        flate2::read::ZlibDecoder::new(&m.zlib[..])
+            .take(n as u64)
+            .read_to_end(&mut bytes)
+            .map_err(|e| format!("frame {} mask {}: {e}", f.frame_number, m.class_id))?;
+        if bytes.len() != n {
+            return Err(format!(
+                "frame {} mask {}: {} bytes, expected {n}",
+                f.frame_number,
+                m.class_id,
+                bytes.len()
+            ));
+        }
+        let colour = colours
+            .iter()
+            .find(|(id, _)| *id == m.class_id)
+            .map_or(Color32::WHITE, |(_, c)| *c);
+        let pixels = bytes
+            .iter()
+            .map(|&v| if v != 0 { colour } else { Color32::TRANSPARENT })
+            .collect();
+        masks.push((
+            m.class_id,
+            ColorImage::new([m.width as usize, m.height as usize], pixels),
+        ));
+    }
+    let crop_w = f.crop.as_ref().map_or(f.width, |c| c.width).max(1);
+    Ok(DecodedFrame {
+        frame_number: f.frame_number,
+        image,
+        masks,
+        detections: f.detections,
+        stats: f.stats.unwrap_or_default(),
+        mirror: [f.mirror_centre_x, f.mirror_centre_y, f.mirror_radius_px],
+        latency_ms: now_us().saturating_sub(f.capture_timestamp_us) as f64 / 1000.0,
+        scale: f.width as f32 / crop_w as f32,
+    })
+}

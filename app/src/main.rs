@@ -1,0 +1,64 @@
+//! The `omicontrol` command line: flags, logging, then the window.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use omicontrol::recent::RecentRobots;
+use omicontrol::{EframeApp, OmicontrolApp};
+
+/// Desktop client for omicam: watch the camera, tune vision, calibrate the mirror.
+#[derive(Parser)]
+#[command(name = "omicontrol", version, about)]
+struct Cli {
+    /// Start an embedded omicam server with the synthetic camera and connect to it.
+    #[arg(long)]
+    demo: bool,
+    /// Connect to this robot at start (HOST or HOST:PORT).
+    #[arg(long, conflicts_with = "demo")]
+    connect: Option<String>,
+    /// Log filter (also read from RUST_LOG).
+    #[arg(long, default_value = "info")]
+    log: String,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("omicontrol: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let mut app = OmicontrolApp::new(RecentRobots::load(RecentRobots::default_path()))
+        .context("cannot start the network runtime")?;
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1100.0, 860.0])
+            .with_title("omicontrol"),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "omicontrol",
+        options,
+        Box::new(move |cc| {
+            if cli.demo {
+                app.start_demo(&cc.egui_ctx)?;
+            } else if let Some(addr) = cli.connect {
+                app.connect.set_address(&addr);
+                let addr = app.connect.address();
+                app.connect_to(&cc.egui_ctx, addr, true);
+            }
+            Ok(Box::new(EframeApp(app)))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}

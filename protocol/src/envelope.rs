@@ -1,0 +1,18 @@
+//! Small helpers over the generated envelope type.
+
+use crate::pb::envelope::Body;
+
+/// Name of an envelope body's variant, for log lines and error messages.
+pub fn body_name(body: Option<&Body>) -> &'static str {
+    match body {
+        None => "empty",
+        Some(Body::Hello(_)) => "Hello",
+        Some(Body::Welcome(_)) => "Welcome",
+        Some(Body::Error(_)) => "Error",
+        Some(Body::Frame(_)) => "Frame",
+        Some(Body::SetStreamSettings(_)) => "SetStreamSettings",
+        Some(Body::Ack(_)) => "Ack",
+        Some(Body::Ping(_)) => "Ping",
+        Some(Body::Pong(_)) => "Pong",
+    }
+}

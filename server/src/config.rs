@@ -1,0 +1,417 @@
+//! Server configuration: the TOML a user writes, parsed once and validated into typed values.
+//!
+//! Every problem names its key; TOML syntax and unknown keys also name the line. A config that
+//! fails validation is never applied, so the last good one keeps running.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::frame::CropRect;
+use crate::vision::{ColourBox, ColourSpace, DewarpModel};
+
+/// The default config file shipped in `assets/`, with every key commented.
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../assets/omicam.toml");
+
+/// Whole server configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Network and identity.
+    pub server: ServerConfig,
+    /// Default stream settings for new clients.
+    pub stream: StreamConfig,
+    /// Vision pipeline.
+    pub vision: VisionConfig,
+}
+
+/// Network and identity settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Name shown by clients.
+    pub robot_name: String,
+    /// Address to listen on unless `--listen` overrides it.
+    pub listen: String,
+    /// Most clients served at once; more are refused with an error.
+    pub max_clients: u32,
+}
+
+/// Default per-client stream settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamConfig {
+    /// JPEG quality 1-100.
+    pub jpeg_quality: u8,
+    /// Scale of the streamed image relative to the crop, (0, 1].
+    pub scale: f32,
+    /// Upper bound on frames per second per client; 0 = every processed frame.
+    pub max_fps: f32,
+    /// Class names whose masks are streamed by default.
+    pub masks: Vec<String>,
+}
+
+/// Vision pipeline settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionConfig {
+    /// Region of the camera frame processed and streamed.
+    pub crop: CropRect,
+    /// Mirror centre in crop pixels (need not be the crop centre).
+    pub mirror_centre_px: [f64; 2],
+    /// Mirror radius in pixels; pixels beyond it are ignored.
+    pub mirror_radius_px: f64,
+    /// Radius of the robot's own body around the mirror centre, ignored by every class.
+    pub robot_mask_radius_px: f64,
+    /// Pixel radius to ground distance.
+    pub dewarp: DewarpModel,
+    /// Colour classes, in id order.
+    pub classes: Vec<ClassConfig>,
+}
+
+/// One colour class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassConfig {
+    /// Unique name (`ball`, `yellow_goal`, ...).
+    pub name: String,
+    /// Display colour `#rrggbb` for overlays.
+    pub colour: String,
+    /// Whether to find blobs (objects) of this class; lines only stream their mask.
+    pub blobs: bool,
+    /// Smallest component that counts as an object.
+    #[serde(default = "default_min_area")]
+    pub min_area_px: u32,
+    /// Drop components whose moment-ellipse axis ratio is below this (1 = disc, 0 = off).
+    /// Optional, default 0. A ball seen near the mirror edge stretches, so keep it modest.
+    #[serde(default)]
+    pub min_roundness: f64,
+    /// How many ranked candidates to report.
+    #[serde(default = "default_candidates")]
+    pub max_candidates: u32,
+    /// Classify on the crop downscaled by this factor, nearest-neighbour (the 2020 system ran
+    /// goals at 0.3); blob statistics are scaled back to crop pixels. Optional, default 1.
+    #[serde(default = "default_downscale")]
+    pub downscale: f64,
+    /// Ignore the robot's own body for this class. Optional, default true (the 2020 system
+    /// masked the robot for lines only).
+    #[serde(default = "default_true")]
+    pub robot_mask: bool,
+    /// Colour space of `boxes` and `exclude`: `rgb` (default), `hsv`, `yuv` or `lab`.
+    #[serde(default)]
+    pub space: ColourSpace,
+    /// Union of inclusive boxes in `space` (HSV hue may wrap: min 340, max 20).
+    pub boxes: Vec<ColourBox>,
+    /// Boxes removed from the class (tight regions instead of one loose box). Optional.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub exclude: Vec<ColourBox>,
+}
+
+fn default_downscale() -> f64 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+
+fn default_min_area() -> u32 {
+    20
+}
+fn default_candidates() -> u32 {
+    3
+}
+
+/// One problem with one key.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldProblem {
+    /// Dotted key path, e.g. `vision.classes[1].colour`.
+    pub field: String,
+    /// What is wrong and what was expected.
+    pub reason: String,
+}
+
+/// Why a config could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {error}")]
+    Read {
+        /// File path.
+        path: PathBuf,
+        /// OS error.
+        error: std::io::Error,
+    },
+    /// TOML syntax, a type mismatch or an unknown key; the message carries the line.
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File path or `<string>`.
+        origin: String,
+        /// toml's message, with line, column and key.
+        message: String,
+    },
+    /// Values that parse but make no sense.
+    #[error("{origin}: invalid config:\n{}", .problems.iter().map(|p| format!("  {}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"))]
+    Invalid {
+        /// File path or `<string>`.
+        origin: String,
+        /// Every problem found, not only the first.
+        problems: Vec<FieldProblem>,
+    },
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        // The shipped default is tested to parse; a failure here is a build defect.
+        #[allow(clippy::expect_used)]
+        Config::from_toml_str(DEFAULT_CONFIG_TOML, "assets/omicam.toml")
+            .expect("shipped default config is valid")
+    }
+}
+
+impl Config {
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        let problems = cfg.validate();
+        if problems.is_empty() {
+            Ok(cfg)
+        } else {
+            Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                problems,
+            })
+        }
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Serialises to TOML (comments are not kept by this path).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Id of the class with this name.
+    pub fn class_id(&self, name: &str) -> Option<u32> {
+        self.vision
+            .classes
+            .iter()
+            .position(|c| c.name == name)
+            .map(|i| i as u32)
+    }
+
+    /// Every semantic problem, each naming its key.
+    pub fn validate(&self) -> Vec<FieldProblem> {
+        let mut p = Vec::new();
+        let mut bad = |field: String, reason: String| p.push(FieldProblem { field, reason });
+        if self.server.max_clients == 0 {
+            bad("server.max_clients".into(), "expected at least 1".into());
+        }
+        if !(1..=100).contains(&self.stream.jpeg_quality) {
+            bad(
+                "stream.jpeg_quality".into(),
+                format!("expected 1 to 100, got {}", self.stream.jpeg_quality),
+            );
+        }
+        if !(self.stream.scale > 0.0 && self.stream.scale <= 1.0) {
+            bad(
+                "stream.scale".into(),
+                format!("expected a value in (0, 1], got {}", self.stream.scale),
+            );
+        }
+        if !(self.stream.max_fps >= 0.0 && self.stream.max_fps.is_finite()) {
+            bad(
+                "stream.max_fps".into(),
+                format!(
+                    "expected 0 or a positive number, got {}",
+                    self.stream.max_fps
+                ),
+            );
+        }
+        for (i, m) in self.stream.masks.iter().enumerate() {
+            if self.class_id(m).is_none() {
+                bad(
+                    format!("stream.masks[{i}]"),
+                    format!("no class named `{m}` in vision.classes"),
+                );
+            }
+        }
+        let v = &self.vision;
+        if v.crop.width == 0 || v.crop.height == 0 {
+            bad(
+                "vision.crop".into(),
+                "width and height must be at least 1".into(),
+            );
+        }
+        if !(v.mirror_radius_px > 0.0 && v.mirror_radius_px.is_finite()) {
+            bad(
+                "vision.mirror_radius_px".into(),
+                format!("expected a positive number, got {}", v.mirror_radius_px),
+            );
+        }
+        if !(v.robot_mask_radius_px >= 0.0 && v.robot_mask_radius_px < v.mirror_radius_px) {
+            bad(
+                "vision.robot_mask_radius_px".into(),
+                format!(
+                    "expected 0 to mirror_radius_px ({}), got {}",
+                    v.mirror_radius_px, v.robot_mask_radius_px
+                ),
+            );
+        }
+        if !v.mirror_centre_px.iter().all(|c| c.is_finite()) {
+            bad(
+                "vision.mirror_centre_px".into(),
+                "expected two finite numbers".into(),
+            );
+        }
+        if let Err(e) = v.dewarp.validate() {
+            bad("vision.dewarp".into(), e);
+        }
+        let mut seen = std::collections::HashSet::new();
+        let mut total_boxes = 0;
+        for (i, c) in v.classes.iter().enumerate() {
+            if c.name.is_empty() || !seen.insert(c.name.as_str()) {
+                bad(
+                    format!("vision.classes[{i}].name"),
+                    format!("expected a unique non-empty name, got `{}`", c.name),
+                );
+            }
+            if parse_hex_colour(&c.colour).is_none() {
+                bad(
+                    format!("vision.classes[{i}].colour"),
+                    format!("expected `#rrggbb`, got `{}`", c.colour),
+                );
+            }
+            if !(0.0..=1.0).contains(&c.min_roundness) {
+                bad(
+                    format!("vision.classes[{i}].min_roundness"),
+                    format!("expected 0 to 1, got {}", c.min_roundness),
+                );
+            }
+            if !(c.downscale > 0.0 && c.downscale <= 1.0) {
+                bad(
+                    format!("vision.classes[{i}].downscale"),
+                    format!("expected a value in (0, 1], got {}", c.downscale),
+                );
+            }
+            let ranges = c.space.ranges();
+            for (list, boxes) in [("boxes", &c.boxes), ("exclude", &c.exclude)] {
+                for (j, b) in boxes.iter().enumerate() {
+                    let wraps = c.space == ColourSpace::Hsv;
+                    if (0..3).any(|k| b.min[k] > b.max[k] && !(wraps && k == 0)) {
+                        bad(
+                            format!("vision.classes[{i}].{list}[{j}]"),
+                            format!("min {:?} is above max {:?} on a channel", b.min, b.max),
+                        );
+                    }
+                    for k in 0..3 {
+                        let (lo, hi) = ranges[k];
+                        for v in [b.min[k], b.max[k]] {
+                            if !(v.is_finite() && v >= lo && v <= hi) {
+                                bad(
+                                    format!("vision.classes[{i}].{list}[{j}]"),
+                                    format!(
+                                        "channel {} value {v} is outside {lo} to {hi} for {:?}",
+                                        c.space.channels()[k],
+                                        c.space
+                                    ),
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+            if c.space == ColourSpace::Rgb {
+                total_boxes += c.boxes.len() + c.exclude.len();
+            }
+        }
+        if v.classes.len() > 16 {
+            bad(
+                "vision.classes".into(),
+                format!("at most 16 classes, got {}", v.classes.len()),
+            );
+        }
+        if total_boxes > crate::vision::MAX_BOXES {
+            bad(
+                "vision.classes".into(),
+                format!(
+                    "at most {} RGB boxes over all classes, got {total_boxes}",
+                    crate::vision::MAX_BOXES
+                ),
+            );
+        }
+        p
+    }
+}
+
+/// Parses `#rrggbb` into `0xRRGGBB`.
+pub fn parse_hex_colour(s: &str) -> Option<u32> {
+    let hex = s.strip_prefix('#')?;
+    (hex.len() == 6)
+        .then(|| u32::from_str_radix(hex, 16).ok())
+        .flatten()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_default_parses_and_validates() {
+        let cfg = Config::default();
+        assert_eq!(cfg.vision.classes.len(), 4);
+        assert_eq!(cfg.class_id("ball"), Some(0));
+    }
+
+    #[test]
+    fn serialised_config_reads_back_identically() {
+        let cfg = Config::default();
+        let back = Config::from_toml_str(&cfg.to_toml(), "round-trip").unwrap();
+        assert_eq!(back, cfg);
+    }
+
+    #[test]
+    fn unknown_key_names_key_and_line() {
+        let text =
+            DEFAULT_CONFIG_TOML.replace("max_clients = 16", "max_clients = 16\nmax_clinets = 3");
+        let err = Config::from_toml_str(&text, "robot.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("robot.toml"), "{err}");
+        assert!(err.contains("max_clinets"), "{err}");
+        assert!(err.contains("line"), "{err}");
+    }
+
+    #[test]
+    fn invalid_values_are_all_reported_by_key() {
+        let mut cfg = Config::default();
+        cfg.stream.jpeg_quality = 0;
+        cfg.vision.classes[1].colour = "orange".into();
+        cfg.stream.masks.push("nope".into());
+        let problems = cfg.validate();
+        let fields: Vec<_> = problems.iter().map(|p| p.field.as_str()).collect();
+        assert!(fields.contains(&"stream.jpeg_quality"), "{fields:?}");
+        assert!(fields.contains(&"vision.classes[1].colour"), "{fields:?}");
+        assert!(
+            fields.iter().any(|f| f.starts_with("stream.masks[")),
+            "{fields:?}"
+        );
+    }
+
+    #[test]
+    fn missing_file_names_the_path() {
+        let err = Config::load(Path::new("/nonexistent/omicam.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/nonexistent/omicam.toml"), "{err}");
+    }
+}

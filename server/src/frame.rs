@@ -1,0 +1,219 @@
+//! Owned RGB images and their crop views: the data every stage passes along.
+
+/// An 8-bit RGB image, row-major, tightly packed (`width * 3` bytes per row).
+#[derive(Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height * 3` bytes, R, G, B per pixel.
+    pub data: Vec<u8>,
+}
+
+impl std::fmt::Debug for RgbImage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "RgbImage({}x{})", self.width, self.height)
+    }
+}
+
+impl RgbImage {
+    /// A black image of the given size.
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0; width as usize * height as usize * 3],
+        }
+    }
+
+    /// Wraps existing bytes; `None` if the length does not match the size.
+    pub fn from_raw(width: u32, height: u32, data: Vec<u8>) -> Option<Self> {
+        (data.len() == width as usize * height as usize * 3).then_some(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// The RGB triple at (x, y); panics when out of bounds (callers iterate within size).
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = (y as usize * self.width as usize + x as usize) * 3;
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    /// Copies the rectangle (clamped to the image) into a new image.
+    pub fn crop(&self, rect: CropRect) -> RgbImage {
+        let rect = rect.clamped(self.width, self.height);
+        let mut out = RgbImage::new(rect.width, rect.height);
+        let src_stride = self.width as usize * 3;
+        let dst_stride = rect.width as usize * 3;
+        for row in 0..rect.height as usize {
+            let s = (rect.y as usize + row) * src_stride + rect.x as usize * 3;
+            out.data[row * dst_stride..(row + 1) * dst_stride]
+                .copy_from_slice(&self.data[s..s + dst_stride]);
+        }
+        out
+    }
+
+    /// Nearest-neighbour downscale by `factor` with OpenCV's `INTER_NEAREST` semantics
+    /// (`size = round(w * f)`, source index `floor(x / f)`), so results compare 1:1 with it.
+    pub fn downscale_nearest(&self, factor: f64) -> RgbImage {
+        let (w, h) = scaled_dims(self.width, self.height, factor);
+        let mut out = RgbImage::new(w, h);
+        let xs: Vec<usize> = (0..w)
+            .map(|x| source_index(x, factor, self.width))
+            .collect();
+        for y in 0..h {
+            let sy = source_index(y, factor, self.height);
+            let src = &self.data[sy * self.width as usize * 3..];
+            let dst = &mut out.data[y as usize * w as usize * 3..(y as usize + 1) * w as usize * 3];
+            for (x, &sx) in xs.iter().enumerate() {
+                dst[x * 3..x * 3 + 3].copy_from_slice(&src[sx * 3..sx * 3 + 3]);
+            }
+        }
+        out
+    }
+
+    /// Nearest-neighbour resize to the given size (used for stream scaling and downscaled classes).
+    pub fn resize_nearest(&self, width: u32, height: u32) -> RgbImage {
+        if width == self.width && height == self.height {
+            return self.clone();
+        }
+        let mut out = RgbImage::new(width, height);
+        let xs: Vec<usize> = (0..width)
+            .map(|x| ((x as u64 * self.width as u64) / width.max(1) as u64) as usize)
+            .collect();
+        for y in 0..height as usize {
+            let sy = (y as u64 * self.height as u64 / height.max(1) as u64) as usize;
+            let src = &self.data[sy * self.width as usize * 3..];
+            let dst = &mut out.data[y * width as usize * 3..(y + 1) * width as usize * 3];
+            for (x, &sx) in xs.iter().enumerate() {
+                dst[x * 3..x * 3 + 3].copy_from_slice(&src[sx * 3..sx * 3 + 3]);
+            }
+        }
+        out
+    }
+}
+
+/// Size of an image downscaled by `factor` (OpenCV rounds to nearest, at least 1).
+pub fn scaled_dims(width: u32, height: u32, factor: f64) -> (u32, u32) {
+    let d = |v: u32| ((f64::from(v) * factor).round() as u32).max(1);
+    (d(width), d(height))
+}
+
+/// Source pixel index of destination index `i` for a nearest-neighbour downscale by `factor`.
+pub fn source_index(i: u32, factor: f64, source_len: u32) -> usize {
+    ((f64::from(i) / factor).floor() as usize).min(source_len as usize - 1)
+}
+
+/// A rectangle in source pixels: the part of the camera frame that the vision processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CropRect {
+    /// Left edge.
+    pub x: u32,
+    /// Top edge.
+    pub y: u32,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+impl CropRect {
+    /// This rectangle intersected with an image of the given size (never empty: at least 1x1).
+    pub fn clamped(self, width: u32, height: u32) -> CropRect {
+        let x = self.x.min(width.saturating_sub(1));
+        let y = self.y.min(height.saturating_sub(1));
+        CropRect {
+            x,
+            y,
+            width: self.width.min(width - x).max(1),
+            height: self.height.min(height - y).max(1),
+        }
+    }
+}
+
+/// A single-channel 8-bit mask (0 or 255 per pixel), the output of classification.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Mask {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// One byte per pixel, 0 = not in class, 255 = in class.
+    pub data: Vec<u8>,
+}
+
+impl std::fmt::Debug for Mask {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Mask({}x{}, {} set)",
+            self.width,
+            self.height,
+            self.data.iter().filter(|&&v| v != 0).count()
+        )
+    }
+}
+
+impl Mask {
+    /// An empty mask.
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0; width as usize * height as usize],
+        }
+    }
+
+    /// Nearest-neighbour resize (keeps masks aligned with a scaled JPEG).
+    pub fn resize_nearest(&self, width: u32, height: u32) -> Mask {
+        if width == self.width && height == self.height {
+            return self.clone();
+        }
+        let mut out = Mask::new(width, height);
+        for y in 0..height as usize {
+            let sy = y * self.height as usize / height.max(1) as usize;
+            for x in 0..width as usize {
+                let sx = x * self.width as usize / width.max(1) as usize;
+                out.data[y * width as usize + x] = self.data[sy * self.width as usize + sx];
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crop_copies_the_right_pixels_and_clamps() {
+        let mut img = RgbImage::new(10, 8);
+        for y in 0..8 {
+            for x in 0..10 {
+                let i = (y * 10 + x) * 3;
+                img.data[i] = x as u8;
+                img.data[i + 1] = y as u8;
+            }
+        }
+        let c = img.crop(CropRect {
+            x: 3,
+            y: 2,
+            width: 100,
+            height: 4,
+        });
+        assert_eq!((c.width, c.height), (7, 4));
+        assert_eq!(c.pixel(0, 0), [3, 2, 0]);
+        assert_eq!(c.pixel(6, 3), [9, 5, 0]);
+    }
+
+    #[test]
+    fn resize_nearest_halves() {
+        let img = RgbImage::from_raw(2, 2, vec![1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]).unwrap();
+        let r = img.resize_nearest(1, 1);
+        assert_eq!(r.data, vec![1, 1, 1]);
+    }
+}

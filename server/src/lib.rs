@@ -1,0 +1,24 @@
+//! omicam: the vision server of an omnidirectional (mirror) camera robot.
+//!
+//! Data flows one way: a [`source`] yields camera frames; the [`vision`] pipeline turns each into
+//! class masks and ranked detections; the [`core`] frame loop publishes the newest result; the
+//! [`net`] server streams it to any number of clients as protocol `Frame`s; [`client`] is the
+//! other end, used by `omicam watch`, the tests and the omicontrol app.
+//!
+//! Design decision: the vision is synchronous and pure (a function of frame and compiled
+//! config), and the frame loop never waits for the network: a slow client misses frames, it
+//! never slows capture or another client.
+
+pub mod bench;
+pub mod client;
+pub mod config;
+pub mod coords;
+pub mod core;
+pub mod debug_images;
+pub mod frame;
+pub mod ini;
+pub mod jpeg;
+pub mod net;
+pub mod source;
+pub mod vision;
+pub mod watch;

@@ -1,0 +1,389 @@
+//! The `omicam` command line: parse flags, set up logging, call the library.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use omicam::client::Client;
+use omicam::config::Config;
+use omicam::core::{ConfigStore, Core};
+use omicam::source::{self, SourceSpec};
+use tokio_util::sync::CancellationToken;
+
+/// Vision server for RoboCup robots with an omnidirectional mirror camera.
+#[derive(Parser)]
+#[command(name = "omicam", version, about, long_about = None)]
+struct Cli {
+    /// Log filter, e.g. `info`, `omicam=debug` (also read from RUST_LOG).
+    #[arg(long, global = true, default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the vision pipeline on a camera and stream results over TCP.
+    Serve {
+        /// Config file (TOML); defaults to the built-in assets/omicam.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Camera: `synthetic` (built-in renderer), `image:PATH` (one image, looped),
+        /// `dir:PATH` (sorted images, looped) or `mjpeg:PATH` (concatenated JPEGs, looped).
+        #[arg(long, default_value = "synthetic")]
+        source: String,
+        /// Address to listen on; overrides `server.listen` in the config (default 0.0.0.0:42708).
+        #[arg(long)]
+        listen: Option<SocketAddr>,
+        /// Frame rate of file and synthetic sources.
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+    },
+    /// Connect to a server, receive and decode frames, print per-frame lines or a JSON summary.
+    Watch {
+        /// Server address, HOST or HOST:PORT (default port 42708).
+        addr: String,
+        /// Number of frames to receive (after one warm-up frame).
+        #[arg(long, default_value_t = 60)]
+        frames: u64,
+        /// Print one JSON summary instead of a line per frame.
+        #[arg(long)]
+        json: bool,
+        /// JPEG quality to request (1-100; default: the server's).
+        #[arg(long)]
+        quality: Option<u32>,
+        /// Image scale to request, (0, 1] (default: the server's).
+        #[arg(long)]
+        scale: Option<f32>,
+        /// Most frames per second to request (default: the server's).
+        #[arg(long)]
+        max_fps: Option<f32>,
+        /// Seconds to wait for the connection and handshake.
+        #[arg(long, default_value_t = 5.0)]
+        timeout: f64,
+    },
+    /// Run the vision pipeline on one image and print the detections.
+    Detect {
+        /// Image file (JPEG or PNG), a full camera frame or an already cropped one.
+        image: PathBuf,
+        /// Config file (TOML); defaults to the built-in one.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write each class mask and an annotated image as PNG into this directory.
+        #[arg(long)]
+        debug_out: Option<PathBuf>,
+    },
+    /// Time the vision pipeline per stage on frames from a source.
+    Bench {
+        /// Frames to time: `image:PATH`, `dir:PATH`, `mjpeg:PATH` or `synthetic`.
+        #[arg(long)]
+        source: String,
+        /// Config file (TOML); defaults to the built-in one.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Timed runs after 20 warm-up runs.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+        /// Worker threads (this build's pipeline runs on one).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Convert a 2020 Omicam `omicam.ini` into this project's TOML config (printed to stdout).
+    ImportIni {
+        /// The INI file.
+        ini: PathBuf,
+    },
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("omicam: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Detect {
+            image,
+            config,
+            json,
+            debug_out,
+        } => detect(&image, config.as_deref(), json, debug_out.as_deref()),
+        Command::Bench {
+            source,
+            config,
+            frames,
+            threads,
+            json,
+        } => bench(&source, config.as_deref(), frames, threads, json),
+        Command::ImportIni { ini } => {
+            let text = std::fs::read_to_string(&ini)
+                .with_context(|| format!("cannot read {}", ini.display()))?;
+            let cfg =
+                omicam::ini::import_ini(&text).with_context(|| format!("{}", ini.display()))?;
+            let problems = cfg.validate();
+            if !problems.is_empty() {
+                let list: Vec<String> = problems
+                    .iter()
+                    .map(|p| format!("{}: {}", p.field, p.reason))
+                    .collect();
+                anyhow::bail!(
+                    "{}: imported values are invalid: {}",
+                    ini.display(),
+                    list.join("; ")
+                );
+            }
+            print!(
+                "# Imported from {} by omicam import-ini.\n{}",
+                ini.display(),
+                cfg.to_toml()
+            );
+            Ok(())
+        }
+        Command::Serve {
+            config,
+            source,
+            listen,
+            fps,
+        } => serve(config, &source, listen, fps),
+        Command::Watch {
+            addr,
+            frames,
+            json,
+            quality,
+            scale,
+            max_fps,
+            timeout,
+        } => {
+            let settings = omicam_protocol::pb::StreamSettings {
+                jpeg_quality: quality.unwrap_or(0),
+                scale: scale.unwrap_or(0.0),
+                max_fps: max_fps.unwrap_or(0.0),
+                ..Default::default()
+            };
+            runtime()?.block_on(async move {
+                let mut client = Client::connect(&addr, "omicam watch", Some(settings), Duration::from_secs_f64(timeout))
+                    .await
+                    .with_context(|| format!("watching {addr}"))?;
+                let w = client.welcome();
+                if !json {
+                    println!(
+                        "connected to `{}` (omicam {}, protocol {})",
+                        w.robot_name, w.server_version, w.protocol_version
+                    );
+                }
+                let summary = omicam::watch::watch(&mut client, frames, |f, latency_ms| {
+                    if !json {
+                        let stats = f.stats.clone().unwrap_or_default();
+                        println!(
+                            "frame {:>6}  {}x{}  jpeg {:>6} B  masks {}  detections {:>2}  server {:>5.1} fps  latency {:>5.1} ms",
+                            f.frame_number,
+                            f.width,
+                            f.height,
+                            f.jpeg.len(),
+                            f.masks.len(),
+                            f.detections.len(),
+                            stats.fps,
+                            latency_ms
+                        );
+                    }
+                })
+                .await?;
+                if json {
+                    println!("{}", serde_json::to_string(&summary)?);
+                } else {
+                    println!(
+                        "{} frames, {:.1} fps, {:.0} kB/s, {}x{}, median latency {:.1} ms, {} dropped",
+                        summary.frames,
+                        summary.fps,
+                        summary.bytes_per_s / 1000.0,
+                        summary.width,
+                        summary.height,
+                        summary.latency_ms_median,
+                        summary.dropped_frames
+                    );
+                }
+                Ok(())
+            })
+        }
+    }
+}
+
+fn load_config(path: Option<&std::path::Path>) -> Result<Config> {
+    Ok(match path {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    })
+}
+
+fn detect(
+    image: &std::path::Path,
+    config: Option<&std::path::Path>,
+    json: bool,
+    debug_out: Option<&std::path::Path>,
+) -> Result<()> {
+    let cfg = load_config(config)?;
+    let frame = source::decode_image_file(image)?;
+    let mut vision = omicam::vision::Vision::new(&cfg)?;
+    let out = vision.process(&frame);
+    let [ox, oy] = [f64::from(out.crop.x), f64::from(out.crop.y)];
+    let dets: Vec<serde_json::Value> = out
+        .detections
+        .iter()
+        .map(|d| {
+            serde_json::json!({
+                "class": d.class, "rank": d.rank, "visible": true, "area_px": d.area_px,
+                "bbox": [d.bbox[0] + out.crop.x, d.bbox[1] + out.crop.y, d.bbox[2], d.bbox[3]],
+                "centroid_px": [d.centroid_px[0] + ox, d.centroid_px[1] + oy],
+                "bearing_deg": d.bearing_deg, "distance_cm": d.distance_cm, "robot_xy_cm": d.robot_xy_cm,
+            })
+        })
+        .collect();
+    let timings: serde_json::Map<String, serde_json::Value> = out
+        .timings
+        .iter()
+        .map(|t| (t.stage.to_string(), t.elapsed_us.into()))
+        .collect();
+    if let Some(dir) = debug_out {
+        omicam::debug_images::write_debug_images(dir, &cfg, &out)
+            .with_context(|| format!("writing {}", dir.display()))?;
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "image": image.display().to_string(), "width": frame.width, "height": frame.height, "detections": dets, "timings_us": timings })
+        );
+    } else {
+        println!(
+            "{} ({}x{}), crop {:?}",
+            image.display(),
+            frame.width,
+            frame.height,
+            out.crop
+        );
+        for d in &out.detections {
+            println!(
+                "{:<12} #{} area {:>6} px  centroid ({:>7.2}, {:>7.2})  bearing {:>7.2}°  distance {:>7.1} cm",
+                d.class,
+                d.rank,
+                d.area_px,
+                d.centroid_px[0] + ox,
+                d.centroid_px[1] + oy,
+                d.bearing_deg,
+                d.distance_cm
+            );
+        }
+        if out.detections.is_empty() {
+            println!("no objects found");
+        }
+    }
+    Ok(())
+}
+
+fn bench(
+    source: &str,
+    config: Option<&std::path::Path>,
+    frames: usize,
+    threads: usize,
+    json: bool,
+) -> Result<()> {
+    if threads != 1 {
+        anyhow::bail!(
+            "--threads {threads}: this build's pipeline runs on one thread; use --threads 1"
+        );
+    }
+    let cfg = load_config(config)?;
+    let spec: SourceSpec = source.parse()?;
+    let mut src = source::open(&spec, 30.0)?;
+    let images: Vec<_> = (0..8).map(|_| src.next_frame()).collect::<Result<_, _>>()?;
+    let mut vision = omicam::vision::Vision::new(&cfg)?;
+    let report = omicam::bench::bench_vision(&mut vision, &images, frames.max(1));
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{} frames from {}, {} thread",
+            report.frames,
+            src.describe(),
+            report.threads
+        );
+        for (stage, ms) in &report.stages_ms_median {
+            println!("  {stage:<10} {ms:>8.3} ms median");
+        }
+        println!(
+            "  total      {:>8.3} ms median, {:.3} ms min",
+            report.total_ms_median, report.total_ms_min
+        );
+    }
+    Ok(())
+}
+
+fn serve(
+    config: Option<PathBuf>,
+    source: &str,
+    listen: Option<SocketAddr>,
+    fps: f64,
+) -> Result<()> {
+    let cfg = match &config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let spec: SourceSpec = source.parse()?;
+    let listen: SocketAddr =
+        match listen {
+            Some(a) => a,
+            None => cfg.server.listen.parse().with_context(|| {
+                format!("server.listen `{}` is not an address", cfg.server.listen)
+            })?,
+        };
+    let src = source::open(&spec, fps)?;
+    let core =
+        Core::start(Arc::new(ConfigStore::new(cfg)), src).context("cannot start the frame loop")?;
+    runtime()?.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(listen)
+            .await
+            .with_context(|| format!("cannot listen on {listen}"))?;
+        tracing::info!(
+            "omicam {} listening on {}",
+            env!("CARGO_PKG_VERSION"),
+            listener.local_addr()?
+        );
+        let shutdown = CancellationToken::new();
+        let token = shutdown.clone();
+        tokio::spawn(async move {
+            let _ = tokio::signal::ctrl_c().await;
+            tracing::info!("shutting down");
+            token.cancel();
+        });
+        omicam::net::run(listener, core.handle(), shutdown).await?;
+        drop(core);
+        Ok(())
+    })
+}

@@ -1,0 +1,326 @@
+//! One client: handshake, then frames out and requests in, until it leaves or misbehaves.
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use omicam_protocol::pb::{self, Envelope, envelope::Body};
+use omicam_protocol::{EnvelopeCodec, PROTOCOL_VERSION, body_name};
+use tokio::net::TcpStream;
+use tokio::sync::{mpsc, watch};
+use tokio_util::codec::Framed;
+use tokio_util::sync::CancellationToken;
+
+use super::encode::{EncodeCache, StreamParams, encode_frame};
+use crate::config::parse_hex_colour;
+use crate::core::{CoreHandle, now_us};
+
+/// How long a client may take to say Hello.
+const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
+/// A client whose socket accepts nothing for this long is dropped (it holds no one else up).
+const STALL_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Why a connection ended.
+#[derive(Debug, thiserror::Error)]
+pub enum ConnectionError {
+    /// The client sent bytes that are not our protocol.
+    #[error("protocol error: {0}")]
+    Codec(#[from] omicam_protocol::CodecError),
+    /// The client broke the handshake rules.
+    #[error("handshake: {0}")]
+    Handshake(String),
+    /// The client stopped reading for too long.
+    #[error("client stalled for {0:?}")]
+    Stalled(Duration),
+}
+
+/// Shared by all connections of one server.
+#[derive(Default)]
+pub struct Shared {
+    /// Encoded payloads shared across clients.
+    pub cache: EncodeCache,
+    /// Number of connected clients.
+    pub clients: std::sync::atomic::AtomicU32,
+}
+
+fn error_env(request_id: u64, code: pb::ErrorCode, message: String) -> Envelope {
+    Envelope {
+        request_id,
+        body: Some(Body::Error(pb::Error {
+            code: code as i32,
+            message,
+            fields: vec![],
+        })),
+    }
+}
+
+/// Sends an error and closes; used when a client is refused before its handshake.
+pub async fn refuse(stream: TcpStream, message: String) {
+    let mut framed = Framed::new(stream, EnvelopeCodec::default());
+    let _ = tokio::time::timeout(
+        Duration::from_secs(1),
+        framed.send(error_env(0, pb::ErrorCode::BadRequest, message)),
+    )
+    .await;
+}
+
+/// Serves one client until it disconnects, errs, or the server shuts down.
+pub async fn serve_client(
+    stream: TcpStream,
+    peer: SocketAddr,
+    core: CoreHandle,
+    shared: Arc<Shared>,
+    shutdown: CancellationToken,
+) -> Result<(), ConnectionError> {
+    let _ = stream.set_nodelay(true);
+    let mut framed = Framed::new(stream, EnvelopeCodec::default());
+    let hello_env = match tokio::time::timeout(HELLO_TIMEOUT, framed.next()).await {
+        Err(_) => {
+            return Err(ConnectionError::Handshake(format!(
+                "no Hello within {HELLO_TIMEOUT:?}"
+            )));
+        }
+        Ok(None) => return Ok(()),
+        Ok(Some(r)) => r?,
+    };
+    let request_id = hello_env.request_id;
+    let hello = match hello_env.body {
+        Some(Body::Hello(h)) => h,
+        other => {
+            let msg = format!(
+                "expected Hello as the first message, got {}",
+                body_name(other.as_ref())
+            );
+            let _ = framed
+                .send(error_env(
+                    request_id,
+                    pb::ErrorCode::BadRequest,
+                    msg.clone(),
+                ))
+                .await;
+            return Err(ConnectionError::Handshake(msg));
+        }
+    };
+    if hello.protocol_version != PROTOCOL_VERSION {
+        let msg = format!(
+            "client `{}` speaks protocol version {}, this server (omicam {}) speaks version {}",
+            hello.client_name,
+            hello.protocol_version,
+            env!("CARGO_PKG_VERSION"),
+            PROTOCOL_VERSION
+        );
+        let _ = framed
+            .send(error_env(
+                request_id,
+                pb::ErrorCode::VersionMismatch,
+                msg.clone(),
+            ))
+            .await;
+        return Err(ConnectionError::Handshake(msg));
+    }
+    let cfg = core.config.get();
+    let class_count = cfg.vision.classes.len();
+    let mut params = StreamParams::from_config(&cfg);
+    if let Some(req) = &hello.stream {
+        match params.merged(req, class_count) {
+            Ok(p) => params = p,
+            Err(problems) => {
+                let fields = problems
+                    .into_iter()
+                    .map(|p| pb::FieldError {
+                        field: p.field,
+                        reason: p.reason,
+                    })
+                    .collect();
+                let env = Envelope {
+                    request_id,
+                    body: Some(Body::Error(pb::Error {
+                        code: pb::ErrorCode::InvalidValue as i32,
+                        message: "invalid stream settings in Hello".into(),
+                        fields,
+                    })),
+                };
+                let _ = framed.send(env).await;
+                return Err(ConnectionError::Handshake("invalid stream settings".into()));
+            }
+        }
+    }
+    let welcome = pb::Welcome {
+        server_version: env!("CARGO_PKG_VERSION").to_string(),
+        protocol_version: PROTOCOL_VERSION,
+        capabilities: vec![
+            "frames".into(),
+            "masks".into(),
+            "detections".into(),
+            "stream_settings".into(),
+        ],
+        config_toml: cfg.to_toml(),
+        robot_name: cfg.server.robot_name.clone(),
+        classes: cfg
+            .vision
+            .classes
+            .iter()
+            .enumerate()
+            .map(|(i, c)| pb::ClassInfo {
+                id: i as u32,
+                name: c.name.clone(),
+                rgb: parse_hex_colour(&c.colour).unwrap_or(0xFF_FF_FF),
+            })
+            .collect(),
+        stream: Some(params.to_pb()),
+    };
+    framed
+        .send(Envelope {
+            request_id,
+            body: Some(Body::Welcome(welcome)),
+        })
+        .await?;
+    tracing::info!("{peer}: `{}` connected", hello.client_name);
+
+    let (mut sink, mut source) = framed.split();
+    let (reply_tx, mut reply_rx) = mpsc::channel::<Envelope>(32);
+    let (params_tx, mut params_rx) = watch::channel(params.clone());
+    let reader_shutdown = shutdown.child_token();
+    // Reader: turns requests into replies and settings changes; ends the connection on garbage.
+    let reader = {
+        let reader_shutdown = reader_shutdown.clone();
+        tokio::spawn(async move {
+            loop {
+                let env = tokio::select! {
+                    _ = reader_shutdown.cancelled() => return Ok(()),
+                    next = source.next() => match next {
+                        None => return Ok(()),
+                        Some(Err(e)) => return Err(ConnectionError::from(e)),
+                        Some(Ok(env)) => env,
+                    },
+                };
+                let reply = match env.body {
+                    Some(Body::SetStreamSettings(s)) => {
+                        let current = params_tx.borrow().clone();
+                        match current.merged(&s.settings.unwrap_or_default(), class_count) {
+                            Ok(next) => {
+                                params_tx.send_replace(next);
+                                Body::Ack(pb::Ack { effective_frame: 0 })
+                            }
+                            Err(problems) => Body::Error(pb::Error {
+                                code: pb::ErrorCode::InvalidValue as i32,
+                                message: "stream settings refused; nothing changed".into(),
+                                fields: problems
+                                    .into_iter()
+                                    .map(|p| pb::FieldError {
+                                        field: p.field,
+                                        reason: p.reason,
+                                    })
+                                    .collect(),
+                            }),
+                        }
+                    }
+                    Some(Body::Ping(p)) => Body::Pong(pb::Pong {
+                        client_time_us: p.client_time_us,
+                        server_time_us: now_us(),
+                    }),
+                    other => Body::Error(pb::Error {
+                        code: pb::ErrorCode::BadRequest as i32,
+                        message: format!(
+                            "{} is not a request this server accepts",
+                            body_name(other.as_ref())
+                        ),
+                        fields: vec![],
+                    }),
+                };
+                if reply_tx
+                    .send(Envelope {
+                        request_id: env.request_id,
+                        body: Some(reply),
+                    })
+                    .await
+                    .is_err()
+                {
+                    return Ok(());
+                }
+            }
+        })
+    };
+
+    let mut frames = core.frames.clone();
+    frames.mark_changed();
+    let mut last_sent: Option<u64> = None;
+    // Rate limit by a schedule, not by the time since the last send, so frames that arrive
+    // with jitter at exactly the allowed rate are all sent.
+    let mut next_due = Instant::now();
+    let mut dropped = 0u64;
+    let mut sent_window: VecDeque<(Instant, usize)> = VecDeque::new();
+    let result = loop {
+        tokio::select! {
+            _ = shutdown.cancelled() => break Ok(()),
+            reply = reply_rx.recv() => match reply {
+                None => break Ok(()), // reader ended: client closed or sent garbage
+                Some(env) => {
+                    if let Err(e) = send_with_timeout(&mut sink, env).await {
+                        break Err(e);
+                    }
+                }
+            },
+            changed = frames.changed() => {
+                if changed.is_err() {
+                    break Ok(()); // core stopped
+                }
+                let Some(frame) = frames.borrow_and_update().clone() else { continue };
+                let params = params_rx.borrow_and_update().clone();
+                let now = Instant::now();
+                if params.max_fps > 0.0 {
+                    let period = Duration::from_secs_f64(1.0 / f64::from(params.max_fps));
+                    if now + period / 2 < next_due {
+                        continue;
+                    }
+                    next_due = if next_due + period < now { now + period } else { next_due + period };
+                }
+                if let Some(n) = last_sent {
+                    dropped += frame.frame_number.saturating_sub(n + 1);
+                }
+                let shared_enc = shared.clone();
+                let encode_params = params.clone();
+                let encode_frame_ref = frame.clone();
+                let Ok(mut msg) = tokio::task::spawn_blocking(move || {
+                    encode_frame(&encode_frame_ref, &encode_params, &shared_enc.cache)
+                })
+                .await else {
+                    break Ok(());
+                };
+                while sent_window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
+                    sent_window.pop_front();
+                }
+                let bytes: usize = sent_window.iter().map(|(_, b)| b).sum();
+                if let Some(stats) = msg.stats.as_mut() {
+                    stats.bytes_per_s = bytes as u64;
+                    stats.sent_fps = sent_window.len() as f32;
+                    stats.dropped_frames = dropped;
+                    stats.clients = shared.clients.load(std::sync::atomic::Ordering::Relaxed);
+                }
+                msg.sent_timestamp_us = now_us();
+                let env = Envelope { request_id: 0, body: Some(Body::Frame(msg)) };
+                let len = prost::Message::encoded_len(&env);
+                if let Err(e) = send_with_timeout(&mut sink, env).await {
+                    break Err(e);
+                }
+                sent_window.push_back((now, len));
+                last_sent = Some(frame.frame_number);
+            }
+        }
+    };
+    reader_shutdown.cancel();
+    let reader_result = reader.await.unwrap_or(Ok(()));
+    result.and(reader_result)
+}
+
+async fn send_with_timeout<S>(sink: &mut S, env: Envelope) -> Result<(), ConnectionError>
+where
+    S: futures_util::Sink<Envelope, Error = omicam_protocol::CodecError> + Unpin,
+{
+    match tokio::time::timeout(STALL_TIMEOUT, sink.send(env)).await {
+        Err(_) => Err(ConnectionError::Stalled(STALL_TIMEOUT)),
+        Ok(r) => Ok(r?),
+    }
+}

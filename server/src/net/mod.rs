@@ -1,0 +1,82 @@
+//! The network side: the TCP server that streams frames and takes requests, and an embedded
+//! server for the app's demo mode and tests.
+
+mod connection;
+mod encode;
+mod server;
+
+pub use connection::ConnectionError;
+pub use encode::{EncodeCache, StreamParams, encode_frame, zlib_mask};
+pub use server::run;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use tokio_util::sync::CancellationToken;
+
+use crate::config::Config;
+use crate::core::{ConfigStore, Core};
+use crate::source::FrameSource;
+
+/// A complete server (frame loop + TCP) running on its own threads; stops when dropped.
+pub struct EmbeddedServer {
+    addr: SocketAddr,
+    shutdown: CancellationToken,
+    thread: Option<std::thread::JoinHandle<()>>,
+    _core: Core,
+}
+
+impl EmbeddedServer {
+    /// Binds `addr` (use port 0 for any free port) and starts serving `source` with `config`.
+    pub fn start(
+        config: Config,
+        source: Box<dyn FrameSource>,
+        addr: SocketAddr,
+    ) -> std::io::Result<Self> {
+        let core = Core::start(Arc::new(ConfigStore::new(config)), source)?;
+        let std_listener = std::net::TcpListener::bind(addr)?;
+        std_listener.set_nonblocking(true)?;
+        let addr = std_listener.local_addr()?;
+        let shutdown = CancellationToken::new();
+        let handle = core.handle();
+        let token = shutdown.clone();
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        let thread = std::thread::Builder::new()
+            .name("omicam-net".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    match tokio::net::TcpListener::from_std(std_listener) {
+                        Ok(listener) => {
+                            if let Err(e) = run(listener, handle, token).await {
+                                tracing::error!("embedded server stopped: {e}");
+                            }
+                        }
+                        Err(e) => tracing::error!("embedded server cannot listen: {e}"),
+                    }
+                });
+            })?;
+        Ok(Self {
+            addr,
+            shutdown,
+            thread: Some(thread),
+            _core: core,
+        })
+    }
+
+    /// The bound address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+}
+
+impl Drop for EmbeddedServer {
+    fn drop(&mut self) {
+        self.shutdown.cancel();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

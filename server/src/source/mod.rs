@@ -1,0 +1,131 @@
+//! Frame sources: where camera frames come from (synthetic camera, still images, MJPEG files).
+
+mod mjpeg;
+mod still;
+mod synthetic;
+
+use std::path::PathBuf;
+use std::str::FromStr;
+
+pub use mjpeg::MjpegFileSource;
+pub use still::{DirSource, ImageSource, decode_image_file};
+pub use synthetic::{SyntheticCamera, SyntheticTruth};
+
+use crate::frame::RgbImage;
+
+/// Why a source could not be opened or read.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// The `--source` text is not one of the known forms.
+    #[error("unknown source `{0}`: expected synthetic, image:PATH, dir:PATH or mjpeg:PATH")]
+    BadSpec(String),
+    /// A file could not be read.
+    #[error("cannot read {path}: {error}")]
+    Read {
+        /// File path.
+        path: PathBuf,
+        /// OS error.
+        error: std::io::Error,
+    },
+    /// A file is not a decodable image.
+    #[error("cannot decode {path}: {reason}")]
+    Decode {
+        /// File path.
+        path: PathBuf,
+        /// What the decoder said.
+        reason: String,
+    },
+    /// A directory or stream holds no frames.
+    #[error("{0} holds no frames")]
+    Empty(PathBuf),
+}
+
+/// A parsed `--source` argument.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceSpec {
+    /// The built-in synthetic camera.
+    Synthetic,
+    /// One image file, looped.
+    Image(PathBuf),
+    /// A sorted sequence of image files in a directory, looped.
+    Dir(PathBuf),
+    /// Concatenated JPEGs (a USB camera's MJPEG stream), looped.
+    Mjpeg(PathBuf),
+}
+
+impl FromStr for SourceSpec {
+    type Err = SourceError;
+
+    fn from_str(s: &str) -> Result<Self, SourceError> {
+        let (kind, rest) = s.split_once(':').unwrap_or((s, ""));
+        match (kind, rest) {
+            ("synthetic", "") => Ok(SourceSpec::Synthetic),
+            ("image", p) if !p.is_empty() => Ok(SourceSpec::Image(p.into())),
+            ("dir", p) if !p.is_empty() => Ok(SourceSpec::Dir(p.into())),
+            ("mjpeg", p) if !p.is_empty() => Ok(SourceSpec::Mjpeg(p.into())),
+            _ => Err(SourceError::BadSpec(s.to_string())),
+        }
+    }
+}
+
+impl std::fmt::Display for SourceSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceSpec::Synthetic => write!(f, "synthetic"),
+            SourceSpec::Image(p) => write!(f, "image:{}", p.display()),
+            SourceSpec::Dir(p) => write!(f, "dir:{}", p.display()),
+            SourceSpec::Mjpeg(p) => write!(f, "mjpeg:{}", p.display()),
+        }
+    }
+}
+
+/// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
+pub trait FrameSource: Send {
+    /// The next frame (a looped source wraps around).
+    fn next_frame(&mut self) -> Result<RgbImage, SourceError>;
+    /// Nominal frame rate the loop paces to.
+    fn fps(&self) -> f64;
+    /// Human-readable description for logs.
+    fn describe(&self) -> String;
+}
+
+/// Opens a source; `fps` sets the pace of file and synthetic sources.
+pub fn open(spec: &SourceSpec, fps: f64) -> Result<Box<dyn FrameSource>, SourceError> {
+    Ok(match spec {
+        SourceSpec::Synthetic => Box::new(SyntheticCamera::new(fps)),
+        SourceSpec::Image(p) => Box::new(ImageSource::open(p, fps)?),
+        SourceSpec::Dir(p) => Box::new(DirSource::open(p, fps)?),
+        SourceSpec::Mjpeg(p) => Box::new(MjpegFileSource::open(p, fps)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_every_form_and_rejects_others() {
+        assert_eq!(
+            "synthetic".parse::<SourceSpec>().unwrap(),
+            SourceSpec::Synthetic
+        );
+        assert_eq!(
+            "image:a.jpg".parse::<SourceSpec>().unwrap(),
+            SourceSpec::Image("a.jpg".into())
+        );
+        assert_eq!(
+            "dir:/x".parse::<SourceSpec>().unwrap(),
+            SourceSpec::Dir("/x".into())
+        );
+        assert_eq!(
+            "mjpeg:c.mjpg".parse::<SourceSpec>().unwrap(),
+            SourceSpec::Mjpeg("c.mjpg".into())
+        );
+        let err = "webcam".parse::<SourceSpec>().unwrap_err().to_string();
+        assert!(
+            err.contains("webcam") && err.contains("image:PATH"),
+            "{err}"
+        );
+        assert!("image:".parse::<SourceSpec>().is_err());
+    }
+}

@@ -1,0 +1,299 @@
+//! Connected components (8-connected) of a mask with area, bounding box, centroid and second
+//! moments, by run-length labelling with union-find.
+//!
+//! Runs of set pixels are found per row and joined to the runs of the previous row they touch
+//! (overlap widened by one pixel for 8-connectivity). Statistics of a run have closed forms, so
+//! each run is visited once for labelling and once for accumulation; no label image is written.
+
+use crate::frame::Mask;
+
+/// One connected component.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blob {
+    /// Number of pixels.
+    pub area_px: u32,
+    /// Bounding box `[x, y, width, height]`.
+    pub bbox: [u32; 4],
+    /// Centroid `[x, y]` in pixel coordinates (pixel centres at integer + 0.5 are not used:
+    /// pixel (x, y) counts at (x, y), as OpenCV does).
+    pub centroid: [f64; 2],
+    /// Central second moments `[mu20, mu11, mu02]` divided by the area.
+    pub moments: [f64; 3],
+}
+
+impl Blob {
+    /// Ratio of minor to major axis of the moment ellipse, 1 for a disc, near 0 for a line.
+    pub fn roundness(&self) -> f64 {
+        let [a, b, c] = self.moments;
+        let t = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
+        let l1 = 0.5 * (a + c + t);
+        let l2 = 0.5 * (a + c - t);
+        if l1 <= 0.0 {
+            1.0
+        } else {
+            (l2.max(0.0) / l1).sqrt()
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32, // exclusive
+    label: u32,
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[i as usize];
+        parent[i as usize] = parent[p as usize];
+        i = p;
+    }
+    i
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+        parent[hi as usize] = lo;
+    }
+}
+
+/// All components of `mask` with at least `min_area_px` pixels, largest first.
+pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
+    let (w, h) = (mask.width as usize, mask.height as usize);
+    let mut runs: Vec<Run> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
+    let mut prev_start = 0usize;
+    for y in 0..h {
+        let row = &mask.data[y * w..(y + 1) * w];
+        let row_start = runs.len();
+        let mut x = 0usize;
+        // The previous row's runs, scanned with a moving cursor since both rows are sorted by x.
+        let mut cursor = prev_start;
+        while x < w {
+            // Skip zeros quickly.
+            match row[x..].iter().position(|&v| v != 0) {
+                None => break,
+                Some(off) => x += off,
+            }
+            let x0 = x;
+            x += row[x..].iter().position(|&v| v == 0).unwrap_or(w - x);
+            let x1 = x;
+            let label = parent.len() as u32;
+            parent.push(label);
+            // 8-connected: a previous run [a, b) touches [x0, x1) if a <= x1 and b >= x0.
+            while cursor < row_start && (runs[cursor].x1 as usize) < x0 {
+                cursor += 1;
+            }
+            let mut k = cursor;
+            while k < row_start && runs[k].x0 as usize <= x1 {
+                union(&mut parent, label, runs[k].label);
+                k += 1;
+            }
+            runs.push(Run {
+                y: y as u32,
+                x0: x0 as u32,
+                x1: x1 as u32,
+                label,
+            });
+        }
+        prev_start = row_start;
+    }
+
+    #[derive(Clone, Copy, Default)]
+    struct Acc {
+        n: f64,
+        sx: f64,
+        sy: f64,
+        sxx: f64,
+        sxy: f64,
+        syy: f64,
+        min: [u32; 2],
+        max: [u32; 2],
+    }
+    let mut root_index = vec![u32::MAX; parent.len()];
+    let mut accs: Vec<Acc> = Vec::new();
+    for run in &runs {
+        let r = find(&mut parent, run.label) as usize;
+        if root_index[r] == u32::MAX {
+            root_index[r] = accs.len() as u32;
+            accs.push(Acc {
+                min: [u32::MAX; 2],
+                ..Default::default()
+            });
+        }
+        let a = &mut accs[root_index[r] as usize];
+        let n = f64::from(run.x1 - run.x0);
+        let (x0, x1) = (f64::from(run.x0), f64::from(run.x1 - 1));
+        let y = f64::from(run.y);
+        let sum_x = (x0 + x1) * n / 2.0;
+        // Sum of x^2 for x in x0..=x1.
+        let sq = |k: f64| k * (k + 1.0) * (2.0 * k + 1.0) / 6.0;
+        let sum_xx = sq(x1) - if x0 > 0.0 { sq(x0 - 1.0) } else { 0.0 };
+        a.n += n;
+        a.sx += sum_x;
+        a.sy += y * n;
+        a.sxx += sum_xx;
+        a.sxy += y * sum_x;
+        a.syy += y * y * n;
+        a.min = [a.min[0].min(run.x0), a.min[1].min(run.y)];
+        a.max = [a.max[0].max(run.x1 - 1), a.max[1].max(run.y)];
+    }
+    let mut blobs: Vec<Blob> = accs
+        .into_iter()
+        .filter(|a| a.n >= f64::from(min_area_px))
+        .map(|a| {
+            let (cx, cy) = (a.sx / a.n, a.sy / a.n);
+            Blob {
+                area_px: a.n as u32,
+                bbox: [
+                    a.min[0],
+                    a.min[1],
+                    a.max[0] - a.min[0] + 1,
+                    a.max[1] - a.min[1] + 1,
+                ],
+                centroid: [cx, cy],
+                moments: [
+                    a.sxx / a.n - cx * cx,
+                    a.sxy / a.n - cx * cy,
+                    a.syy / a.n - cy * cy,
+                ],
+            }
+        })
+        .collect();
+    blobs.sort_by(|a, b| {
+        b.area_px
+            .cmp(&a.area_px)
+            .then(a.bbox[1].cmp(&b.bbox[1]))
+            .then(a.bbox[0].cmp(&b.bbox[0]))
+    });
+    blobs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Reference: flood fill with an explicit stack, 8-connected.
+    fn flood_fill_blobs(mask: &Mask) -> Vec<(u32, [u32; 4], [f64; 2])> {
+        let (w, h) = (mask.width as i64, mask.height as i64);
+        let mut seen = vec![false; mask.data.len()];
+        let mut out = Vec::new();
+        for start in 0..mask.data.len() {
+            if mask.data[start] == 0 || seen[start] {
+                continue;
+            }
+            let mut stack = vec![start];
+            seen[start] = true;
+            let (mut n, mut sx, mut sy) = (0u32, 0.0, 0.0);
+            let (mut x0, mut y0, mut x1, mut y1) = (i64::MAX, i64::MAX, 0, 0);
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i as i64 % w, i as i64 / w);
+                n += 1;
+                sx += x as f64;
+                sy += y as f64;
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (nx, ny) = (x + dx, y + dy);
+                        if nx >= 0 && ny >= 0 && nx < w && ny < h {
+                            let j = (ny * w + nx) as usize;
+                            if mask.data[j] != 0 && !seen[j] {
+                                seen[j] = true;
+                                stack.push(j);
+                            }
+                        }
+                    }
+                }
+            }
+            out.push((
+                n,
+                [
+                    x0 as u32,
+                    y0 as u32,
+                    (x1 - x0 + 1) as u32,
+                    (y1 - y0 + 1) as u32,
+                ],
+                [sx / n as f64, sy / n as f64],
+            ));
+        }
+        out
+    }
+
+    fn arb_mask() -> impl Strategy<Value = Mask> {
+        (1u32..40, 1u32..30, 0.05f64..0.7, any::<u64>()).prop_map(|(w, h, p, seed)| {
+            let mut s = seed | 1;
+            let data = (0..w * h)
+                .map(|_| {
+                    s ^= s << 13;
+                    s ^= s >> 7;
+                    s ^= s << 17;
+                    if ((s >> 11) as f64 / (1u64 << 53) as f64) < p {
+                        255
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            Mask {
+                width: w,
+                height: h,
+                data,
+            }
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        #[test]
+        fn matches_flood_fill_reference(mask in arb_mask()) {
+            let mut got: Vec<_> = find_blobs(&mask, 1).into_iter().map(|b| (b.area_px, b.bbox, b.centroid)).collect();
+            let mut want = flood_fill_blobs(&mask);
+            let key = |t: &(u32, [u32; 4], [f64; 2])| (t.1[1], t.1[0], t.0, t.1[2], t.1[3]);
+            got.sort_by_key(key);
+            want.sort_by_key(key);
+            prop_assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(&want) {
+                prop_assert_eq!(g.0, w.0);
+                prop_assert_eq!(g.1, w.1);
+                prop_assert!((g.2[0] - w.2[0]).abs() < 1e-9 && (g.2[1] - w.2[1]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn diagonal_pixels_join_and_min_area_filters() {
+        let mut m = Mask::new(5, 5);
+        for i in 0..4 {
+            m.data[i * 5 + i] = 255;
+        }
+        m.data[4] = 255; // a lone pixel at (4, 0)
+        let all = find_blobs(&m, 1);
+        assert_eq!(all.len(), 2);
+        assert_eq!(all[0].area_px, 4);
+        assert_eq!(all[0].bbox, [0, 0, 4, 4]);
+        assert_eq!(find_blobs(&m, 2).len(), 1);
+    }
+
+    #[test]
+    fn disc_is_round_and_line_is_not() {
+        let mut disc = Mask::new(41, 41);
+        let mut line = Mask::new(41, 41);
+        for y in 0..41 {
+            for x in 0..41 {
+                if (x as f64 - 20.0).hypot(y as f64 - 20.0) < 15.0 {
+                    disc.data[y * 41 + x] = 255;
+                }
+                if y == 20 {
+                    line.data[y * 41 + x] = 255;
+                }
+            }
+        }
+        assert!(find_blobs(&disc, 1)[0].roundness() > 0.95);
+        assert!(find_blobs(&line, 1)[0].roundness() < 0.1);
+    }
+}

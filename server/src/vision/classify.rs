@@ -1,0 +1,448 @@
+//! Colour classification: every class compiled into one table set, one pass per frame.
+//!
+//! RGB boxes are separable (`rmin <= r <= rmax && ...`), so each channel value maps to the set
+//! of boxes that admit it and a pixel's boxes are the AND of three lookups: exact, 3 KiB of
+//! tables. Boxes in other spaces (HSV, YUV, Lab) are not separable in RGB, so those classes are
+//! evaluated once per cell of a 7-bit-per-channel RGB cube (2 MiB cells) by the direct
+//! definition; a pixel then costs one more lookup. A class is its include boxes minus its
+//! exclude boxes.
+
+use std::sync::OnceLock;
+
+use super::colour::ColourSpace;
+use crate::frame::{Mask, RgbImage};
+use crate::vision::preprocess::RowSpans;
+
+/// A box in a class's colour space, inclusive; for HSV a hue `min` above `max` wraps through 0.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColourBox {
+    /// Lower corner per channel.
+    pub min: [f64; 3],
+    /// Upper corner per channel.
+    pub max: [f64; 3],
+}
+
+impl ColourBox {
+    /// An RGB box from 8-bit corners.
+    pub fn rgb(min: [u8; 3], max: [u8; 3]) -> Self {
+        Self {
+            min: min.map(f64::from),
+            max: max.map(f64::from),
+        }
+    }
+
+    /// Whether a colour (already in the box's space) lies in it.
+    pub fn contains(&self, space: ColourSpace, v: [f64; 3]) -> bool {
+        (0..3).all(|c| {
+            if space == ColourSpace::Hsv && c == 0 && self.min[0] > self.max[0] {
+                v[0] >= self.min[0] || v[0] <= self.max[0]
+            } else {
+                self.min[c] <= v[c] && v[c] <= self.max[c]
+            }
+        })
+    }
+}
+
+/// One class as the classifier sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassDef {
+    /// Name, for errors.
+    pub name: String,
+    /// Space the boxes are in.
+    pub space: ColourSpace,
+    /// Colours in the class.
+    pub boxes: Vec<ColourBox>,
+    /// Colours removed from it.
+    pub exclude: Vec<ColourBox>,
+}
+
+impl ClassDef {
+    /// The direct definition the compiled tables must reproduce.
+    pub fn contains(&self, rgb: [u8; 3]) -> bool {
+        let v = self.space.from_rgb(rgb);
+        self.boxes.iter().any(|b| b.contains(self.space, v))
+            && !self.exclude.iter().any(|b| b.contains(self.space, v))
+    }
+}
+
+/// Most separable (RGB) boxes all classes together may use (bits of the table words).
+pub const MAX_BOXES: usize = 32;
+/// Most classes one table handles.
+pub const MAX_CLASSES: usize = 16;
+/// Bits per channel of the cube used for non-RGB classes.
+pub const CUBE_BITS: u32 = 7;
+
+/// Why class definitions could not be compiled.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ClassifyError {
+    /// More RGB boxes than the table has bits.
+    #[error(
+        "RGB classes use {0} boxes in total (includes and excludes); at most {MAX_BOXES} are supported"
+    )]
+    TooManyBoxes(usize),
+    /// More classes than the table has bits.
+    #[error("{0} classes; at most {MAX_CLASSES} are supported")]
+    TooManyClasses(usize),
+    /// A box with min above max on some channel.
+    #[error("class `{class}` box {index}: min {min:?} is above max {max:?} on a channel")]
+    InvertedBox {
+        /// Class name.
+        class: String,
+        /// Box index within the class.
+        index: usize,
+        /// Lower corner.
+        min: [f64; 3],
+        /// Upper corner.
+        max: [f64; 3],
+    },
+}
+
+/// Compiled lookup tables for a list of classes.
+#[derive(Debug, Clone)]
+pub struct ClassTable {
+    channel: [[u32; 256]; 3],
+    class_in: Vec<u32>,
+    class_ex: Vec<u32>,
+    /// Classes decided by the cube (non-RGB), bit k = class k.
+    cube_classes: u32,
+    cube: Option<std::sync::Arc<Vec<u16>>>,
+}
+
+/// The RGB cube cell of a colour, and the colour a cell stands for (its lowest member).
+#[inline]
+fn cube_index(r: u8, g: u8, b: u8) -> usize {
+    let s = 8 - CUBE_BITS;
+    ((r as usize >> s) << (2 * CUBE_BITS)) | ((g as usize >> s) << CUBE_BITS) | (b as usize >> s)
+}
+
+/// The cube converted to a space, built once per process and space (24 MiB for 7 bits).
+fn converted_cube(space: ColourSpace) -> &'static [[f32; 3]] {
+    static CUBES: [OnceLock<Vec<[f32; 3]>>; 4] = [
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+        OnceLock::new(),
+    ];
+    let i = ColourSpace::ALL
+        .iter()
+        .position(|&s| s == space)
+        .unwrap_or(0);
+    CUBES[i].get_or_init(|| {
+        let n = 1usize << CUBE_BITS;
+        let s = 8 - CUBE_BITS;
+        let mut v = Vec::with_capacity(n * n * n);
+        for r in 0..n {
+            for g in 0..n {
+                for b in 0..n {
+                    v.push(
+                        space
+                            .from_rgb([(r << s) as u8, (g << s) as u8, (b << s) as u8])
+                            .map(|x| x as f32),
+                    );
+                }
+            }
+        }
+        v
+    })
+}
+
+impl ClassTable {
+    /// Compiles classes in order (class k gets bit k).
+    pub fn compile(classes: &[ClassDef]) -> Result<Self, ClassifyError> {
+        if classes.len() > MAX_CLASSES {
+            return Err(ClassifyError::TooManyClasses(classes.len()));
+        }
+        let mut channel = [[0u32; 256]; 3];
+        let mut class_in = Vec::new();
+        let mut class_ex = Vec::new();
+        let mut next = 0usize;
+        let mut cube_classes = 0u32;
+        for (k, class) in classes.iter().enumerate() {
+            for (index, b) in class.boxes.iter().chain(&class.exclude).enumerate() {
+                let wraps = class.space == ColourSpace::Hsv;
+                if (0..3).any(|c| b.min[c] > b.max[c] && !(wraps && c == 0)) {
+                    return Err(ClassifyError::InvertedBox {
+                        class: class.name.clone(),
+                        index,
+                        min: b.min,
+                        max: b.max,
+                    });
+                }
+            }
+            let (mut inc, mut exc) = (0u32, 0u32);
+            if class.space == ColourSpace::Rgb {
+                for (is_exclude, b) in class
+                    .boxes
+                    .iter()
+                    .map(|b| (false, b))
+                    .chain(class.exclude.iter().map(|b| (true, b)))
+                {
+                    if next >= MAX_BOXES {
+                        return Err(ClassifyError::TooManyBoxes(next + 1));
+                    }
+                    let bit = 1u32 << next;
+                    next += 1;
+                    for (c, table) in channel.iter_mut().enumerate() {
+                        let lo = b.min[c].ceil().max(0.0);
+                        let hi = b.max[c].floor().min(255.0);
+                        if lo > hi {
+                            continue;
+                        }
+                        for v in lo as usize..=hi as usize {
+                            table[v] |= bit;
+                        }
+                    }
+                    if is_exclude {
+                        exc |= bit;
+                    } else {
+                        inc |= bit;
+                    }
+                }
+            } else {
+                cube_classes |= 1 << k;
+            }
+            class_in.push(inc);
+            class_ex.push(exc);
+        }
+        let cube = (cube_classes != 0).then(|| {
+            let n = 1usize << (3 * CUBE_BITS);
+            let mut cube = vec![0u16; n];
+            for (k, class) in classes
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| cube_classes >> k & 1 == 1)
+            {
+                let values = converted_cube(class.space);
+                for (cell, v) in cube.iter_mut().zip(values) {
+                    let v = v.map(f64::from);
+                    if class.boxes.iter().any(|b| b.contains(class.space, v))
+                        && !class.exclude.iter().any(|b| b.contains(class.space, v))
+                    {
+                        *cell |= 1 << k;
+                    }
+                }
+            }
+            std::sync::Arc::new(cube)
+        });
+        Ok(Self {
+            channel,
+            class_in,
+            class_ex,
+            cube_classes,
+            cube,
+        })
+    }
+
+    /// Number of classes compiled.
+    pub fn class_count(&self) -> usize {
+        self.class_in.len()
+    }
+
+    /// Class membership bits of one colour (bit k = class k).
+    #[inline]
+    pub fn classes_of(&self, rgb: [u8; 3]) -> u32 {
+        let m = self.channel[0][rgb[0] as usize]
+            & self.channel[1][rgb[1] as usize]
+            & self.channel[2][rgb[2] as usize];
+        let mut out = 0;
+        for (k, (&inc, &exc)) in self.class_in.iter().zip(&self.class_ex).enumerate() {
+            out |= u32::from(m & inc != 0 && m & exc == 0) << k;
+        }
+        if let Some(cube) = &self.cube {
+            out = (out & !self.cube_classes) | u32::from(cube[cube_index(rgb[0], rgb[1], rgb[2])]);
+        }
+        out
+    }
+
+    /// Classifies the pixels inside `spans` into one mask per class, sized like the image.
+    pub fn classify(&self, image: &RgbImage, spans: &RowSpans, out: &mut Vec<Mask>) {
+        out.resize_with(self.class_in.len(), || Mask::new(0, 0));
+        let (w, h) = (image.width as usize, image.height as usize);
+        for m in out.iter_mut() {
+            if m.width as usize != w || m.height as usize != h {
+                *m = Mask::new(image.width, image.height);
+            } else {
+                m.data.fill(0);
+            }
+        }
+        let [tr, tg, tb] = &self.channel;
+        let separable_only = self.cube.is_none() && self.class_ex.iter().all(|&e| e == 0);
+        for y in 0..h {
+            let row = &image.data[y * w * 3..(y + 1) * w * 3];
+            for &(x0, x1) in spans.row(y) {
+                for x in x0 as usize..x1 as usize {
+                    let p = &row[x * 3..x * 3 + 3];
+                    let bits = if separable_only {
+                        // Fast path: no excludes, no cube; skip pixels in no box at all.
+                        let m = tr[p[0] as usize] & tg[p[1] as usize] & tb[p[2] as usize];
+                        if m == 0 {
+                            continue;
+                        }
+                        let mut bits = 0;
+                        for (k, &inc) in self.class_in.iter().enumerate() {
+                            bits |= u32::from(m & inc != 0) << k;
+                        }
+                        bits
+                    } else {
+                        self.classes_of([p[0], p[1], p[2]])
+                    };
+                    let mut rest = bits;
+                    while rest != 0 {
+                        let k = rest.trailing_zeros() as usize;
+                        out[k].data[y * w + x] = 255;
+                        rest &= rest - 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn arb_box(space: ColourSpace) -> impl Strategy<Value = ColourBox> {
+        let [r0, r1, r2] = space.ranges();
+        let ch = |(lo, hi): (f64, f64)| (lo..hi, lo..hi).prop_map(|(a, b)| (a.min(b), a.max(b)));
+        (ch(r0), ch(r1), ch(r2)).prop_map(|(a, b, c)| ColourBox {
+            min: [a.0, b.0, c.0],
+            max: [a.1, b.1, c.1],
+        })
+    }
+
+    fn arb_class() -> impl Strategy<Value = ClassDef> {
+        prop_oneof![
+            Just(ColourSpace::Rgb),
+            Just(ColourSpace::Hsv),
+            Just(ColourSpace::Yuv),
+            Just(ColourSpace::Lab)
+        ]
+        .prop_flat_map(|space| {
+            (
+                proptest::collection::vec(arb_box(space), 1..4),
+                proptest::collection::vec(arb_box(space), 0..2),
+            )
+                .prop_map(move |(boxes, exclude)| ClassDef {
+                    name: "c".into(),
+                    space,
+                    boxes,
+                    exclude,
+                })
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// The compiled table equals the direct definition over the quantised RGB cube (every
+        /// colour whose channels are multiples of 2, the cube's cell corners), in all spaces.
+        #[test]
+        fn table_equals_direct_definition(classes in proptest::collection::vec(arb_class(), 1..5)) {
+            let table = ClassTable::compile(&classes).unwrap();
+            for r in (0..=255u8).step_by(6) {
+                for g in (0..=255u8).step_by(6) {
+                    for b in (0..=255u8).step_by(6) {
+                        let got = table.classes_of([r, g, b]);
+                        for (k, c) in classes.iter().enumerate() {
+                            prop_assert_eq!(got >> k & 1 == 1, c.contains([r, g, b]), "class {} ({:?}) at {:?}", k, c.space, [r, g, b]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// RGB classes are exact on every colour, not only the cube: exhaustive over all 16.7 M.
+    #[test]
+    fn rgb_classes_are_exact_everywhere() {
+        let classes = vec![
+            ClassDef {
+                name: "a".into(),
+                space: ColourSpace::Rgb,
+                boxes: vec![ColourBox::rgb([10, 20, 30], [200, 100, 255])],
+                exclude: vec![ColourBox::rgb([50, 50, 50], [60, 60, 60])],
+            },
+            ClassDef {
+                name: "b".into(),
+                space: ColourSpace::Rgb,
+                boxes: vec![
+                    ColourBox::rgb([0, 0, 0], [0, 0, 0]),
+                    ColourBox::rgb([254, 254, 254], [255, 255, 255]),
+                ],
+                exclude: vec![],
+            },
+        ];
+        let table = ClassTable::compile(&classes).unwrap();
+        for r in 0..=255u8 {
+            for g in 0..=255u8 {
+                for b in 0..=255u8 {
+                    let got = table.classes_of([r, g, b]);
+                    assert_eq!(got & 1 == 1, classes[0].contains([r, g, b]));
+                    assert_eq!(got >> 1 & 1 == 1, classes[1].contains([r, g, b]));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn hsv_hue_wraps_through_red() {
+        let red = ClassDef {
+            name: "red".into(),
+            space: ColourSpace::Hsv,
+            boxes: vec![ColourBox {
+                min: [340.0, 50.0, 30.0],
+                max: [20.0, 100.0, 100.0],
+            }],
+            exclude: vec![],
+        };
+        let table = ClassTable::compile(std::slice::from_ref(&red)).unwrap();
+        assert_eq!(table.classes_of([250, 20, 30]), 1, "hue ~357");
+        assert_eq!(table.classes_of([250, 60, 20]), 1, "hue ~9");
+        assert_eq!(table.classes_of([20, 250, 30]), 0, "green");
+    }
+
+    #[test]
+    fn inverted_box_names_the_class() {
+        let bad = ClassDef {
+            name: "ball".into(),
+            space: ColourSpace::Rgb,
+            boxes: vec![ColourBox::rgb([10, 0, 0], [5, 255, 255])],
+            exclude: vec![],
+        };
+        let err = ClassTable::compile(&[bad]).unwrap_err();
+        assert!(err.to_string().contains("class `ball` box 0"), "{err}");
+    }
+
+    #[test]
+    fn too_many_boxes_is_an_error() {
+        let c = ClassDef {
+            name: "x".into(),
+            space: ColourSpace::Rgb,
+            boxes: vec![ColourBox::rgb([0; 3], [1; 3]); 33],
+            exclude: vec![],
+        };
+        assert_eq!(
+            ClassTable::compile(&[c]).unwrap_err(),
+            ClassifyError::TooManyBoxes(33)
+        );
+    }
+
+    #[test]
+    fn classify_respects_spans() {
+        let mut img = RgbImage::new(4, 2);
+        img.data.fill(200);
+        let c = ClassDef {
+            name: "white".into(),
+            space: ColourSpace::Rgb,
+            boxes: vec![ColourBox::rgb([100; 3], [255; 3])],
+            exclude: vec![],
+        };
+        let table = ClassTable::compile(&[c]).unwrap();
+        let spans = RowSpans::from_fn(4, 2, |_, y| if y == 0 { vec![(1, 3)] } else { vec![] });
+        let mut out = Vec::new();
+        table.classify(&img, &spans, &mut out);
+        assert_eq!(out[0].data, vec![0, 255, 255, 0, 0, 0, 0, 0]);
+    }
+}

@@ -6,8 +6,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("cargo:rerun-if-changed={p}");
     }
     let descriptors = protox::compile(protos, ["proto"])?;
-    prost_build::Config::new()
-        .bytes([".omicam.v1.Frame.jpeg", ".omicam.v1.Mask.zlib"])
-        .compile_fds(descriptors)?;
+    prost_build::Config::new().bytes([".omicam.v1.Frame.jpeg", ".omicam.v1.Mask.zlib"]).compile_fds(descriptors)?;
     Ok(())
 }

@@ -12,27 +12,20 @@ use omicontrol::recent::RecentRobots;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../screenshots");
     std::fs::create_dir_all(&out)?;
-    let recent =
-        RecentRobots::in_memory(vec!["robot1.local:42708".into(), "10.0.0.12:42708".into()]);
+    let recent = RecentRobots::in_memory(vec!["robot1.local:42708".into(), "10.0.0.12:42708".into()]);
 
     let mut h = Harness::builder()
         .with_size([1100.0, 860.0])
-        .build_ui_state(
-            |ui, app: &mut OmicontrolApp| app.draw(ui),
-            OmicontrolApp::new(recent.clone())?,
-        );
-    h.state_mut().connect.message = Some(
-        "Could not connect: cannot connect to 10.0.0.99:42708: Connection refused (os error 111)"
-            .into(),
-    );
+        .build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), OmicontrolApp::new(recent.clone())?);
+    h.state_mut().connect.message =
+        Some("Could not connect: cannot connect to 10.0.0.99:42708: Connection refused (os error 111)".into());
     h.run();
     h.render()?.save(out.join("connect.png"))?;
 
     let mut app = OmicontrolApp::new(recent)?;
     app.start_demo(&egui::Context::default())?;
-    let mut h = Harness::builder()
-        .with_size([1100.0, 860.0])
-        .build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    let mut h =
+        Harness::builder().with_size([1100.0, 860.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
     let deadline = Instant::now() + Duration::from_secs(30);
     while h.state().camera.frames_shown < 45 {
         if Instant::now() > deadline {

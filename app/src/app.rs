@@ -45,8 +45,8 @@ impl OmicontrolApp {
     /// Starts an embedded omicam server on a loopback port with the synthetic camera, and
     /// connects to it: the one-command demo.
     pub fn start_demo(&mut self, ctx: &egui::Context) -> std::io::Result<SocketAddr> {
-        let source = omicam::source::open(&omicam::source::SourceSpec::Synthetic, 30.0)
-            .map_err(std::io::Error::other)?;
+        let source =
+            omicam::source::open(&omicam::source::SourceSpec::Synthetic, 30.0).map_err(std::io::Error::other)?;
         let mut cfg = omicam::config::Config::default();
         cfg.server.robot_name = "demo (synthetic camera)".into();
         let server = EmbeddedServer::start(cfg, source, SocketAddr::from(([127, 0, 0, 1], 0)))?;
@@ -64,12 +64,8 @@ impl OmicontrolApp {
         self.camera = CameraView::new();
         self.connect.connecting = true;
         self.connect.message = None;
-        let conn = Connection::start(
-            self.runtime.handle(),
-            addr,
-            "omicontrol".into(),
-            move || repaint_ctx.request_repaint(),
-        );
+        let conn =
+            Connection::start(self.runtime.handle(), addr, "omicontrol".into(), move || repaint_ctx.request_repaint());
         self.connection = Some(conn);
         self.remember_on_connect = remember;
     }
@@ -81,9 +77,7 @@ impl OmicontrolApp {
 
     /// Whether the camera view is up (connected).
     pub fn is_connected(&self) -> bool {
-        self.connection
-            .as_ref()
-            .is_some_and(|c| c.status() == Status::Connected)
+        self.connection.as_ref().is_some_and(|c| c.status() == Status::Connected)
     }
 
     /// Draws the whole app into `ui`.
@@ -122,9 +116,7 @@ impl OmicontrolApp {
             self.camera_screen(ui);
         } else {
             egui::CentralPanel::default().show(ui, |ui| {
-                if let Some(ConnectAction::Connect(addr)) =
-                    self.connect.ui(ui, &self.recent.addresses.clone())
-                {
+                if let Some(ConnectAction::Connect(addr)) = self.connect.ui(ui, &self.recent.addresses.clone()) {
                     self.connect_to(&ctx, addr, true);
                 }
             });
@@ -150,11 +142,7 @@ impl OmicontrolApp {
         egui::Panel::bottom("status").show(ui, |ui| {
             let stats = self.camera.server_stats();
             ui.horizontal(|ui| {
-                ui.label(format!(
-                    "{} · omicam {}",
-                    conn.addr(),
-                    welcome.server_version
-                ));
+                ui.label(format!("{} · omicam {}", conn.addr(), welcome.server_version));
                 ui.separator();
                 ui.label(format!("frame {}", self.camera.frame_number()));
                 ui.separator();

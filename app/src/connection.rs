@@ -103,21 +103,15 @@ impl Connection {
         let task_addr = addr.clone();
         let task = runtime.spawn(async move {
             let repaint = Arc::new(repaint);
-            let reason =
-                match run(&task_addr, &client_name, &task_shared, rx, repaint.clone()).await {
-                    Ok(()) => "disconnected".to_string(),
-                    Err(e) => e,
-                };
+            let reason = match run(&task_addr, &client_name, &task_shared, rx, repaint.clone()).await {
+                Ok(()) => "disconnected".to_string(),
+                Err(e) => e,
+            };
             tracing::info!("{task_addr}: {reason}");
             lock(&task_shared).status = Status::Closed(reason);
             repaint();
         });
-        Self {
-            addr,
-            shared,
-            commands: tx,
-            task,
-        }
+        Self { addr, shared, commands: tx, task }
     }
 
     /// The address this connection was made to.
@@ -162,19 +156,12 @@ async fn run(
     mut commands: mpsc::Receiver<Command>,
     repaint: Arc<impl Fn() + Send + Sync + 'static>,
 ) -> Result<(), String> {
-    let client = Client::connect(addr, name, None, CONNECT_TIMEOUT)
-        .await
-        .map_err(|e| e.to_string())?;
+    let client = Client::connect(addr, name, None, CONNECT_TIMEOUT).await.map_err(|e| e.to_string())?;
     let welcome = client.welcome().clone();
     let colours: Vec<(u32, Color32)> = welcome
         .classes
         .iter()
-        .map(|c| {
-            (
-                c.id,
-                Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8),
-            )
-        })
+        .map(|c| (c.id, Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8)))
         .collect();
     {
         let mut s = lock(shared);
@@ -183,6 +170,8 @@ async fn run(
     }
     repaint();
     let (mut sender, mut receiver) = client.into_parts();
+    let (raw_tx, raw_rx) = tokio::sync::watch::channel(None);
+    let _decoder = AbortOnDrop(tokio::spawn(decode_loop(raw_rx, colours, shared.clone(), repaint.clone())));
     let mut window: std::collections::VecDeque<(Instant, usize)> = Default::default();
     let mut frames = 0u64;
     loop {
@@ -200,30 +189,20 @@ async fn run(
                 let env = msg.map_err(|e| e.to_string())?;
                 match env.body {
                     Some(Body::Frame(f)) => {
-                        let len = prost::Message::encoded_len(&f);
-                        let colours = colours.clone();
-                        // Decoding a 791x711 JPEG takes a few ms: never on the UI thread.
-                        let decoded = tokio::task::spawn_blocking(move || decode_frame(f, &colours))
-                            .await
-                            .map_err(|e| e.to_string())?;
                         let now = Instant::now();
-                        window.push_back((now, len));
+                        window.push_back((now, prost::Message::encoded_len(&f)));
                         while window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
                             window.pop_front();
                         }
                         frames += 1;
-                        let mut s = lock(shared);
-                        match decoded {
-                            Ok(d) => s.latest = Some(d),
-                            Err(e) => tracing::warn!("skipping frame: {e}"),
-                        }
-                        s.link = LinkStats {
+                        lock(shared).link = LinkStats {
                             fps: window.len() as f64,
                             bytes_per_s: window.iter().map(|(_, b)| *b as f64).sum(),
                             frames,
                         };
-                        drop(s);
-                        repaint();
+                        // Newest wins: if decoding lags, the older undecoded frame is dropped
+                        // here instead of piling up in the socket as latency.
+                        raw_tx.send_replace(Some(f));
                     }
                     Some(Body::Error(e)) => tracing::warn!("server: {}", describe_error(&e)),
                     _ => {}
@@ -233,46 +212,51 @@ async fn run(
     }
 }
 
+/// Aborts a task when dropped, so the decoder never outlives its connection.
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Decodes the newest received frame whenever one arrives, off the UI thread.
+async fn decode_loop(
+    mut raw: tokio::sync::watch::Receiver<Option<pb::Frame>>,
+    colours: Vec<(u32, Color32)>,
+    shared: Arc<Mutex<Shared>>,
+    repaint: Arc<impl Fn() + Send + Sync + 'static>,
+) {
+    while raw.changed().await.is_ok() {
+        let Some(frame) = raw.borrow_and_update().clone() else { continue };
+        let colours = colours.clone();
+        // Decoding a 791x711 JPEG and its masks takes milliseconds: never on the UI thread.
+        match tokio::task::spawn_blocking(move || decode_frame(frame, &colours)).await {
+            Ok(Ok(d)) => lock(&shared).latest = Some(d),
+            Ok(Err(e)) => tracing::warn!("skipping frame: {e}"),
+            Err(_) => return,
+        }
+        repaint();
+    }
+}
+
 /// Decodes a frame's JPEG and masks into egui images.
 pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedFrame, String> {
     let (w, h) = (f.width as usize, f.height as usize);
     let image = if f.jpeg.is_empty() {
         ColorImage::filled([w.max(1), h.max(1)], Color32::BLACK)
     } else {
-        let rgb = default_codec()
-            .decode(&f.jpeg)
-            .map_err(|e| format!("frame {}: {e}", f.frame_number))?;
+        let rgb = default_codec().decode(&f.jpeg).map_err(|e| format!("frame {}: {e}", f.frame_number))?;
         ColorImage::from_rgb([rgb.width as usize, rgb.height as usize], &rgb.data)
     };
     let mut masks = Vec::new();
     for m in &f.masks {
-        use std::io::Read;
-        let n = (m.width * m.height) as usize;
-        let mut bytes = Vec::with_capacity(n);
-        flate2::read::ZlibDecoder::new(&m.zlib[..])
-            .take(n as u64)
-            .read_to_end(&mut bytes)
+        let bytes = omicam_protocol::mask::decode_mask(&m.zlib, m.width, m.height)
             .map_err(|e| format!("frame {} mask {}: {e}", f.frame_number, m.class_id))?;
-        if bytes.len() != n {
-            return Err(format!(
-                "frame {} mask {}: {} bytes, expected {n}",
-                f.frame_number,
-                m.class_id,
-                bytes.len()
-            ));
-        }
-        let colour = colours
-            .iter()
-            .find(|(id, _)| *id == m.class_id)
-            .map_or(Color32::WHITE, |(_, c)| *c);
-        let pixels = bytes
-            .iter()
-            .map(|&v| if v != 0 { colour } else { Color32::TRANSPARENT })
-            .collect();
-        masks.push((
-            m.class_id,
-            ColorImage::new([m.width as usize, m.height as usize], pixels),
-        ));
+        let colour = colours.iter().find(|(id, _)| *id == m.class_id).map_or(Color32::WHITE, |(_, c)| *c);
+        let pixels = bytes.iter().map(|&v| if v != 0 { colour } else { Color32::TRANSPARENT }).collect();
+        masks.push((m.class_id, ColorImage::new([m.width as usize, m.height as usize], pixels)));
     }
     let crop_w = f.crop.as_ref().map_or(f.width, |c| c.width).max(1);
     Ok(DecodedFrame {

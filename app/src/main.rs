@@ -24,10 +24,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -41,9 +38,7 @@ fn run(cli: Cli) -> Result<()> {
     let mut app = OmicontrolApp::new(RecentRobots::load(RecentRobots::default_path()))
         .context("cannot start the network runtime")?;
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_inner_size([1100.0, 860.0])
-            .with_title("omicontrol"),
+        viewport: egui::ViewportBuilder::default().with_inner_size([1100.0, 860.0]).with_title("omicontrol"),
         ..Default::default()
     };
     eframe::run_native(

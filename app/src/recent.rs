@@ -24,10 +24,7 @@ impl RecentRobots {
 
     /// A list that is never saved (for demos and screenshots).
     pub fn in_memory(addresses: Vec<String>) -> Self {
-        Self {
-            path: None,
-            addresses,
-        }
+        Self { path: None, addresses }
     }
 
     /// Loads from `path`; a missing or unreadable file gives an empty list (logged), never an error.
@@ -38,10 +35,7 @@ impl RecentRobots {
                 Ok(text) => match serde_json::from_str::<Vec<String>>(&text) {
                     Ok(v) => Some(v),
                     Err(e) => {
-                        tracing::warn!(
-                            "ignoring {}: not a JSON list of addresses: {e}",
-                            p.display()
-                        );
+                        tracing::warn!("ignoring {}: not a JSON list of addresses: {e}", p.display());
                         None
                     }
                 },
@@ -76,11 +70,7 @@ fn save_atomic(path: &Path, addresses: &[String]) -> std::io::Result<()> {
     {
         use std::io::Write;
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(
-            serde_json::to_string_pretty(addresses)
-                .unwrap_or_default()
-                .as_bytes(),
-        )?;
+        f.write_all(serde_json::to_string_pretty(addresses).unwrap_or_default().as_bytes())?;
         f.sync_all()?;
     }
     std::fs::rename(tmp, path)
@@ -100,10 +90,7 @@ mod tests {
             r.remember(a);
         }
         assert_eq!(r.addresses, ["a:1", "b:2"]);
-        assert_eq!(
-            RecentRobots::load(Some(path.clone())).addresses,
-            ["a:1", "b:2"]
-        );
+        assert_eq!(RecentRobots::load(Some(path.clone())).addresses, ["a:1", "b:2"]);
         std::fs::write(&path, "garbage").unwrap();
         assert!(RecentRobots::load(Some(path)).addresses.is_empty());
         std::fs::remove_dir_all(dir).ok();

@@ -17,17 +17,11 @@ fn temp_recent(tag: &str) -> RecentRobots {
 }
 
 fn harness(app: OmicontrolApp) -> Harness<'static, OmicontrolApp> {
-    Harness::builder()
-        .with_size([1000.0, 800.0])
-        .build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app)
+    Harness::builder().with_size([1000.0, 800.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app)
 }
 
 /// Steps the UI (the network runs on its own threads) until `done` or the deadline.
-fn step_until(
-    h: &mut Harness<'_, OmicontrolApp>,
-    what: &str,
-    done: impl Fn(&OmicontrolApp) -> bool,
-) {
+fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
     let deadline = Instant::now() + Duration::from_secs(15);
     while !done(h.state()) {
         assert!(Instant::now() < deadline, "timed out waiting for: {what}");
@@ -43,38 +37,23 @@ fn server() -> EmbeddedServer {
         Box::new(SyntheticCamera::new(30.0)),
         SocketAddr::from(([127, 0, 0, 1], 0)),
     )
-    .unwrap()
+    .expect("embedded server starts")
 }
 
 #[test]
 fn a_refused_connection_says_so_and_stays_on_the_connect_screen() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let mut h = harness(OmicontrolApp::new(temp_recent("refused")).unwrap());
     h.run();
     h.state_mut().connect.port = port;
     h.get_by_label("Connect").click();
     h.step();
-    step_until(&mut h, "an error message", |app| {
-        app.connect.message.is_some()
-    });
+    step_until(&mut h, "an error message", |app| app.connect.message.is_some());
     let msg = h.state().connect.message.clone().unwrap();
-    assert!(
-        msg.contains("Could not connect") && msg.contains(&port.to_string()),
-        "{msg}"
-    );
+    assert!(msg.contains("Could not connect") && msg.contains(&port.to_string()), "{msg}");
     assert!(msg.to_lowercase().contains("refused"), "{msg}");
-    assert!(
-        h.query_by_label_contains("Could not connect").is_some(),
-        "the error is on screen"
-    );
-    assert!(
-        h.query_by_label("Disconnect").is_none(),
-        "still on the connect screen"
-    );
+    assert!(h.query_by_label_contains("Could not connect").is_some(), "the error is on screen");
+    assert!(h.query_by_label("Disconnect").is_none(), "still on the connect screen");
 }
 
 #[test]
@@ -92,18 +71,10 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     h.step();
     h.get_by_label("Connect").click();
     h.step();
-    step_until(&mut h, "five frames on screen", |app| {
-        app.camera.frames_shown >= 5
-    });
+    step_until(&mut h, "five frames on screen", |app| app.camera.frames_shown >= 5);
     assert!(h.state().camera.frame_number() > 0);
-    assert!(
-        h.query_by_label("Disconnect").is_some(),
-        "camera view is up"
-    );
-    assert!(
-        h.query_by_label_contains("camera").is_some(),
-        "status bar shows the camera rate"
-    );
+    assert!(h.query_by_label("Disconnect").is_some(), "camera view is up");
+    assert!(h.query_by_label_contains("camera").is_some(), "status bar shows the camera rate");
     h.get_by_label("Masks").click();
     h.step();
     assert!(!h.state().camera.show_masks, "mask overlay toggles off");
@@ -111,15 +82,9 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     h.get_by_label("Disconnect").click();
     h.step();
     h.step();
-    assert!(
-        h.query_by_label("Connect").is_some(),
-        "back on the connect screen"
-    );
+    assert!(h.query_by_label("Connect").is_some(), "back on the connect screen");
     let remembered = format!("127.0.0.1:{}", server.addr().port());
-    assert!(
-        h.query_by_label(&remembered).is_some(),
-        "recent robots lists {remembered}"
-    );
+    assert!(h.query_by_label(&remembered).is_some(), "recent robots lists {remembered}");
     // Remembered on disk too.
     let again = temp_recent_reload("live");
     assert_eq!(again.addresses, [remembered]);
@@ -141,22 +106,16 @@ fn a_server_that_goes_away_returns_the_app_to_the_connect_screen() {
     h.step();
     step_until(&mut h, "frames", |app| app.camera.frames_shown >= 2);
     drop(server);
-    step_until(&mut h, "the disconnect notice", |app| {
-        app.connect.message.is_some()
-    });
+    step_until(&mut h, "the disconnect notice", |app| app.connect.message.is_some());
     let msg = h.state().connect.message.clone().unwrap();
-    assert!(
-        msg.contains("Disconnected from") && msg.contains(&port.to_string()),
-        "{msg}"
-    );
+    assert!(msg.contains("Disconnected from") && msg.contains(&port.to_string()), "{msg}");
 }
 
 #[test]
 fn demo_mode_starts_its_own_server_and_streams() {
     let mut app = OmicontrolApp::new(temp_recent("demo")).unwrap();
-    let mut h = Harness::builder()
-        .with_size([1000.0, 800.0])
-        .build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), {
+    let mut h =
+        Harness::builder().with_size([1000.0, 800.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), {
             let ctx = egui::Context::default();
             let addr = app.start_demo(&ctx).unwrap();
             assert!(addr.ip().is_loopback(), "demo listens on loopback only");

@@ -70,11 +70,7 @@ fn peek_varint(buf: &[u8]) -> Result<Option<(u64, usize)>, CodecError> {
             return Ok(Some((value, i + 1)));
         }
     }
-    if buf.len() >= MAX_VARINT_BYTES {
-        Err(CodecError::BadLength)
-    } else {
-        Ok(None)
-    }
+    if buf.len() >= MAX_VARINT_BYTES { Err(CodecError::BadLength) } else { Ok(None) }
 }
 
 /// Tokio codec for framed `Envelope`s with a maximum message size.
@@ -110,10 +106,7 @@ impl Decoder for EnvelopeCodec {
             return Ok(None);
         };
         if len > self.max_message_bytes as u64 {
-            return Err(CodecError::TooLarge {
-                len,
-                max: self.max_message_bytes,
-            });
+            return Err(CodecError::TooLarge { len, max: self.max_message_bytes });
         }
         let len = len as usize;
         let total = prefix + len;
@@ -123,9 +116,7 @@ impl Decoder for EnvelopeCodec {
         }
         src.advance(prefix);
         let body = src.split_to(len).freeze();
-        Envelope::decode(body)
-            .map(Some)
-            .map_err(|source| CodecError::Decode { len, source })
+        Envelope::decode(body).map(Some).map_err(|source| CodecError::Decode { len, source })
     }
 
     fn decode_eof(&mut self, buf: &mut BytesMut) -> Result<Option<Envelope>, CodecError> {
@@ -137,10 +128,7 @@ impl Decoder for EnvelopeCodec {
                     Ok(Some((len, prefix))) => prefix + len as usize,
                     _ => buf.len() + 1,
                 };
-                Err(CodecError::Truncated {
-                    have: buf.len(),
-                    want,
-                })
+                Err(CodecError::Truncated { have: buf.len(), want })
             }
         }
     }
@@ -201,12 +189,7 @@ impl<R: Read> EnvelopeReader<R> {
 
     /// A reader that rejects messages above `max_message_bytes`.
     pub fn with_max(inner: R, max_message_bytes: usize) -> Self {
-        Self {
-            inner,
-            buf: BytesMut::with_capacity(8192),
-            codec: EnvelopeCodec::new(max_message_bytes),
-            eof: false,
-        }
+        Self { inner, buf: BytesMut::with_capacity(8192), codec: EnvelopeCodec::new(max_message_bytes), eof: false }
     }
 
     /// The next envelope, `Ok(None)` at a clean end of stream.
@@ -321,19 +304,13 @@ mod tests {
         let mut buf = BytesMut::new();
         prost::encoding::encode_varint((16 * 1024 * 1024 + 1) as u64, &mut buf);
         let err = EnvelopeCodec::default().decode(&mut buf).unwrap_err();
-        assert!(
-            err.to_string().contains("exceeds the maximum of 16777216"),
-            "{err}"
-        );
+        assert!(err.to_string().contains("exceeds the maximum of 16777216"), "{err}");
     }
 
     #[test]
     fn overlong_varint_is_rejected() {
         let mut buf = BytesMut::from(&[0xffu8; 11][..]);
-        assert!(matches!(
-            EnvelopeCodec::default().decode(&mut buf),
-            Err(CodecError::BadLength)
-        ));
+        assert!(matches!(EnvelopeCodec::default().decode(&mut buf), Err(CodecError::BadLength)));
     }
 
     #[test]

@@ -11,10 +11,9 @@
 
 pub mod codec;
 mod envelope;
+pub mod mask;
 
-pub use codec::{
-    CodecError, DEFAULT_MAX_MESSAGE_BYTES, EnvelopeCodec, EnvelopeReader, write_envelope,
-};
+pub use codec::{CodecError, DEFAULT_MAX_MESSAGE_BYTES, EnvelopeCodec, EnvelopeReader, write_envelope};
 pub use envelope::body_name;
 
 /// Generated protobuf types (package `omicam.v1`).

@@ -8,8 +8,7 @@ use omicam::source::{SyntheticCamera, decode_image_file};
 
 fn inputs() -> Vec<(&'static str, RgbImage)> {
     let mut v = vec![("synthetic-1280x720", SyntheticCamera::new(30.0).render(0))];
-    let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/omicron-2020/real/frame1.jpg");
+    let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/omicron-2020/real/frame1.jpg");
     match decode_image_file(&real) {
         Ok(img) => v.push(("real-frame1-1280x720", img)),
         Err(e) => eprintln!("note: real frame not benchmarked ({e})"),
@@ -19,27 +18,15 @@ fn inputs() -> Vec<(&'static str, RgbImage)> {
 
 fn bench(c: &mut Criterion) {
     for (name, img) in inputs() {
-        let crop = img.crop(CropRect {
-            x: 248,
-            y: 6,
-            width: 791,
-            height: 711,
-        });
-        for (label, frame, quality) in [
-            (name.to_string(), &img, 80u8),
-            (format!("{name}-crop791x711"), &crop, 60),
-        ] {
+        let crop = img.crop(CropRect { x: 248, y: 6, width: 791, height: 711 });
+        for (label, frame, quality) in [(name.to_string(), &img, 80u8), (format!("{name}-crop791x711"), &crop, 60)] {
             let mut g = c.benchmark_group(format!("jpeg/{label}/q{quality}"));
             g.throughput(Throughput::Elements(u64::from(frame.width * frame.height)));
             g.sample_size(30);
             for codec in all_codecs() {
                 let bytes = codec.encode(frame, quality).expect("encode");
-                g.bench_function(format!("encode/{}", codec.name()), |b| {
-                    b.iter(|| codec.encode(frame, quality))
-                });
-                g.bench_function(format!("decode/{}", codec.name()), |b| {
-                    b.iter(|| codec.decode(&bytes))
-                });
+                g.bench_function(format!("encode/{}", codec.name()), |b| b.iter(|| codec.encode(frame, quality)));
+                g.bench_function(format!("decode/{}", codec.name()), |b| b.iter(|| codec.decode(&bytes)));
             }
             g.finish();
         }

@@ -37,20 +37,14 @@ pub fn bench_vision(vision: &mut Vision, images: &[RgbImage], frames: usize) -> 
         let out = std::hint::black_box(vision.process(&images[i % images.len()]));
         totals.push(t.elapsed().as_secs_f64() * 1e3);
         for s in &out.timings {
-            stages
-                .entry(s.stage.to_string())
-                .or_default()
-                .push(f64::from(s.elapsed_us) / 1e3);
+            stages.entry(s.stage.to_string()).or_default().push(f64::from(s.elapsed_us) / 1e3);
         }
     }
     let total_ms_min = totals.iter().copied().fold(f64::INFINITY, f64::min);
     BenchReport {
         frames,
         threads: 1,
-        stages_ms_median: stages
-            .into_iter()
-            .map(|(k, mut v)| (k, median(&mut v)))
-            .collect(),
+        stages_ms_median: stages.into_iter().map(|(k, mut v)| (k, median(&mut v))).collect(),
         total_ms_median: median(&mut totals),
         total_ms_min,
     }

@@ -94,12 +94,8 @@ impl Client {
         let addr = normalise_address(addr)?;
         let secs = timeout.as_secs_f64();
         let work = async {
-            let tcp = TcpStream::connect(&addr)
-                .await
-                .map_err(|error| ClientError::Connect {
-                    addr: addr.clone(),
-                    error,
-                })?;
+            let tcp =
+                TcpStream::connect(&addr).await.map_err(|error| ClientError::Connect { addr: addr.clone(), error })?;
             let _ = tcp.set_nodelay(true);
             let mut framed = Framed::new(tcp, EnvelopeCodec::default());
             let hello = pb::Hello {
@@ -108,40 +104,19 @@ impl Client {
                 token: String::new(),
                 stream,
             };
-            framed
-                .send(Envelope {
-                    request_id: 1,
-                    body: Some(Body::Hello(hello)),
-                })
-                .await?;
+            framed.send(Envelope { request_id: 1, body: Some(Body::Hello(hello)) }).await?;
             match framed.next().await {
                 None => Err(ClientError::Closed),
                 Some(Err(e)) => Err(e.into()),
-                Some(Ok(Envelope {
-                    body: Some(Body::Welcome(w)),
-                    ..
-                })) => Ok((framed, w)),
-                Some(Ok(Envelope {
-                    body: Some(Body::Error(e)),
-                    ..
-                })) => Err(ClientError::Refused(describe_error(&e))),
+                Some(Ok(Envelope { body: Some(Body::Welcome(w)), .. })) => Ok((framed, w)),
+                Some(Ok(Envelope { body: Some(Body::Error(e)), .. })) => Err(ClientError::Refused(describe_error(&e))),
                 Some(Ok(env)) => Err(ClientError::Unexpected(body_name(env.body.as_ref()))),
             }
         };
-        let (framed, welcome) =
-            tokio::time::timeout(timeout, work)
-                .await
-                .map_err(|_| ClientError::Timeout {
-                    addr: addr.clone(),
-                    secs,
-                })??;
-        Ok(Self {
-            framed,
-            next_id: 2,
-            welcome,
-            pending: VecDeque::new(),
-            addr,
-        })
+        let (framed, welcome) = tokio::time::timeout(timeout, work)
+            .await
+            .map_err(|_| ClientError::Timeout { addr: addr.clone(), secs })??;
+        Ok(Self { framed, next_id: 2, welcome, pending: VecDeque::new(), addr })
     }
 
     /// The server's Welcome.
@@ -178,12 +153,7 @@ impl Client {
     pub async fn send(&mut self, body: Body) -> Result<u64, ClientError> {
         let id = self.next_id;
         self.next_id += 1;
-        self.framed
-            .send(Envelope {
-                request_id: id,
-                body: Some(body),
-            })
-            .await?;
+        self.framed.send(Envelope { request_id: id, body: Some(body) }).await?;
         Ok(id)
     }
 
@@ -210,16 +180,7 @@ impl Client {
     /// Splits into an independent sender and receiver (for a UI that sends while it reads).
     pub fn into_parts(self) -> (ClientSender, ClientReceiver) {
         let (sink, stream) = self.framed.split();
-        (
-            ClientSender {
-                sink,
-                next_id: self.next_id,
-            },
-            ClientReceiver {
-                stream,
-                pending: self.pending,
-            },
-        )
+        (ClientSender { sink, next_id: self.next_id }, ClientReceiver { stream, pending: self.pending })
     }
 }
 
@@ -237,12 +198,7 @@ impl ClientSender {
     pub async fn send(&mut self, body: Body) -> Result<u64, ClientError> {
         let id = self.next_id;
         self.next_id += 1;
-        self.sink
-            .send(Envelope {
-                request_id: id,
-                body: Some(body),
-            })
-            .await?;
+        self.sink.send(Envelope { request_id: id, body: Some(body) }).await?;
         Ok(id)
     }
 }
@@ -272,10 +228,7 @@ mod tests {
 
     #[test]
     fn addresses_get_the_default_port() {
-        assert_eq!(
-            normalise_address("robot.local").unwrap(),
-            "robot.local:42708"
-        );
+        assert_eq!(normalise_address("robot.local").unwrap(), "robot.local:42708");
         assert_eq!(normalise_address("10.0.0.2:5000").unwrap(), "10.0.0.2:5000");
         assert_eq!(normalise_address("::1").unwrap(), "[::1]:42708");
         assert!(normalise_address("robot:notaport").is_err());

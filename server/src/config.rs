@@ -163,35 +163,23 @@ impl Default for Config {
     fn default() -> Self {
         // The shipped default is tested to parse; a failure here is a build defect.
         #[allow(clippy::expect_used)]
-        Config::from_toml_str(DEFAULT_CONFIG_TOML, "assets/omicam.toml")
-            .expect("shipped default config is valid")
+        Config::from_toml_str(DEFAULT_CONFIG_TOML, "assets/omicam.toml").expect("shipped default config is valid")
     }
 }
 
 impl Config {
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+        let cfg: Config = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
         let problems = cfg.validate();
-        if problems.is_empty() {
-            Ok(cfg)
-        } else {
-            Err(ConfigError::Invalid {
-                origin: origin.to_string(),
-                problems,
-            })
-        }
+        if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Invalid { origin: origin.to_string(), problems }) }
     }
 
     /// Reads, parses and validates a file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
-            path: path.to_path_buf(),
-            error,
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|error| ConfigError::Read { path: path.to_path_buf(), error })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -202,11 +190,7 @@ impl Config {
 
     /// Id of the class with this name.
     pub fn class_id(&self, name: &str) -> Option<u32> {
-        self.vision
-            .classes
-            .iter()
-            .position(|c| c.name == name)
-            .map(|i| i as u32)
+        self.vision.classes.iter().position(|c| c.name == name).map(|i| i as u32)
     }
 
     /// Every semantic problem, each naming its key.
@@ -217,61 +201,34 @@ impl Config {
             bad("server.max_clients".into(), "expected at least 1".into());
         }
         if !(1..=100).contains(&self.stream.jpeg_quality) {
-            bad(
-                "stream.jpeg_quality".into(),
-                format!("expected 1 to 100, got {}", self.stream.jpeg_quality),
-            );
+            bad("stream.jpeg_quality".into(), format!("expected 1 to 100, got {}", self.stream.jpeg_quality));
         }
         if !(self.stream.scale > 0.0 && self.stream.scale <= 1.0) {
-            bad(
-                "stream.scale".into(),
-                format!("expected a value in (0, 1], got {}", self.stream.scale),
-            );
+            bad("stream.scale".into(), format!("expected a value in (0, 1], got {}", self.stream.scale));
         }
         if !(self.stream.max_fps >= 0.0 && self.stream.max_fps.is_finite()) {
-            bad(
-                "stream.max_fps".into(),
-                format!(
-                    "expected 0 or a positive number, got {}",
-                    self.stream.max_fps
-                ),
-            );
+            bad("stream.max_fps".into(), format!("expected 0 or a positive number, got {}", self.stream.max_fps));
         }
         for (i, m) in self.stream.masks.iter().enumerate() {
             if self.class_id(m).is_none() {
-                bad(
-                    format!("stream.masks[{i}]"),
-                    format!("no class named `{m}` in vision.classes"),
-                );
+                bad(format!("stream.masks[{i}]"), format!("no class named `{m}` in vision.classes"));
             }
         }
         let v = &self.vision;
         if v.crop.width == 0 || v.crop.height == 0 {
-            bad(
-                "vision.crop".into(),
-                "width and height must be at least 1".into(),
-            );
+            bad("vision.crop".into(), "width and height must be at least 1".into());
         }
         if !(v.mirror_radius_px > 0.0 && v.mirror_radius_px.is_finite()) {
-            bad(
-                "vision.mirror_radius_px".into(),
-                format!("expected a positive number, got {}", v.mirror_radius_px),
-            );
+            bad("vision.mirror_radius_px".into(), format!("expected a positive number, got {}", v.mirror_radius_px));
         }
         if !(v.robot_mask_radius_px >= 0.0 && v.robot_mask_radius_px < v.mirror_radius_px) {
             bad(
                 "vision.robot_mask_radius_px".into(),
-                format!(
-                    "expected 0 to mirror_radius_px ({}), got {}",
-                    v.mirror_radius_px, v.robot_mask_radius_px
-                ),
+                format!("expected 0 to mirror_radius_px ({}), got {}", v.mirror_radius_px, v.robot_mask_radius_px),
             );
         }
         if !v.mirror_centre_px.iter().all(|c| c.is_finite()) {
-            bad(
-                "vision.mirror_centre_px".into(),
-                "expected two finite numbers".into(),
-            );
+            bad("vision.mirror_centre_px".into(), "expected two finite numbers".into());
         }
         if let Err(e) = v.dewarp.validate() {
             bad("vision.dewarp".into(), e);
@@ -280,22 +237,13 @@ impl Config {
         let mut total_boxes = 0;
         for (i, c) in v.classes.iter().enumerate() {
             if c.name.is_empty() || !seen.insert(c.name.as_str()) {
-                bad(
-                    format!("vision.classes[{i}].name"),
-                    format!("expected a unique non-empty name, got `{}`", c.name),
-                );
+                bad(format!("vision.classes[{i}].name"), format!("expected a unique non-empty name, got `{}`", c.name));
             }
             if parse_hex_colour(&c.colour).is_none() {
-                bad(
-                    format!("vision.classes[{i}].colour"),
-                    format!("expected `#rrggbb`, got `{}`", c.colour),
-                );
+                bad(format!("vision.classes[{i}].colour"), format!("expected `#rrggbb`, got `{}`", c.colour));
             }
             if !(0.0..=1.0).contains(&c.min_roundness) {
-                bad(
-                    format!("vision.classes[{i}].min_roundness"),
-                    format!("expected 0 to 1, got {}", c.min_roundness),
-                );
+                bad(format!("vision.classes[{i}].min_roundness"), format!("expected 0 to 1, got {}", c.min_roundness));
             }
             if !(c.downscale > 0.0 && c.downscale <= 1.0) {
                 bad(
@@ -313,8 +261,7 @@ impl Config {
                             format!("min {:?} is above max {:?} on a channel", b.min, b.max),
                         );
                     }
-                    for k in 0..3 {
-                        let (lo, hi) = ranges[k];
+                    for (k, &(lo, hi)) in ranges.iter().enumerate() {
                         for v in [b.min[k], b.max[k]] {
                             if !(v.is_finite() && v >= lo && v <= hi) {
                                 bad(
@@ -335,18 +282,12 @@ impl Config {
             }
         }
         if v.classes.len() > 16 {
-            bad(
-                "vision.classes".into(),
-                format!("at most 16 classes, got {}", v.classes.len()),
-            );
+            bad("vision.classes".into(), format!("at most 16 classes, got {}", v.classes.len()));
         }
         if total_boxes > crate::vision::MAX_BOXES {
             bad(
                 "vision.classes".into(),
-                format!(
-                    "at most {} RGB boxes over all classes, got {total_boxes}",
-                    crate::vision::MAX_BOXES
-                ),
+                format!("at most {} RGB boxes over all classes, got {total_boxes}", crate::vision::MAX_BOXES),
             );
         }
         p
@@ -356,9 +297,7 @@ impl Config {
 /// Parses `#rrggbb` into `0xRRGGBB`.
 pub fn parse_hex_colour(s: &str) -> Option<u32> {
     let hex = s.strip_prefix('#')?;
-    (hex.len() == 6)
-        .then(|| u32::from_str_radix(hex, 16).ok())
-        .flatten()
+    (hex.len() == 6).then(|| u32::from_str_radix(hex, 16).ok()).flatten()
 }
 
 #[cfg(test)]
@@ -381,11 +320,8 @@ mod tests {
 
     #[test]
     fn unknown_key_names_key_and_line() {
-        let text =
-            DEFAULT_CONFIG_TOML.replace("max_clients = 16", "max_clients = 16\nmax_clinets = 3");
-        let err = Config::from_toml_str(&text, "robot.toml")
-            .unwrap_err()
-            .to_string();
+        let text = DEFAULT_CONFIG_TOML.replace("max_clients = 16", "max_clients = 16\nmax_clinets = 3");
+        let err = Config::from_toml_str(&text, "robot.toml").unwrap_err().to_string();
         assert!(err.contains("robot.toml"), "{err}");
         assert!(err.contains("max_clinets"), "{err}");
         assert!(err.contains("line"), "{err}");
@@ -401,17 +337,12 @@ mod tests {
         let fields: Vec<_> = problems.iter().map(|p| p.field.as_str()).collect();
         assert!(fields.contains(&"stream.jpeg_quality"), "{fields:?}");
         assert!(fields.contains(&"vision.classes[1].colour"), "{fields:?}");
-        assert!(
-            fields.iter().any(|f| f.starts_with("stream.masks[")),
-            "{fields:?}"
-        );
+        assert!(fields.iter().any(|f| f.starts_with("stream.masks[")), "{fields:?}");
     }
 
     #[test]
     fn missing_file_names_the_path() {
-        let err = Config::load(Path::new("/nonexistent/omicam.toml"))
-            .unwrap_err()
-            .to_string();
+        let err = Config::load(Path::new("/nonexistent/omicam.toml")).unwrap_err().to_string();
         assert!(err.contains("/nonexistent/omicam.toml"), "{err}");
     }
 }

@@ -66,11 +66,7 @@ mod tests {
 
     #[test]
     fn pose_transforms_are_inverse() {
-        let pose = Pose {
-            x_cm: 30.0,
-            y_cm: -12.0,
-            heading_deg: 73.0,
-        };
+        let pose = Pose { x_cm: 30.0, y_cm: -12.0, heading_deg: 73.0 };
         let p = [41.0, -7.5];
         let f = pose.field_from_robot(p);
         let back = pose.robot_from_field(f);
@@ -79,11 +75,7 @@ mod tests {
 
     #[test]
     fn heading_90_turns_forward_into_field_plus_y() {
-        let pose = Pose {
-            x_cm: 0.0,
-            y_cm: 0.0,
-            heading_deg: 90.0,
-        };
+        let pose = Pose { x_cm: 0.0, y_cm: 0.0, heading_deg: 90.0 };
         let f = pose.field_from_robot([10.0, 0.0]);
         assert!(f[0].abs() < 1e-9 && (f[1] - 10.0).abs() < 1e-9);
     }

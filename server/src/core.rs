@@ -18,9 +18,7 @@ use crate::vision::{Vision, VisionOutput};
 
 /// Wall clock in microseconds since the Unix epoch.
 pub fn now_us() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_micros() as u64)
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
 }
 
 /// The running config, shared between the frame loop and the network handlers.
@@ -33,17 +31,12 @@ pub struct ConfigStore {
 impl ConfigStore {
     /// A store holding a validated config at generation 1.
     pub fn new(config: Config) -> Self {
-        Self {
-            current: RwLock::new(Arc::new(config)),
-            generation: AtomicU64::new(1),
-        }
+        Self { current: RwLock::new(Arc::new(config)), generation: AtomicU64::new(1) }
     }
 
     /// The config in force.
     pub fn get(&self) -> Arc<Config> {
-        self.current
-            .read()
-            .map_or_else(|p| p.into_inner().clone(), |g| g.clone())
+        self.current.read().map_or_else(|p| p.into_inner().clone(), |g| g.clone())
     }
 
     /// Generation number, bumped by every [`ConfigStore::set`].
@@ -98,25 +91,16 @@ pub struct Core {
 
 impl Core {
     /// Starts the loop on its own thread.
-    pub fn start(
-        config: Arc<ConfigStore>,
-        mut source: Box<dyn FrameSource>,
-    ) -> std::io::Result<Self> {
+    pub fn start(config: Arc<ConfigStore>, mut source: Box<dyn FrameSource>) -> std::io::Result<Self> {
         let (tx, rx) = watch::channel(None);
         let stop = Arc::new(AtomicBool::new(false));
         let store = config.clone();
         let stop_flag = stop.clone();
         tracing::info!("camera: {}", source.describe());
-        let thread = std::thread::Builder::new()
-            .name("omicam-frames".into())
-            .spawn(move || {
-                frame_loop(&store, source.as_mut(), &tx, &stop_flag);
-            })?;
-        Ok(Self {
-            handle: CoreHandle { frames: rx, config },
-            stop,
-            thread: Some(thread),
-        })
+        let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
+            frame_loop(&store, source.as_mut(), &tx, &stop_flag);
+        })?;
+        Ok(Self { handle: CoreHandle { frames: rx, config }, stop, thread: Some(thread) })
     }
 
     /// A handle for handlers.
@@ -167,7 +151,7 @@ fn frame_loop(
             }
             Err(e) => {
                 consecutive_errors += 1;
-                if consecutive_errors == 1 || consecutive_errors % 100 == 0 {
+                if consecutive_errors == 1 || consecutive_errors.is_multiple_of(100) {
                     tracing::warn!("camera frame failed ({consecutive_errors} in a row): {e}");
                 }
                 std::thread::sleep(period);
@@ -182,19 +166,12 @@ fn frame_loop(
         frame_number += 1;
         let now = Instant::now();
         window.push_back(now);
-        while window
-            .front()
-            .is_some_and(|&t| now.duration_since(t) > Duration::from_secs(1))
-        {
+        while window.front().is_some_and(|&t| now.duration_since(t) > Duration::from_secs(1)) {
             window.pop_front();
         }
         let fps = if window.len() >= 2 {
             let span = now.duration_since(window[0]).as_secs_f32();
-            if span > 0.0 {
-                (window.len() - 1) as f32 / span
-            } else {
-                0.0
-            }
+            if span > 0.0 { (window.len() - 1) as f32 / span } else { 0.0 }
         } else {
             0.0
         };
@@ -203,11 +180,7 @@ fn frame_loop(
             frame_number,
             capture_us,
             source_size: [image.width, image.height],
-            mirror: [
-                vc.mirror_centre_px[0],
-                vc.mirror_centre_px[1],
-                vc.mirror_radius_px,
-            ],
+            mirror: [vc.mirror_centre_px[0], vc.mirror_centre_px[1], vc.mirror_radius_px],
             vision: out,
             fps,
             total_us: now.duration_since(started).as_micros() as u32,

@@ -20,20 +20,12 @@ impl std::fmt::Debug for RgbImage {
 impl RgbImage {
     /// A black image of the given size.
     pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0; width as usize * height as usize * 3],
-        }
+        Self { width, height, data: vec![0; width as usize * height as usize * 3] }
     }
 
     /// Wraps existing bytes; `None` if the length does not match the size.
     pub fn from_raw(width: u32, height: u32, data: Vec<u8>) -> Option<Self> {
-        (data.len() == width as usize * height as usize * 3).then_some(Self {
-            width,
-            height,
-            data,
-        })
+        (data.len() == width as usize * height as usize * 3).then_some(Self { width, height, data })
     }
 
     /// The RGB triple at (x, y); panics when out of bounds (callers iterate within size).
@@ -50,8 +42,7 @@ impl RgbImage {
         let dst_stride = rect.width as usize * 3;
         for row in 0..rect.height as usize {
             let s = (rect.y as usize + row) * src_stride + rect.x as usize * 3;
-            out.data[row * dst_stride..(row + 1) * dst_stride]
-                .copy_from_slice(&self.data[s..s + dst_stride]);
+            out.data[row * dst_stride..(row + 1) * dst_stride].copy_from_slice(&self.data[s..s + dst_stride]);
         }
         out
     }
@@ -61,9 +52,7 @@ impl RgbImage {
     pub fn downscale_nearest(&self, factor: f64) -> RgbImage {
         let (w, h) = scaled_dims(self.width, self.height, factor);
         let mut out = RgbImage::new(w, h);
-        let xs: Vec<usize> = (0..w)
-            .map(|x| source_index(x, factor, self.width))
-            .collect();
+        let xs: Vec<usize> = (0..w).map(|x| source_index(x, factor, self.width)).collect();
         for y in 0..h {
             let sy = source_index(y, factor, self.height);
             let src = &self.data[sy * self.width as usize * 3..];
@@ -81,9 +70,8 @@ impl RgbImage {
             return self.clone();
         }
         let mut out = RgbImage::new(width, height);
-        let xs: Vec<usize> = (0..width)
-            .map(|x| ((x as u64 * self.width as u64) / width.max(1) as u64) as usize)
-            .collect();
+        let xs: Vec<usize> =
+            (0..width).map(|x| ((x as u64 * self.width as u64) / width.max(1) as u64) as usize).collect();
         for y in 0..height as usize {
             let sy = (y as u64 * self.height as u64 / height.max(1) as u64) as usize;
             let src = &self.data[sy * self.width as usize * 3..];
@@ -126,12 +114,7 @@ impl CropRect {
     pub fn clamped(self, width: u32, height: u32) -> CropRect {
         let x = self.x.min(width.saturating_sub(1));
         let y = self.y.min(height.saturating_sub(1));
-        CropRect {
-            x,
-            y,
-            width: self.width.min(width - x).max(1),
-            height: self.height.min(height - y).max(1),
-        }
+        CropRect { x, y, width: self.width.min(width - x).max(1), height: self.height.min(height - y).max(1) }
     }
 }
 
@@ -148,24 +131,14 @@ pub struct Mask {
 
 impl std::fmt::Debug for Mask {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "Mask({}x{}, {} set)",
-            self.width,
-            self.height,
-            self.data.iter().filter(|&&v| v != 0).count()
-        )
+        write!(f, "Mask({}x{}, {} set)", self.width, self.height, self.data.iter().filter(|&&v| v != 0).count())
     }
 }
 
 impl Mask {
     /// An empty mask.
     pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0; width as usize * height as usize],
-        }
+        Self { width, height, data: vec![0; width as usize * height as usize] }
     }
 
     /// Nearest-neighbour resize (keeps masks aligned with a scaled JPEG).
@@ -199,12 +172,7 @@ mod tests {
                 img.data[i + 1] = y as u8;
             }
         }
-        let c = img.crop(CropRect {
-            x: 3,
-            y: 2,
-            width: 100,
-            height: 4,
-        });
+        let c = img.crop(CropRect { x: 3, y: 2, width: 100, height: 4 });
         assert_eq!((c.width, c.height), (7, 4));
         assert_eq!(c.pixel(0, 0), [3, 2, 0]);
         assert_eq!(c.pixel(6, 3), [9, 5, 0]);

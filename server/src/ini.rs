@@ -54,43 +54,27 @@ impl Ini {
                 continue;
             }
             let Some((k, v)) = line.split_once('=') else {
-                return Err(IniError::Syntax {
-                    line: i + 1,
-                    text: raw.to_string(),
-                });
+                return Err(IniError::Syntax { line: i + 1, text: raw.to_string() });
             };
-            values.insert(
-                format!("{section}.{}", k.trim()),
-                (i + 1, v.trim().to_string()),
-            );
+            values.insert(format!("{section}.{}", k.trim()), (i + 1, v.trim().to_string()));
         }
         Ok(Self { values })
     }
 
     fn get(&self, key: &str) -> Result<&(usize, String), IniError> {
-        self.values
-            .get(key)
-            .ok_or_else(|| IniError::Missing(key.to_string()))
+        self.values.get(key).ok_or_else(|| IniError::Missing(key.to_string()))
     }
 
     fn numbers<const N: usize>(&self, key: &str) -> Result<[f64; N], IniError> {
         let (line, v) = self.get(key)?;
         let parts: Vec<&str> = v.split(',').map(str::trim).collect();
-        let err = |reason: String| IniError::Value {
-            line: *line,
-            key: key.to_string(),
-            reason,
-        };
+        let err = |reason: String| IniError::Value { line: *line, key: key.to_string(), reason };
         if parts.len() != N {
-            return Err(err(format!(
-                "expected {N} comma-separated numbers, got `{v}`"
-            )));
+            return Err(err(format!("expected {N} comma-separated numbers, got `{v}`")));
         }
         let mut out = [0.0; N];
         for (o, p) in out.iter_mut().zip(parts) {
-            *o = p
-                .parse()
-                .map_err(|_| err(format!("`{p}` is not a number")))?;
+            *o = p.parse().map_err(|_| err(format!("`{p}` is not a number")))?;
         }
         Ok(out)
     }
@@ -101,11 +85,7 @@ impl Ini {
         let mut out = [0u8; 3];
         for (o, x) in out.iter_mut().zip(v) {
             if !(0.0..=255.0).contains(&x) || x.fract() != 0.0 {
-                return Err(IniError::Value {
-                    line,
-                    key: key.into(),
-                    reason: format!("{x} is not 0-255"),
-                });
+                return Err(IniError::Value { line, key: key.into(), reason: format!("{x} is not 0-255") });
             }
             *o = x as u8;
         }
@@ -125,9 +105,7 @@ pub fn parse_polynomial(expr: &str) -> Result<Vec<f64>, String> {
     let mut start = 0;
     let bytes = s.as_bytes();
     for i in 1..bytes.len() {
-        if (bytes[i] == b'+' || bytes[i] == b'-')
-            && !matches!(bytes[i - 1], b'e' | b'E' | b'^' | b'*')
-        {
+        if (bytes[i] == b'+' || bytes[i] == b'-') && !matches!(bytes[i - 1], b'e' | b'E' | b'^' | b'*') {
             terms.push(&s[start..i]);
             start = i;
         }
@@ -157,9 +135,7 @@ pub fn parse_polynomial(expr: &str) -> Result<Vec<f64>, String> {
                 (coef, power)
             }
         };
-        let c: f64 = coef
-            .parse()
-            .map_err(|_| format!("`{coef}` in term `{t}` is not a number"))?;
+        let c: f64 = coef.parse().map_err(|_| format!("`{coef}` in term `{t}` is not a number"))?;
         if power > 7 {
             return Err(format!("term `{t}`: powers above 7 are not supported"));
         }
@@ -179,12 +155,7 @@ pub fn import_ini(text: &str) -> Result<Config, IniError> {
     let ini = Ini::parse(text)?;
     let mut cfg = Config::default();
     let [x, y, w, h] = ini.numbers::<4>("Vision.cropRect")?;
-    cfg.vision.crop = CropRect {
-        x: x as u32,
-        y: y as u32,
-        width: w as u32,
-        height: h as u32,
-    };
+    cfg.vision.crop = CropRect { x: x as u32, y: y as u32, width: w as u32, height: h as u32 };
     cfg.vision.mirror_centre_px = [f64::from(w as u32 / 2), f64::from(h as u32 / 2)];
     cfg.vision.mirror_radius_px = ini.numbers::<1>("Vision.mirrorRadius")?[0];
     cfg.vision.robot_mask_radius_px = ini.numbers::<1>("Vision.robotMaskRadius")?[0];
@@ -195,12 +166,7 @@ pub fn import_ini(text: &str) -> Result<Config, IniError> {
         reason,
     })?;
     cfg.vision.dewarp = DewarpModel::Polynomial { coefficients };
-    for (class, stem) in [
-        ("ball", "Ball"),
-        ("yellow_goal", "Yellow"),
-        ("blue_goal", "Blue"),
-        ("line", "Line"),
-    ] {
+    for (class, stem) in [("ball", "Ball"), ("yellow_goal", "Yellow"), ("blue_goal", "Blue"), ("line", "Line")] {
         let min = ini.rgb(&format!("Thresholds.min{stem}"))?;
         let max = ini.rgb(&format!("Thresholds.max{stem}"))?;
         if let Some(c) = cfg.vision.classes.iter_mut().find(|c| c.name == class) {
@@ -209,11 +175,7 @@ pub fn import_ini(text: &str) -> Result<Config, IniError> {
             c.exclude.clear();
             // The 2020 pipeline: goals on a 0.3 nearest-neighbour downscale, the robot masked
             // for lines only.
-            c.downscale = if stem == "Yellow" || stem == "Blue" {
-                GOAL_DOWNSCALE_2020
-            } else {
-                1.0
-            };
+            c.downscale = if stem == "Yellow" || stem == "Blue" { GOAL_DOWNSCALE_2020 } else { 1.0 };
             c.robot_mask = stem == "Line";
         }
     }
@@ -233,10 +195,7 @@ mod tests {
         assert_eq!(c.len(), 6);
         assert!((c[0] + 13.095322188640901).abs() < 1e-12);
         assert!((c[3] + 0.0000050016525762).abs() < 1e-18);
-        assert_eq!(
-            parse_polynomial("2x^2 - x + 1e-3").unwrap(),
-            vec![1e-3, -1.0, 2.0]
-        );
+        assert_eq!(parse_polynomial("2x^2 - x + 1e-3").unwrap(), vec![1e-3, -1.0, 2.0]);
         assert!(parse_polynomial("x^9").is_err());
         assert!(parse_polynomial("3 * y").is_err());
     }
@@ -246,41 +205,19 @@ mod tests {
         let text = "[Thresholds]\nminBall = 125,53,51\nmaxBall = 255,125,150\nminYellow=1,2,3\nmaxYellow=4,5,6\nminBlue=1,1,1\nmaxBlue=2,2,2\nminLine=9,9,9\nmaxLine=10,10,10\n[Vision]\ncropRect = 248,6,791,711\nrobotMaskRadius = 140\nmirrorRadius = 384\nmirrorModel = 1 + 2*x\n";
         let cfg = import_ini(text).unwrap();
         assert!(cfg.validate().is_empty(), "{:?}", cfg.validate());
-        assert_eq!(
-            cfg.vision.crop,
-            CropRect {
-                x: 248,
-                y: 6,
-                width: 791,
-                height: 711
-            }
-        );
+        assert_eq!(cfg.vision.crop, CropRect { x: 248, y: 6, width: 791, height: 711 });
         assert_eq!(cfg.vision.mirror_centre_px, [395.0, 355.0]);
-        assert_eq!(
-            cfg.vision.classes[0].boxes,
-            vec![ColourBox::rgb([125, 53, 51], [255, 125, 150])]
-        );
-        assert_eq!(
-            cfg.vision.dewarp,
-            DewarpModel::Polynomial {
-                coefficients: vec![1.0, 2.0]
-            }
-        );
+        assert_eq!(cfg.vision.classes[0].boxes, vec![ColourBox::rgb([125, 53, 51], [255, 125, 150])]);
+        assert_eq!(cfg.vision.dewarp, DewarpModel::Polynomial { coefficients: vec![1.0, 2.0] });
     }
 
     #[test]
     fn errors_name_line_and_key() {
         let err = import_ini("[Vision]\ncropRect = 1,2,3\n").unwrap_err();
-        assert_eq!(
-            err.to_string(),
-            "line 2: `Vision.cropRect`: expected 4 comma-separated numbers, got `1,2,3`"
-        );
+        assert_eq!(err.to_string(), "line 2: `Vision.cropRect`: expected 4 comma-separated numbers, got `1,2,3`");
         assert_eq!(
             import_ini("[Vision]\nnonsense\n").unwrap_err(),
-            IniError::Syntax {
-                line: 2,
-                text: "nonsense".into()
-            }
+            IniError::Syntax { line: 2, text: "nonsense".into() }
         );
     }
 }

@@ -34,15 +34,13 @@ impl JpegCodec for PureRustJpeg {
     }
 
     fn encode(&self, image: &RgbImage, quality: u8) -> Result<Vec<u8>, JpegError> {
-        let w = u16::try_from(image.width)
-            .map_err(|_| JpegError::Encode(format!("width {} > 65535", image.width)))?;
-        let h = u16::try_from(image.height)
-            .map_err(|_| JpegError::Encode(format!("height {} > 65535", image.height)))?;
+        let w = u16::try_from(image.width).map_err(|_| JpegError::Encode(format!("width {} > 65535", image.width)))?;
+        let h =
+            u16::try_from(image.height).map_err(|_| JpegError::Encode(format!("height {} > 65535", image.height)))?;
         let mut out = Vec::with_capacity(image.data.len() / 10);
         let mut enc = jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100));
         enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
-        enc.encode(&image.data, w, h, jpeg_encoder::ColorType::Rgb)
-            .map_err(|e| JpegError::Encode(e.to_string()))?;
+        enc.encode(&image.data, w, h, jpeg_encoder::ColorType::Rgb).map_err(|e| JpegError::Encode(e.to_string()))?;
         Ok(out)
     }
 
@@ -53,12 +51,9 @@ impl JpegCodec for PureRustJpeg {
         let opts = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
         let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
         let pixels = dec.decode().map_err(|e| JpegError::Decode(e.to_string()))?;
-        let (w, h) = dec
-            .dimensions()
-            .ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
-        RgbImage::from_raw(w as u32, h as u32, pixels).ok_or_else(|| {
-            JpegError::Decode(format!("decoder returned a buffer that is not {w}x{h} RGB"))
-        })
+        let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
+        RgbImage::from_raw(w as u32, h as u32, pixels)
+            .ok_or_else(|| JpegError::Decode(format!("decoder returned a buffer that is not {w}x{h} RGB")))
     }
 }
 
@@ -81,26 +76,21 @@ impl JpegCodec for TurboJpeg {
             height: image.height as usize,
             format: turbojpeg::PixelFormat::RGB,
         };
-        let buf = turbojpeg::compress(
-            img,
-            i32::from(quality.clamp(1, 100)),
-            turbojpeg::Subsamp::Sub2x2,
-        )
-        .map_err(|e| JpegError::Encode(e.to_string()))?;
+        let buf = turbojpeg::compress(img, i32::from(quality.clamp(1, 100)), turbojpeg::Subsamp::Sub2x2)
+            .map_err(|e| JpegError::Encode(e.to_string()))?;
         Ok(buf.to_vec())
     }
 
     fn decode(&self, bytes: &[u8]) -> Result<RgbImage, JpegError> {
-        let img = turbojpeg::decompress(bytes, turbojpeg::PixelFormat::RGB)
-            .map_err(|e| JpegError::Decode(e.to_string()))?;
+        let img =
+            turbojpeg::decompress(bytes, turbojpeg::PixelFormat::RGB).map_err(|e| JpegError::Decode(e.to_string()))?;
         let (w, h) = (img.width as u32, img.height as u32);
         // turbojpeg pads rows to `pitch`; repack tightly.
         let mut data = Vec::with_capacity(img.width * img.height * 3);
         for row in img.pixels.chunks(img.pitch).take(img.height) {
             data.extend_from_slice(&row[..img.width * 3]);
         }
-        RgbImage::from_raw(w, h, data)
-            .ok_or_else(|| JpegError::Decode("bad turbojpeg buffer".into()))
+        RgbImage::from_raw(w, h, data).ok_or_else(|| JpegError::Decode("bad turbojpeg buffer".into()))
     }
 }
 
@@ -127,23 +117,10 @@ pub fn all_codecs() -> Vec<&'static dyn JpegCodec> {
 
 /// Peak signal-to-noise ratio in dB between two same-sized images (`inf` when identical).
 pub fn psnr(a: &RgbImage, b: &RgbImage) -> f64 {
-    assert_eq!(
-        (a.width, a.height),
-        (b.width, b.height),
-        "psnr needs equal sizes"
-    );
-    let se: f64 = a
-        .data
-        .iter()
-        .zip(&b.data)
-        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
-        .sum();
+    assert_eq!((a.width, a.height), (b.width, b.height), "psnr needs equal sizes");
+    let se: f64 = a.data.iter().zip(&b.data).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
     let mse = se / a.data.len() as f64;
-    if mse == 0.0 {
-        f64::INFINITY
-    } else {
-        10.0 * (255.0f64 * 255.0 / mse).log10()
-    }
+    if mse == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse).log10() }
 }
 
 #[cfg(test)]
@@ -170,29 +147,13 @@ mod tests {
         let img = card(791, 711);
         for codec in all_codecs() {
             let bytes = codec.encode(&img, 80).unwrap();
-            assert_eq!(
-                &bytes[..2],
-                &[0xFF, 0xD8],
-                "{}: not a JPEG SOI",
-                codec.name()
-            );
+            assert_eq!(&bytes[..2], &[0xFF, 0xD8], "{}: not a JPEG SOI", codec.name());
             // Decode with every backend, so each can read the other's output.
             for dec in all_codecs() {
                 let back = dec.decode(&bytes).unwrap();
-                assert_eq!(
-                    (back.width, back.height),
-                    (791, 711),
-                    "{} -> {}",
-                    codec.name(),
-                    dec.name()
-                );
+                assert_eq!((back.width, back.height), (791, 711), "{} -> {}", codec.name(), dec.name());
                 let p = psnr(&img, &back);
-                assert!(
-                    p > 30.0,
-                    "{} -> {}: PSNR {p:.1} dB below 30",
-                    codec.name(),
-                    dec.name()
-                );
+                assert!(p > 30.0, "{} -> {}: PSNR {p:.1} dB below 30", codec.name(), dec.name());
             }
         }
     }

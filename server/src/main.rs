@@ -108,10 +108,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -122,66 +119,30 @@ fn main() -> std::process::ExitCode {
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the async runtime")
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Detect {
-            image,
-            config,
-            json,
-            debug_out,
-        } => detect(&image, config.as_deref(), json, debug_out.as_deref()),
-        Command::Bench {
-            source,
-            config,
-            frames,
-            threads,
-            json,
-        } => bench(&source, config.as_deref(), frames, threads, json),
+        Command::Detect { image, config, json, debug_out } => {
+            detect(&image, config.as_deref(), json, debug_out.as_deref())
+        }
+        Command::Bench { source, config, frames, threads, json } => {
+            bench(&source, config.as_deref(), frames, threads, json)
+        }
         Command::ImportIni { ini } => {
-            let text = std::fs::read_to_string(&ini)
-                .with_context(|| format!("cannot read {}", ini.display()))?;
-            let cfg =
-                omicam::ini::import_ini(&text).with_context(|| format!("{}", ini.display()))?;
+            let text = std::fs::read_to_string(&ini).with_context(|| format!("cannot read {}", ini.display()))?;
+            let cfg = omicam::ini::import_ini(&text).with_context(|| format!("{}", ini.display()))?;
             let problems = cfg.validate();
             if !problems.is_empty() {
-                let list: Vec<String> = problems
-                    .iter()
-                    .map(|p| format!("{}: {}", p.field, p.reason))
-                    .collect();
-                anyhow::bail!(
-                    "{}: imported values are invalid: {}",
-                    ini.display(),
-                    list.join("; ")
-                );
+                let list: Vec<String> = problems.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect();
+                anyhow::bail!("{}: imported values are invalid: {}", ini.display(), list.join("; "));
             }
-            print!(
-                "# Imported from {} by omicam import-ini.\n{}",
-                ini.display(),
-                cfg.to_toml()
-            );
+            print!("# Imported from {} by omicam import-ini.\n{}", ini.display(), cfg.to_toml());
             Ok(())
         }
-        Command::Serve {
-            config,
-            source,
-            listen,
-            fps,
-        } => serve(config, &source, listen, fps),
-        Command::Watch {
-            addr,
-            frames,
-            json,
-            quality,
-            scale,
-            max_fps,
-            timeout,
-        } => {
+        Command::Serve { config, source, listen, fps } => serve(config, &source, listen, fps),
+        Command::Watch { addr, frames, json, quality, scale, max_fps, timeout } => {
             let settings = omicam_protocol::pb::StreamSettings {
                 jpeg_quality: quality.unwrap_or(0),
                 scale: scale.unwrap_or(0.0),
@@ -266,11 +227,8 @@ fn detect(
             })
         })
         .collect();
-    let timings: serde_json::Map<String, serde_json::Value> = out
-        .timings
-        .iter()
-        .map(|t| (t.stage.to_string(), t.elapsed_us.into()))
-        .collect();
+    let timings: serde_json::Map<String, serde_json::Value> =
+        out.timings.iter().map(|t| (t.stage.to_string(), t.elapsed_us.into())).collect();
     if let Some(dir) = debug_out {
         omicam::debug_images::write_debug_images(dir, &cfg, &out)
             .with_context(|| format!("writing {}", dir.display()))?;
@@ -281,13 +239,7 @@ fn detect(
             serde_json::json!({ "image": image.display().to_string(), "width": frame.width, "height": frame.height, "detections": dets, "timings_us": timings })
         );
     } else {
-        println!(
-            "{} ({}x{}), crop {:?}",
-            image.display(),
-            frame.width,
-            frame.height,
-            out.crop
-        );
+        println!("{} ({}x{}), crop {:?}", image.display(), frame.width, frame.height, out.crop);
         for d in &out.detections {
             println!(
                 "{:<12} #{} area {:>6} px  centroid ({:>7.2}, {:>7.2})  bearing {:>7.2}°  distance {:>7.1} cm",
@@ -307,17 +259,9 @@ fn detect(
     Ok(())
 }
 
-fn bench(
-    source: &str,
-    config: Option<&std::path::Path>,
-    frames: usize,
-    threads: usize,
-    json: bool,
-) -> Result<()> {
+fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads: usize, json: bool) -> Result<()> {
     if threads != 1 {
-        anyhow::bail!(
-            "--threads {threads}: this build's pipeline runs on one thread; use --threads 1"
-        );
+        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
     }
     let cfg = load_config(config)?;
     let spec: SourceSpec = source.parse()?;
@@ -328,53 +272,35 @@ fn bench(
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        println!(
-            "{} frames from {}, {} thread",
-            report.frames,
-            src.describe(),
-            report.threads
-        );
+        println!("{} frames from {}, {} thread", report.frames, src.describe(), report.threads);
         for (stage, ms) in &report.stages_ms_median {
             println!("  {stage:<10} {ms:>8.3} ms median");
         }
-        println!(
-            "  total      {:>8.3} ms median, {:.3} ms min",
-            report.total_ms_median, report.total_ms_min
-        );
+        println!("  total      {:>8.3} ms median, {:.3} ms min", report.total_ms_median, report.total_ms_min);
     }
     Ok(())
 }
 
-fn serve(
-    config: Option<PathBuf>,
-    source: &str,
-    listen: Option<SocketAddr>,
-    fps: f64,
-) -> Result<()> {
+fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps: f64) -> Result<()> {
     let cfg = match &config {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
     let spec: SourceSpec = source.parse()?;
-    let listen: SocketAddr =
-        match listen {
-            Some(a) => a,
-            None => cfg.server.listen.parse().with_context(|| {
-                format!("server.listen `{}` is not an address", cfg.server.listen)
-            })?,
-        };
+    let listen: SocketAddr = match listen {
+        Some(a) => a,
+        None => cfg
+            .server
+            .listen
+            .parse()
+            .with_context(|| format!("server.listen `{}` is not an address", cfg.server.listen))?,
+    };
     let src = source::open(&spec, fps)?;
-    let core =
-        Core::start(Arc::new(ConfigStore::new(cfg)), src).context("cannot start the frame loop")?;
+    let core = Core::start(Arc::new(ConfigStore::new(cfg)), src).context("cannot start the frame loop")?;
     runtime()?.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(listen)
-            .await
-            .with_context(|| format!("cannot listen on {listen}"))?;
-        tracing::info!(
-            "omicam {} listening on {}",
-            env!("CARGO_PKG_VERSION"),
-            listener.local_addr()?
-        );
+        let listener =
+            tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
+        tracing::info!("omicam {} listening on {}", env!("CARGO_PKG_VERSION"), listener.local_addr()?);
         let shutdown = CancellationToken::new();
         let token = shutdown.clone();
         tokio::spawn(async move {

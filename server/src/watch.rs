@@ -1,6 +1,5 @@
 //! `omicam watch`: a headless client that receives, decodes and measures a stream.
 
-use std::io::Read;
 use std::time::{Duration, Instant};
 
 use omicam_protocol::pb;
@@ -50,35 +49,16 @@ pub enum WatchError {
 
 /// Checks a frame's payload: decodes the JPEG and inflates every mask, comparing sizes.
 pub fn verify_frame(f: &pb::Frame) -> Result<(), WatchError> {
-    let bad = |reason: String| WatchError::BadFrame {
-        frame: f.frame_number,
-        reason,
-    };
+    let bad = |reason: String| WatchError::BadFrame { frame: f.frame_number, reason };
     if !f.jpeg.is_empty() {
-        let img = default_codec()
-            .decode(&f.jpeg)
-            .map_err(|e| bad(e.to_string()))?;
+        let img = default_codec().decode(&f.jpeg).map_err(|e| bad(e.to_string()))?;
         if (img.width, img.height) != (f.width, f.height) {
-            return Err(bad(format!(
-                "JPEG is {}x{}, frame says {}x{}",
-                img.width, img.height, f.width, f.height
-            )));
+            return Err(bad(format!("JPEG is {}x{}, frame says {}x{}", img.width, img.height, f.width, f.height)));
         }
     }
     for m in &f.masks {
-        let mut out = Vec::with_capacity((m.width * m.height) as usize);
-        flate2::read::ZlibDecoder::new(&m.zlib[..])
-            .take(u64::from(m.width) * u64::from(m.height) + 1)
-            .read_to_end(&mut out)
+        omicam_protocol::mask::decode_mask(&m.zlib, m.width, m.height)
             .map_err(|e| bad(format!("mask {}: {e}", m.class_id)))?;
-        if out.len() != (m.width * m.height) as usize {
-            return Err(bad(format!(
-                "mask {} inflates to {} bytes, expected {}",
-                m.class_id,
-                out.len(),
-                m.width * m.height
-            )));
-        }
     }
     Ok(())
 }
@@ -110,20 +90,13 @@ pub async fn watch(
         detections += f.detections.len() as u64;
         each(&f, latency_ms);
     }
-    let secs = last
-        .duration_since(start)
-        .max(Duration::from_micros(1))
-        .as_secs_f64();
+    let secs = last.duration_since(start).max(Duration::from_micros(1)).as_secs_f64();
     latencies.sort_by(f64::total_cmp);
     let median = latencies.get(latencies.len() / 2).copied().unwrap_or(0.0);
     Ok(WatchSummary {
         frames,
         // Timing starts at the warm-up frame's arrival, so `frames` arrivals span `frames` intervals.
-        fps: if frames > 0 {
-            frames as f64 / secs
-        } else {
-            0.0
-        },
+        fps: if frames > 0 { frames as f64 / secs } else { 0.0 },
         bytes_per_s: bytes as f64 / secs,
         width,
         height,

@@ -24,7 +24,7 @@ fn serve(extra: &[&str]) -> Server {
         .stderr(Stdio::piped())
         .spawn()
         .expect("omicam starts");
-    let stderr = child.stderr.take().unwrap();
+    let stderr = child.stderr.take().expect("stderr is piped");
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
@@ -33,37 +33,20 @@ fn serve(extra: &[&str]) -> Server {
             }
         }
     });
-    let addr = rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("server logs its address");
+    let addr = rx.recv_timeout(Duration::from_secs(20)).expect("server logs its address");
     Server(child, addr)
 }
 
 #[test]
 fn watch_reports_full_resolution_frames_as_json() {
     let server = serve(&["--source", "synthetic", "--fps", "30"]);
-    let out = Command::new(BIN)
-        .args(["watch", &server.1, "--frames", "30", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "watch failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("one JSON object on stdout");
+    let out = Command::new(BIN).args(["watch", &server.1, "--frames", "30", "--json"]).output().unwrap();
+    assert!(out.status.success(), "watch failed: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object on stdout");
     assert_eq!(v["frames"], 30);
-    assert_eq!(
-        (v["width"].as_u64(), v["height"].as_u64()),
-        (Some(791), Some(711))
-    );
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(791), Some(711)));
     for key in ["fps", "bytes_per_s", "latency_ms_median"] {
-        assert!(
-            v[key].as_f64().is_some_and(|x| x > 0.0),
-            "{key} = {}",
-            v[key]
-        );
+        assert!(v[key].as_f64().is_some_and(|x| x > 0.0), "{key} = {}", v[key]);
     }
 }
 
@@ -79,15 +62,8 @@ fn serve_streams_an_image_file_source() {
     img.save(&path).unwrap();
     let spec = format!("image:{}", path.display());
     let server = serve(&["--source", &spec, "--fps", "20"]);
-    let out = Command::new(BIN)
-        .args(["watch", &server.1, "--frames", "5"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = Command::new(BIN).args(["watch", &server.1, "--frames", "5"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("791x711"), "{text}");
     std::fs::remove_dir_all(dir).ok();
@@ -98,54 +74,30 @@ fn a_bad_config_is_refused_naming_file_and_key() {
     let dir = std::env::temp_dir().join(format!("omicam-badcfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("robot.toml");
-    let text =
-        omicam::config::DEFAULT_CONFIG_TOML.replace("jpeg_quality = 60", "jpeg_quality = 600");
+    let text = omicam::config::DEFAULT_CONFIG_TOML.replace("jpeg_quality = 60", "jpeg_quality = 600");
     std::fs::write(&path, text).unwrap();
-    let out = Command::new(BIN)
-        .args(["serve", "--config"])
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = Command::new(BIN).args(["serve", "--config"]).arg(&path).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("robot.toml") && err.contains("jpeg_quality"),
-        "{err}"
-    );
+    assert!(err.contains("robot.toml") && err.contains("jpeg_quality"), "{err}");
     std::fs::remove_dir_all(dir).ok();
 }
 
 #[test]
 fn watch_against_a_closed_port_fails_clearly() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let started = Instant::now();
-    let out = Command::new(BIN)
-        .args(["watch", &format!("127.0.0.1:{port}"), "--timeout", "2"])
-        .output()
-        .unwrap();
+    let out = Command::new(BIN).args(["watch", &format!("127.0.0.1:{port}"), "--timeout", "2"]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("cannot connect") && err.contains(&port.to_string()),
-        "{err}"
-    );
+    assert!(err.contains("cannot connect") && err.contains(&port.to_string()), "{err}");
     assert!(started.elapsed() < Duration::from_secs(10));
 }
 
 #[test]
 fn an_unknown_source_is_refused_with_the_forms_it_accepts() {
-    let out = Command::new(BIN)
-        .args(["serve", "--source", "webcam0", "--listen", "127.0.0.1:0"])
-        .output()
-        .unwrap();
+    let out = Command::new(BIN).args(["serve", "--source", "webcam0", "--listen", "127.0.0.1:0"]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("webcam0") && err.contains("mjpeg:PATH"),
-        "{err}"
-    );
+    assert!(err.contains("webcam0") && err.contains("mjpeg:PATH"), "{err}");
 }

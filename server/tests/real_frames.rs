@@ -13,10 +13,7 @@ fn shared() -> Option<PathBuf> {
     if p.is_dir() {
         return Some(p);
     }
-    let msg = format!(
-        "shared data not found at {}: real-frame tests did not run",
-        p.display()
-    );
+    let msg = format!("shared data not found at {}: real-frame tests did not run", p.display());
     if std::env::var_os("CI").is_some() {
         panic!("{msg}");
     }
@@ -26,14 +23,9 @@ fn shared() -> Option<PathBuf> {
 
 /// The 2020 config imported from its INI, applied to an already cropped 791x711 frame.
 fn config_2020(data: &std::path::Path) -> Config {
-    let text = std::fs::read_to_string(data.join("config/omicam.ini")).unwrap();
-    let mut cfg = omicam::ini::import_ini(&text).unwrap();
-    cfg.vision.crop = CropRect {
-        x: 0,
-        y: 0,
-        width: 791,
-        height: 711,
-    };
+    let text = std::fs::read_to_string(data.join("config/omicam.ini")).expect("omicam.ini readable");
+    let mut cfg = omicam::ini::import_ini(&text).expect("2020 ini imports");
+    cfg.vision.crop = CropRect { x: 0, y: 0, width: 791, height: 711 };
     for c in &mut cfg.vision.classes {
         // The 2020 system had no minimum area and took the largest component.
         c.min_area_px = 1;
@@ -43,9 +35,7 @@ fn config_2020(data: &std::path::Path) -> Config {
 }
 
 fn best<'a>(dets: &'a [Detection], class: &str) -> &'a Detection {
-    dets.iter()
-        .find(|d| d.class == class && d.rank == 0)
-        .unwrap_or_else(|| panic!("no {class} found"))
+    dets.iter().find(|d| d.class == class && d.rank == 0).unwrap_or_else(|| panic!("no {class} found"))
 }
 
 #[test]
@@ -58,28 +48,12 @@ fn frame8_matches_opencv_within_a_pixel_for_the_ball_and_two_for_goals() {
     let ball = best(&out.detections, "ball");
     let dist = |d: &Detection, x: f64, y: f64| (d.centroid_px[0] - x).hypot(d.centroid_px[1] - y);
     // OpenCV 5.1 reference: area 3670, centroid (591.71, 354.52).
-    assert!(
-        dist(ball, 591.71, 354.52) < 1.0,
-        "ball at {:?}",
-        ball.centroid_px
-    );
-    assert!(
-        (i64::from(ball.area_px) - 3670).abs() <= 40,
-        "ball area {}",
-        ball.area_px
-    );
+    assert!(dist(ball, 591.71, 354.52) < 1.0, "ball at {:?}", ball.centroid_px);
+    assert!((i64::from(ball.area_px) - 3670).abs() <= 40, "ball area {}", ball.area_px);
     let yellow = best(&out.detections, "yellow_goal");
     let blue = best(&out.detections, "blue_goal");
-    assert!(
-        dist(yellow, 88.47, 329.63) < 2.0,
-        "yellow at {:?}",
-        yellow.centroid_px
-    );
-    assert!(
-        dist(blue, 678.17, 348.75) < 2.0,
-        "blue at {:?}",
-        blue.centroid_px
-    );
+    assert!(dist(yellow, 88.47, 329.63) < 2.0, "yellow at {:?}", yellow.centroid_px);
+    assert!(dist(blue, 678.17, 348.75) < 2.0, "blue at {:?}", blue.centroid_px);
 }
 
 #[test]
@@ -88,51 +62,27 @@ fn frame5_cable_is_what_the_2020_thresholds_call_the_ball_and_checks_report_it()
     let frame = omicam::source::decode_image_file(&data.join("real/frame5.jpg")).unwrap();
     let mut cfg = config_2020(&data);
     let raw = Vision::new(&cfg).unwrap().process(&frame);
-    let balls: Vec<_> = raw
-        .detections
-        .iter()
-        .filter(|d| d.class == "ball")
-        .collect();
+    let balls: Vec<_> = raw.detections.iter().filter(|d| d.class == "ball").collect();
     eprintln!(
         "frame5 ball candidates with no checks: {:?}",
-        balls
-            .iter()
-            .map(|d| (d.area_px, d.centroid_px, d.bbox))
-            .collect::<Vec<_>>()
+        balls.iter().map(|d| (d.area_px, d.centroid_px, d.bbox)).collect::<Vec<_>>()
     );
     assert!(!balls.is_empty(), "the 2020 thresholds fire on frame5");
-    let ball_class = cfg
-        .vision
-        .classes
-        .iter_mut()
-        .find(|c| c.name == "ball")
-        .unwrap();
+    let ball_class = cfg.vision.classes.iter_mut().find(|c| c.name == "ball").unwrap();
     ball_class.min_area_px = 12;
     ball_class.min_roundness = 0.5;
     let checked = Vision::new(&cfg).unwrap().process(&frame);
-    let kept: Vec<_> = checked
-        .detections
-        .iter()
-        .filter(|d| d.class == "ball")
-        .collect();
+    let kept: Vec<_> = checked.detections.iter().filter(|d| d.class == "ball").collect();
     eprintln!(
         "frame5 ball candidates with min area 12 px and roundness 0.5: {:?}",
-        kept.iter()
-            .map(|d| (d.area_px, d.centroid_px))
-            .collect::<Vec<_>>()
+        kept.iter().map(|d| (d.area_px, d.centroid_px)).collect::<Vec<_>>()
     );
     // The largest unchecked candidate is the elongated cable; the roundness check rejects it.
     let cable = balls[0];
-    assert!(
-        cable.area_px > 1000,
-        "the cable is the largest orange component ({} px)",
-        cable.area_px
-    );
+    assert!(cable.area_px > 1000, "the cable is the largest orange component ({} px)", cable.area_px);
     assert!(
         kept.iter()
-            .all(|d| (d.centroid_px[0] - cable.centroid_px[0])
-                .hypot(d.centroid_px[1] - cable.centroid_px[1])
-                > 20.0),
+            .all(|d| (d.centroid_px[0] - cable.centroid_px[0]).hypot(d.centroid_px[1] - cable.centroid_px[1]) > 20.0),
         "the cable at {:?} is no longer a ball candidate",
         cable.centroid_px
     );

@@ -38,13 +38,7 @@ pub struct CameraView {
 impl CameraView {
     /// A view with overlays on.
     pub fn new() -> Self {
-        Self {
-            show_masks: true,
-            mask_opacity: 0.6,
-            show_detections: true,
-            show_mirror: true,
-            ..Default::default()
-        }
+        Self { show_masks: true, mask_opacity: 0.6, show_detections: true, show_mirror: true, ..Default::default() }
     }
 
     /// Newest frame number shown (0 before the first).
@@ -57,20 +51,15 @@ impl CameraView {
         let size = f.image.size;
         match &mut self.frame_texture {
             Some(t) => t.set(f.image, TextureOptions::LINEAR),
-            None => {
-                self.frame_texture =
-                    Some(ctx.load_texture("camera-frame", f.image, TextureOptions::LINEAR))
-            }
+            None => self.frame_texture = Some(ctx.load_texture("camera-frame", f.image, TextureOptions::LINEAR)),
         }
-        self.mask_textures
-            .retain(|(id, _)| f.masks.iter().any(|(m, _)| m == id));
+        self.mask_textures.retain(|(id, _)| f.masks.iter().any(|(m, _)| m == id));
         for (id, img) in f.masks {
             match self.mask_textures.iter_mut().find(|(m, _)| *m == id) {
                 Some((_, t)) => t.set(img, TextureOptions::NEAREST),
-                None => self.mask_textures.push((
-                    id,
-                    ctx.load_texture(format!("mask-{id}"), img, TextureOptions::NEAREST),
-                )),
+                None => {
+                    self.mask_textures.push((id, ctx.load_texture(format!("mask-{id}"), img, TextureOptions::NEAREST)))
+                }
             }
         }
         self.shown = Shown {
@@ -98,10 +87,7 @@ impl CameraView {
     /// Overlay toggles, for the toolbar.
     pub fn toolbar_ui(&mut self, ui: &mut egui::Ui) {
         ui.checkbox(&mut self.show_masks, "Masks");
-        ui.add_enabled(
-            self.show_masks,
-            egui::Slider::new(&mut self.mask_opacity, 0.0..=1.0).text("Opacity"),
-        );
+        ui.add_enabled(self.show_masks, egui::Slider::new(&mut self.mask_opacity, 0.0..=1.0).text("Opacity"));
         ui.checkbox(&mut self.show_detections, "Detections");
         ui.checkbox(&mut self.show_mirror, "Mirror");
     }
@@ -117,8 +103,7 @@ impl CameraView {
         let [w, h] = self.shown.size;
         let avail = ui.available_size();
         let k = (avail.x / w as f32).min(avail.y / h as f32).max(0.05);
-        let (rect, _resp) =
-            ui.allocate_exact_size(vec2(w as f32 * k, h as f32 * k), egui::Sense::hover());
+        let (rect, _resp) = ui.allocate_exact_size(vec2(w as f32 * k, h as f32 * k), egui::Sense::hover());
         let painter = ui.painter_at(rect);
         let uv = Rect::from_min_max(pos2(0.0, 0.0), pos2(1.0, 1.0));
         painter.image(tex.id(), rect, uv, Color32::WHITE);

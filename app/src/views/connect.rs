@@ -25,12 +25,7 @@ pub struct ConnectView {
 
 impl Default for ConnectView {
     fn default() -> Self {
-        Self {
-            host: "127.0.0.1".into(),
-            port: DEFAULT_PORT,
-            message: None,
-            connecting: false,
-        }
+        Self { host: "127.0.0.1".into(), port: DEFAULT_PORT, message: None, connecting: false }
     }
 }
 
@@ -65,26 +60,17 @@ impl ConnectView {
             ui.label("Connect to a robot running omicam");
             ui.add_space(20.0);
         });
-        egui::Grid::new("connect_grid")
-            .num_columns(2)
-            .spacing([12.0, 8.0])
-            .show(ui, |ui| {
-                let l = ui.label("Address");
-                let edit = ui
-                    .add(egui::TextEdit::singleline(&mut self.host).desired_width(240.0))
-                    .labelled_by(l.id);
-                if edit.lost_focus()
-                    && ui.input(|i| i.key_pressed(egui::Key::Enter))
-                    && !self.connecting
-                {
-                    action = Some(ConnectAction::Connect(self.address()));
-                }
-                ui.end_row();
-                let l = ui.label("Port");
-                ui.add(egui::DragValue::new(&mut self.port).range(1..=65535))
-                    .labelled_by(l.id);
-                ui.end_row();
-            });
+        egui::Grid::new("connect_grid").num_columns(2).spacing([12.0, 8.0]).show(ui, |ui| {
+            let l = ui.label("Address");
+            let edit = ui.add(egui::TextEdit::singleline(&mut self.host).desired_width(240.0)).labelled_by(l.id);
+            if edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) && !self.connecting {
+                action = Some(ConnectAction::Connect(self.address()));
+            }
+            ui.end_row();
+            let l = ui.label("Port");
+            ui.add(egui::DragValue::new(&mut self.port).range(1..=65535)).labelled_by(l.id);
+            ui.end_row();
+        });
         ui.add_space(8.0);
         ui.horizontal(|ui| {
             let button = ui.add_enabled(!self.connecting, egui::Button::new("Connect"));
@@ -104,10 +90,7 @@ impl ConnectView {
             ui.add_space(16.0);
             ui.label(RichText::new("Recent robots").strong());
             for addr in recent {
-                if ui
-                    .add_enabled(!self.connecting, egui::Button::new(addr.as_str()))
-                    .clicked()
-                {
+                if ui.add_enabled(!self.connecting, egui::Button::new(addr.as_str())).clicked() {
                     self.set_address(addr);
                     action = Some(ConnectAction::Connect(self.address()));
                 }

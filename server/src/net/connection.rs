@@ -17,6 +17,8 @@ use super::encode::{EncodeCache, StreamParams, encode_frame};
 use crate::config::parse_hex_colour;
 use crate::core::{CoreHandle, now_us};
 
+/// Kernel send buffer per client: about four default frames.
+const SEND_BUFFER_BYTES: usize = 128 * 1024;
 /// How long a client may take to say Hello.
 const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
 /// A client whose socket accepts nothing for this long is dropped (it holds no one else up).
@@ -46,24 +48,14 @@ pub struct Shared {
 }
 
 fn error_env(request_id: u64, code: pb::ErrorCode, message: String) -> Envelope {
-    Envelope {
-        request_id,
-        body: Some(Body::Error(pb::Error {
-            code: code as i32,
-            message,
-            fields: vec![],
-        })),
-    }
+    Envelope { request_id, body: Some(Body::Error(pb::Error { code: code as i32, message, fields: vec![] })) }
 }
 
 /// Sends an error and closes; used when a client is refused before its handshake.
 pub async fn refuse(stream: TcpStream, message: String) {
     let mut framed = Framed::new(stream, EnvelopeCodec::default());
-    let _ = tokio::time::timeout(
-        Duration::from_secs(1),
-        framed.send(error_env(0, pb::ErrorCode::BadRequest, message)),
-    )
-    .await;
+    let _ = tokio::time::timeout(Duration::from_secs(1), framed.send(error_env(0, pb::ErrorCode::BadRequest, message)))
+        .await;
 }
 
 /// Serves one client until it disconnects, errs, or the server shuts down.
@@ -75,12 +67,13 @@ pub async fn serve_client(
     shutdown: CancellationToken,
 ) -> Result<(), ConnectionError> {
     let _ = stream.set_nodelay(true);
+    // A small send buffer makes a slow client drop frames within a few frames instead of
+    // queueing seconds of them in the kernel as latency (Linux doubles the value).
+    let _ = socket2::SockRef::from(&stream).set_send_buffer_size(SEND_BUFFER_BYTES);
     let mut framed = Framed::new(stream, EnvelopeCodec::default());
     let hello_env = match tokio::time::timeout(HELLO_TIMEOUT, framed.next()).await {
         Err(_) => {
-            return Err(ConnectionError::Handshake(format!(
-                "no Hello within {HELLO_TIMEOUT:?}"
-            )));
+            return Err(ConnectionError::Handshake(format!("no Hello within {HELLO_TIMEOUT:?}")));
         }
         Ok(None) => return Ok(()),
         Ok(Some(r)) => r?,
@@ -89,17 +82,8 @@ pub async fn serve_client(
     let hello = match hello_env.body {
         Some(Body::Hello(h)) => h,
         other => {
-            let msg = format!(
-                "expected Hello as the first message, got {}",
-                body_name(other.as_ref())
-            );
-            let _ = framed
-                .send(error_env(
-                    request_id,
-                    pb::ErrorCode::BadRequest,
-                    msg.clone(),
-                ))
-                .await;
+            let msg = format!("expected Hello as the first message, got {}", body_name(other.as_ref()));
+            let _ = framed.send(error_env(request_id, pb::ErrorCode::BadRequest, msg.clone())).await;
             return Err(ConnectionError::Handshake(msg));
         }
     };
@@ -111,13 +95,7 @@ pub async fn serve_client(
             env!("CARGO_PKG_VERSION"),
             PROTOCOL_VERSION
         );
-        let _ = framed
-            .send(error_env(
-                request_id,
-                pb::ErrorCode::VersionMismatch,
-                msg.clone(),
-            ))
-            .await;
+        let _ = framed.send(error_env(request_id, pb::ErrorCode::VersionMismatch, msg.clone())).await;
         return Err(ConnectionError::Handshake(msg));
     }
     let cfg = core.config.get();
@@ -127,13 +105,8 @@ pub async fn serve_client(
         match params.merged(req, class_count) {
             Ok(p) => params = p,
             Err(problems) => {
-                let fields = problems
-                    .into_iter()
-                    .map(|p| pb::FieldError {
-                        field: p.field,
-                        reason: p.reason,
-                    })
-                    .collect();
+                let fields =
+                    problems.into_iter().map(|p| pb::FieldError { field: p.field, reason: p.reason }).collect();
                 let env = Envelope {
                     request_id,
                     body: Some(Body::Error(pb::Error {
@@ -150,12 +123,7 @@ pub async fn serve_client(
     let welcome = pb::Welcome {
         server_version: env!("CARGO_PKG_VERSION").to_string(),
         protocol_version: PROTOCOL_VERSION,
-        capabilities: vec![
-            "frames".into(),
-            "masks".into(),
-            "detections".into(),
-            "stream_settings".into(),
-        ],
+        capabilities: vec!["frames".into(), "masks".into(), "detections".into(), "stream_settings".into()],
         config_toml: cfg.to_toml(),
         robot_name: cfg.server.robot_name.clone(),
         classes: cfg
@@ -171,12 +139,7 @@ pub async fn serve_client(
             .collect(),
         stream: Some(params.to_pb()),
     };
-    framed
-        .send(Envelope {
-            request_id,
-            body: Some(Body::Welcome(welcome)),
-        })
-        .await?;
+    framed.send(Envelope { request_id, body: Some(Body::Welcome(welcome)) }).await?;
     tracing::info!("{peer}: `{}` connected", hello.client_name);
 
     let (mut sink, mut source) = framed.split();
@@ -209,35 +172,21 @@ pub async fn serve_client(
                                 message: "stream settings refused; nothing changed".into(),
                                 fields: problems
                                     .into_iter()
-                                    .map(|p| pb::FieldError {
-                                        field: p.field,
-                                        reason: p.reason,
-                                    })
+                                    .map(|p| pb::FieldError { field: p.field, reason: p.reason })
                                     .collect(),
                             }),
                         }
                     }
-                    Some(Body::Ping(p)) => Body::Pong(pb::Pong {
-                        client_time_us: p.client_time_us,
-                        server_time_us: now_us(),
-                    }),
+                    Some(Body::Ping(p)) => {
+                        Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() })
+                    }
                     other => Body::Error(pb::Error {
                         code: pb::ErrorCode::BadRequest as i32,
-                        message: format!(
-                            "{} is not a request this server accepts",
-                            body_name(other.as_ref())
-                        ),
+                        message: format!("{} is not a request this server accepts", body_name(other.as_ref())),
                         fields: vec![],
                     }),
                 };
-                if reply_tx
-                    .send(Envelope {
-                        request_id: env.request_id,
-                        body: Some(reply),
-                    })
-                    .await
-                    .is_err()
-                {
+                if reply_tx.send(Envelope { request_id: env.request_id, body: Some(reply) }).await.is_err() {
                     return Ok(());
                 }
             }

@@ -4,7 +4,6 @@
 //! settings cost one encode; a client with other settings pays for its own.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use bytes::Bytes;
@@ -36,22 +35,13 @@ impl StreamParams {
             jpeg_quality: cfg.stream.jpeg_quality,
             scale: cfg.stream.scale,
             max_fps: cfg.stream.max_fps,
-            mask_classes: cfg
-                .stream
-                .masks
-                .iter()
-                .filter_map(|m| cfg.class_id(m))
-                .collect(),
+            mask_classes: cfg.stream.masks.iter().filter_map(|m| cfg.class_id(m)).collect(),
             send_jpeg: true,
         }
     }
 
     /// Applies the non-zero fields of a request, validating each; nothing changes on error.
-    pub fn merged(
-        &self,
-        req: &pb::StreamSettings,
-        class_count: usize,
-    ) -> Result<Self, Vec<FieldProblem>> {
+    pub fn merged(&self, req: &pb::StreamSettings, class_count: usize) -> Result<Self, Vec<FieldProblem>> {
         let mut next = self.clone();
         let mut problems = Vec::new();
         if req.jpeg_quality != 0 {
@@ -88,16 +78,10 @@ impl StreamParams {
             // u32::MAX alone means "no masks", since an empty list means "unchanged".
             if req.mask_classes == [u32::MAX] {
                 next.mask_classes.clear();
-            } else if let Some(bad) = req
-                .mask_classes
-                .iter()
-                .find(|&&c| c as usize >= class_count)
-            {
+            } else if let Some(bad) = req.mask_classes.iter().find(|&&c| c as usize >= class_count) {
                 problems.push(FieldProblem {
                     field: "mask_classes".into(),
-                    reason: format!(
-                        "class id {bad} does not exist (there are {class_count} classes)"
-                    ),
+                    reason: format!("class id {bad} does not exist (there are {class_count} classes)"),
                 });
             } else {
                 next.mask_classes = req.mask_classes.clone();
@@ -106,11 +90,7 @@ impl StreamParams {
         if req.send_jpeg_set {
             next.send_jpeg = req.send_jpeg;
         }
-        if problems.is_empty() {
-            Ok(next)
-        } else {
-            Err(problems)
-        }
+        if problems.is_empty() { Ok(next) } else { Err(problems) }
     }
 
     /// As protocol settings.
@@ -127,27 +107,14 @@ impl StreamParams {
 
     fn scaled_size(&self, w: u32, h: u32) -> (u32, u32) {
         let s = f64::from(self.scale);
-        (
-            ((f64::from(w) * s).round() as u32).max(1),
-            ((f64::from(h) * s).round() as u32).max(1),
-        )
+        (((f64::from(w) * s).round() as u32).max(1), ((f64::from(h) * s).round() as u32).max(1))
     }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 enum Key {
-    Jpeg {
-        frame: u64,
-        quality: u8,
-        w: u32,
-        h: u32,
-    },
-    Mask {
-        frame: u64,
-        class: u32,
-        w: u32,
-        h: u32,
-    },
+    Jpeg { frame: u64, quality: u8, w: u32, h: u32 },
+    Mask { frame: u64, class: u32, w: u32, h: u32 },
 }
 
 impl Key {
@@ -176,45 +143,22 @@ impl EncodeCache {
     }
 }
 
-/// zlib-compresses a mask (level 6: on masks this is within 5 % of level 9 at half the time).
-pub fn zlib_mask(data: &[u8]) -> Bytes {
-    let mut enc = flate2::write::ZlibEncoder::new(
-        Vec::with_capacity(data.len() / 20),
-        flate2::Compression::new(6),
-    );
-    // Writing to a Vec cannot fail.
-    let _ = enc.write_all(data);
-    enc.finish().unwrap_or_default().into()
-}
-
 /// Builds the protocol frame for one client (the caller fills in per-client stats).
-pub fn encode_frame(
-    frame: &ProcessedFrame,
-    params: &StreamParams,
-    cache: &EncodeCache,
-) -> pb::Frame {
+pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &EncodeCache) -> pb::Frame {
     let view = &frame.vision.view;
     let (w, h) = params.scaled_size(view.width, view.height);
     let n = frame.frame_number;
     let jpeg = if params.send_jpeg {
-        cache.get_or_encode(
-            Key::Jpeg {
-                frame: n,
-                quality: params.jpeg_quality,
-                w,
-                h,
-            },
-            || {
-                let img = view.resize_nearest(w, h);
-                match default_codec().encode(&img, params.jpeg_quality) {
-                    Ok(b) => b.into(),
-                    Err(e) => {
-                        tracing::error!("frame {n}: {e}");
-                        Bytes::new()
-                    }
+        cache.get_or_encode(Key::Jpeg { frame: n, quality: params.jpeg_quality, w, h }, || {
+            let img = view.resize_nearest(w, h);
+            match default_codec().encode(&img, params.jpeg_quality) {
+                Ok(b) => b.into(),
+                Err(e) => {
+                    tracing::error!("frame {n}: {e}");
+                    Bytes::new()
                 }
-            },
-        )
+            }
+        })
     } else {
         Bytes::new()
     };
@@ -223,21 +167,10 @@ pub fn encode_frame(
         .iter()
         .filter_map(|&class| {
             let m = frame.vision.masks.get(class as usize)?;
-            let zlib = cache.get_or_encode(
-                Key::Mask {
-                    frame: n,
-                    class,
-                    w,
-                    h,
-                },
-                || zlib_mask(&m.resize_nearest(w, h).data),
-            );
-            Some(pb::Mask {
-                class_id: class,
-                zlib,
-                width: w,
-                height: h,
-            })
+            let zlib = cache.get_or_encode(Key::Mask { frame: n, class, w, h }, || {
+                omicam_protocol::mask::encode_mask(&m.resize_nearest(w, h).data, w, h).into()
+            });
+            Some(pb::Mask { class_id: class, zlib, width: w, height: h })
         })
         .collect();
     let crop = frame.vision.crop;
@@ -249,12 +182,7 @@ pub fn encode_frame(
             class_id: d.class_id,
             visible: true,
             area_px: d.area_px,
-            bbox: Some(pb::Rect {
-                x: d.bbox[0],
-                y: d.bbox[1],
-                width: d.bbox[2],
-                height: d.bbox[3],
-            }),
+            bbox: Some(pb::Rect { x: d.bbox[0], y: d.bbox[1], width: d.bbox[2], height: d.bbox[3] }),
             centroid_x_px: d.centroid_px[0] as f32,
             centroid_y_px: d.centroid_px[1] as f32,
             bearing_deg: d.bearing_deg as f32,
@@ -268,34 +196,19 @@ pub fn encode_frame(
         .vision
         .timings
         .iter()
-        .map(|t| pb::StageTiming {
-            stage: t.stage.to_string(),
-            elapsed_us: t.elapsed_us,
-        })
+        .map(|t| pb::StageTiming { stage: t.stage.to_string(), elapsed_us: t.elapsed_us })
         .collect();
-    stages.push(pb::StageTiming {
-        stage: "frame_total".into(),
-        elapsed_us: frame.total_us,
-    });
+    stages.push(pb::StageTiming { stage: "frame_total".into(), elapsed_us: frame.total_us });
     pb::Frame {
         frame_number: n,
         capture_timestamp_us: frame.capture_us,
         jpeg,
         width: w,
         height: h,
-        crop: Some(pb::Rect {
-            x: crop.x,
-            y: crop.y,
-            width: crop.width,
-            height: crop.height,
-        }),
+        crop: Some(pb::Rect { x: crop.x, y: crop.y, width: crop.width, height: crop.height }),
         masks,
         detections,
-        stats: Some(pb::Stats {
-            fps: frame.fps,
-            stages,
-            ..Default::default()
-        }),
+        stats: Some(pb::Stats { fps: frame.fps, stages, ..Default::default() }),
         sent_timestamp_us: 0,
         source_width: frame.source_size[0],
         source_height: frame.source_size[1],
@@ -312,41 +225,14 @@ mod tests {
     #[test]
     fn merge_validates_every_field_and_changes_nothing_on_error() {
         let p = StreamParams::from_config(&Config::default());
-        let bad = pb::StreamSettings {
-            jpeg_quality: 101,
-            scale: 2.0,
-            mask_classes: vec![9],
-            ..Default::default()
-        };
+        let bad = pb::StreamSettings { jpeg_quality: 101, scale: 2.0, mask_classes: vec![9], ..Default::default() };
         let problems = p.merged(&bad, 4).unwrap_err();
         let fields: Vec<_> = problems.iter().map(|f| f.field.as_str()).collect();
         assert_eq!(fields, ["jpeg_quality", "scale", "mask_classes"]);
-        let good = pb::StreamSettings {
-            jpeg_quality: 30,
-            scale: 0.5,
-            mask_classes: vec![u32::MAX],
-            ..Default::default()
-        };
+        let good =
+            pb::StreamSettings { jpeg_quality: 30, scale: 0.5, mask_classes: vec![u32::MAX], ..Default::default() };
         let next = p.merged(&good, 4).unwrap();
-        assert_eq!(
-            (next.jpeg_quality, next.scale, next.mask_classes.len()),
-            (30, 0.5, 0)
-        );
+        assert_eq!((next.jpeg_quality, next.scale, next.mask_classes.len()), (30, 0.5, 0));
         assert_eq!(next.max_fps, p.max_fps, "unset fields keep their value");
-    }
-
-    #[test]
-    fn zlib_mask_round_trips() {
-        use std::io::Read;
-        let data: Vec<u8> = (0..10_000)
-            .map(|i| if i % 97 < 10 { 255 } else { 0 })
-            .collect();
-        let z = zlib_mask(&data);
-        assert!(z.len() < data.len() / 5);
-        let mut back = Vec::new();
-        flate2::read::ZlibDecoder::new(&z[..])
-            .read_to_end(&mut back)
-            .unwrap();
-        assert_eq!(back, data);
     }
 }

@@ -6,7 +6,7 @@ mod encode;
 mod server;
 
 pub use connection::ConnectionError;
-pub use encode::{EncodeCache, StreamParams, encode_frame, zlib_mask};
+pub use encode::{EncodeCache, StreamParams, encode_frame};
 pub use server::run;
 
 use std::net::SocketAddr;
@@ -28,11 +28,7 @@ pub struct EmbeddedServer {
 
 impl EmbeddedServer {
     /// Binds `addr` (use port 0 for any free port) and starts serving `source` with `config`.
-    pub fn start(
-        config: Config,
-        source: Box<dyn FrameSource>,
-        addr: SocketAddr,
-    ) -> std::io::Result<Self> {
+    pub fn start(config: Config, source: Box<dyn FrameSource>, addr: SocketAddr) -> std::io::Result<Self> {
         let core = Core::start(Arc::new(ConfigStore::new(config)), source)?;
         let std_listener = std::net::TcpListener::bind(addr)?;
         std_listener.set_nonblocking(true)?;
@@ -40,30 +36,20 @@ impl EmbeddedServer {
         let shutdown = CancellationToken::new();
         let handle = core.handle();
         let token = shutdown.clone();
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()?;
-        let thread = std::thread::Builder::new()
-            .name("omicam-net".into())
-            .spawn(move || {
-                runtime.block_on(async move {
-                    match tokio::net::TcpListener::from_std(std_listener) {
-                        Ok(listener) => {
-                            if let Err(e) = run(listener, handle, token).await {
-                                tracing::error!("embedded server stopped: {e}");
-                            }
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+        let thread = std::thread::Builder::new().name("omicam-net".into()).spawn(move || {
+            runtime.block_on(async move {
+                match tokio::net::TcpListener::from_std(std_listener) {
+                    Ok(listener) => {
+                        if let Err(e) = run(listener, handle, token).await {
+                            tracing::error!("embedded server stopped: {e}");
                         }
-                        Err(e) => tracing::error!("embedded server cannot listen: {e}"),
                     }
-                });
-            })?;
-        Ok(Self {
-            addr,
-            shutdown,
-            thread: Some(thread),
-            _core: core,
-        })
+                    Err(e) => tracing::error!("embedded server cannot listen: {e}"),
+                }
+            });
+        })?;
+        Ok(Self { addr, shutdown, thread: Some(thread), _core: core })
     }
 
     /// The bound address.

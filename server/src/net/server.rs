@@ -13,11 +13,7 @@ use crate::core::CoreHandle;
 ///
 /// Taking a bound listener lets tests bind port 0 and read the port back. A failing connection
 /// is logged in its own task and never stops the listener.
-pub async fn run(
-    listener: TcpListener,
-    core: CoreHandle,
-    shutdown: CancellationToken,
-) -> std::io::Result<()> {
+pub async fn run(listener: TcpListener, core: CoreHandle, shutdown: CancellationToken) -> std::io::Result<()> {
     let shared = Arc::new(Shared::default());
     let tracker = tokio_util::task::TaskTracker::new();
     loop {
@@ -36,10 +32,7 @@ pub async fn run(
         let max = core.config.get().server.max_clients;
         if shared.clients.load(Ordering::Acquire) >= max {
             tracing::warn!("{peer}: refused, already serving {max} clients (server.max_clients)");
-            tracker.spawn(refuse(
-                stream,
-                format!("server is full: it serves at most {max} clients"),
-            ));
+            tracker.spawn(refuse(stream, format!("server is full: it serves at most {max} clients")));
             continue;
         }
         shared.clients.fetch_add(1, Ordering::AcqRel);

@@ -43,21 +43,12 @@ pub fn split_jpegs(data: &[u8]) -> Vec<(usize, usize)> {
 impl MjpegFileSource {
     /// Reads the whole file and indexes its frames.
     pub fn open(path: &Path, fps: f64) -> Result<Self, SourceError> {
-        let data = std::fs::read(path).map_err(|error| SourceError::Read {
-            path: path.to_path_buf(),
-            error,
-        })?;
+        let data = std::fs::read(path).map_err(|error| SourceError::Read { path: path.to_path_buf(), error })?;
         let frames = split_jpegs(&data);
         if frames.is_empty() {
             return Err(SourceError::Empty(path.to_path_buf()));
         }
-        Ok(Self {
-            path: path.to_path_buf(),
-            data,
-            frames,
-            next: 0,
-            fps,
-        })
+        Ok(Self { path: path.to_path_buf(), data, frames, next: 0, fps })
     }
 
     /// Number of complete JPEG frames found.
@@ -76,12 +67,7 @@ impl FrameSource for MjpegFileSource {
         self.fps
     }
     fn describe(&self) -> String {
-        format!(
-            "{} MJPEG frames from {} at {} fps",
-            self.frames.len(),
-            self.path.display(),
-            self.fps
-        )
+        format!("{} MJPEG frames from {} at {} fps", self.frames.len(), self.path.display(), self.fps)
     }
 }
 
@@ -107,10 +93,7 @@ mod tests {
         let mut src = MjpegFileSource::open(&path, 30.0).unwrap();
         assert_eq!(src.frame_count(), 3);
         let shades: Vec<u8> = (0..4).map(|_| src.next_frame().unwrap().data[0]).collect();
-        assert!(
-            (shades[0] as i32 - 10).abs() < 4 && (shades[2] as i32 - 240).abs() < 4,
-            "{shades:?}"
-        );
+        assert!((shades[0] as i32 - 10).abs() < 4 && (shades[2] as i32 - 240).abs() < 4, "{shades:?}");
         assert_eq!(shades[3], shades[0], "source loops");
         std::fs::remove_dir_all(&dir).ok();
     }

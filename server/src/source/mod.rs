@@ -105,27 +105,12 @@ mod tests {
 
     #[test]
     fn parses_every_form_and_rejects_others() {
-        assert_eq!(
-            "synthetic".parse::<SourceSpec>().unwrap(),
-            SourceSpec::Synthetic
-        );
-        assert_eq!(
-            "image:a.jpg".parse::<SourceSpec>().unwrap(),
-            SourceSpec::Image("a.jpg".into())
-        );
-        assert_eq!(
-            "dir:/x".parse::<SourceSpec>().unwrap(),
-            SourceSpec::Dir("/x".into())
-        );
-        assert_eq!(
-            "mjpeg:c.mjpg".parse::<SourceSpec>().unwrap(),
-            SourceSpec::Mjpeg("c.mjpg".into())
-        );
+        assert_eq!("synthetic".parse::<SourceSpec>().unwrap(), SourceSpec::Synthetic);
+        assert_eq!("image:a.jpg".parse::<SourceSpec>().unwrap(), SourceSpec::Image("a.jpg".into()));
+        assert_eq!("dir:/x".parse::<SourceSpec>().unwrap(), SourceSpec::Dir("/x".into()));
+        assert_eq!("mjpeg:c.mjpg".parse::<SourceSpec>().unwrap(), SourceSpec::Mjpeg("c.mjpg".into()));
         let err = "webcam".parse::<SourceSpec>().unwrap_err().to_string();
-        assert!(
-            err.contains("webcam") && err.contains("image:PATH"),
-            "{err}"
-        );
+        assert!(err.contains("webcam") && err.contains("image:PATH"), "{err}");
         assert!("image:".parse::<SourceSpec>().is_err());
     }
 }

@@ -8,10 +8,7 @@ use crate::jpeg::default_codec;
 
 /// Decodes a JPEG (with the project's JPEG backend) or any PNG/other image the `image` crate reads.
 pub fn decode_image_file(path: &Path) -> Result<RgbImage, SourceError> {
-    let bytes = std::fs::read(path).map_err(|error| SourceError::Read {
-        path: path.to_path_buf(),
-        error,
-    })?;
+    let bytes = std::fs::read(path).map_err(|error| SourceError::Read { path: path.to_path_buf(), error })?;
     decode_image_bytes(&bytes, path)
 }
 
@@ -19,22 +16,14 @@ pub(super) fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<RgbImage, 
     if bytes.starts_with(&[0xFF, 0xD8]) {
         return default_codec()
             .decode(bytes)
-            .map_err(|e| SourceError::Decode {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            });
+            .map_err(|e| SourceError::Decode { path: path.to_path_buf(), reason: e.to_string() });
     }
     let img = image::load_from_memory(bytes)
-        .map_err(|e| SourceError::Decode {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })?
+        .map_err(|e| SourceError::Decode { path: path.to_path_buf(), reason: e.to_string() })?
         .into_rgb8();
     let (w, h) = img.dimensions();
-    RgbImage::from_raw(w, h, img.into_raw()).ok_or_else(|| SourceError::Decode {
-        path: path.to_path_buf(),
-        reason: "bad buffer size".into(),
-    })
+    RgbImage::from_raw(w, h, img.into_raw())
+        .ok_or_else(|| SourceError::Decode { path: path.to_path_buf(), reason: "bad buffer size".into() })
 }
 
 /// One image, returned every frame.
@@ -47,11 +36,7 @@ pub struct ImageSource {
 impl ImageSource {
     /// Reads and decodes the image once.
     pub fn open(path: &Path, fps: f64) -> Result<Self, SourceError> {
-        Ok(Self {
-            path: path.to_path_buf(),
-            image: decode_image_file(path)?,
-            fps,
-        })
+        Ok(Self { path: path.to_path_buf(), image: decode_image_file(path)?, fps })
     }
 }
 
@@ -63,13 +48,7 @@ impl FrameSource for ImageSource {
         self.fps
     }
     fn describe(&self) -> String {
-        format!(
-            "image {} ({}x{}) at {} fps",
-            self.path.display(),
-            self.image.width,
-            self.image.height,
-            self.fps
-        )
+        format!("image {} ({}x{}) at {} fps", self.path.display(), self.image.width, self.image.height, self.fps)
     }
 }
 
@@ -85,29 +64,21 @@ pub struct DirSource {
 impl DirSource {
     /// Lists `*.jpg`, `*.jpeg` and `*.png` files, sorted by name.
     pub fn open(dir: &Path, fps: f64) -> Result<Self, SourceError> {
-        let entries = std::fs::read_dir(dir).map_err(|error| SourceError::Read {
-            path: dir.to_path_buf(),
-            error,
-        })?;
+        let entries = std::fs::read_dir(dir).map_err(|error| SourceError::Read { path: dir.to_path_buf(), error })?;
         let mut files: Vec<PathBuf> = entries
             .filter_map(Result::ok)
             .map(|e| e.path())
             .filter(|p| {
-                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                    matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png")
-                })
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png"))
             })
             .collect();
         files.sort();
         if files.is_empty() {
             return Err(SourceError::Empty(dir.to_path_buf()));
         }
-        Ok(Self {
-            dir: dir.to_path_buf(),
-            files,
-            next: 0,
-            fps,
-        })
+        Ok(Self { dir: dir.to_path_buf(), files, next: 0, fps })
     }
 }
 
@@ -131,11 +102,6 @@ impl FrameSource for DirSource {
         self.fps
     }
     fn describe(&self) -> String {
-        format!(
-            "{} images in {} at {} fps",
-            self.files.len(),
-            self.dir.display(),
-            self.fps
-        )
+        format!("{} images in {} at {} fps", self.files.len(), self.dir.display(), self.fps)
     }
 }

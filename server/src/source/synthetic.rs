@@ -97,7 +97,7 @@ impl SyntheticCamera {
                 let (fwd, left, r) = coords::robot_direction_from_image(dx, dy);
                 let idx = y * FRAME_WIDTH + x;
                 if r < BODY_RADIUS_PX {
-                    let shade = if (r as u32 / 12) % 2 == 0 { 0 } else { 14 };
+                    let shade = if (r as u32 / 12).is_multiple_of(2) { 0 } else { 14 };
                     let i = idx as usize * 3;
                     base.data[i..i + 3].copy_from_slice(&BODY_RGB.map(|c| c + shade));
                 } else if r < MIRROR_RADIUS_PX {
@@ -108,15 +108,7 @@ impl SyntheticCamera {
                 }
             }
         }
-        Self {
-            model,
-            fps,
-            frame: 0,
-            texture,
-            tex_size,
-            rays,
-            base,
-        }
+        Self { model, fps, frame: 0, texture, tex_size, rays, base }
     }
 
     /// The mirror model the camera renders with (the ground truth for calibration).
@@ -127,28 +119,16 @@ impl SyntheticCamera {
     /// Robot pose and ball position at frame `n` (a slow figure of eight with turning).
     pub fn truth(&self, n: u64) -> SyntheticTruth {
         let t = n as f64 / self.fps.max(1.0);
-        let pose = Pose {
-            x_cm: 45.0 * (0.25 * t).sin(),
-            y_cm: 25.0 * (0.5 * t).sin(),
-            heading_deg: 25.0 * (0.2 * t).sin(),
-        };
+        let pose =
+            Pose { x_cm: 45.0 * (0.25 * t).sin(), y_cm: 25.0 * (0.5 * t).sin(), heading_deg: 25.0 * (0.2 * t).sin() };
         let ball = [70.0 * (0.31 * t + 0.5).sin(), 45.0 * (0.47 * t).sin()];
         let rel = pose.robot_from_field(ball);
         let dist = rel[0].hypot(rel[1]);
-        let centroid = self
-            .model
-            .radius_px(dist, MIRROR_RADIUS_PX)
-            .filter(|&r| r > BODY_RADIUS_PX)
-            .map(|r| {
-                let (dx, dy) = coords::image_from_robot_direction(rel[0], rel[1], r);
-                [MIRROR_CENTRE[0] + dx, MIRROR_CENTRE[1] + dy]
-            });
-        SyntheticTruth {
-            pose,
-            ball_field_xy_cm: ball,
-            ball_robot_xy_cm: rel,
-            ball_centroid_px: centroid,
-        }
+        let centroid = self.model.radius_px(dist, MIRROR_RADIUS_PX).filter(|&r| r > BODY_RADIUS_PX).map(|r| {
+            let (dx, dy) = coords::image_from_robot_direction(rel[0], rel[1], r);
+            [MIRROR_CENTRE[0] + dx, MIRROR_CENTRE[1] + dy]
+        });
+        SyntheticTruth { pose, ball_field_xy_cm: ball, ball_robot_xy_cm: rel, ball_centroid_px: centroid }
     }
 
     /// Renders frame `n` without advancing the camera.
@@ -158,10 +138,7 @@ impl SyntheticCamera {
         let (s, c) = truth.pose.heading_deg.to_radians().sin_cos();
         let (s, c) = (s as f32, c as f32);
         let (px, py) = (truth.pose.x_cm as f32, truth.pose.y_cm as f32);
-        let (bx, by) = (
-            truth.ball_field_xy_cm[0] as f32,
-            truth.ball_field_xy_cm[1] as f32,
-        );
+        let (bx, by) = (truth.ball_field_xy_cm[0] as f32, truth.ball_field_xy_cm[1] as f32);
         let ball_r2 = (BALL_RADIUS_CM * BALL_RADIUS_CM) as f32;
         let [tw, th] = self.tex_size;
         let k = TEXELS_PER_CM as f32;
@@ -187,8 +164,8 @@ impl SyntheticCamera {
             seed ^= seed << 5;
             let noise = (seed >> 29) as f32 - 3.5;
             let i = idx as usize * 3;
-            for ch in 0..3 {
-                img.data[i + ch] = (colour[ch] * light + noise).clamp(0.0, 255.0) as u8;
+            for (out, c) in img.data[i..i + 3].iter_mut().zip(colour) {
+                *out = (c * light + noise).clamp(0.0, 255.0) as u8;
             }
         }
         img
@@ -216,9 +193,7 @@ fn build_texture() -> (Vec<u8>, [usize; 2]) {
             // Penalty areas: a box in front of each goal.
             let pen_x = LINES_HALF[0] - PENALTY_DEPTH_CM;
             if (near(ax, pen_x) && ay <= PENALTY_HALF_WIDTH_CM + LINE_HALF_WIDTH_CM)
-                || (near(ay, PENALTY_HALF_WIDTH_CM)
-                    && ax >= pen_x - LINE_HALF_WIDTH_CM
-                    && ax <= LINES_HALF[0])
+                || (near(ay, PENALTY_HALF_WIDTH_CM) && ax >= pen_x - LINE_HALF_WIDTH_CM && ax <= LINES_HALF[0])
             {
                 m = Material::Line;
             }
@@ -227,11 +202,7 @@ fn build_texture() -> (Vec<u8>, [usize; 2]) {
                 && ax <= LINES_HALF[0] + GOAL_DEPTH_CM
                 && ay <= GOAL_HALF_WIDTH_CM
             {
-                m = if x > 0.0 {
-                    Material::BlueGoal
-                } else {
-                    Material::YellowGoal
-                };
+                m = if x > 0.0 { Material::BlueGoal } else { Material::YellowGoal };
             }
             tex[ty * tw + tx] = m as u8;
         }
@@ -249,10 +220,7 @@ impl FrameSource for SyntheticCamera {
         self.fps
     }
     fn describe(&self) -> String {
-        format!(
-            "synthetic camera {FRAME_WIDTH}x{FRAME_HEIGHT} at {} fps",
-            self.fps
-        )
+        format!("synthetic camera {FRAME_WIDTH}x{FRAME_HEIGHT} at {} fps", self.fps)
     }
 }
 
@@ -287,20 +255,10 @@ mod tests {
                 continue;
             }
             let out = vision.process(&cam.render(n));
-            let ball = out
-                .detections
-                .iter()
-                .find(|d| d.class == "ball" && d.rank == 0)
-                .expect("ball detected");
+            let ball = out.detections.iter().find(|d| d.class == "ball" && d.rank == 0).expect("ball detected");
             let crop = cfg.vision.crop;
-            let got = [
-                ball.centroid_px[0] + f64::from(crop.x),
-                ball.centroid_px[1] + f64::from(crop.y),
-            ];
-            assert!(
-                (got[0] - px[0]).hypot(got[1] - px[1]) < 2.0,
-                "frame {n}: {got:?} vs {px:?}"
-            );
+            let got = [ball.centroid_px[0] + f64::from(crop.x), ball.centroid_px[1] + f64::from(crop.y)];
+            assert!((got[0] - px[0]).hypot(got[1] - px[1]) < 2.0, "frame {n}: {got:?} vs {px:?}");
             // A flat disc's pixel centroid sits slightly outward of its centre (the mirror
             // magnifies the near side), so allow 3 %.
             assert!(
@@ -320,10 +278,7 @@ mod tests {
         let mut vision = Vision::new(&cfg).unwrap();
         let out = vision.process(&cam.render(0));
         for goal in ["yellow_goal", "blue_goal"] {
-            assert!(
-                out.detections.iter().any(|d| d.class == goal),
-                "{goal} not found"
-            );
+            assert!(out.detections.iter().any(|d| d.class == goal), "{goal} not found");
         }
         let line = cfg.class_id("line").unwrap() as usize;
         assert!(out.masks[line].data.iter().filter(|&&v| v != 0).count() > 1000);

@@ -28,11 +28,7 @@ impl Blob {
         let t = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
         let l1 = 0.5 * (a + c + t);
         let l2 = 0.5 * (a + c - t);
-        if l1 <= 0.0 {
-            1.0
-        } else {
-            (l2.max(0.0) / l1).sqrt()
-        }
+        if l1 <= 0.0 { 1.0 } else { (l2.max(0.0) / l1).sqrt() }
     }
 }
 
@@ -93,12 +89,7 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
                 union(&mut parent, label, runs[k].label);
                 k += 1;
             }
-            runs.push(Run {
-                y: y as u32,
-                x0: x0 as u32,
-                x1: x1 as u32,
-                label,
-            });
+            runs.push(Run { y: y as u32, x0: x0 as u32, x1: x1 as u32, label });
         }
         prev_start = row_start;
     }
@@ -120,10 +111,7 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
         let r = find(&mut parent, run.label) as usize;
         if root_index[r] == u32::MAX {
             root_index[r] = accs.len() as u32;
-            accs.push(Acc {
-                min: [u32::MAX; 2],
-                ..Default::default()
-            });
+            accs.push(Acc { min: [u32::MAX; 2], ..Default::default() });
         }
         let a = &mut accs[root_index[r] as usize];
         let n = f64::from(run.x1 - run.x0);
@@ -149,27 +137,13 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
             let (cx, cy) = (a.sx / a.n, a.sy / a.n);
             Blob {
                 area_px: a.n as u32,
-                bbox: [
-                    a.min[0],
-                    a.min[1],
-                    a.max[0] - a.min[0] + 1,
-                    a.max[1] - a.min[1] + 1,
-                ],
+                bbox: [a.min[0], a.min[1], a.max[0] - a.min[0] + 1, a.max[1] - a.min[1] + 1],
                 centroid: [cx, cy],
-                moments: [
-                    a.sxx / a.n - cx * cx,
-                    a.sxy / a.n - cx * cy,
-                    a.syy / a.n - cy * cy,
-                ],
+                moments: [a.sxx / a.n - cx * cx, a.sxy / a.n - cx * cy, a.syy / a.n - cy * cy],
             }
         })
         .collect();
-    blobs.sort_by(|a, b| {
-        b.area_px
-            .cmp(&a.area_px)
-            .then(a.bbox[1].cmp(&b.bbox[1]))
-            .then(a.bbox[0].cmp(&b.bbox[0]))
-    });
+    blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px).then(a.bbox[1].cmp(&b.bbox[1])).then(a.bbox[0].cmp(&b.bbox[0])));
     blobs
 }
 
@@ -212,12 +186,7 @@ mod tests {
             }
             out.push((
                 n,
-                [
-                    x0 as u32,
-                    y0 as u32,
-                    (x1 - x0 + 1) as u32,
-                    (y1 - y0 + 1) as u32,
-                ],
+                [x0 as u32, y0 as u32, (x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32],
                 [sx / n as f64, sy / n as f64],
             ));
         }
@@ -232,18 +201,10 @@ mod tests {
                     s ^= s << 13;
                     s ^= s >> 7;
                     s ^= s << 17;
-                    if ((s >> 11) as f64 / (1u64 << 53) as f64) < p {
-                        255
-                    } else {
-                        0
-                    }
+                    if ((s >> 11) as f64 / (1u64 << 53) as f64) < p { 255 } else { 0 }
                 })
                 .collect();
-            Mask {
-                width: w,
-                height: h,
-                data,
-            }
+            Mask { width: w, height: h, data }
         })
     }
 

@@ -26,10 +26,7 @@ pub struct ColourBox {
 impl ColourBox {
     /// An RGB box from 8-bit corners.
     pub fn rgb(min: [u8; 3], max: [u8; 3]) -> Self {
-        Self {
-            min: min.map(f64::from),
-            max: max.map(f64::from),
-        }
+        Self { min: min.map(f64::from), max: max.map(f64::from) }
     }
 
     /// Whether a colour (already in the box's space) lies in it.
@@ -61,8 +58,7 @@ impl ClassDef {
     /// The direct definition the compiled tables must reproduce.
     pub fn contains(&self, rgb: [u8; 3]) -> bool {
         let v = self.space.from_rgb(rgb);
-        self.boxes.iter().any(|b| b.contains(self.space, v))
-            && !self.exclude.iter().any(|b| b.contains(self.space, v))
+        self.boxes.iter().any(|b| b.contains(self.space, v)) && !self.exclude.iter().any(|b| b.contains(self.space, v))
     }
 }
 
@@ -77,9 +73,7 @@ pub const CUBE_BITS: u32 = 7;
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ClassifyError {
     /// More RGB boxes than the table has bits.
-    #[error(
-        "RGB classes use {0} boxes in total (includes and excludes); at most {MAX_BOXES} are supported"
-    )]
+    #[error("RGB classes use {0} boxes in total (includes and excludes); at most {MAX_BOXES} are supported")]
     TooManyBoxes(usize),
     /// More classes than the table has bits.
     #[error("{0} classes; at most {MAX_CLASSES} are supported")]
@@ -118,16 +112,8 @@ fn cube_index(r: u8, g: u8, b: u8) -> usize {
 
 /// The cube converted to a space, built once per process and space (24 MiB for 7 bits).
 fn converted_cube(space: ColourSpace) -> &'static [[f32; 3]] {
-    static CUBES: [OnceLock<Vec<[f32; 3]>>; 4] = [
-        OnceLock::new(),
-        OnceLock::new(),
-        OnceLock::new(),
-        OnceLock::new(),
-    ];
-    let i = ColourSpace::ALL
-        .iter()
-        .position(|&s| s == space)
-        .unwrap_or(0);
+    static CUBES: [OnceLock<Vec<[f32; 3]>>; 4] = [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    let i = ColourSpace::ALL.iter().position(|&s| s == space).unwrap_or(0);
     CUBES[i].get_or_init(|| {
         let n = 1usize << CUBE_BITS;
         let s = 8 - CUBE_BITS;
@@ -135,11 +121,7 @@ fn converted_cube(space: ColourSpace) -> &'static [[f32; 3]] {
         for r in 0..n {
             for g in 0..n {
                 for b in 0..n {
-                    v.push(
-                        space
-                            .from_rgb([(r << s) as u8, (g << s) as u8, (b << s) as u8])
-                            .map(|x| x as f32),
-                    );
+                    v.push(space.from_rgb([(r << s) as u8, (g << s) as u8, (b << s) as u8]).map(|x| x as f32));
                 }
             }
         }
@@ -172,11 +154,8 @@ impl ClassTable {
             }
             let (mut inc, mut exc) = (0u32, 0u32);
             if class.space == ColourSpace::Rgb {
-                for (is_exclude, b) in class
-                    .boxes
-                    .iter()
-                    .map(|b| (false, b))
-                    .chain(class.exclude.iter().map(|b| (true, b)))
+                for (is_exclude, b) in
+                    class.boxes.iter().map(|b| (false, b)).chain(class.exclude.iter().map(|b| (true, b)))
                 {
                     if next >= MAX_BOXES {
                         return Err(ClassifyError::TooManyBoxes(next + 1));
@@ -189,8 +168,8 @@ impl ClassTable {
                         if lo > hi {
                             continue;
                         }
-                        for v in lo as usize..=hi as usize {
-                            table[v] |= bit;
+                        for entry in &mut table[lo as usize..=hi as usize] {
+                            *entry |= bit;
                         }
                     }
                     if is_exclude {
@@ -208,11 +187,7 @@ impl ClassTable {
         let cube = (cube_classes != 0).then(|| {
             let n = 1usize << (3 * CUBE_BITS);
             let mut cube = vec![0u16; n];
-            for (k, class) in classes
-                .iter()
-                .enumerate()
-                .filter(|(k, _)| cube_classes >> k & 1 == 1)
-            {
+            for (k, class) in classes.iter().enumerate().filter(|(k, _)| cube_classes >> k & 1 == 1) {
                 let values = converted_cube(class.space);
                 for (cell, v) in cube.iter_mut().zip(values) {
                     let v = v.map(f64::from);
@@ -225,13 +200,7 @@ impl ClassTable {
             }
             std::sync::Arc::new(cube)
         });
-        Ok(Self {
-            channel,
-            class_in,
-            class_ex,
-            cube_classes,
-            cube,
-        })
+        Ok(Self { channel, class_in, class_ex, cube_classes, cube })
     }
 
     /// Number of classes compiled.
@@ -242,9 +211,7 @@ impl ClassTable {
     /// Class membership bits of one colour (bit k = class k).
     #[inline]
     pub fn classes_of(&self, rgb: [u8; 3]) -> u32 {
-        let m = self.channel[0][rgb[0] as usize]
-            & self.channel[1][rgb[1] as usize]
-            & self.channel[2][rgb[2] as usize];
+        let m = self.channel[0][rgb[0] as usize] & self.channel[1][rgb[1] as usize] & self.channel[2][rgb[2] as usize];
         let mut out = 0;
         for (k, (&inc, &exc)) in self.class_in.iter().zip(&self.class_ex).enumerate() {
             out |= u32::from(m & inc != 0 && m & exc == 0) << k;
@@ -307,31 +274,15 @@ mod tests {
     fn arb_box(space: ColourSpace) -> impl Strategy<Value = ColourBox> {
         let [r0, r1, r2] = space.ranges();
         let ch = |(lo, hi): (f64, f64)| (lo..hi, lo..hi).prop_map(|(a, b)| (a.min(b), a.max(b)));
-        (ch(r0), ch(r1), ch(r2)).prop_map(|(a, b, c)| ColourBox {
-            min: [a.0, b.0, c.0],
-            max: [a.1, b.1, c.1],
-        })
+        (ch(r0), ch(r1), ch(r2)).prop_map(|(a, b, c)| ColourBox { min: [a.0, b.0, c.0], max: [a.1, b.1, c.1] })
     }
 
     fn arb_class() -> impl Strategy<Value = ClassDef> {
-        prop_oneof![
-            Just(ColourSpace::Rgb),
-            Just(ColourSpace::Hsv),
-            Just(ColourSpace::Yuv),
-            Just(ColourSpace::Lab)
-        ]
-        .prop_flat_map(|space| {
-            (
-                proptest::collection::vec(arb_box(space), 1..4),
-                proptest::collection::vec(arb_box(space), 0..2),
-            )
-                .prop_map(move |(boxes, exclude)| ClassDef {
-                    name: "c".into(),
-                    space,
-                    boxes,
-                    exclude,
-                })
-        })
+        prop_oneof![Just(ColourSpace::Rgb), Just(ColourSpace::Hsv), Just(ColourSpace::Yuv), Just(ColourSpace::Lab)]
+            .prop_flat_map(|space| {
+                (proptest::collection::vec(arb_box(space), 1..4), proptest::collection::vec(arb_box(space), 0..2))
+                    .prop_map(move |(boxes, exclude)| ClassDef { name: "c".into(), space, boxes, exclude })
+            })
     }
 
     proptest! {
@@ -367,10 +318,7 @@ mod tests {
             ClassDef {
                 name: "b".into(),
                 space: ColourSpace::Rgb,
-                boxes: vec![
-                    ColourBox::rgb([0, 0, 0], [0, 0, 0]),
-                    ColourBox::rgb([254, 254, 254], [255, 255, 255]),
-                ],
+                boxes: vec![ColourBox::rgb([0, 0, 0], [0, 0, 0]), ColourBox::rgb([254, 254, 254], [255, 255, 255])],
                 exclude: vec![],
             },
         ];
@@ -391,10 +339,7 @@ mod tests {
         let red = ClassDef {
             name: "red".into(),
             space: ColourSpace::Hsv,
-            boxes: vec![ColourBox {
-                min: [340.0, 50.0, 30.0],
-                max: [20.0, 100.0, 100.0],
-            }],
+            boxes: vec![ColourBox { min: [340.0, 50.0, 30.0], max: [20.0, 100.0, 100.0] }],
             exclude: vec![],
         };
         let table = ClassTable::compile(std::slice::from_ref(&red)).unwrap();
@@ -423,10 +368,7 @@ mod tests {
             boxes: vec![ColourBox::rgb([0; 3], [1; 3]); 33],
             exclude: vec![],
         };
-        assert_eq!(
-            ClassTable::compile(&[c]).unwrap_err(),
-            ClassifyError::TooManyBoxes(33)
-        );
+        assert_eq!(ClassTable::compile(&[c]).unwrap_err(), ClassifyError::TooManyBoxes(33));
     }
 
     #[test]

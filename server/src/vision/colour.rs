@@ -22,12 +22,7 @@ pub enum ColourSpace {
 
 impl ColourSpace {
     /// All spaces, in UI order.
-    pub const ALL: [ColourSpace; 4] = [
-        ColourSpace::Rgb,
-        ColourSpace::Hsv,
-        ColourSpace::Yuv,
-        ColourSpace::Lab,
-    ];
+    pub const ALL: [ColourSpace; 4] = [ColourSpace::Rgb, ColourSpace::Hsv, ColourSpace::Yuv, ColourSpace::Lab];
 
     /// Channel names.
     pub fn channels(self) -> [&'static str; 3] {
@@ -77,11 +72,7 @@ impl ColourSpace {
             ColourSpace::Lab => {
                 let lin = |c: f64| {
                     let c = c / 255.0;
-                    if c <= 0.040_45 {
-                        c / 12.92
-                    } else {
-                        ((c + 0.055) / 1.055).powf(2.4)
-                    }
+                    if c <= 0.040_45 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
                 };
                 let (r, g, b) = (lin(r), lin(g), lin(b));
                 let x = (0.412_456_4 * r + 0.357_576_1 * g + 0.180_437_5 * b) / 0.950_47;
@@ -89,11 +80,7 @@ impl ColourSpace {
                 let z = (0.019_333_9 * r + 0.119_192 * g + 0.950_304_1 * b) / 1.088_83;
                 let f = |t: f64| {
                     const D: f64 = 6.0 / 29.0;
-                    if t > D * D * D {
-                        t.cbrt()
-                    } else {
-                        t / (3.0 * D * D) + 4.0 / 29.0
-                    }
+                    if t > D * D * D { t.cbrt() } else { t / (3.0 * D * D) + 4.0 / 29.0 }
                 };
                 let (fx, fy, fz) = (f(x), f(y), f(z));
                 [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
@@ -123,11 +110,7 @@ impl ColourSpace {
             }
             ColourSpace::Yuv => {
                 let (y, u, w) = (v[0], v[1] - 128.0, v[2] - 128.0);
-                [
-                    q(y + 1.402 * w),
-                    q(y - 0.344_136 * u - 0.714_136 * w),
-                    q(y + 1.772 * u),
-                ]
+                [q(y + 1.402 * w), q(y - 0.344_136 * u - 0.714_136 * w), q(y + 1.772 * u)]
             }
             ColourSpace::Lab => {
                 let fy = (v[0] + 16.0) / 116.0;
@@ -135,11 +118,7 @@ impl ColourSpace {
                 let fz = fy - v[2] / 200.0;
                 let finv = |t: f64| {
                     const D: f64 = 6.0 / 29.0;
-                    if t > D {
-                        t * t * t
-                    } else {
-                        3.0 * D * D * (t - 4.0 / 29.0)
-                    }
+                    if t > D { t * t * t } else { 3.0 * D * D * (t - 4.0 / 29.0) }
                 };
                 let (x, y, z) = (finv(fx) * 0.950_47, finv(fy), finv(fz) * 1.088_83);
                 let r = 3.240_454_2 * x - 1.537_138_5 * y - 0.498_531_4 * z;
@@ -147,12 +126,7 @@ impl ColourSpace {
                 let b = 0.055_643_4 * x - 0.204_025_9 * y + 1.057_225_2 * z;
                 let gamma = |c: f64| {
                     let c = c.clamp(0.0, 1.0);
-                    255.0
-                        * if c <= 0.003_130_8 {
-                            12.92 * c
-                        } else {
-                            1.055 * c.powf(1.0 / 2.4) - 0.055
-                        }
+                    255.0 * if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
                 };
                 [q(gamma(r)), q(gamma(g)), q(gamma(b))]
             }
@@ -172,47 +146,15 @@ mod tests {
     fn reference_values() {
         use ColourSpace::*;
         // Lab D65 values from the CIE formulas (as published by Bruce Lindbloom's calculator).
-        assert!(close(
-            Lab.from_rgb([255, 255, 255]),
-            [100.0, 0.0, 0.0],
-            0.01
-        ));
-        assert!(close(
-            Lab.from_rgb([255, 0, 0]),
-            [53.24, 80.09, 67.20],
-            0.02
-        ));
-        assert!(close(
-            Lab.from_rgb([0, 255, 0]),
-            [87.73, -86.18, 83.18],
-            0.02
-        ));
-        assert!(close(
-            Lab.from_rgb([0, 0, 255]),
-            [32.30, 79.19, -107.86],
-            0.02
-        ));
+        assert!(close(Lab.from_rgb([255, 255, 255]), [100.0, 0.0, 0.0], 0.01));
+        assert!(close(Lab.from_rgb([255, 0, 0]), [53.24, 80.09, 67.20], 0.02));
+        assert!(close(Lab.from_rgb([0, 255, 0]), [87.73, -86.18, 83.18], 0.02));
+        assert!(close(Lab.from_rgb([0, 0, 255]), [32.30, 79.19, -107.86], 0.02));
         assert!(close(Hsv.from_rgb([255, 0, 0]), [0.0, 100.0, 100.0], 1e-9));
-        assert!(close(
-            Hsv.from_rgb([0, 128, 128]),
-            [180.0, 100.0, 50.196],
-            0.001
-        ));
-        assert!(close(
-            Hsv.from_rgb([255, 0, 128]),
-            [329.88, 100.0, 100.0],
-            0.01
-        ));
-        assert!(close(
-            Yuv.from_rgb([255, 255, 255]),
-            [255.0, 128.0, 128.0],
-            0.001
-        ));
-        assert!(close(
-            Yuv.from_rgb([255, 0, 0]),
-            [76.245, 84.972, 255.5],
-            0.001
-        ));
+        assert!(close(Hsv.from_rgb([0, 128, 128]), [180.0, 100.0, 50.196], 0.001));
+        assert!(close(Hsv.from_rgb([255, 0, 128]), [329.88, 100.0, 100.0], 0.01));
+        assert!(close(Yuv.from_rgb([255, 255, 255]), [255.0, 128.0, 128.0], 0.001));
+        assert!(close(Yuv.from_rgb([255, 0, 0]), [76.245, 84.972, 255.5], 0.001));
     }
 
     #[test]

@@ -37,10 +37,7 @@ pub enum DewarpModel {
 impl Default for DewarpModel {
     /// The 2020 mirror as its calibration CSV fits it: about `1.70 * exp(0.01323 r)` cm.
     fn default() -> Self {
-        DewarpModel::Exp {
-            a: 1.70,
-            b: 0.01323,
-        }
+        DewarpModel::Exp { a: 1.70, b: 0.01323 }
     }
 }
 
@@ -48,10 +45,9 @@ impl DewarpModel {
     /// Ground distance in cm of a point seen at `radius_px` from the mirror centre.
     pub fn distance_cm(&self, radius_px: f64) -> f64 {
         match self {
-            DewarpModel::Polynomial { coefficients } => coefficients
-                .iter()
-                .rev()
-                .fold(0.0, |acc, &c| acc * radius_px + c),
+            DewarpModel::Polynomial { coefficients } => {
+                coefficients.iter().rev().fold(0.0, |acc, &c| acc * radius_px + c)
+            }
             DewarpModel::Exp { a, b } => a * (b * radius_px).exp(),
             DewarpModel::ExpOffset { a, b, c } => a * (b * radius_px).exp() + c,
             DewarpModel::Tan { a1, a2 } => a1 * (a2 * radius_px).tan(),
@@ -79,28 +75,17 @@ impl DewarpModel {
     /// Checks the parameters are finite and the model is usable; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let finite = |name: &str, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("{name} must be finite"))
-            }
+            if v.is_finite() { Ok(()) } else { Err(format!("{name} must be finite")) }
         };
         match self {
             DewarpModel::Polynomial { coefficients } => {
                 if coefficients.is_empty() || coefficients.len() > 8 {
-                    return Err(format!(
-                        "coefficients: expected 1 to 8 values, got {}",
-                        coefficients.len()
-                    ));
+                    return Err(format!("coefficients: expected 1 to 8 values, got {}", coefficients.len()));
                 }
-                coefficients
-                    .iter()
-                    .try_for_each(|&c| finite("coefficients", c))
+                coefficients.iter().try_for_each(|&c| finite("coefficients", c))
             }
             DewarpModel::Exp { a, b } => finite("a", *a).and(finite("b", *b)),
-            DewarpModel::ExpOffset { a, b, c } => {
-                finite("a", *a).and(finite("b", *b)).and(finite("c", *c))
-            }
+            DewarpModel::ExpOffset { a, b, c } => finite("a", *a).and(finite("b", *b)).and(finite("c", *c)),
             DewarpModel::Tan { a1, a2 } => finite("a1", *a1).and(finite("a2", *a2)),
         }
     }
@@ -112,9 +97,7 @@ mod tests {
 
     #[test]
     fn polynomial_uses_lowest_power_first() {
-        let m = DewarpModel::Polynomial {
-            coefficients: vec![1.0, 2.0, 3.0],
-        };
+        let m = DewarpModel::Polynomial { coefficients: vec![1.0, 2.0, 3.0] };
         assert_eq!(m.distance_cm(2.0), 1.0 + 4.0 + 12.0);
     }
 
@@ -122,9 +105,7 @@ mod tests {
     fn the_2020_ini_model_gives_its_documented_values() {
         // From omicam.ini: 13.8 cm at 140 px, 79.4 cm at 272 px.
         let m = DewarpModel::Polynomial {
-            coefficients: vec![
-                -13.0953, 0.193448, 4.6318e-4, -5.0017e-6, 3.4878e-9, 5.8554e-11,
-            ],
+            coefficients: vec![-13.0953, 0.193448, 4.6318e-4, -5.0017e-6, 3.4878e-9, 5.8554e-11],
         };
         assert!((m.distance_cm(140.0) - 13.8).abs() < 0.1);
         assert!((m.distance_cm(272.0) - 79.4).abs() < 0.1);

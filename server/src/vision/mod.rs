@@ -93,10 +93,7 @@ impl Vision {
         let cfg = config.vision.clone();
         let mut groups: Vec<Group> = Vec::new();
         for (id, c) in cfg.classes.iter().enumerate() {
-            match groups
-                .iter_mut()
-                .find(|g| g.scale == c.downscale && g.robot_mask == c.robot_mask)
-            {
+            match groups.iter_mut().find(|g| g.scale == c.downscale && g.robot_mask == c.robot_mask) {
                 Some(g) => g.class_ids.push(id),
                 None => groups.push(Group {
                     scale: c.downscale,
@@ -137,10 +134,7 @@ impl Vision {
         let mut t = Instant::now();
         let mut lap = |stage: &'static str, timings: &mut Vec<StageTime>| {
             let now = Instant::now();
-            timings.push(StageTime {
-                stage,
-                elapsed_us: now.duration_since(t).as_micros() as u32,
-            });
+            timings.push(StageTime { stage, elapsed_us: now.duration_since(t).as_micros() as u32 });
             t = now;
         };
         let crop = self.cfg.crop.clamped(frame.width, frame.height);
@@ -178,25 +172,13 @@ impl Vision {
             // Threshold in the class's own pixels, so min_area_px always means crop pixels.
             let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
             let blobs = find_blobs(&masks[id], min_area);
-            let round_enough =
-                |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
-            for (rank, b) in blobs
-                .into_iter()
-                .filter(round_enough)
-                .take(class.max_candidates as usize)
-                .enumerate()
-            {
+            let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
+            for (rank, b) in blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).enumerate() {
                 detections.push(self.detection(id as u32, &class.name, rank as u32, &b, s));
             }
         }
         lap("blobs", &mut timings);
-        VisionOutput {
-            view,
-            masks,
-            detections,
-            timings,
-            crop,
-        }
+        VisionOutput { view, masks, detections, timings, crop }
     }
 
     fn detection(&self, class_id: u32, class: &str, rank: u32, b: &Blob, scale: f64) -> Detection {
@@ -224,11 +206,7 @@ impl Vision {
 /// Rebuilt when the crop size changes; a config change builds a new `Vision`.
 fn ensure_spans(g: &mut Group, cfg: &VisionConfig, view_size: [u32; 2]) {
     if g.spans.as_ref().is_none_or(|(size, _)| *size != view_size) {
-        let inner = if g.robot_mask {
-            cfg.robot_mask_radius_px
-        } else {
-            0.0
-        };
+        let inner = if g.robot_mask { cfg.robot_mask_radius_px } else { 0.0 };
         let c = cfg.mirror_centre_px;
         let spans = if g.scale == 1.0 {
             RowSpans::annulus(view_size[0], view_size[1], c, cfg.mirror_radius_px, inner)

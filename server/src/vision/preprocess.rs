@@ -14,10 +14,7 @@ pub struct RowSpans {
 impl RowSpans {
     /// Builds spans from a function giving the spans of row `y` (used by tests and odd masks).
     pub fn from_fn(width: u32, height: u32, f: impl Fn(u32, u32) -> Vec<(u32, u32)>) -> Self {
-        Self {
-            width,
-            rows: (0..height).map(|y| f(width, y)).collect(),
-        }
+        Self { width, rows: (0..height).map(|y| f(width, y)).collect() }
     }
 
     /// Every pixel of a `width x height` image.
@@ -27,13 +24,7 @@ impl RowSpans {
 
     /// Pixels within `outer_px` of `centre` and beyond `inner_px` of it (pixel (x, y) sits at
     /// (x, y), as in OpenCV, the same frame blob centroids use).
-    pub fn annulus(
-        width: u32,
-        height: u32,
-        centre: [f64; 2],
-        outer_px: f64,
-        inner_px: f64,
-    ) -> Self {
+    pub fn annulus(width: u32, height: u32, centre: [f64; 2], outer_px: f64, inner_px: f64) -> Self {
         let interval = |y: u32, r: f64| -> Option<(f64, f64)> {
             let dy = f64::from(y) - centre[1];
             let h = r * r - dy * dy;
@@ -73,11 +64,7 @@ impl RowSpans {
 
     /// Number of pixels covered.
     pub fn pixel_count(&self) -> u64 {
-        self.rows
-            .iter()
-            .flatten()
-            .map(|(a, b)| u64::from(b - a))
-            .sum()
+        self.rows.iter().flatten().map(|(a, b)| u64::from(b - a)).sum()
     }
 
     /// Image width the spans were built for.

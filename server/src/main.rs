@@ -214,6 +214,12 @@ fn detect(
     let frame = source::decode_image_file(image)?;
     let mut vision = omicam::vision::Vision::new(&cfg)?;
     let out = vision.process(&frame);
+    if out.crop != cfg.vision.crop {
+        eprintln!(
+            "note: vision.crop {:?} does not fit the {}x{} image; used {:?} (set the crop to the whole image for pre-cropped frames)",
+            cfg.vision.crop, frame.width, frame.height, out.crop
+        );
+    }
     let [ox, oy] = [f64::from(out.crop.x), f64::from(out.crop.y)];
     let dets: Vec<serde_json::Value> = out
         .detections

@@ -86,6 +86,10 @@ pub struct ClassConfig {
     /// Optional, default 0. A ball seen near the mirror edge stretches, so keep it modest.
     #[serde(default)]
     pub min_roundness: f64,
+    /// Merge components whose boxes are within this many crop pixels (a keeper splits a goal
+    /// in two). Optional, default 0 = off.
+    #[serde(default)]
+    pub merge_within_px: f64,
     /// How many ranked candidates to report.
     #[serde(default = "default_candidates")]
     pub max_candidates: u32,
@@ -242,6 +246,12 @@ impl Config {
             if parse_hex_colour(&c.colour).is_none() {
                 bad(format!("vision.classes[{i}].colour"), format!("expected `#rrggbb`, got `{}`", c.colour));
             }
+            if !(c.merge_within_px >= 0.0 && c.merge_within_px.is_finite()) {
+                bad(
+                    format!("vision.classes[{i}].merge_within_px"),
+                    format!("expected 0 or more, got {}", c.merge_within_px),
+                );
+            }
             if !(0.0..=1.0).contains(&c.min_roundness) {
                 bad(format!("vision.classes[{i}].min_roundness"), format!("expected 0 to 1, got {}", c.min_roundness));
             }
@@ -338,6 +348,26 @@ mod tests {
         assert!(fields.contains(&"stream.jpeg_quality"), "{fields:?}");
         assert!(fields.contains(&"vision.classes[1].colour"), "{fields:?}");
         assert!(fields.iter().any(|f| f.starts_with("stream.masks[")), "{fields:?}");
+    }
+
+    #[test]
+    fn classes_in_other_spaces_parse_and_out_of_range_values_are_named() {
+        let hsv = r##"
+[[vision.classes]]
+name = "red_ball"
+colour = "#ff0000"
+blobs = true
+space = "hsv"
+boxes = [{ min = [340, 50, 30], max = [20, 100, 100] }]
+exclude = [{ min = [0, 50, 90], max = [10, 60, 100] }]
+"##;
+        let text = format!("{DEFAULT_CONFIG_TOML}{hsv}");
+        let cfg = Config::from_toml_str(&text, "hsv.toml").unwrap();
+        let c = cfg.vision.classes.last().unwrap();
+        assert_eq!((c.space, c.exclude.len()), (ColourSpace::Hsv, 1));
+        let bad = text.replace("max = [20, 100, 100]", "max = [20, 100, 140]");
+        let err = Config::from_toml_str(&bad, "hsv.toml").unwrap_err().to_string();
+        assert!(err.contains("vision.classes[4].boxes[0]") && err.contains("value 140 is outside 0 to 100"), "{err}");
     }
 
     #[test]

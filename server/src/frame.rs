@@ -37,14 +37,15 @@ impl RgbImage {
     /// Copies the rectangle (clamped to the image) into a new image.
     pub fn crop(&self, rect: CropRect) -> RgbImage {
         let rect = rect.clamped(self.width, self.height);
-        let mut out = RgbImage::new(rect.width, rect.height);
         let src_stride = self.width as usize * 3;
         let dst_stride = rect.width as usize * 3;
+        // Appending rows avoids zero-filling a buffer that is overwritten at once.
+        let mut data = Vec::with_capacity(dst_stride * rect.height as usize);
         for row in 0..rect.height as usize {
             let s = (rect.y as usize + row) * src_stride + rect.x as usize * 3;
-            out.data[row * dst_stride..(row + 1) * dst_stride].copy_from_slice(&self.data[s..s + dst_stride]);
+            data.extend_from_slice(&self.data[s..s + dst_stride]);
         }
-        out
+        RgbImage { width: rect.width, height: rect.height, data }
     }
 
     /// Nearest-neighbour downscale by `factor` with OpenCV's `INTER_NEAREST` semantics

@@ -57,6 +57,36 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
+/// Index of the first non-zero byte at or after `from`. Masks are mostly empty, so zero bytes
+/// are skipped eight at a time.
+#[inline]
+fn next_set(row: &[u8], from: usize) -> Option<usize> {
+    let mut x = from;
+    while x + 8 <= row.len() {
+        let word = u64::from_le_bytes([
+            row[x],
+            row[x + 1],
+            row[x + 2],
+            row[x + 3],
+            row[x + 4],
+            row[x + 5],
+            row[x + 6],
+            row[x + 7],
+        ]);
+        if word != 0 {
+            return Some(x + (word.trailing_zeros() / 8) as usize);
+        }
+        x += 8;
+    }
+    row[x..].iter().position(|&v| v != 0).map(|off| x + off)
+}
+
+/// Index of the first zero byte at or after `from`, or the row length.
+#[inline]
+fn next_clear(row: &[u8], from: usize) -> usize {
+    row[from..].iter().position(|&v| v == 0).map_or(row.len(), |off| from + off)
+}
+
 /// All components of `mask` with at least `min_area_px` pixels, largest first.
 pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
     let (w, h) = (mask.width as usize, mask.height as usize);
@@ -70,13 +100,12 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
         // The previous row's runs, scanned with a moving cursor since both rows are sorted by x.
         let mut cursor = prev_start;
         while x < w {
-            // Skip zeros quickly.
-            match row[x..].iter().position(|&v| v != 0) {
+            match next_set(row, x) {
                 None => break,
-                Some(off) => x += off,
+                Some(at) => x = at,
             }
             let x0 = x;
-            x += row[x..].iter().position(|&v| v == 0).unwrap_or(w - x);
+            x = next_clear(row, x);
             let x1 = x;
             let label = parent.len() as u32;
             parent.push(label);
@@ -145,6 +174,62 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
         .collect();
     blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px).then(a.bbox[1].cmp(&b.bbox[1])).then(a.bbox[0].cmp(&b.bbox[0])));
     blobs
+}
+
+/// Gap in pixels between two bounding boxes (0 when they touch or overlap).
+fn bbox_gap(a: &[u32; 4], b: &[u32; 4]) -> f64 {
+    let axis = |a0: u32, al: u32, b0: u32, bl: u32| -> f64 {
+        let (a1, b1) = (i64::from(a0) + i64::from(al), i64::from(b0) + i64::from(bl));
+        (i64::from(b0) - a1).max(i64::from(a0) - b1).max(0) as f64
+    };
+    axis(a[0], a[2], b[0], b[2]).hypot(axis(a[1], a[3], b[1], b[3]))
+}
+
+/// Merges components whose boxes are within `gap_px` of each other (a goalkeeper in front of
+/// a goal splits it in two), combining area, box, centroid and moments exactly; largest first.
+pub fn merge_nearby(mut blobs: Vec<Blob>, gap_px: f64) -> Vec<Blob> {
+    if gap_px <= 0.0 {
+        return blobs;
+    }
+    let mut merged = true;
+    while merged {
+        merged = false;
+        'outer: for i in 0..blobs.len() {
+            for j in i + 1..blobs.len() {
+                if bbox_gap(&blobs[i].bbox, &blobs[j].bbox) <= gap_px {
+                    let b = blobs.swap_remove(j);
+                    let a = &mut blobs[i];
+                    *a = combine(a, &b);
+                    merged = true;
+                    break 'outer;
+                }
+            }
+        }
+    }
+    blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
+    blobs
+}
+
+fn combine(a: &Blob, b: &Blob) -> Blob {
+    let (na, nb) = (f64::from(a.area_px), f64::from(b.area_px));
+    let n = na + nb;
+    let c = [(a.centroid[0] * na + b.centroid[0] * nb) / n, (a.centroid[1] * na + b.centroid[1] * nb) / n];
+    // Parallel-axis theorem: each part's moments about the combined centroid.
+    let part = |blob: &Blob, w: f64| {
+        let (dx, dy) = (blob.centroid[0] - c[0], blob.centroid[1] - c[1]);
+        [w * (blob.moments[0] + dx * dx), w * (blob.moments[1] + dx * dy), w * (blob.moments[2] + dy * dy)]
+    };
+    let (pa, pb) = (part(a, na), part(b, nb));
+    let x0 = a.bbox[0].min(b.bbox[0]);
+    let y0 = a.bbox[1].min(b.bbox[1]);
+    let x1 = (a.bbox[0] + a.bbox[2]).max(b.bbox[0] + b.bbox[2]);
+    let y1 = (a.bbox[1] + a.bbox[3]).max(b.bbox[1] + b.bbox[3]);
+    Blob {
+        area_px: a.area_px + b.area_px,
+        bbox: [x0, y0, x1 - x0, y1 - y0],
+        centroid: c,
+        moments: [(pa[0] + pb[0]) / n, (pa[1] + pb[1]) / n, (pa[2] + pb[2]) / n],
+    }
 }
 
 #[cfg(test)]
@@ -224,6 +309,42 @@ mod tests {
                 prop_assert!((g.2[0] - w.2[0]).abs() < 1e-9 && (g.2[1] - w.2[1]).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn merging_two_halves_equals_the_whole() {
+        // A 20x10 bar split by a 4-pixel gap (a keeper), merged, equals the bar minus the gap.
+        let mut split = Mask::new(30, 12);
+        for y in 1..11 {
+            for x in 2..24 {
+                if !(10..14).contains(&x) {
+                    split.data[y * 30 + x] = 255;
+                }
+            }
+        }
+        let parts = find_blobs(&split, 1);
+        assert_eq!(parts.len(), 2);
+        assert_eq!(merge_nearby(parts.clone(), 3.0).len(), 2, "a 4 px gap is not within 3 px");
+        let merged = merge_nearby(parts, 4.0);
+        assert_eq!(merged.len(), 1);
+        // Same statistics as labelling both halves as one component.
+        let mut reference = 0u32;
+        let (mut sx, mut sy, mut sxx) = (0.0, 0.0, 0.0);
+        for (i, &v) in split.data.iter().enumerate() {
+            if v != 0 {
+                let (x, y) = ((i % 30) as f64, (i / 30) as f64);
+                reference += 1;
+                sx += x;
+                sy += y;
+                sxx += x * x;
+            }
+        }
+        let m = &merged[0];
+        let n = f64::from(reference);
+        assert_eq!(m.area_px, reference);
+        assert_eq!(m.bbox, [2, 1, 22, 10]);
+        assert!((m.centroid[0] - sx / n).abs() < 1e-9 && (m.centroid[1] - sy / n).abs() < 1e-9);
+        assert!((m.moments[0] - (sxx / n - (sx / n).powi(2))).abs() < 1e-9);
     }
 
     #[test]

@@ -101,6 +101,7 @@ pub struct ClassTable {
     /// Classes decided by the cube (non-RGB), bit k = class k.
     cube_classes: u32,
     cube: Option<std::sync::Arc<Vec<u16>>>,
+    small: Option<SmallTables>,
 }
 
 /// The RGB cube cell of a colour, and the colour a cell stands for (its lowest member).
@@ -200,7 +201,8 @@ impl ClassTable {
             }
             std::sync::Arc::new(cube)
         });
-        Ok(Self { channel, class_in, class_ex, cube_classes, cube })
+        let small = (cube.is_none() && next <= 8).then(|| SmallTables::new(&channel, &class_in, &class_ex));
+        Ok(Self { channel, class_in, class_ex, cube_classes, cube, small })
     }
 
     /// Number of classes compiled.
@@ -233,33 +235,81 @@ impl ClassTable {
                 m.data.fill(0);
             }
         }
-        let [tr, tg, tb] = &self.channel;
-        let separable_only = self.cube.is_none() && self.class_ex.iter().all(|&e| e == 0);
-        for y in 0..h {
+        match &self.small {
+            Some(small) => classify_small(small, image, spans, out),
+            None => self.classify_general(image, spans, out),
+        }
+    }
+
+    fn classify_general(&self, image: &RgbImage, spans: &RowSpans, out: &mut [Mask]) {
+        let w = image.width as usize;
+        for y in 0..image.height as usize {
             let row = &image.data[y * w * 3..(y + 1) * w * 3];
             for &(x0, x1) in spans.row(y) {
-                for x in x0 as usize..x1 as usize {
-                    let p = &row[x * 3..x * 3 + 3];
-                    let bits = if separable_only {
-                        // Fast path: no excludes, no cube; skip pixels in no box at all.
-                        let m = tr[p[0] as usize] & tg[p[1] as usize] & tb[p[2] as usize];
-                        if m == 0 {
-                            continue;
-                        }
-                        let mut bits = 0;
-                        for (k, &inc) in self.class_in.iter().enumerate() {
-                            bits |= u32::from(m & inc != 0) << k;
-                        }
-                        bits
-                    } else {
-                        self.classes_of([p[0], p[1], p[2]])
-                    };
-                    let mut rest = bits;
+                let (x0, x1) = (x0 as usize, x1 as usize);
+                for (i, p) in row[x0 * 3..x1 * 3].chunks_exact(3).enumerate() {
+                    let mut rest = self.classes_of([p[0], p[1], p[2]]);
                     while rest != 0 {
                         let k = rest.trailing_zeros() as usize;
-                        out[k].data[y * w + x] = 255;
+                        out[k].data[y * w + x0 + i] = 255;
                         rest &= rest - 1;
                     }
+                }
+            }
+        }
+    }
+}
+
+/// The common case, at most 8 RGB boxes and no cube: byte tables, and one lookup from the
+/// set of boxes a pixel is in to its classes (includes and excludes resolved in advance).
+#[derive(Debug, Clone)]
+struct SmallTables {
+    channel: [[u8; 256]; 3],
+    classes_of_boxes: [u16; 256],
+}
+
+impl SmallTables {
+    fn new(channel: &[[u32; 256]; 3], class_in: &[u32], class_ex: &[u32]) -> Self {
+        let mut small = [[0u8; 256]; 3];
+        for (s, c) in small.iter_mut().zip(channel) {
+            for (d, &v) in s.iter_mut().zip(c) {
+                *d = v as u8;
+            }
+        }
+        let mut classes_of_boxes = [0u16; 256];
+        for (boxes, classes) in classes_of_boxes.iter_mut().enumerate() {
+            for (k, (&inc, &exc)) in class_in.iter().zip(class_ex).enumerate() {
+                let b = boxes as u32;
+                if b & inc != 0 && b & exc == 0 {
+                    *classes |= 1 << k;
+                }
+            }
+        }
+        Self { channel: small, classes_of_boxes }
+    }
+}
+
+fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, out: &mut [Mask]) {
+    let [tr, tg, tb] = &t.channel;
+    let w = image.width as usize;
+    for y in 0..image.height as usize {
+        let row = &image.data[y * w * 3..(y + 1) * w * 3];
+        for &(x0, x1) in spans.row(y) {
+            let (x0, x1) = (x0 as usize, x1 as usize);
+            let base = y * w + x0;
+            for (i, p) in row[x0 * 3..x1 * 3].chunks_exact(3).enumerate() {
+                let boxes = tr[p[0] as usize] & tg[p[1] as usize] & tb[p[2] as usize];
+                // Most pixels (grass) are in no box: one test and on.
+                if boxes == 0 {
+                    continue;
+                }
+                let mut rest = t.classes_of_boxes[boxes as usize];
+                while rest != 0 {
+                    let k = rest.trailing_zeros() as usize;
+                    if let Some(px) = out.get_mut(k).and_then(|m| m.data.get_mut(base + i)) {
+                        *px = 255;
+                    }
+                    rest &= rest - 1;
                 }
             }
         }
@@ -299,6 +349,32 @@ mod tests {
                         for (k, c) in classes.iter().enumerate() {
                             prop_assert_eq!(got >> k & 1 == 1, c.contains([r, g, b]), "class {} ({:?}) at {:?}", k, c.space, [r, g, b]);
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(40))]
+        /// `classify` (byte-table fast path or general path) writes exactly the pixels whose
+        /// colour `classes_of` puts in each class.
+        #[test]
+        fn classify_matches_classes_of(classes in proptest::collection::vec(arb_class(), 1..4), seed in any::<u32>()) {
+            let table = ClassTable::compile(&classes).unwrap();
+            let (w, h) = (37u32, 23u32);
+            let mut s = seed | 1;
+            let data = (0..w * h * 3).map(|_| { s ^= s << 13; s ^= s >> 17; s ^= s << 5; (s >> 24) as u8 }).collect();
+            let img = RgbImage::from_raw(w, h, data).unwrap();
+            let spans = RowSpans::annulus(w, h, [18.0, 11.0], 14.0, 3.0);
+            let mut out = Vec::new();
+            table.classify(&img, &spans, &mut out);
+            for y in 0..h {
+                for x in 0..w {
+                    let inside = spans.row(y as usize).iter().any(|&(a, b)| x >= a && x < b);
+                    let bits = if inside { table.classes_of(img.pixel(x, y)) } else { 0 };
+                    for (k, m) in out.iter().enumerate() {
+                        prop_assert_eq!(m.data[(y * w + x) as usize] != 0, bits >> k & 1 == 1);
                     }
                 }
             }

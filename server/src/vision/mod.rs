@@ -14,7 +14,7 @@ mod preprocess;
 
 use std::time::Instant;
 
-pub use blobs::{Blob, find_blobs};
+pub use blobs::{Blob, find_blobs, merge_nearby};
 pub use classify::{ClassDef, ClassTable, ClassifyError, ColourBox, MAX_BOXES, MAX_CLASSES};
 pub use colour::ColourSpace;
 pub use dewarp::DewarpModel;
@@ -74,10 +74,11 @@ pub struct VisionOutput {
 #[derive(Debug, Clone)]
 struct Group {
     scale: f64,
-    robot_mask: bool,
     class_ids: Vec<usize>,
     table: ClassTable,
-    spans: Option<([u32; 2], RowSpans)>,
+    /// For the crop size they were built for: pixels classified, and (when only some classes
+    /// of the group mask the robot) the robot disc to clear from those classes.
+    spans: Option<([u32; 2], RowSpans, Option<RowSpans>)>,
 }
 
 /// A config compiled for fast per-frame use.
@@ -93,11 +94,10 @@ impl Vision {
         let cfg = config.vision.clone();
         let mut groups: Vec<Group> = Vec::new();
         for (id, c) in cfg.classes.iter().enumerate() {
-            match groups.iter_mut().find(|g| g.scale == c.downscale && g.robot_mask == c.robot_mask) {
+            match groups.iter_mut().find(|g| g.scale == c.downscale) {
                 Some(g) => g.class_ids.push(id),
                 None => groups.push(Group {
                     scale: c.downscale,
-                    robot_mask: c.robot_mask,
                     class_ids: vec![id],
                     table: ClassTable::compile(&[])?,
                     spans: None,
@@ -155,10 +155,22 @@ impl Vision {
                 }
             };
             ensure_spans(g, &self.cfg, [view.width, view.height]);
-            let Some((_, spans)) = &g.spans else { continue };
+            let Some((_, spans, robot)) = &g.spans else { continue };
             let mut out = Vec::new();
+            // One pass for the whole group, then the robot disc cleared from the classes that
+            // mask it: cheaper than a second pass over the frame.
             g.table.classify(img, spans, &mut out);
-            for (&id, m) in g.class_ids.iter().zip(out) {
+            for (&id, mut m) in g.class_ids.iter().zip(out) {
+                if let Some(robot) = robot
+                    && self.cfg.classes[id].robot_mask
+                {
+                    let w = m.width as usize;
+                    for y in 0..m.height as usize {
+                        for &(a, b) in robot.row(y) {
+                            m.data[y * w + a as usize..y * w + b as usize].fill(0);
+                        }
+                    }
+                }
                 masks[id] = m;
             }
         }
@@ -171,7 +183,7 @@ impl Vision {
             let s = class.downscale;
             // Threshold in the class's own pixels, so min_area_px always means crop pixels.
             let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
-            let blobs = find_blobs(&masks[id], min_area);
+            let blobs = merge_nearby(find_blobs(&masks[id], min_area), class.merge_within_px * s);
             let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
             for (rank, b) in blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).enumerate() {
                 detections.push(self.detection(id as u32, &class.name, rank as u32, &b, s));
@@ -202,40 +214,51 @@ impl Vision {
     }
 }
 
-/// The pixels a group looks at: inside the mirror and, if it masks the robot, outside the body.
+/// Builds a group's spans: the pixels it classifies (inside the mirror; outside the robot if
+/// every class of the group masks it) and, if only some do, the robot disc to clear.
 /// Rebuilt when the crop size changes; a config change builds a new `Vision`.
 fn ensure_spans(g: &mut Group, cfg: &VisionConfig, view_size: [u32; 2]) {
-    if g.spans.as_ref().is_none_or(|(size, _)| *size != view_size) {
-        let inner = if g.robot_mask { cfg.robot_mask_radius_px } else { 0.0 };
-        let c = cfg.mirror_centre_px;
-        let spans = if g.scale == 1.0 {
-            RowSpans::annulus(view_size[0], view_size[1], c, cfg.mirror_radius_px, inner)
-        } else {
-            // A downscaled pixel is looked at when the crop pixel it samples is.
-            let (w, h) = scaled_dims(view_size[0], view_size[1], g.scale);
-            let (r2_out, r2_in) = (cfg.mirror_radius_px.powi(2), inner.powi(2));
-            RowSpans::from_fn(w, h, |w, y| {
-                let sy = source_index(y, g.scale, view_size[1]) as f64 - c[1];
-                let mut spans = Vec::new();
-                let mut open: Option<u32> = None;
-                for x in 0..=w {
-                    let inside = x < w && {
-                        let sx = source_index(x, g.scale, view_size[0]) as f64 - c[0];
-                        let d2 = sx * sx + sy * sy;
-                        d2 < r2_out && d2 > r2_in
-                    };
-                    match (inside, open) {
-                        (true, None) => open = Some(x),
-                        (false, Some(x0)) => {
-                            spans.push((x0, x));
-                            open = None;
-                        }
-                        _ => {}
-                    }
-                }
-                spans
-            })
-        };
-        g.spans = Some((view_size, spans));
+    if g.spans.as_ref().is_none_or(|(size, _, _)| *size != view_size) {
+        let masked: Vec<bool> = g.class_ids.iter().map(|&i| cfg.classes[i].robot_mask).collect();
+        let (outer, robot) = (cfg.mirror_radius_px, cfg.robot_mask_radius_px);
+        let all = masked.iter().all(|&m| m);
+        let any = masked.iter().any(|&m| m);
+        let spans = region(g.scale, view_size, cfg.mirror_centre_px, outer, if all { robot } else { -1.0 });
+        // Pixels at exactly the robot radius count as robot (the annulus excludes d == inner).
+        let clear =
+            (any && !all).then(|| region(g.scale, view_size, cfg.mirror_centre_px, robot.min(outer) + 1e-9, -1.0));
+        g.spans = Some((view_size, spans, clear));
     }
+}
+
+/// Pixels of a crop of `view_size`, downscaled by `scale`, whose sampled crop pixel lies at a
+/// distance d from `centre` with `inner < d < outer` (a negative `inner` means no hole).
+fn region(scale: f64, view_size: [u32; 2], c: [f64; 2], outer: f64, inner: f64) -> RowSpans {
+    if scale == 1.0 {
+        return RowSpans::annulus(view_size[0], view_size[1], c, outer, inner);
+    }
+    let (w, h) = scaled_dims(view_size[0], view_size[1], scale);
+    let r2_out = outer * outer;
+    let r2_in = if inner < 0.0 { -1.0 } else { inner * inner };
+    RowSpans::from_fn(w, h, |w, y| {
+        let sy = source_index(y, scale, view_size[1]) as f64 - c[1];
+        let mut spans = Vec::new();
+        let mut open: Option<u32> = None;
+        for x in 0..=w {
+            let inside = x < w && {
+                let sx = source_index(x, scale, view_size[0]) as f64 - c[0];
+                let d2 = sx * sx + sy * sy;
+                d2 < r2_out && d2 > r2_in
+            };
+            match (inside, open) {
+                (true, None) => open = Some(x),
+                (false, Some(x0)) => {
+                    spans.push((x0, x));
+                    open = None;
+                }
+                _ => {}
+            }
+        }
+        spans
+    })
 }

@@ -45,7 +45,8 @@ impl RowSpans {
                 return vec![];
             };
             let (x0, x1) = to_px(a, b);
-            let spans = match interval(y, inner_px) {
+            let hole = if inner_px > 0.0 { interval(y, inner_px) } else { None };
+            let spans = match hole {
                 Some((ia, ib)) => {
                     let (i0, i1) = to_px(ia, ib);
                     vec![(x0, i0.max(x0)), (i1.min(x1), x1)]

@@ -18,6 +18,7 @@ pub mod debug_images;
 pub mod frame;
 pub mod ini;
 pub mod jpeg;
+pub mod logging;
 pub mod net;
 pub mod source;
 pub mod vision;

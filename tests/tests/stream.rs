@@ -43,7 +43,8 @@ async fn thirty_frames_arrive_in_order_and_decode() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_client_does_not_slow_another() {
     let _serial = serial().await;
-    let server = start_server(30.0);
+    // 15 fps leaves this 2-core machine headroom, so the test sees the stall, not the CPU.
+    let server = start_server(15.0);
     // Client A handshakes, then never reads: its socket buffers fill and its sends block.
     let tcp = TcpStream::connect(server.addr()).await.unwrap();
     let mut stalled = Framed::new(tcp, EnvelopeCodec::default());
@@ -59,7 +60,7 @@ async fn a_stalled_client_does_not_slow_another() {
     let mut server_fps = 0.0;
     let mut first = None;
     let mut last = 0;
-    while start.elapsed() < Duration::from_secs(2) {
+    while start.elapsed() < Duration::from_secs(3) {
         let f = client.next_frame().await.unwrap();
         first.get_or_insert(f.frame_number);
         last = f.frame_number;
@@ -68,7 +69,7 @@ async fn a_stalled_client_does_not_slow_another() {
     }
     let received_fps = f64::from(n) / start.elapsed().as_secs_f64();
     let produced = last - first.unwrap() + 1;
-    assert!(server_fps > 20.0, "the frame loop keeps its rate with a stalled client: {server_fps:.1} fps");
+    assert!(server_fps > 12.0, "the frame loop keeps its rate with a stalled client: {server_fps:.1} fps");
     assert!(
         received_fps > 0.8 * f64::from(server_fps),
         "the healthy client gets {received_fps:.1} fps of the server's {server_fps:.1}"

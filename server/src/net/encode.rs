@@ -150,7 +150,12 @@ pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &Encod
     let n = frame.frame_number;
     let jpeg = if params.send_jpeg {
         cache.get_or_encode(Key::Jpeg { frame: n, quality: params.jpeg_quality, w, h }, || {
-            let img = view.resize_nearest(w, h);
+            // At scale 1 (the default) encode the view itself: no copy on the per-client path.
+            let img = if (w, h) == (view.width, view.height) {
+                std::borrow::Cow::Borrowed(view)
+            } else {
+                std::borrow::Cow::Owned(view.resize_nearest(w, h))
+            };
             match default_codec().encode(&img, params.jpeg_quality) {
                 Ok(b) => b.into(),
                 Err(e) => {
@@ -168,7 +173,12 @@ pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &Encod
         .filter_map(|&class| {
             let m = frame.vision.masks.get(class as usize)?;
             let zlib = cache.get_or_encode(Key::Mask { frame: n, class, w, h }, || {
-                omicam_protocol::mask::encode_mask(&m.resize_nearest(w, h).data, w, h).into()
+                let pixels = if (w, h) == (m.width, m.height) {
+                    std::borrow::Cow::Borrowed(&m.data)
+                } else {
+                    std::borrow::Cow::Owned(m.resize_nearest(w, h).data)
+                };
+                omicam_protocol::mask::encode_mask(&pixels, w, h).into()
             });
             Some(pb::Mask { class_id: class, zlib, width: w, height: h })
         })

@@ -46,7 +46,7 @@ impl OmicontrolApp {
     /// connects to it: the one-command demo.
     pub fn start_demo(&mut self, ctx: &egui::Context) -> std::io::Result<SocketAddr> {
         let source =
-            omicam::source::open(&omicam::source::SourceSpec::Synthetic, 30.0).map_err(std::io::Error::other)?;
+            omicam::source::open(&omicam::source::SourceSpec::Synthetic(None), None).map_err(std::io::Error::other)?;
         let mut cfg = omicam::config::Config::default();
         cfg.server.robot_name = "demo (synthetic camera)".into();
         let server = EmbeddedServer::start(cfg, source, SocketAddr::from(([127, 0, 0, 1], 0)))?;

@@ -63,17 +63,8 @@ impl RecentRobots {
 }
 
 fn save_atomic(path: &Path, addresses: &[String]) -> std::io::Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let tmp = path.with_extension("json.tmp");
-    {
-        use std::io::Write;
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(serde_json::to_string_pretty(addresses).unwrap_or_default().as_bytes())?;
-        f.sync_all()?;
-    }
-    std::fs::rename(tmp, path)
+    let text = serde_json::to_string_pretty(addresses).map_err(std::io::Error::other)?;
+    omicam::atomic_file::write(path, text.as_bytes())
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use omicam::jpeg::all_codecs;
 use omicam::source::{SyntheticCamera, decode_image_file};
 
 fn inputs() -> Vec<(&'static str, RgbImage)> {
-    let mut v = vec![("synthetic-1280x720", SyntheticCamera::new(30.0).render(0))];
+    let mut v = vec![("synthetic-1280x720", SyntheticCamera::new(30.0).render(0).0)];
     let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/omicron-2020/real/frame1.jpg");
     match decode_image_file(&real) {
         Ok(img) => v.push(("real-frame1-1280x720", img)),

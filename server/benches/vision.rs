@@ -8,7 +8,7 @@ use omicam::source::{SyntheticCamera, decode_image_file};
 use omicam::vision::{Vision, find_blobs};
 
 fn cases() -> Vec<(String, Config, omicam::frame::RgbImage)> {
-    let mut v = vec![("synthetic-1280x720".to_string(), Config::default(), SyntheticCamera::new(30.0).render(0))];
+    let mut v = vec![("synthetic-1280x720".to_string(), Config::default(), SyntheticCamera::new(30.0).render(0).0)];
     let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/omicron-2020");
     match (std::fs::read_to_string(data.join("config/omicam.ini")), decode_image_file(&data.join("real/frame8.jpg"))) {
         (Ok(ini), Ok(img)) => {

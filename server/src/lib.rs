@@ -9,12 +9,14 @@
 //! config), and the frame loop never waits for the network: a slow client misses frames, it
 //! never slows capture or another client.
 
+pub mod atomic_file;
 pub mod bench;
 pub mod client;
 pub mod config;
 pub mod coords;
 pub mod core;
 pub mod debug_images;
+pub mod field;
 pub mod frame;
 pub mod ini;
 pub mod jpeg;
@@ -23,3 +25,4 @@ pub mod net;
 pub mod source;
 pub mod vision;
 pub mod watch;
+pub mod world;

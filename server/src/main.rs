@@ -13,6 +13,8 @@ use omicam::core::{ConfigStore, Core};
 use omicam::source::{self, SourceSpec};
 use tokio_util::sync::CancellationToken;
 
+mod cli;
+
 /// Vision server for RoboCup robots with an omnidirectional mirror camera.
 #[derive(Parser)]
 #[command(name = "omicam", version, about, long_about = None)]
@@ -31,16 +33,17 @@ enum Command {
         /// Config file (TOML); defaults to the built-in assets/omicam.toml.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Camera: `synthetic` (built-in renderer), `image:PATH` (one image, looped),
-        /// `dir:PATH` (sorted images, looped) or `mjpeg:PATH` (concatenated JPEGs, looped).
+        /// Camera: `synthetic` (the `match-like` scene, looped), `synthetic:SCENE` (a built-in
+        /// scene name or a scene TOML), `image:PATH` (one image, looped), `dir:PATH` (sorted
+        /// images, looped) or `mjpeg:PATH` (concatenated JPEGs, looped).
         #[arg(long, default_value = "synthetic")]
         source: String,
         /// Address to listen on; overrides `server.listen` in the config (default 0.0.0.0:42708).
         #[arg(long)]
         listen: Option<SocketAddr>,
-        /// Frame rate of file and synthetic sources.
-        #[arg(long, default_value_t = 30.0)]
-        fps: f64,
+        /// Frame rate of file sources (default 30) and synthetic scenes (default: the scene's).
+        #[arg(long)]
+        fps: Option<f64>,
     },
     /// Connect to a server, receive and decode frames, print per-frame lines or a JSON summary.
     Watch {
@@ -97,6 +100,41 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render one frame of a synthetic scene and write its ground truth.
+    Render {
+        /// Built-in scene (centre-still, lap, match-like, kidnap) or a scene TOML file.
+        #[arg(long)]
+        scene: String,
+        /// Frame of the scene's trajectory (default 0).
+        #[arg(long, conflicts_with = "pose")]
+        frame: Option<u64>,
+        /// Place the robot at X,Y,HEADING (cm, cm, degrees) on the scene's field instead.
+        #[arg(long, allow_hyphen_values = true)]
+        pose: Option<String>,
+        /// Output image (.png or .jpg).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write the ground truth as JSON here.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Rays for the true line points in the truth file.
+        #[arg(long, default_value_t = 64)]
+        rays: usize,
+    },
+    /// Show a field (preset, field TOML or 2020 .ff), export it as .ff or compare it with one.
+    Field {
+        /// Preset (international, australian, superteam, msl), field TOML, or a .ff file.
+        field: String,
+        /// Write the field rasterised at 1 cm as a 2020 .ff file.
+        #[arg(long)]
+        ff_out: Option<PathBuf>,
+        /// Compare the field with a .ff file cell by cell.
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Convert a 2020 Omicam `omicam.ini` into this project's TOML config (printed to stdout).
     ImportIni {
         /// The INI file.
@@ -127,6 +165,16 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench { source, config, frames, threads, json } => {
             bench(&source, config.as_deref(), frames, threads, json)
+        }
+        Command::Render { scene, frame, pose, out, truth, rays } => {
+            let placement = match pose {
+                Some(p) => cli::render::Placement::Pose(cli::render::parse_pose(&p)?),
+                None => cli::render::Placement::Frame(frame.unwrap_or(0)),
+            };
+            cli::render::run(&scene, placement, &out, truth.as_deref(), rays)
+        }
+        Command::Field { field, ff_out, compare, json } => {
+            cli::field::run(&field, ff_out.as_deref(), compare.as_deref(), json)
         }
         Command::ImportIni { ini } => {
             let text = std::fs::read_to_string(&ini).with_context(|| format!("cannot read {}", ini.display()))?;
@@ -269,7 +317,7 @@ fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads:
     }
     let cfg = load_config(config)?;
     let spec: SourceSpec = source.parse()?;
-    let mut src = source::open(&spec, 30.0)?;
+    let mut src = source::open(&spec, None)?;
     let images: Vec<_> = (0..8).map(|_| src.next_frame()).collect::<Result<_, _>>()?;
     let mut vision = omicam::vision::Vision::new(&cfg)?;
     let report = omicam::bench::bench_vision(&mut vision, &images, frames.max(1));
@@ -285,7 +333,7 @@ fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads:
     Ok(())
 }
 
-fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps: f64) -> Result<()> {
+fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps: Option<f64>) -> Result<()> {
     let cfg = match &config {
         Some(p) => Config::load(p)?,
         None => Config::default(),

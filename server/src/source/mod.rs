@@ -9,7 +9,7 @@ use std::str::FromStr;
 
 pub use mjpeg::MjpegFileSource;
 pub use still::{DirSource, ImageSource, decode_image_file};
-pub use synthetic::{SyntheticCamera, SyntheticTruth};
+pub use synthetic::SyntheticCamera;
 
 use crate::frame::RgbImage;
 
@@ -17,7 +17,7 @@ use crate::frame::RgbImage;
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     /// The `--source` text is not one of the known forms.
-    #[error("unknown source `{0}`: expected synthetic, image:PATH, dir:PATH or mjpeg:PATH")]
+    #[error("unknown source `{0}`: expected synthetic, synthetic:SCENE, image:PATH, dir:PATH or mjpeg:PATH")]
     BadSpec(String),
     /// A file could not be read.
     #[error("cannot read {path}: {error}")]
@@ -35,6 +35,9 @@ pub enum SourceError {
         /// What the decoder said.
         reason: String,
     },
+    /// A synthetic scene could not be loaded.
+    #[error("{0}")]
+    Scene(String),
     /// A directory or stream holds no frames.
     #[error("{0} holds no frames")]
     Empty(PathBuf),
@@ -43,8 +46,8 @@ pub enum SourceError {
 /// A parsed `--source` argument.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceSpec {
-    /// The built-in synthetic camera.
-    Synthetic,
+    /// The synthetic camera playing a built-in scene or a scene file (default `match-like`).
+    Synthetic(Option<String>),
     /// One image file, looped.
     Image(PathBuf),
     /// A sorted sequence of image files in a directory, looped.
@@ -59,7 +62,8 @@ impl FromStr for SourceSpec {
     fn from_str(s: &str) -> Result<Self, SourceError> {
         let (kind, rest) = s.split_once(':').unwrap_or((s, ""));
         match (kind, rest) {
-            ("synthetic", "") => Ok(SourceSpec::Synthetic),
+            ("synthetic", "") => Ok(SourceSpec::Synthetic(None)),
+            ("synthetic", scene) => Ok(SourceSpec::Synthetic(Some(scene.to_string()))),
             ("image", p) if !p.is_empty() => Ok(SourceSpec::Image(p.into())),
             ("dir", p) if !p.is_empty() => Ok(SourceSpec::Dir(p.into())),
             ("mjpeg", p) if !p.is_empty() => Ok(SourceSpec::Mjpeg(p.into())),
@@ -71,7 +75,8 @@ impl FromStr for SourceSpec {
 impl std::fmt::Display for SourceSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            SourceSpec::Synthetic => write!(f, "synthetic"),
+            SourceSpec::Synthetic(None) => write!(f, "synthetic"),
+            SourceSpec::Synthetic(Some(scene)) => write!(f, "synthetic:{scene}"),
             SourceSpec::Image(p) => write!(f, "image:{}", p.display()),
             SourceSpec::Dir(p) => write!(f, "dir:{}", p.display()),
             SourceSpec::Mjpeg(p) => write!(f, "mjpeg:{}", p.display()),
@@ -89,13 +94,17 @@ pub trait FrameSource: Send {
     fn describe(&self) -> String;
 }
 
-/// Opens a source; `fps` sets the pace of file and synthetic sources.
-pub fn open(spec: &SourceSpec, fps: f64) -> Result<Box<dyn FrameSource>, SourceError> {
+/// Opens a source; `fps` sets the pace of file sources and, when given, of synthetic scenes
+/// (which otherwise play at their own rate).
+pub fn open(spec: &SourceSpec, fps: Option<f64>) -> Result<Box<dyn FrameSource>, SourceError> {
+    let file_fps = fps.unwrap_or(30.0);
     Ok(match spec {
-        SourceSpec::Synthetic => Box::new(SyntheticCamera::new(fps)),
-        SourceSpec::Image(p) => Box::new(ImageSource::open(p, fps)?),
-        SourceSpec::Dir(p) => Box::new(DirSource::open(p, fps)?),
-        SourceSpec::Mjpeg(p) => Box::new(MjpegFileSource::open(p, fps)?),
+        SourceSpec::Synthetic(scene) => {
+            Box::new(SyntheticCamera::open(scene.as_deref().unwrap_or(crate::world::DEFAULT_SCENE), fps)?)
+        }
+        SourceSpec::Image(p) => Box::new(ImageSource::open(p, file_fps)?),
+        SourceSpec::Dir(p) => Box::new(DirSource::open(p, file_fps)?),
+        SourceSpec::Mjpeg(p) => Box::new(MjpegFileSource::open(p, file_fps)?),
     })
 }
 
@@ -105,7 +114,8 @@ mod tests {
 
     #[test]
     fn parses_every_form_and_rejects_others() {
-        assert_eq!("synthetic".parse::<SourceSpec>().unwrap(), SourceSpec::Synthetic);
+        assert_eq!("synthetic".parse::<SourceSpec>().unwrap(), SourceSpec::Synthetic(None));
+        assert_eq!("synthetic:lap".parse::<SourceSpec>().unwrap(), SourceSpec::Synthetic(Some("lap".into())));
         assert_eq!("image:a.jpg".parse::<SourceSpec>().unwrap(), SourceSpec::Image("a.jpg".into()));
         assert_eq!("dir:/x".parse::<SourceSpec>().unwrap(), SourceSpec::Dir("/x".into()));
         assert_eq!("mjpeg:c.mjpg".parse::<SourceSpec>().unwrap(), SourceSpec::Mjpeg("c.mjpg".into()));

@@ -1,0 +1,4 @@
+//! Subcommands of the `omicam` binary that have more than a few lines of output logic.
+
+pub mod field;
+pub mod render;

@@ -65,6 +65,12 @@ pub struct VisionConfig {
     pub robot_mask_radius_px: f64,
     /// Pixel radius to ground distance.
     pub dewarp: DewarpModel,
+    /// Height of the mirror's effective viewpoint above the floor, cm. Optional: with a class's
+    /// `height_cm` it places a raised object (the ball's centre) where it stands rather than
+    /// where its viewing ray meets the floor (the 2020 system had no such correction, and put a
+    /// ball seen from a 20 cm viewpoint about 23 % too far away).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_height_cm: Option<f64>,
     /// Colour classes, in id order.
     pub classes: Vec<ClassConfig>,
 }
@@ -75,6 +81,10 @@ pub struct VisionConfig {
 pub struct ClassConfig {
     /// Unique name (`ball`, `yellow_goal`, ...).
     pub name: String,
+    /// Height above the floor of the point a blob's centroid shows (the ball's centre: its
+    /// radius), cm. Optional, default 0; used when `vision.camera_height_cm` is set.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub height_cm: f64,
     /// Display colour `#rrggbb` for overlays.
     pub colour: String,
     /// Whether to find blobs (objects) of this class; lines only stream their mask.
@@ -116,6 +126,10 @@ fn default_downscale() -> f64 {
 }
 fn default_true() -> bool {
     true
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_min_area() -> u32 {
@@ -237,6 +251,11 @@ impl Config {
         if let Err(e) = v.dewarp.validate() {
             bad("vision.dewarp".into(), e);
         }
+        if let Some(h) = v.camera_height_cm
+            && !(h > 0.0 && h.is_finite())
+        {
+            bad("vision.camera_height_cm".into(), format!("expected a positive height, got {h}"));
+        }
         let mut seen = std::collections::HashSet::new();
         let mut total_boxes = 0;
         for (i, c) in v.classes.iter().enumerate() {
@@ -250,6 +269,13 @@ impl Config {
                 bad(
                     format!("vision.classes[{i}].merge_within_px"),
                     format!("expected 0 or more, got {}", c.merge_within_px),
+                );
+            }
+            let max_height = v.camera_height_cm.unwrap_or(f64::INFINITY);
+            if !(c.height_cm >= 0.0 && c.height_cm < max_height) {
+                bad(
+                    format!("vision.classes[{i}].height_cm"),
+                    format!("expected 0 or more and below vision.camera_height_cm, got {}", c.height_cm),
                 );
             }
             if !(0.0..=1.0).contains(&c.min_roundness) {

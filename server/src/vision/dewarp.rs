@@ -72,6 +72,20 @@ impl DewarpModel {
         Some(0.5 * (lo + hi))
     }
 
+    /// Distance in cm of a sphere's centre at `centre_height_cm`, seen from a viewpoint
+    /// `camera_height_cm` above the floor as a blob from pixel radius `r_near` to `r_far`.
+    ///
+    /// The viewing rays tangent to a sphere make equal angles with the ray through its centre,
+    /// so the centre's depression angle is the mean of the edges' angles; a blob's pixel
+    /// centroid instead leans outward, where the mirror magnifies more (+2.7 % at 80 cm on the
+    /// default mirror).
+    pub fn sphere_distance_cm(&self, camera_height_cm: f64, centre_height_cm: f64, r_near: f64, r_far: f64) -> f64 {
+        let h = camera_height_cm;
+        let angle = |r: f64| (h / self.distance_cm(r).max(1e-9)).atan();
+        let centre = 0.5 * (angle(r_near) + angle(r_far));
+        (h - centre_height_cm) / centre.tan()
+    }
+
     /// Checks the parameters are finite and the model is usable; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let finite = |name: &str, v: f64| {

@@ -186,19 +186,34 @@ impl Vision {
             let blobs = merge_nearby(find_blobs(&masks[id], min_area), class.merge_within_px * s);
             let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
             for (rank, b) in blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).enumerate() {
-                detections.push(self.detection(id as u32, &class.name, rank as u32, &b, s));
+                detections.push(self.detection(id as u32, &class.name, rank as u32, &b, s, &masks[id]));
             }
         }
         lap("blobs", &mut timings);
         VisionOutput { view, masks, detections, timings, crop }
     }
 
-    fn detection(&self, class_id: u32, class: &str, rank: u32, b: &Blob, scale: f64) -> Detection {
+    #[allow(clippy::too_many_arguments)]
+    fn detection(&self, class_id: u32, class: &str, rank: u32, b: &Blob, scale: f64, mask: &Mask) -> Detection {
         let centroid = [b.centroid[0] / scale, b.centroid[1] / scale];
         let dx = centroid[0] - self.cfg.mirror_centre_px[0];
         let dy = centroid[1] - self.cfg.mirror_centre_px[1];
         let (fwd, left, r) = coords::robot_direction_from_image(dx, dy);
-        let distance_cm = self.cfg.dewarp.distance_cm(r);
+        let floor_cm = self.cfg.dewarp.distance_cm(r);
+        let height = self.cfg.classes[class_id as usize].height_cm;
+        let distance_cm = match self.cfg.camera_height_cm {
+            Some(h) if h > 0.0 && height > 0.0 => {
+                let [near, far] = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
+                if near > self.cfg.robot_mask_radius_px + 1.0 {
+                    self.cfg.dewarp.sphere_distance_cm(h, height, near, far)
+                } else {
+                    // Cut by the robot mask: its near edge is hidden, so use the centroid's ray
+                    // at the object's height.
+                    floor_cm * (h - height) / h
+                }
+            }
+            _ => floor_cm,
+        };
         let up = |v: u32| (f64::from(v) / scale).round() as u32;
         Detection {
             class_id,
@@ -212,6 +227,27 @@ impl Vision {
             robot_xy_cm: [fwd * distance_cm, left * distance_cm],
         }
     }
+}
+
+/// Smallest and largest distance (crop pixels) from the mirror centre of the mask pixels in a
+/// blob's box, padded by half a pixel to the pixels' edges.
+fn radial_extent(mask: &Mask, b: &Blob, scale: f64, centre: [f64; 2]) -> [f64; 2] {
+    let [x0, y0, w, h] = b.bbox;
+    let (mut near, mut far) = (f64::INFINITY, 0.0f64);
+    for y in y0..(y0 + h).min(mask.height) {
+        let row = &mask.data[(y * mask.width) as usize..((y + 1) * mask.width) as usize];
+        let cy = (f64::from(y) + 0.5) / scale - 0.5 - centre[1];
+        for x in x0..(x0 + w).min(mask.width) {
+            if row[x as usize] != 0 {
+                let cx = (f64::from(x) + 0.5) / scale - 0.5 - centre[0];
+                let r = cx.hypot(cy);
+                near = near.min(r);
+                far = far.max(r);
+            }
+        }
+    }
+    let pad = 0.5 / scale;
+    if near > far { [0.0, 0.0] } else { [(near - pad).max(0.0), far + pad] }
 }
 
 /// Builds a group's spans: the pixels it classifies (inside the mirror; outside the robot if

@@ -105,6 +105,9 @@ pub struct Hit {
     pub rgb: [f32; 3],
     /// Field point hit (for the light gradient).
     pub xy: [f64; 2],
+    /// The hit shows the object's identifying colour (a goal's inside, not its black outside):
+    /// only these pixels count in ground truth.
+    pub primary: bool,
 }
 
 fn scale(c: [f32; 3], k: f64) -> [f32; 3] {
@@ -133,7 +136,7 @@ impl Object {
                 }
                 let nz = (oz - t * s - c[2]) / r;
                 // Lit from above: the top is brightest.
-                Some(Hit { s, rgb: scale(self.rgb, 0.86 + 0.14 * nz), xy: [ox + ux * s, oy + uy * s] })
+                Some(Hit { s, rgb: scale(self.rgb, 0.86 + 0.14 * nz), xy: [ox + ux * s, oy + uy * s], primary: true })
             }
             Shape::Cylinder { c, r, z0, z1 } => {
                 let (dx, dy) = (ox - c[0], oy - c[1]);
@@ -155,12 +158,17 @@ impl Object {
                     let n = [(p[0] - c[0]) / r, (p[1] - c[1]) / r];
                     // Side lit by a light toward +x+y: a visible shading gradient round the body.
                     let lambert = (n[0] * 0.6 + n[1] * 0.8).max(0.0);
-                    return Some(Hit { s: s1, rgb: scale(self.rgb, 0.72 + 0.28 * lambert), xy: p });
+                    return Some(Hit { s: s1, rgb: scale(self.rgb, 0.72 + 0.28 * lambert), xy: p, primary: true });
                 }
                 if z > z1 && t > 0.0 {
                     let s_top = (oz - z1) / t;
                     if s_top >= s1 && s_top <= s2 {
-                        return Some(Hit { s: s_top, rgb: self.rgb2, xy: [ox + ux * s_top, oy + uy * s_top] });
+                        return Some(Hit {
+                            s: s_top,
+                            rgb: self.rgb2,
+                            xy: [ox + ux * s_top, oy + uy * s_top],
+                            primary: true,
+                        });
                     }
                 }
                 None
@@ -195,7 +203,7 @@ impl Object {
                     normal[axis] = -d[axis].signum();
                     let inside = normal == p.inside_normal;
                     let rgb = if inside { scale(self.rgb, if axis == 0 { 1.0 } else { 0.9 }) } else { self.rgb2 };
-                    best = Some(Hit { s: near, rgb, xy: [ox + ux * near, oy + uy * near] });
+                    best = Some(Hit { s: near, rgb, xy: [ox + ux * near, oy + uy * near], primary: inside });
                 }
                 best
             }

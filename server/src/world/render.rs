@@ -68,12 +68,20 @@ pub struct Renderer {
     row_spans: Vec<[u32; 2]>,
 }
 
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Acc {
     total: u64,
     visible: u64,
     sx: f64,
     sy: f64,
+    /// `[x0, y0, x1, y1]` inclusive of the shown pixels.
+    bbox: [u32; 4],
+}
+
+impl Default for Acc {
+    fn default() -> Self {
+        Acc { total: 0, visible: 0, sx: 0.0, sy: 0.0, bbox: [u32::MAX, u32::MAX, 0, 0] }
+    }
 }
 
 impl Renderer {
@@ -286,6 +294,12 @@ impl Renderer {
                 acc.visible += b.visible;
                 acc.sx += b.sx;
                 acc.sy += b.sy;
+                acc.bbox = [
+                    acc.bbox[0].min(b.bbox[0]),
+                    acc.bbox[1].min(b.bbox[1]),
+                    acc.bbox[2].max(b.bbox[2]),
+                    acc.bbox[3].max(b.bbox[3]),
+                ];
             }
         }
         if self.noise.blur_px > 0 {
@@ -324,6 +338,8 @@ impl Renderer {
                     distance_cm: rel[0].hypot(rel[1]),
                     bearing_deg: coords::bearing_deg(rel[0], rel[1]),
                     centroid_px: (a.visible > 0).then(|| [a.sx / a.visible as f64, a.sy / a.visible as f64]),
+                    bbox_px: (a.visible > 0)
+                        .then(|| [a.bbox[0], a.bbox[1], a.bbox[2] - a.bbox[0] + 1, a.bbox[3] - a.bbox[1] + 1]),
                     pixels: a.visible,
                     visible_fraction: if a.total > 0 { a.visible as f64 / a.total as f64 } else { 0.0 },
                 }
@@ -522,10 +538,12 @@ impl Renderer {
                     if hs >= env_depth(r) {
                         continue;
                     }
-                    accs[oi].total += 1;
+                    accs[oi].total += u64::from(hit.primary);
                     if hs < depth[k] {
                         depth[k] = hs;
-                        id[k] = (oi + 1) as u8;
+                        // Bit 7 marks a secondary surface (a goal's outside): it hides what is
+                        // behind but is not counted as showing the object.
+                        id[k] = (oi + 1) as u8 | if hit.primary { 0 } else { 0x80 };
                         let o = r.pixel as usize * 3 - base;
                         img[o..o + 3].copy_from_slice(&shade(hit.rgb, r.light, hit.xy[0] as f32, hit.xy[1] as f32));
                     }
@@ -560,6 +578,7 @@ impl Renderer {
                         a.visible += 1;
                         a.sx += f64::from(x);
                         a.sy += f64::from(y);
+                        a.bbox = [a.bbox[0].min(x), a.bbox[1].min(y), a.bbox[2].max(x), a.bbox[3].max(y)];
                     }
                 }
             }

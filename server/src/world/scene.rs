@@ -511,6 +511,9 @@ impl Scene {
         {
             return Err(bad("robot.heading.period_s", "expected a positive period"));
         }
+        if spec.robots.len() + spec.hands.len() > 100 {
+            return Err(bad("robots", "at most 100 robots and hands together"));
+        }
         if spec.noise.blur_px > 4 {
             return Err(bad("noise.blur_px", "expected 0 to 4"));
         }

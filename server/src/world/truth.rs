@@ -21,9 +21,12 @@ pub struct ObjectTruth {
     pub distance_cm: f64,
     /// Bearing, degrees counter-clockwise from ahead.
     pub bearing_deg: f64,
-    /// Mean frame pixel of the pixels that show it; `null` when none do.
+    /// Mean frame pixel of the pixels that show it (for a goal: its coloured inside, what a
+    /// goal class should find); `null` when none do.
     pub centroid_px: Option<[f64; 2]>,
-    /// Number of pixels that show it.
+    /// `[x, y, w, h]` frame pixels around the pixels that show it; `null` when none do.
+    pub bbox_px: Option<[u32; 4]>,
+    /// Number of pixels that show it (for a goal: its coloured inside).
     pub pixels: u64,
     /// Shown pixels over pixels it would cover with no other object in front (0 when it is
     /// outside the mirror).
@@ -68,6 +71,16 @@ pub struct FrameTruth {
     pub objects: Vec<ObjectTruth>,
     /// True line crossings along evenly spaced rays (filled by [`line_points`] on request).
     pub line_points: Vec<LinePoint>,
+}
+
+impl ObjectTruth {
+    /// Whether every pixel showing the object lies inside the frame rectangle `[x, y, w, h]`
+    /// (false when it shows no pixel).
+    pub fn within(&self, rect: [u32; 4]) -> bool {
+        self.bbox_px.is_some_and(|[x, y, w, h]| {
+            x >= rect[0] && y >= rect[1] && x + w <= rect[0] + rect[2] && y + h <= rect[1] + rect[3]
+        })
+    }
 }
 
 impl FrameTruth {

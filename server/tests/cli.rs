@@ -101,3 +101,92 @@ fn an_unknown_source_is_refused_with_the_forms_it_accepts() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("webcam0") && err.contains("mjpeg:PATH"), "{err}");
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("omicam-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+#[test]
+fn render_writes_a_frame_and_its_ground_truth() {
+    let dir = temp_dir("render");
+    let (png, truth) = (dir.join("f.png"), dir.join("t.json"));
+    let out = Command::new(BIN)
+        .args(["render", "--scene", "match-like", "--frame", "120", "--out"])
+        .arg(&png)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .expect("omicam render runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&png).expect("a PNG").to_rgb8();
+    assert_eq!(img.dimensions(), (1280, 720));
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).expect("truth")).expect("JSON");
+    assert_eq!(t["frame"], 120);
+    for key in ["x_cm", "y_cm", "heading_deg"] {
+        assert!(t["pose"][key].is_f64(), "pose.{key}");
+    }
+    let ball = t["objects"].as_array().expect("objects").iter().find(|o| o["class"] == "ball").expect("ball");
+    for key in ["field_xy_cm", "centroid_px", "distance_cm", "bearing_deg", "visible_fraction"] {
+        assert!(!ball[key].is_null(), "ball.{key}");
+    }
+    // The truth's centroid is where the image shows orange.
+    let c = &ball["centroid_px"];
+    let (x, y) = (c[0].as_f64().expect("x").round() as u32, c[1].as_f64().expect("y").round() as u32);
+    let p = img.get_pixel(x, y);
+    assert!(p[0] > 150 && p[1] < 140 && p[2] < 90, "pixel at the ball centroid is {p:?}");
+    assert!(t["line_points"].as_array().expect("line points").len() > 20);
+    assert_eq!(t["camera"]["profile"]["kind"], "exp");
+
+    // --pose places the robot; a pose off the board is refused clearly.
+    let out = Command::new(BIN)
+        .args(["render", "--scene", "centre-still", "--pose", "30,-20,90", "--out"])
+        .arg(&png)
+        .arg("--truth")
+        .arg(&truth)
+        .output()
+        .expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).expect("truth")).expect("JSON");
+    assert_eq!((t["pose"]["x_cm"].as_f64(), t["pose"]["heading_deg"].as_f64()), (Some(30.0), Some(90.0)));
+    let out = Command::new(BIN)
+        .args(["render", "--scene", "centre-still", "--pose", "500,0,0", "--out"])
+        .arg(&png)
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("off the"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(BIN).args(["render", "--scene", "wembley", "--out"]).arg(&png).output().expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("wembley") && err.contains("match-like"), "{err}");
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}
+
+#[test]
+fn field_exports_a_ff_file_that_reads_back() {
+    let dir = temp_dir("field");
+    let ff = dir.join("intl.ff");
+    let out = Command::new(BIN).args(["field", "international", "--ff-out"]).arg(&ff).output().expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(BIN).args(["field", "--json"]).arg(&ff).output().expect("runs");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(
+        (v["length"].as_u64(), v["width"].as_u64(), v["line_cells"].as_u64()),
+        (Some(243), Some(182), Some(2476))
+    );
+    let out =
+        Command::new(BIN).args(["field", "international", "--json", "--compare"]).arg(&ff).output().expect("runs");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["comparison"]["agree"], 44226);
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}
+
+#[test]
+fn serve_plays_a_named_scene() {
+    let server = serve(&["--source", "synthetic:lap"]);
+    let out = Command::new(BIN).args(["watch", &server.1, "--frames", "3", "--json"]).output().expect("watch runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["frames"], 3);
+}

@@ -32,6 +32,16 @@ struct PixelRay {
     mip: u8,
 }
 
+/// The floor pass's view of a ray: 16 bytes, so the hottest loop streams little memory.
+#[derive(Clone, Copy)]
+struct FloorRay {
+    pixel: u32,
+    /// Robot-frame floor point, cm.
+    fwd_cm: f32,
+    left_cm: f32,
+    light: f32,
+}
+
 /// Per-frame working memory, kept between frames to avoid reallocating it.
 #[derive(Default)]
 pub struct Scratch {
@@ -53,7 +63,9 @@ pub struct Renderer {
     field: FieldModel,
     texture: FloorTexture,
     rays: Vec<PixelRay>,
-    floor_rays: Vec<PixelRay>,
+    /// `[forward, left]` of each ray in pixel order: what the objects' early reject reads.
+    dirs: Vec<[f32; 2]>,
+    floor_rays: Vec<FloorRay>,
     pixel_ray: Vec<u32>,
     bands: Vec<Band>,
     base: RgbImage,
@@ -66,6 +78,7 @@ pub struct Renderer {
     noise_table: Vec<i8>,
     /// Per frame row, the `[x0, x1)` the mirror covers.
     row_spans: Vec<[u32; 2]>,
+    threads: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -132,7 +145,9 @@ impl Renderer {
             }
         }
         let threads = threads.clamp(1, 16);
-        let mut bands = split_bands(&rays, w, h, threads);
+        // Several bands per thread, taken from a shared queue: objects near the robot make some
+        // bands far costlier than others.
+        let mut bands = split_bands(&rays, w, h, if threads > 1 { threads * 4 } else { 1 });
         // The floor pass walks a copy of each band's rays ordered by mip level (stable, so rows
         // stay in order per level); objects and scratch use the pixel-ordered rays, so that a
         // pixel box reads neighbouring memory.
@@ -147,7 +162,12 @@ impl Renderer {
                 band.levels.push((level, [floor_rays.len() + start, floor_rays.len() + end]));
                 start = end;
             }
-            floor_rays.extend(slice);
+            floor_rays.extend(slice.iter().map(|r| FloorRay {
+                pixel: r.pixel,
+                fwd_cm: r.fwd_cm,
+                left_cm: r.left_cm,
+                light: r.light,
+            }));
         }
         // The span of each row that the mirror covers (body included): where noise goes.
         let mut row_spans = vec![[0u32, 0u32]; h as usize];
@@ -173,6 +193,7 @@ impl Renderer {
             camera,
             field,
             texture,
+            dirs: rays.iter().map(|r| [r.forward, r.left]).collect(),
             rays,
             floor_rays,
             pixel_ray,
@@ -185,6 +206,7 @@ impl Renderer {
             goals,
             noise_table,
             row_spans,
+            threads,
         }
     }
 
@@ -270,25 +292,35 @@ impl Renderer {
             depth_rest = dr;
             let (i, ir) = std::mem::take(&mut id_rest).split_at_mut(take);
             id_rest = ir;
-            jobs.push((band, a, d, i));
+            jobs.push((jobs.len(), band, a, d, i));
             row_at = band.rows[1];
             ray_at = band.rays[1];
         }
-        let results: Vec<Vec<Acc>> = if jobs.len() == 1 {
-            jobs.into_iter().map(|(b, a, d, i)| self.render_band(state, &objects, &boxes, b, a, d, i)).collect()
+        let mut results: Vec<(usize, Vec<Acc>)> = if self.threads == 1 {
+            jobs.into_iter().map(|(n, b, a, d, i)| (n, self.render_band(state, &objects, &boxes, b, a, d, i))).collect()
         } else {
+            let queue = std::sync::Mutex::new(jobs);
             std::thread::scope(|s| {
-                let handles: Vec<_> = jobs
-                    .into_iter()
-                    .map(|(b, a, d, i)| {
-                        let (objects, boxes) = (&objects, &boxes);
-                        s.spawn(move || self.render_band(state, objects, boxes, b, a, d, i))
+                let handles: Vec<_> = (0..self.threads)
+                    .map(|_| {
+                        let (objects, boxes, queue) = (&objects, &boxes, &queue);
+                        s.spawn(move || {
+                            let mut done = Vec::new();
+                            loop {
+                                let job = queue.lock().map(|mut q| q.pop()).unwrap_or(None);
+                                let Some((n, b, a, d, i)) = job else { break };
+                                done.push((n, self.render_band(state, objects, boxes, b, a, d, i)));
+                            }
+                            done
+                        })
                     })
                     .collect();
-                handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+                handles.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect()
             })
         };
-        for band in results {
+        // Merge in band order, so sums do not depend on which thread finished first.
+        results.sort_by_key(|(n, _)| *n);
+        for (_, band) in results {
             for (acc, b) in accs.iter_mut().zip(band) {
                 acc.total += b.total;
                 acc.visible += b.visible;
@@ -451,7 +483,7 @@ impl Renderer {
         };
         let base = row0 * w * 3;
         // What a ray meets beyond the board: the wall, or the hall above it.
-        let off_board = |r: &PixelRay, ux: f32, uy: f32| -> ([f32; 3], f32, f32, f32) {
+        let off_board = |tan: f32, ux: f32, uy: f32| -> ([f32; 3], f32, f32, f32) {
             let tx = if ux > 0.0 {
                 (hx - px) / ux
             } else if ux < 0.0 {
@@ -467,7 +499,7 @@ impl Renderer {
                 f32::INFINITY
             };
             let exit = tx.min(ty).max(0.0);
-            let z = hgt - exit * r.tan;
+            let z = hgt - exit * tan;
             match walls {
                 Some((wh, wrgb)) if z <= wh => (wrgb, exit, px + ux * exit, py + uy * exit),
                 _ => (hall, f32::INFINITY, px + ux * exit, py + uy * exit),
@@ -480,27 +512,44 @@ impl Renderer {
             if fx.abs() < hx && fy.abs() < hy {
                 r.floor
             } else {
-                off_board(r, c * r.forward - s * r.left, s * r.forward + c * r.left).1
+                off_board(r.tan, c * r.forward - s * r.left, s * r.forward + c * r.left).1
             }
         };
 
-        // Floor, walls and hall, one mip level at a time.
+        // Floor, walls and hall, one mip level at a time, in chunks: first the arithmetic for a
+        // chunk (branch-free, so the compiler vectorises it), then the texel fetches and stores.
+        const CHUNK: usize = 64;
+        let mut tex_idx = [0u32; CHUNK];
+        let mut gain = [0f32; CHUNK];
         for &(level, [a, b]) in &band.levels {
             let tex = self.texture.level(level);
-            for r in &self.floor_rays[a..b] {
-                let fx = px + c * r.fwd_cm - s * r.left_cm;
-                let fy = py + s * r.fwd_cm + c * r.left_cm;
-                let o = r.pixel as usize * 3 - base;
-                let px_out = &mut img[o..o + 3];
-                if fx.abs() < hx && fy.abs() < hy {
-                    let t = tex.sample(fx, fy);
-                    let k = r.light * (1.0 + grad[0] * fx + grad[1] * fy);
-                    px_out[0] = (f32::from(t[0]) * k * kc[0]) as u8;
-                    px_out[1] = (f32::from(t[1]) * k * kc[1]) as u8;
-                    px_out[2] = (f32::from(t[2]) * k * kc[2]) as u8;
-                } else {
-                    let (rgb, _, x, y) = off_board(r, c * r.forward - s * r.left, s * r.forward + c * r.left);
-                    px_out.copy_from_slice(&shade(rgb, r.light, x, y));
+            let (k, tiles_w, w1, h1, half) = tex.params();
+            for chunk in self.floor_rays[a..b].chunks(CHUNK) {
+                for (i, r) in chunk.iter().enumerate() {
+                    let fx = px + c * r.fwd_cm - s * r.left_cm;
+                    let fy = py + s * r.fwd_cm + c * r.left_cm;
+                    let inside = fx.abs() < hx && fy.abs() < hy;
+                    let ti = ((fx + half[0]) * k).clamp(0.0, w1) as u32;
+                    let tj = ((half[1] - fy) * k).clamp(0.0, h1) as u32;
+                    let tile = ((((tj >> 2) * tiles_w + (ti >> 2)) << 4) | ((tj & 3) << 2)) | (ti & 3);
+                    tex_idx[i] = if inside { tile } else { u32::MAX };
+                    gain[i] = r.light * (1.0 + grad[0] * fx + grad[1] * fy);
+                }
+                for (i, r) in chunk.iter().enumerate() {
+                    let o = r.pixel as usize * 3 - base;
+                    let px_out = &mut img[o..o + 3];
+                    if tex_idx[i] != u32::MAX {
+                        let t = tex.texel(tex_idx[i]);
+                        let g = gain[i];
+                        px_out[0] = (f32::from(t[0]) * g * kc[0]) as u8;
+                        px_out[1] = (f32::from(t[1]) * g * kc[1]) as u8;
+                        px_out[2] = (f32::from(t[2]) * g * kc[2]) as u8;
+                    } else {
+                        let floor = r.fwd_cm.hypot(r.left_cm);
+                        let (f, l) = (r.fwd_cm / floor, r.left_cm / floor);
+                        let (rgb, _, x, y) = off_board(hgt / floor, c * f - s * l, s * f + c * l);
+                        px_out.copy_from_slice(&shade(rgb, r.light, x, y));
+                    }
                 }
             }
         }
@@ -524,13 +573,14 @@ impl Renderer {
                     if ri == NO_RAY {
                         continue;
                     }
-                    let k = ri as usize - band.rays[0];
-                    let r = &rays[k];
-                    let along = r.forward * cx + r.left * cy;
-                    let across = r.forward * cy - r.left * cx;
+                    let [f, l] = self.dirs[ri as usize];
+                    let along = f * cx + l * cy;
+                    let across = f * cy - l * cx;
                     if along < -br || across.abs() > br {
                         continue;
                     }
+                    let k = ri as usize - band.rays[0];
+                    let r = &rays[k];
                     let (f, l) = (f64::from(r.forward), f64::from(r.left));
                     let ray = Ray { o: origin, u: [cd * f - sd * l, sd * f + cd * l], tan: f64::from(r.tan) };
                     let Some(hit) = obj.intersect(&ray) else { continue };
@@ -555,15 +605,15 @@ impl Renderer {
         // table of normal samples, so threads do not change the result.
         let table = &self.noise_table;
         if !table.is_empty() {
-            let mask = table.len() - 1;
             for y in row_lo..row_hi {
                 let [x0, x1] = self.row_spans[y as usize];
-                let mut at = super::rng::Rng::new(self.seed, state.frame.wrapping_mul(1 << 20) + u64::from(y))
-                    .next_u64() as usize;
                 let row = (y as usize - row0) * w * 3;
-                for v in &mut img[row + x0 as usize * 3..row + x1 as usize * 3] {
-                    *v = v.saturating_add_signed(table[at & mask]);
-                    at = at.wrapping_add(1);
+                let out = &mut img[row + x0 as usize * 3..row + x1 as usize * 3];
+                let room = table.len().saturating_sub(out.len()).max(1);
+                let seed = super::rng::Rng::new(self.seed, state.frame.wrapping_mul(1 << 20) + u64::from(y)).next_u64();
+                let start = (seed % room as u64) as usize;
+                for (v, &n) in out.iter_mut().zip(&table[start..]) {
+                    *v = v.saturating_add_signed(n);
                 }
             }
         }
@@ -655,5 +705,79 @@ fn box_blur(img: &mut RgbImage, cam: &MirrorCamera, radius: u32) {
                 img.data[(((y0 + y) * w + x) * 3) as usize + ch] = ((acc + n / 2) / n) as u8;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn render_with(edit: impl FnOnce(&mut SceneSpec)) -> (RgbImage, FrameTruth) {
+        let mut spec = Scene::load("centre-still").unwrap().spec;
+        spec.noise.sensor_sigma = 0.0;
+        edit(&mut spec);
+        let scene = Scene::from_spec(spec, "test").unwrap();
+        Renderer::new(&scene, 2).render(scene.state(0), &mut Scratch::default())
+    }
+
+    fn channel_means(img: &RgbImage) -> [f64; 3] {
+        let mut sum = [0u64; 3];
+        for p in img.data.chunks_exact(3) {
+            for c in 0..3 {
+                sum[c] += u64::from(p[c]);
+            }
+        }
+        let n = (img.data.len() / 3) as f64;
+        sum.map(|s| s as f64 / n)
+    }
+
+    fn roughness(img: &RgbImage) -> u64 {
+        img.data.windows(4).map(|w| u64::from(w[0].abs_diff(w[3]))).sum()
+    }
+
+    #[test]
+    fn realism_knobs_do_what_they_say() {
+        let (base, base_truth) = render_with(|_| {});
+        let m = channel_means(&base);
+        let (cast, _) = render_with(|s| s.lighting.cast = [1.2, 1.0, 0.8]);
+        let mc = channel_means(&cast);
+        assert!(mc[0] > m[0] * 1.1 && mc[2] < m[2] * 0.9 && (mc[1] - m[1]).abs() < 0.5, "{m:?} -> {mc:?}");
+        let (dim, _) = render_with(|s| s.lighting.level = 0.5);
+        let md = channel_means(&dim);
+        assert!((md[1] / m[1] - 0.5).abs() < 0.05, "{m:?} -> {md:?}");
+        let (blur, _) = render_with(|s| s.noise.blur_px = 2);
+        assert!(roughness(&blur) * 10 < roughness(&base) * 8);
+        let (jpeg, _) = render_with(|s| s.noise.jpeg_quality = 50);
+        assert!(jpeg != base);
+        let psnr = crate::jpeg::psnr(&base, &jpeg);
+        assert!(psnr > 28.0 && psnr < 60.0, "{psnr}");
+        let (noisy, _) = render_with(|s| s.noise.sensor_sigma = 4.0);
+        assert!(roughness(&noisy) > roughness(&base));
+        // Moving the mirror centre moves what the camera sees, and the truth follows.
+        let (_, moved) = render_with(|s| s.camera.centre_px = [651.0, 355.0]);
+        let (a, b) = (base_truth.object("ball").unwrap(), moved.object("ball").unwrap());
+        let (ca, cb) = (a.centroid_px.unwrap(), b.centroid_px.unwrap());
+        assert!((cb[0] - ca[0] - 8.0).abs() < 0.3 && (cb[1] - ca[1] + 6.0).abs() < 0.3, "{ca:?} -> {cb:?}");
+        // An ellipse squeezes the image across its major axis.
+        let (_, squeezed) = render_with(|s| s.camera.ellipse_ratio = 0.95);
+        let cs = squeezed.object("ball").unwrap().centroid_px.unwrap();
+        assert!((cs[0] - ca[0]).abs() < 0.3 && (cs[1] - 361.0).abs() < (ca[1] - 361.0).abs(), "{ca:?} -> {cs:?}");
+    }
+
+    #[test]
+    fn a_robot_in_front_of_the_ball_hides_it() {
+        let (_, open) = render_with(|_| {});
+        let (_, hidden) = render_with(|s| {
+            s.robots.push(crate::world::OtherRobot {
+                path: crate::world::PathSpec { waypoints: vec![[22.0, 10.0]], speed_cm_s: 0.0, looped: true },
+                radius_cm: 9.0,
+                height_cm: 18.0,
+                rgb: [40, 40, 46],
+            })
+        });
+        assert!(open.object("ball").unwrap().visible_fraction > 0.99);
+        let ball = hidden.object("ball").unwrap();
+        assert!(ball.visible_fraction < 0.5, "{ball:?}");
+        assert!(hidden.object("robot").unwrap().visible_fraction > 0.99);
     }
 }

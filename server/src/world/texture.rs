@@ -154,6 +154,17 @@ pub struct LevelView<'a> {
 }
 
 impl LevelView<'_> {
+    /// Texels per cm, tiles per row, largest column and row (as f32), board half size.
+    pub fn params(&self) -> (f32, u32, f32, f32, [f32; 2]) {
+        (self.k, self.tiles_w as u32, self.w1 as f32, self.h1 as f32, self.half)
+    }
+
+    /// The texel at a tiled index (as the floor loop computes it).
+    #[inline]
+    pub fn texel(&self, index: u32) -> [u8; 4] {
+        self.tiles[index as usize]
+    }
+
     /// Colour at a field point on the board.
     #[inline]
     pub fn sample(&self, x: f32, y: f32) -> [u8; 4] {

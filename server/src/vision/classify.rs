@@ -201,7 +201,43 @@ impl ClassTable {
             }
             std::sync::Arc::new(cube)
         });
-        let small = (cube.is_none() && next <= 8).then(|| SmallTables::new(&channel, &class_in, &class_ex));
+        // Each cube class also gets a box bit for its RGB bounding box: a separable pre-test, so
+        // the many pixels far from every class (grass) never touch the 4 MiB cube.
+        let cube_count = cube_classes.count_ones() as usize;
+        let mut cube_pre = 0u8;
+        if let Some(cube) = cube.as_ref().filter(|_| next + cube_count <= 8) {
+            let s = 8 - CUBE_BITS;
+            let cells = 1usize << CUBE_BITS;
+            for k in (0..classes.len()).filter(|k| cube_classes >> k & 1 == 1) {
+                let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
+                for (i, &cell) in cube.iter().enumerate() {
+                    if cell >> k & 1 == 1 {
+                        let idx = [i >> (2 * CUBE_BITS), (i >> CUBE_BITS) & (cells - 1), i & (cells - 1)];
+                        for c in 0..3 {
+                            lo[c] = lo[c].min(idx[c]);
+                            hi[c] = hi[c].max(idx[c]);
+                        }
+                    }
+                }
+                let bit = 1u32 << next;
+                cube_pre |= bit as u8;
+                next += 1;
+                if lo[0] == usize::MAX {
+                    continue;
+                }
+                for (c, table) in channel.iter_mut().enumerate() {
+                    for entry in &mut table[lo[c] << s..=((hi[c] << s) + (1 << s) - 1).min(255)] {
+                        *entry |= bit;
+                    }
+                }
+            }
+        }
+        let small = (next <= 8 && (cube.is_none() || cube_pre != 0)).then(|| {
+            let mut t = SmallTables::new(&channel, &class_in, &class_ex);
+            t.cube = cube.clone().filter(|_| cube_pre != 0);
+            t.cube_pre = cube_pre;
+            t
+        });
         Ok(Self { channel, class_in, class_ex, cube_classes, cube, small })
     }
 
@@ -260,12 +296,16 @@ impl ClassTable {
     }
 }
 
-/// The common case, at most 8 RGB boxes and no cube: byte tables, and one lookup from the
-/// set of boxes a pixel is in to its classes (includes and excludes resolved in advance).
+/// The common case, at most 8 boxes (RGB boxes plus one bounding box per cube class): byte
+/// tables, and one lookup from the set of boxes a pixel is in to its classes (includes and
+/// excludes resolved in advance); cube classes are then read from the cube.
 #[derive(Debug, Clone)]
 struct SmallTables {
     channel: [[u8; 256]; 3],
     classes_of_boxes: [u16; 256],
+    cube: Option<std::sync::Arc<Vec<u16>>>,
+    /// Box bits that stand for cube classes' bounding boxes.
+    cube_pre: u8,
 }
 
 impl SmallTables {
@@ -285,7 +325,7 @@ impl SmallTables {
                 }
             }
         }
-        Self { channel: small, classes_of_boxes }
+        Self { channel: small, classes_of_boxes, cube: None, cube_pre: 0 }
     }
 }
 
@@ -304,6 +344,11 @@ fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, out: &mut
                     continue;
                 }
                 let mut rest = t.classes_of_boxes[boxes as usize];
+                if boxes & t.cube_pre != 0
+                    && let Some(cube) = &t.cube
+                {
+                    rest |= cube[cube_index(p[0], p[1], p[2])];
+                }
                 while rest != 0 {
                     let k = rest.trailing_zeros() as usize;
                     if let Some(px) = out.get_mut(k).and_then(|m| m.data.get_mut(base + i)) {

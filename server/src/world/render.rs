@@ -40,6 +40,8 @@ struct FloorRay {
     fwd_cm: f32,
     left_cm: f32,
     light: f32,
+    /// 1 / floor distance: the off-board path's direction and slope without a square root.
+    inv_floor: f32,
 }
 
 /// Per-frame working memory, kept between frames to avoid reallocating it.
@@ -167,6 +169,7 @@ impl Renderer {
                 fwd_cm: r.fwd_cm,
                 left_cm: r.left_cm,
                 light: r.light,
+                inv_floor: 1.0 / r.floor,
             }));
         }
         // The span of each row that the mirror covers (body included): where noise goes.
@@ -545,9 +548,8 @@ impl Renderer {
                         px_out[1] = (f32::from(t[1]) * g * kc[1]) as u8;
                         px_out[2] = (f32::from(t[2]) * g * kc[2]) as u8;
                     } else {
-                        let floor = r.fwd_cm.hypot(r.left_cm);
-                        let (f, l) = (r.fwd_cm / floor, r.left_cm / floor);
-                        let (rgb, _, x, y) = off_board(hgt / floor, c * f - s * l, s * f + c * l);
+                        let (f, l) = (r.fwd_cm * r.inv_floor, r.left_cm * r.inv_floor);
+                        let (rgb, _, x, y) = off_board(hgt * r.inv_floor, c * f - s * l, s * f + c * l);
                         px_out.copy_from_slice(&shade(rgb, r.light, x, y));
                     }
                 }

@@ -166,6 +166,9 @@ pub fn import_ini(text: &str) -> Result<Config, IniError> {
         reason,
     })?;
     cfg.vision.dewarp = DewarpModel::Polynomial { coefficients };
+    // The 2020 robot's viewpoint height is not recorded and its model was fitted to tape on the
+    // floor: no raised-object correction until the user measures the height.
+    cfg.vision.camera_height_cm = None;
     for (class, stem) in [("ball", "Ball"), ("yellow_goal", "Yellow"), ("blue_goal", "Blue"), ("line", "Line")] {
         let min = ini.rgb(&format!("Thresholds.min{stem}"))?;
         let max = ini.rgb(&format!("Thresholds.max{stem}"))?;
@@ -208,6 +211,7 @@ mod tests {
         assert_eq!(cfg.vision.crop, CropRect { x: 248, y: 6, width: 791, height: 711 });
         assert_eq!(cfg.vision.mirror_centre_px, [395.0, 355.0]);
         assert_eq!(cfg.vision.classes[0].boxes, vec![ColourBox::rgb([125, 53, 51], [255, 125, 150])]);
+        assert_eq!(cfg.vision.camera_height_cm, None);
         assert_eq!(cfg.vision.dewarp, DewarpModel::Polynomial { coefficients: vec![1.0, 2.0] });
     }
 

@@ -20,6 +20,7 @@ pub mod field;
 pub mod frame;
 pub mod ini;
 pub mod jpeg;
+pub mod localise;
 pub mod logging;
 pub mod net;
 pub mod source;

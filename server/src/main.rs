@@ -121,6 +121,41 @@ enum Command {
         #[arg(long, default_value_t = 64)]
         rays: usize,
     },
+    /// Localise the robot in one image from its line points (and goals).
+    Localise {
+        /// Image file: a full camera frame or a crop, as `detect` takes.
+        image: PathBuf,
+        /// Config file (TOML); defaults to the built-in one.
+        #[arg(long, conflicts_with = "scene")]
+        config: Option<PathBuf>,
+        /// Take the camera, mirror model and field from this scene (for frames it rendered).
+        #[arg(long)]
+        scene: Option<String>,
+        /// Heading from the IMU, degrees (fixes the heading).
+        #[arg(long, allow_hyphen_values = true)]
+        heading: Option<f64>,
+        /// Start from this position, X,Y in cm; without it the whole field is searched.
+        #[arg(long, allow_hyphen_values = true)]
+        estimate: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Score the localiser on a rendered scene against its ground truth.
+    BenchLocalise {
+        /// Built-in scene or scene TOML.
+        #[arg(long)]
+        scene: String,
+        /// Frames to render and localise (default: the whole scene).
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Solver: `lm` (the only one in this build).
+        #[arg(long, default_value = "lm")]
+        method: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show a field (preset, field TOML or 2020 .ff), export it as .ff or compare it with one.
     Field {
         /// Preset (international, australian, superteam, msl), field TOML, or a .ff file.
@@ -172,6 +207,25 @@ fn run(cli: Cli) -> Result<()> {
                 None => cli::render::Placement::Frame(frame.unwrap_or(0)),
             };
             cli::render::run(&scene, placement, &out, truth.as_deref(), rays)
+        }
+        Command::Localise { image, config, scene, heading, estimate, json } => {
+            let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
+            cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
+        }
+        Command::BenchLocalise { scene, frames, method, json } => {
+            if method != "lm" {
+                anyhow::bail!("--method {method}: this build has `lm` only (the 2020 parity solver is not built yet)");
+            }
+            let scene = omicam::world::Scene::load(&scene)?;
+            let frames = frames.unwrap_or(scene.len()).min(scene.len());
+            let report = omicam::localise::track_scene(&scene, frames)?;
+            let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": { "lm": report } });
+            if json {
+                println!("{v}");
+            } else {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            }
+            Ok(())
         }
         Command::Field { field, ff_out, compare, json } => {
             cli::field::run(&field, ff_out.as_deref(), compare.as_deref(), json)

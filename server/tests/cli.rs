@@ -190,3 +190,28 @@ fn serve_plays_a_named_scene() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(v["frames"], 3);
 }
+
+#[test]
+fn localise_finds_a_rendered_pose_with_no_estimate() {
+    let dir = temp_dir("localise");
+    let png = dir.join("f.png");
+    let out = Command::new(BIN)
+        .args(["render", "--scene", "centre-still", "--pose", "-35,20,75", "--out"])
+        .arg(&png)
+        .output()
+        .expect("render runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(BIN)
+        .arg("localise")
+        .arg(&png)
+        .args(["--scene", "centre-still", "--json"])
+        .output()
+        .expect("localise runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let (x, y, h) = (v["x_cm"].as_f64().expect("x"), v["y_cm"].as_f64().expect("y"), v["heading_deg"].as_f64().expect("h"));
+    assert!((x + 35.0).hypot(y - 20.0) < 3.0 && (h - 75.0).abs() < 2.0, "{v}");
+    assert_eq!(v["status"], "tracking");
+    assert_eq!(v["method"], "search");
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}

@@ -1,4 +1,5 @@
 //! Subcommands of the `omicam` binary that have more than a few lines of output logic.
 
 pub mod field;
+pub mod localise;
 pub mod render;

@@ -147,6 +147,17 @@ impl MirrorCamera {
         self.ray(px).map(|r| [r.forward * r.floor_cm, r.left * r.floor_cm])
     }
 
+    /// Sets a vision config's mirror centre, radius, dewarp model and viewpoint height to this
+    /// camera's exact values (the crop is kept), so frames it renders are measured with the
+    /// world's own model.
+    pub fn apply_to(&self, vision: &mut crate::config::VisionConfig) {
+        vision.mirror_centre_px =
+            [self.centre_px[0] - f64::from(vision.crop.x), self.centre_px[1] - f64::from(vision.crop.y)];
+        vision.mirror_radius_px = self.radius_px;
+        vision.dewarp = self.profile.clone();
+        vision.camera_height_cm = Some(self.height_cm);
+    }
+
     /// The floor distance range the mirror covers, `[at the body edge, at the mirror edge]`.
     pub fn floor_range_cm(&self) -> [f64; 2] {
         [self.profile.distance_cm(self.body_radius_px), self.profile.distance_cm(self.radius_px)]

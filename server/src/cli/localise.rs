@@ -1,0 +1,83 @@
+//! `omicam localise`: where is the robot in this still?
+
+use anyhow::{Context, Result, bail};
+use omicam::config::Config;
+use omicam::coords::Pose;
+use omicam::field::FieldModel;
+use omicam::localise::Localiser;
+use omicam::source::decode_image_file;
+use omicam::vision::Vision;
+use omicam::world::Scene;
+use std::path::Path;
+
+/// Parses `X,Y` in cm.
+pub fn parse_xy(text: &str) -> Result<[f64; 2]> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--estimate `{text}`: expected X,Y in cm (e.g. 30,-20)"))?;
+    match v[..] {
+        [x, y] if x.is_finite() && y.is_finite() => Ok([x, y]),
+        _ => bail!("--estimate `{text}`: expected two numbers X,Y"),
+    }
+}
+
+/// Localises one image and prints the pose.
+pub fn run(
+    image: &Path,
+    config: Option<&Path>,
+    scene: Option<&str>,
+    heading: Option<f64>,
+    estimate: Option<[f64; 2]>,
+    json: bool,
+) -> Result<()> {
+    let mut cfg = match config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let field = match scene {
+        Some(s) => {
+            let scene = Scene::load(s)?;
+            scene.spec.camera.apply_to(&mut cfg.vision);
+            scene.field
+        }
+        None => FieldModel::preset("international")?,
+    };
+    let frame = decode_image_file(image)?;
+    let mut vision = Vision::new(&cfg).context("vision config")?;
+    let out = vision.process(&frame);
+    let localiser = Localiser::new(field, &cfg.vision);
+    let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
+    let fix = localiser.locate(&out, estimate, heading);
+    let s = fix.solution.as_ref();
+    if json {
+        let v = serde_json::json!({
+            "x_cm": s.map(|s| s.pose.x_cm), "y_cm": s.map(|s| s.pose.y_cm),
+            "heading_deg": s.map(|s| s.pose.heading_deg), "status": fix.status, "method": fix.method,
+            "sigma": s.map(|s| s.sigma), "iterations": s.map(|s| s.iterations), "cost": s.map(|s| s.cost),
+            "inliers": s.map(|s| s.inliers), "points": fix.points.len(), "time_us": fix.time_us,
+        });
+        println!("{v}");
+    } else {
+        match s {
+            Some(s) => println!(
+                "{:?} by {}: ({:.1}, {:.1}) cm heading {:.1}° ± ({:.1}, {:.1}) cm {:.1}°; {} of {} points on lines, {} iterations, {:.2} ms",
+                fix.status,
+                fix.method,
+                s.pose.x_cm,
+                s.pose.y_cm,
+                s.pose.heading_deg,
+                s.sigma[0],
+                s.sigma[1],
+                s.sigma[2],
+                s.inliers,
+                s.points,
+                s.iterations,
+                fix.time_us as f64 / 1e3
+            ),
+            None => println!("lost: only {} line points seen", fix.points.len()),
+        }
+    }
+    Ok(())
+}

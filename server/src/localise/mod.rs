@@ -1,0 +1,165 @@
+//! Self-localisation: line points seen along rays, matched to the field's distance map by robust
+//! least squares (Levenberg-Marquardt), with a global search when there is no estimate.
+//!
+//! Each stage is a pure function: [`observe`] turns a line mask into robot-relative points,
+//! [`solve`] refines a pose from an estimate, [`search`] finds one from nothing.
+
+mod observe;
+mod search;
+mod solver;
+mod track;
+
+pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
+pub use search::{GoalSighting, SearchConfig, search};
+pub use solver::{Loss, Solution, SolverConfig, solve};
+pub use track::{TrackReport, track_scene};
+
+use crate::config::VisionConfig;
+use crate::coords::Pose;
+use crate::field::{DistanceMap, FieldModel, GoalColour};
+use crate::vision::VisionOutput;
+
+/// Whether the localiser knows where it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// The fit is good.
+    Tracking,
+    /// Too few points or too few of them on lines: the pose is not to be trusted.
+    Lost,
+}
+
+/// The localiser's answer for one frame.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Fix {
+    /// The solved pose and its fit, if any.
+    pub solution: Option<Solution>,
+    /// Tracking or lost.
+    pub status: Status,
+    /// `lm` (refined from an estimate) or `search` (global search, then refined).
+    pub method: &'static str,
+    /// Line points observed, robot-relative.
+    #[serde(skip)]
+    pub points: Vec<LinePoint>,
+    /// Time to observe and solve, microseconds.
+    pub time_us: u64,
+}
+
+/// Localises frames on one field with one vision config.
+pub struct Localiser {
+    field: FieldModel,
+    map: DistanceMap,
+    observe: ObserveConfig,
+    rays: RayTable,
+    /// Solver settings.
+    pub solver: SolverConfig,
+    /// Global search settings.
+    pub search: SearchConfig,
+    line_class: Option<usize>,
+    goal_classes: Vec<(usize, GoalColour)>,
+    /// Least share of points within `inlier_cm` of a line for a fix to count as tracking.
+    pub min_inlier_share: f64,
+    /// Fewest points for a fix.
+    pub min_points: usize,
+    /// A seen goal this far (degrees) from where the pose puts it makes the fix lost.
+    pub max_goal_error_deg: f64,
+}
+
+impl Localiser {
+    /// A localiser for `field`, reading the `line`, `yellow_goal` and `blue_goal` classes.
+    pub fn new(field: FieldModel, vision: &VisionConfig) -> Self {
+        let map = DistanceMap::build(&field, 1.0, 100.0);
+        let find = |name: &str| vision.classes.iter().position(|c| c.name == name);
+        let goal_classes = [GoalColour::Yellow, GoalColour::Blue]
+            .into_iter()
+            .filter_map(|g| find(g.class_name()).map(|i| (i, g)))
+            .collect();
+        let observe = ObserveConfig {
+            rays: 64,
+            centre_px: vision.mirror_centre_px,
+            start_px: vision.robot_mask_radius_px,
+            end_px: vision.mirror_radius_px,
+            max_distance_cm: 200.0,
+            dewarp: vision.dewarp.clone(),
+        };
+        let rays = RayTable::new(&observe, vision.crop.width, vision.crop.height);
+        Localiser {
+            field,
+            map,
+            observe,
+            rays,
+            solver: SolverConfig::default(),
+            search: SearchConfig::default(),
+            line_class: find("line"),
+            goal_classes,
+            min_inlier_share: 0.75,
+            min_points: 12,
+            max_goal_error_deg: 30.0,
+        }
+    }
+
+    /// The field's distance map.
+    pub fn map(&self) -> &DistanceMap {
+        &self.map
+    }
+
+    /// Localises one frame: from `estimate` if given, else by global search; `heading_deg` (the
+    /// IMU's) fixes the heading when given.
+    pub fn locate(&self, out: &VisionOutput, estimate: Option<Pose>, heading_deg: Option<f64>) -> Fix {
+        let start = std::time::Instant::now();
+        let points = match self.line_class.and_then(|i| out.masks.get(i)) {
+            Some(mask) if mask.width > 0 => {
+                self.rays.observe(mask, &self.observe).unwrap_or_else(|| observe(mask, &self.observe))
+            }
+            _ => Vec::new(),
+        };
+        let goals: Vec<GoalSighting> = out
+            .detections
+            .iter()
+            .filter(|d| d.rank == 0)
+            .filter_map(|d| {
+                let (_, colour) = self.goal_classes.iter().find(|(i, _)| *i == d.class_id as usize)?;
+                Some(GoalSighting { colour: *colour, bearing_deg: d.bearing_deg })
+            })
+            .collect();
+        let (solution, method) = if points.len() < self.min_points {
+            (None, "none")
+        } else {
+            match estimate {
+                Some(mut e) => {
+                    let cfg = SolverConfig { solve_heading: heading_deg.is_none(), ..self.solver.clone() };
+                    if let Some(h) = heading_deg {
+                        e.heading_deg = h;
+                    }
+                    (Some(solve(&self.map, &points, e, &cfg)), "lm")
+                }
+                None => {
+                    let cfg = SearchConfig { heading_deg, ..self.search.clone() };
+                    (search(&self.map, &self.field, &points, &goals, &cfg, &self.solver), "search")
+                }
+            }
+        };
+        // Lines alone fit the field's symmetric twin pose as well as the true one; a goal seen
+        // where the pose says the other goal is means the pose is the twin.
+        let goals_agree = |pose: &Pose| {
+            goals.iter().all(|g| {
+                self.field.goal(g.colour).is_none_or(|goal| {
+                    let rel = pose.robot_from_field(goal.mouth_centre());
+                    let expected = crate::coords::bearing_deg(rel[0], rel[1]);
+                    ((expected - g.bearing_deg + 540.0).rem_euclid(360.0) - 180.0).abs() <= self.max_goal_error_deg
+                })
+            })
+        };
+        let status = match &solution {
+            Some(s)
+                if s.points > 0
+                    && s.inliers as f64 >= self.min_inlier_share * s.points as f64
+                    && goals_agree(&s.pose) =>
+            {
+                Status::Tracking
+            }
+            _ => Status::Lost,
+        };
+        Fix { solution, status, method, points, time_us: start.elapsed().as_micros() as u64 }
+    }
+}

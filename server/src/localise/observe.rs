@@ -1,0 +1,178 @@
+//! Line points: where each ray from the mirror centre crosses a painted line in the line mask.
+
+use crate::coords;
+use crate::frame::Mask;
+use crate::vision::DewarpModel;
+
+/// How observations are taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObserveConfig {
+    /// Rays, evenly spaced; ray 0 points straight ahead.
+    pub rays: usize,
+    /// Mirror centre in mask pixels.
+    pub centre_px: [f64; 2],
+    /// Rays start here (the robot mask's edge), pixels.
+    pub start_px: f64,
+    /// Rays end here (the mirror's edge), pixels.
+    pub end_px: f64,
+    /// Points farther than this are dropped: the mirror model is least reliable far out.
+    pub max_distance_cm: f64,
+    /// Pixel radius to ground distance.
+    pub dewarp: DewarpModel,
+}
+
+/// One line crossing, robot-relative.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinePoint {
+    /// Ray index.
+    pub ray: usize,
+    /// Robot-relative position, cm (+x ahead, +y left).
+    pub xy_cm: [f64; 2],
+    /// Pixel radius of the crossing's centre.
+    pub radius_px: f64,
+}
+
+/// The pixels each ray crosses, precomputed for one mask size: observing is then a walk over
+/// mask bytes (0.75 ms -> 0.1 ms for 64 rays on a 791x711 crop).
+#[derive(Debug, Clone)]
+pub struct RayTable {
+    size: [u32; 2],
+    /// Per ray: (pixel index, radius) of successive distinct pixels.
+    rays: Vec<Vec<(u32, f32)>>,
+}
+
+impl RayTable {
+    /// Samples every ray of `cfg` at half-pixel steps over a `width` x `height` mask.
+    pub fn new(cfg: &ObserveConfig, width: u32, height: u32) -> Self {
+        let (w, h) = (i64::from(width), i64::from(height));
+        let step = 0.5;
+        let rays = (0..cfg.rays)
+            .map(|ray| {
+                let bearing = std::f64::consts::TAU * ray as f64 / cfg.rays as f64;
+                let (dx, dy) = coords::image_from_robot_direction(bearing.cos(), bearing.sin(), 1.0);
+                let mut out: Vec<(u32, f32)> = Vec::new();
+                let mut r = cfg.start_px;
+                while r <= cfg.end_px {
+                    let (x, y) =
+                        ((cfg.centre_px[0] + dx * r).round() as i64, (cfg.centre_px[1] + dy * r).round() as i64);
+                    if x >= 0 && y >= 0 && x < w && y < h {
+                        let idx = (y * w + x) as u32;
+                        if out.last().is_none_or(|&(i, _)| i != idx) {
+                            out.push((idx, r as f32));
+                        }
+                    }
+                    r += step;
+                }
+                out
+            })
+            .collect();
+        RayTable { size: [width, height], rays }
+    }
+
+    /// Line crossings in `mask` (which must be this table's size), as [`observe`] finds them.
+    pub fn observe(&self, mask: &Mask, cfg: &ObserveConfig) -> Option<Vec<LinePoint>> {
+        if [mask.width, mask.height] != self.size {
+            return None;
+        }
+        let mut out = Vec::new();
+        for (ray, samples) in self.rays.iter().enumerate() {
+            let bearing = std::f64::consts::TAU * ray as f64 / cfg.rays as f64;
+            let (f, l) = (bearing.cos(), bearing.sin());
+            let mut run: Option<(f32, f32)> = None;
+            for &(idx, r) in samples.iter().chain(std::iter::once(&(u32::MAX, f32::MAX))) {
+                let on = idx != u32::MAX && mask.data[idx as usize] != 0;
+                match (on, run) {
+                    (true, None) => run = Some((r, r)),
+                    (true, Some((r0, _))) => run = Some((r0, r)),
+                    (false, Some((r0, r1))) => {
+                        let mid = 0.5 * f64::from(r0 + r1);
+                        let d = cfg.dewarp.distance_cm(mid);
+                        if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm {
+                            out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
+                        }
+                        run = None;
+                    }
+                    (false, None) => {}
+                }
+            }
+        }
+        Some(out)
+    }
+}
+
+/// Every line crossing along every ray (the centre of each run of line pixels, not only the
+/// first), dewarped to the floor.
+pub fn observe(mask: &Mask, cfg: &ObserveConfig) -> Vec<LinePoint> {
+    let mut out = Vec::new();
+    let (w, h) = (mask.width as i64, mask.height as i64);
+    let at = |x: f64, y: f64| {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        xi >= 0 && yi >= 0 && xi < w && yi < h && mask.data[(yi * w + xi) as usize] != 0
+    };
+    let step = 0.5;
+    for ray in 0..cfg.rays {
+        let bearing = std::f64::consts::TAU * ray as f64 / cfg.rays as f64;
+        let (f, l) = (bearing.cos(), bearing.sin());
+        let (dx, dy) = coords::image_from_robot_direction(f, l, 1.0);
+        let mut run_start: Option<f64> = None;
+        let mut r = cfg.start_px;
+        while r <= cfg.end_px + step {
+            let inside = r <= cfg.end_px && at(cfg.centre_px[0] + dx * r, cfg.centre_px[1] + dy * r);
+            match (inside, run_start) {
+                (true, None) => run_start = Some(r),
+                (false, Some(r0)) => {
+                    let mid = 0.5 * (r0 + r - step);
+                    let d = cfg.dewarp.distance_cm(mid);
+                    if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm {
+                        out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
+                    }
+                    run_start = None;
+                }
+                _ => {}
+            }
+            r += step;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_crossing_is_found_and_the_table_agrees_with_the_direct_walk() {
+        // Two rings of "line" around the centre: every ray crosses both.
+        let (w, h) = (201u32, 201u32);
+        let mut mask = Mask::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let r = (f64::from(x) - 100.0).hypot(f64::from(y) - 100.0);
+                if (40.0..=43.0).contains(&r) || (70.0..=72.0).contains(&r) {
+                    mask.data[(y * w + x) as usize] = 255;
+                }
+            }
+        }
+        let cfg = ObserveConfig {
+            rays: 16,
+            centre_px: [100.0, 100.0],
+            start_px: 10.0,
+            end_px: 95.0,
+            max_distance_cm: 1e9,
+            dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
+        };
+        let direct = observe(&mask, &cfg);
+        assert_eq!(direct.len(), 32);
+        for p in &direct {
+            let d = p.xy_cm[0].hypot(p.xy_cm[1]);
+            assert!((d - 41.5).abs() < 1.0 || (d - 71.0).abs() < 1.0, "{d}");
+        }
+        let table = RayTable::new(&cfg, w, h).observe(&mask, &cfg).unwrap();
+        assert_eq!(table.len(), direct.len());
+        for (a, b) in table.iter().zip(&direct) {
+            assert_eq!(a.ray, b.ray);
+            assert!((a.radius_px - b.radius_px).abs() < 0.6, "{a:?} vs {b:?}");
+        }
+        assert!(RayTable::new(&cfg, 10, 10).observe(&mask, &cfg).is_none());
+    }
+}

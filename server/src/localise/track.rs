@@ -1,0 +1,103 @@
+//! Tracking a scene frame by frame: dead reckoning from the last fix with odometry, refined by
+//! the solver, and a global search when the fit says the robot is lost. Used by
+//! `omicam bench-localise` to score the localiser against a scene's ground truth.
+
+use super::{Localiser, Status};
+use crate::config::Config;
+use crate::coords::Pose;
+use crate::vision::Vision;
+use crate::world::{Renderer, Scene, Scratch};
+
+/// Accuracy and speed of the localiser over a scene.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrackReport {
+    /// Median position error, cm, over frames after the first converged one.
+    pub median_cm: f64,
+    /// 95th percentile position error, cm.
+    pub p95_cm: f64,
+    /// Largest position error, cm.
+    pub max_cm: f64,
+    /// Median heading error, degrees.
+    pub heading_median_deg: f64,
+    /// Median time to observe and solve, ms.
+    pub solve_ms_median: f64,
+    /// 95th percentile of that time, ms.
+    pub solve_ms_p95: f64,
+    /// Share of frames whose fix was tracking.
+    pub tracking_share: f64,
+    /// Per kidnap, frames until the error was back under 5 cm (`null`: never within the scene).
+    pub recovery_frames: Vec<Option<u64>>,
+    /// Frames where the global search ran.
+    pub searches: u64,
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
+}
+
+/// Renders `frames` frames of `scene` and localises each as a robot would.
+pub fn track_scene(scene: &Scene, frames: u64) -> Result<TrackReport, crate::vision::ClassifyError> {
+    let renderer = Renderer::new(scene, crate::world::default_render_threads());
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let mut vision = Vision::new(&cfg)?;
+    let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
+    let mut scratch = Scratch::default();
+    let mut last: Option<Pose> = None;
+    let (mut errors, mut heading_errors, mut times) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut tracking, mut searches) = (0u64, 0u64);
+    let mut converged = false;
+    let kidnaps: Vec<u64> = scene.spec.kidnap.iter().map(|k| k.frame).collect();
+    let mut recovery: Vec<Option<u64>> = vec![None; kidnaps.len()];
+    for n in 0..frames {
+        let state = scene.state(n).clone();
+        let (img, _) = renderer.render(&state, &mut scratch);
+        let out = vision.process(&img);
+        let o = state.odometry;
+        let estimate = last.map(|p| {
+            let moved = p.field_from_robot([o.forward_cm, o.left_cm]);
+            Pose { x_cm: moved[0], y_cm: moved[1], heading_deg: p.heading_deg + o.heading_deg }
+        });
+        let mut fix = localiser.locate(&out, estimate, None);
+        if fix.status == Status::Lost && fix.method == "lm" {
+            let t = fix.time_us;
+            fix = localiser.locate(&out, None, None);
+            fix.time_us += t;
+        }
+        if fix.method == "search" {
+            searches += 1;
+        }
+        times.push(fix.time_us as f64 / 1e3);
+        let Some(s) = fix.solution.filter(|_| fix.status == Status::Tracking) else {
+            last = None;
+            continue;
+        };
+        tracking += 1;
+        last = Some(s.pose);
+        let err = (s.pose.x_cm - state.pose.x_cm).hypot(s.pose.y_cm - state.pose.y_cm);
+        converged |= err < 5.0;
+        if converged {
+            errors.push(err);
+            heading_errors
+                .push(((s.pose.heading_deg - state.pose.heading_deg + 540.0).rem_euclid(360.0) - 180.0).abs());
+        }
+        for (k, &frame) in kidnaps.iter().enumerate() {
+            if n >= frame && recovery[k].is_none() && err < 5.0 {
+                recovery[k] = Some(n - frame);
+            }
+        }
+    }
+    let mut e = errors.clone();
+    Ok(TrackReport {
+        median_cm: percentile(&mut e, 0.5),
+        p95_cm: percentile(&mut e, 0.95),
+        max_cm: errors.iter().copied().fold(f64::NAN, f64::max),
+        heading_median_deg: percentile(&mut heading_errors, 0.5),
+        solve_ms_median: percentile(&mut times.clone(), 0.5),
+        solve_ms_p95: percentile(&mut times, 0.95),
+        tracking_share: tracking as f64 / frames.max(1) as f64,
+        recovery_frames: recovery,
+        searches,
+    })
+}

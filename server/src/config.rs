@@ -57,6 +57,13 @@ pub struct StreamConfig {
 pub struct VisionConfig {
     /// Region of the camera frame processed and streamed.
     pub crop: CropRect,
+    /// Mirror the cropped view left-right (a camera mounted mirrored). Optional, default false;
+    /// the mirror centre and everything downstream are in the flipped view's pixels.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub flip_horizontal: bool,
+    /// Mirror the cropped view top-bottom. Optional, default false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub flip_vertical: bool,
     /// Mirror centre in crop pixels (need not be the crop centre).
     pub mirror_centre_px: [f64; 2],
     /// Mirror radius in pixels; pixels beyond it are ignored.
@@ -119,6 +126,13 @@ pub struct ClassConfig {
     /// Boxes removed from the class (tight regions instead of one loose box). Optional.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub exclude: Vec<ColourBox>,
+    /// Painted colour samples `[r, g, b]`: colours within `sample_radius` of one, in the class's
+    /// space, are in the class too. Optional.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub samples: Vec<[u8; 3]>,
+    /// Radius around each sample in the class space's units (hue in degrees). Optional, default 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sample_radius: f64,
 }
 
 fn default_downscale() -> f64 {
@@ -126,6 +140,10 @@ fn default_downscale() -> f64 {
 }
 fn default_true() -> bool {
     true
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -276,6 +294,14 @@ impl Config {
                 bad(
                     format!("vision.classes[{i}].height_cm"),
                     format!("expected 0 or more and below vision.camera_height_cm, got {}", c.height_cm),
+                );
+            }
+            if !(c.sample_radius >= 0.0 && c.sample_radius.is_finite())
+                || (!c.samples.is_empty() && c.sample_radius == 0.0)
+            {
+                bad(
+                    format!("vision.classes[{i}].sample_radius"),
+                    format!("expected a positive radius when samples are given, got {}", c.sample_radius),
                 );
             }
             if !(0.0..=1.0).contains(&c.min_roundness) {

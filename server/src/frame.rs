@@ -48,6 +48,28 @@ impl RgbImage {
         RgbImage { width: rect.width, height: rect.height, data }
     }
 
+    /// Mirrors the image in place: left-right when `horizontal`, top-bottom when `vertical`.
+    pub fn flip(&mut self, horizontal: bool, vertical: bool) {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let stride = w * 3;
+        if horizontal {
+            for row in self.data.chunks_exact_mut(stride) {
+                for x in 0..w / 2 {
+                    let (a, b) = (x * 3, (w - 1 - x) * 3);
+                    for c in 0..3 {
+                        row.swap(a + c, b + c);
+                    }
+                }
+            }
+        }
+        if vertical {
+            for y in 0..h / 2 {
+                let (top, bottom) = self.data.split_at_mut((h - 1 - y) * stride);
+                top[y * stride..(y + 1) * stride].swap_with_slice(&mut bottom[..stride]);
+            }
+        }
+    }
+
     /// Nearest-neighbour downscale by `factor` with OpenCV's `INTER_NEAREST` semantics
     /// (`size = round(w * f)`, source index `floor(x / f)`), so results compare 1:1 with it.
     pub fn downscale_nearest(&self, factor: f64) -> RgbImage {
@@ -162,6 +184,19 @@ impl Mask {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flips_mirror_the_image() {
+        let mut img = RgbImage::new(3, 2);
+        img.data = (0..18).collect();
+        let orig = img.clone();
+        img.flip(true, false);
+        assert_eq!(&img.data[..9], &[6, 7, 8, 3, 4, 5, 0, 1, 2]);
+        img.flip(true, true);
+        assert_eq!(&img.data[..9], &orig.data[9..]);
+        img.flip(false, true);
+        assert!(img == orig);
+    }
 
     #[test]
     fn crop_copies_the_right_pixels_and_clamps() {

@@ -209,7 +209,8 @@ fn localise_finds_a_rendered_pose_with_no_estimate() {
         .expect("localise runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    let (x, y, h) = (v["x_cm"].as_f64().expect("x"), v["y_cm"].as_f64().expect("y"), v["heading_deg"].as_f64().expect("h"));
+    let (x, y, h) =
+        (v["x_cm"].as_f64().expect("x"), v["y_cm"].as_f64().expect("y"), v["heading_deg"].as_f64().expect("h"));
     assert!((x + 35.0).hypot(y - 20.0) < 3.0 && (h - 75.0).abs() < 2.0, "{v}");
     assert_eq!(v["status"], "tracking");
     assert_eq!(v["method"], "search");

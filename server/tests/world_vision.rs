@@ -144,3 +144,41 @@ fn rendering_is_identical_on_one_thread_and_many() {
         assert_eq!(ta, tb);
     }
 }
+
+#[test]
+fn flipped_cameras_and_sampled_classes_find_the_same_ball() {
+    let scene = Scene::load("centre-still").expect("scene");
+    let renderer = Renderer::new(&scene, 2);
+    let (img, _) = renderer.render(scene.state(0), &mut Scratch::default());
+    let mut cfg = Config::default();
+    let view = Vision::new(&cfg).expect("vision").process(&img).view;
+    // Work on the crop itself from here on.
+    cfg.vision.crop = omicam::frame::CropRect { x: 0, y: 0, width: view.width, height: view.height };
+    let ball = |cfg: &Config, image: &omicam::frame::RgbImage| {
+        let out = Vision::new(cfg).expect("vision").process(image);
+        out.detections.into_iter().find(|d| d.class == "ball" && d.rank == 0).expect("ball")
+    };
+    let plain = ball(&cfg, &view);
+    // A camera that delivers the image mirrored, undone by the config.
+    let mut mirrored = view.clone();
+    mirrored.flip(true, false);
+    let mut flip_cfg = cfg.clone();
+    flip_cfg.vision.flip_horizontal = true;
+    let flipped = ball(&flip_cfg, &mirrored);
+    assert_eq!(plain.area_px, flipped.area_px);
+    assert!((plain.centroid_px[0] - flipped.centroid_px[0]).abs() < 1e-9);
+    assert!((plain.distance_cm - flipped.distance_cm).abs() < 1e-9);
+    // The ball class grown from two painted samples instead of a box.
+    let mut sampled = cfg.clone();
+    let class = sampled.vision.classes.iter_mut().find(|c| c.name == "ball").expect("ball class");
+    class.boxes.clear();
+    class.samples = vec![[255, 105, 20], [200, 80, 15]];
+    class.sample_radius = 30.0;
+    assert!(sampled.validate().is_empty(), "{:?}", sampled.validate());
+    let from_samples = ball(&sampled, &view);
+    assert!(
+        (from_samples.centroid_px[0] - plain.centroid_px[0]).hypot(from_samples.centroid_px[1] - plain.centroid_px[1])
+            < 1.0
+    );
+    assert!(from_samples.area_px * 10 > plain.area_px * 9, "{} vs {}", from_samples.area_px, plain.area_px);
+}

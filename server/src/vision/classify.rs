@@ -52,13 +52,39 @@ pub struct ClassDef {
     pub boxes: Vec<ColourBox>,
     /// Colours removed from it.
     pub exclude: Vec<ColourBox>,
+    /// Painted colour samples: colours within `sample_radius` of one (in the class's space) are
+    /// in the class, the ssl-vision way of growing a class from clicks on the image.
+    pub samples: Vec<[u8; 3]>,
+    /// Radius around each sample, in the class space's units (hue in degrees).
+    pub sample_radius: f64,
+}
+
+/// Distance between two colours in a space (hue wraps at 360 degrees).
+fn space_distance(space: ColourSpace, a: [f64; 3], b: [f64; 3]) -> f64 {
+    let mut d0 = (a[0] - b[0]).abs();
+    if space == ColourSpace::Hsv {
+        d0 = d0.min(360.0 - d0);
+    }
+    (d0 * d0 + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 impl ClassDef {
     /// The direct definition the compiled tables must reproduce.
     pub fn contains(&self, rgb: [u8; 3]) -> bool {
-        let v = self.space.from_rgb(rgb);
-        self.boxes.iter().any(|b| b.contains(self.space, v)) && !self.exclude.iter().any(|b| b.contains(self.space, v))
+        self.contains_value(self.space.from_rgb(rgb))
+    }
+
+    fn contains_value(&self, v: [f64; 3]) -> bool {
+        let sampled = || {
+            self.samples.iter().any(|s| space_distance(self.space, self.space.from_rgb(*s), v) <= self.sample_radius)
+        };
+        (self.boxes.iter().any(|b| b.contains(self.space, v)) || sampled())
+            && !self.exclude.iter().any(|b| b.contains(self.space, v))
+    }
+
+    /// Whether the class is decided by the colour cube rather than separable RGB tables.
+    fn needs_cube(&self) -> bool {
+        self.space != ColourSpace::Rgb || !self.samples.is_empty()
     }
 }
 
@@ -154,7 +180,7 @@ impl ClassTable {
                 }
             }
             let (mut inc, mut exc) = (0u32, 0u32);
-            if class.space == ColourSpace::Rgb {
+            if !class.needs_cube() {
                 for (is_exclude, b) in
                     class.boxes.iter().map(|b| (false, b)).chain(class.exclude.iter().map(|b| (true, b)))
                 {
@@ -190,9 +216,11 @@ impl ClassTable {
             let mut cube = vec![0u16; n];
             for (k, class) in classes.iter().enumerate().filter(|(k, _)| cube_classes >> k & 1 == 1) {
                 let values = converted_cube(class.space);
+                let samples: Vec<[f64; 3]> = class.samples.iter().map(|&c| class.space.from_rgb(c)).collect();
                 for (cell, v) in cube.iter_mut().zip(values) {
                     let v = v.map(f64::from);
-                    if class.boxes.iter().any(|b| b.contains(class.space, v))
+                    let sampled = samples.iter().any(|&q| space_distance(class.space, q, v) <= class.sample_radius);
+                    if (sampled || class.boxes.iter().any(|b| b.contains(class.space, v)))
                         && !class.exclude.iter().any(|b| b.contains(class.space, v))
                     {
                         *cell |= 1 << k;
@@ -375,8 +403,20 @@ mod tests {
     fn arb_class() -> impl Strategy<Value = ClassDef> {
         prop_oneof![Just(ColourSpace::Rgb), Just(ColourSpace::Hsv), Just(ColourSpace::Yuv), Just(ColourSpace::Lab)]
             .prop_flat_map(|space| {
-                (proptest::collection::vec(arb_box(space), 1..4), proptest::collection::vec(arb_box(space), 0..2))
-                    .prop_map(move |(boxes, exclude)| ClassDef { name: "c".into(), space, boxes, exclude })
+                (
+                    proptest::collection::vec(arb_box(space), 1..4),
+                    proptest::collection::vec(arb_box(space), 0..2),
+                    proptest::collection::vec(any::<[u8; 3]>(), 0..3),
+                    1.0f64..60.0,
+                )
+                    .prop_map(move |(boxes, exclude, samples, sample_radius)| ClassDef {
+                        name: "c".into(),
+                        space,
+                        boxes,
+                        exclude,
+                        samples,
+                        sample_radius,
+                    })
             })
     }
 
@@ -435,12 +475,16 @@ mod tests {
                 space: ColourSpace::Rgb,
                 boxes: vec![ColourBox::rgb([10, 20, 30], [200, 100, 255])],
                 exclude: vec![ColourBox::rgb([50, 50, 50], [60, 60, 60])],
+                samples: vec![],
+                sample_radius: 0.0,
             },
             ClassDef {
                 name: "b".into(),
                 space: ColourSpace::Rgb,
                 boxes: vec![ColourBox::rgb([0, 0, 0], [0, 0, 0]), ColourBox::rgb([254, 254, 254], [255, 255, 255])],
                 exclude: vec![],
+                samples: vec![],
+                sample_radius: 0.0,
             },
         ];
         let table = ClassTable::compile(&classes).unwrap();
@@ -462,6 +506,8 @@ mod tests {
             space: ColourSpace::Hsv,
             boxes: vec![ColourBox { min: [340.0, 50.0, 30.0], max: [20.0, 100.0, 100.0] }],
             exclude: vec![],
+            samples: vec![],
+            sample_radius: 0.0,
         };
         let table = ClassTable::compile(std::slice::from_ref(&red)).unwrap();
         assert_eq!(table.classes_of([250, 20, 30]), 1, "hue ~357");
@@ -476,6 +522,8 @@ mod tests {
             space: ColourSpace::Rgb,
             boxes: vec![ColourBox::rgb([10, 0, 0], [5, 255, 255])],
             exclude: vec![],
+            samples: vec![],
+            sample_radius: 0.0,
         };
         let err = ClassTable::compile(&[bad]).unwrap_err();
         assert!(err.to_string().contains("class `ball` box 0"), "{err}");
@@ -488,6 +536,8 @@ mod tests {
             space: ColourSpace::Rgb,
             boxes: vec![ColourBox::rgb([0; 3], [1; 3]); 33],
             exclude: vec![],
+            samples: vec![],
+            sample_radius: 0.0,
         };
         assert_eq!(ClassTable::compile(&[c]).unwrap_err(), ClassifyError::TooManyBoxes(33));
     }
@@ -501,6 +551,8 @@ mod tests {
             space: ColourSpace::Rgb,
             boxes: vec![ColourBox::rgb([100; 3], [255; 3])],
             exclude: vec![],
+            samples: vec![],
+            sample_radius: 0.0,
         };
         let table = ClassTable::compile(&[c]).unwrap();
         let spans = RowSpans::from_fn(4, 2, |_, y| if y == 0 { vec![(1, 3)] } else { vec![] });

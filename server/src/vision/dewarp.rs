@@ -32,6 +32,61 @@ pub enum DewarpModel {
         /// Radians per pixel.
         a2: f64,
     },
+    /// Monotone cubic spline (Fritsch-Carlson) through `[pixel radius, cm]` points, increasing in
+    /// radius; straight lines beyond the first and last point.
+    Spline {
+        /// `[radius_px, distance_cm]` knots, radius strictly increasing.
+        points: Vec<[f64; 2]>,
+    },
+}
+
+/// Fritsch-Carlson tangents: a cubic Hermite spline through monotone data that stays monotone.
+fn spline_tangents(p: &[[f64; 2]]) -> Vec<f64> {
+    let n = p.len();
+    let secant: Vec<f64> = p.windows(2).map(|w| (w[1][1] - w[0][1]) / (w[1][0] - w[0][0])).collect();
+    let mut m = vec![0.0; n];
+    m[0] = secant[0];
+    m[n - 1] = secant[n - 2];
+    for k in 1..n - 1 {
+        m[k] = if secant[k - 1] * secant[k] <= 0.0 { 0.0 } else { 0.5 * (secant[k - 1] + secant[k]) };
+    }
+    for k in 0..n - 1 {
+        if secant[k] == 0.0 {
+            m[k] = 0.0;
+            m[k + 1] = 0.0;
+            continue;
+        }
+        let (a, b) = (m[k] / secant[k], m[k + 1] / secant[k]);
+        let h = a.hypot(b);
+        if h > 3.0 {
+            m[k] = 3.0 / h * a * secant[k];
+            m[k + 1] = 3.0 / h * b * secant[k];
+        }
+    }
+    m
+}
+
+fn spline_eval(p: &[[f64; 2]], r: f64) -> f64 {
+    let n = p.len();
+    if n == 1 {
+        return p[0][1];
+    }
+    let m = spline_tangents(p);
+    if r <= p[0][0] {
+        return p[0][1] + m[0] * (r - p[0][0]);
+    }
+    if r >= p[n - 1][0] {
+        return p[n - 1][1] + m[n - 1] * (r - p[n - 1][0]);
+    }
+    let k = p.partition_point(|q| q[0] <= r).saturating_sub(1).min(n - 2);
+    let (x0, x1) = (p[k][0], p[k + 1][0]);
+    let h = x1 - x0;
+    let t = (r - x0) / h;
+    let (t2, t3) = (t * t, t * t * t);
+    (2.0 * t3 - 3.0 * t2 + 1.0) * p[k][1]
+        + (t3 - 2.0 * t2 + t) * h * m[k]
+        + (-2.0 * t3 + 3.0 * t2) * p[k + 1][1]
+        + (t3 - t2) * h * m[k + 1]
 }
 
 impl Default for DewarpModel {
@@ -51,6 +106,7 @@ impl DewarpModel {
             DewarpModel::Exp { a, b } => a * (b * radius_px).exp(),
             DewarpModel::ExpOffset { a, b, c } => a * (b * radius_px).exp() + c,
             DewarpModel::Tan { a1, a2 } => a1 * (a2 * radius_px).tan(),
+            DewarpModel::Spline { points } => spline_eval(points, radius_px),
         }
     }
 
@@ -101,6 +157,21 @@ impl DewarpModel {
             DewarpModel::Exp { a, b } => finite("a", *a).and(finite("b", *b)),
             DewarpModel::ExpOffset { a, b, c } => finite("a", *a).and(finite("b", *b)).and(finite("c", *c)),
             DewarpModel::Tan { a1, a2 } => finite("a1", *a1).and(finite("a2", *a2)),
+            DewarpModel::Spline { points } => {
+                if points.len() < 2 || points.len() > 256 {
+                    return Err(format!("points: expected 2 to 256 [radius_px, cm] pairs, got {}", points.len()));
+                }
+                if points.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err("points: every value must be finite".into());
+                }
+                if let Some(i) = points.windows(2).position(|w| w[1][0] <= w[0][0]) {
+                    return Err(format!("points: radius must increase, but point {} is not after point {i}", i + 1));
+                }
+                if let Some(i) = points.windows(2).position(|w| w[1][1] < w[0][1]) {
+                    return Err(format!("points: distance must not decrease, but point {} is below point {i}", i + 1));
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -123,6 +194,35 @@ mod tests {
         };
         assert!((m.distance_cm(140.0) - 13.8).abs() < 0.1);
         assert!((m.distance_cm(272.0) - 79.4).abs() < 0.1);
+    }
+
+    #[test]
+    fn spline_passes_through_its_knots_stays_monotone_and_extrapolates_linearly() {
+        let pts: Vec<[f64; 2]> = (0..12)
+            .map(|i| {
+                let r = 40.0 + 28.0 * f64::from(i);
+                [r, 1.70 * (0.01323 * r).exp()]
+            })
+            .collect();
+        let m = DewarpModel::Spline { points: pts.clone() };
+        m.validate().unwrap();
+        for p in &pts {
+            assert!((m.distance_cm(p[0]) - p[1]).abs() < 1e-9);
+        }
+        let mut prev = f64::NEG_INFINITY;
+        for i in 0..=400 {
+            let d = m.distance_cm(f64::from(i));
+            assert!(d >= prev, "not monotone at {i}");
+            prev = d;
+        }
+        // Between knots it follows the smooth curve it samples closely.
+        let exact = 1.70 * (0.01323f64 * 200.0).exp();
+        assert!((m.distance_cm(200.0) - exact).abs() < 0.02 * exact);
+        // Beyond the last knot: a straight line.
+        let (a, b, c) = (m.distance_cm(400.0), m.distance_cm(410.0), m.distance_cm(420.0));
+        assert!(((b - a) - (c - b)).abs() < 1e-9);
+        let bad = DewarpModel::Spline { points: vec![[10.0, 1.0], [5.0, 2.0]] };
+        assert!(bad.validate().unwrap_err().contains("radius must increase"));
     }
 
     #[test]

@@ -115,6 +115,8 @@ impl Vision {
                         space: c.space,
                         boxes: c.boxes.clone(),
                         exclude: c.exclude.clone(),
+                        samples: c.samples.clone(),
+                        sample_radius: c.sample_radius,
                     }
                 })
                 .collect();
@@ -138,7 +140,10 @@ impl Vision {
             t = now;
         };
         let crop = self.cfg.crop.clamped(frame.width, frame.height);
-        let view = frame.crop(crop);
+        let mut view = frame.crop(crop);
+        if self.cfg.flip_horizontal || self.cfg.flip_vertical {
+            view.flip(self.cfg.flip_horizontal, self.cfg.flip_vertical);
+        }
         lap("crop", &mut timings);
         let mut masks = vec![Mask::new(0, 0); self.cfg.classes.len()];
         let mut downscaled: Option<(f64, RgbImage)> = None;

@@ -149,8 +149,8 @@ enum Command {
         /// Frames to render and localise (default: the whole scene).
         #[arg(long)]
         frames: Option<u64>,
-        /// Solver: `lm` (the only one in this build).
-        #[arg(long, default_value = "lm")]
+        /// `all`, `lm`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`.
+        #[arg(long, default_value = "all")]
         method: String,
         /// Print JSON.
         #[arg(long)]
@@ -213,13 +213,28 @@ fn run(cli: Cli) -> Result<()> {
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
         Command::BenchLocalise { scene, frames, method, json } => {
-            if method != "lm" {
-                anyhow::bail!("--method {method}: this build has `lm` only (the 2020 parity solver is not built yet)");
-            }
+            use omicam::localise::Method;
+            let methods: Vec<(&str, Method)> = match method.as_str() {
+                "all" => vec![
+                    ("lm", Method::Lm),
+                    ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
+                    ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
+                ],
+                "lm" => vec![("lm", Method::Lm)],
+                "nelder-mead" => vec![("nelder-mead", Method::NelderMead { fix_zero_cells: false })],
+                "nelder-mead-fixed" => vec![("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true })],
+                other => anyhow::bail!(
+                    "--method {other}: expected all, lm, nelder-mead (the 2020 method) or nelder-mead-fixed"
+                ),
+            };
             let scene = omicam::world::Scene::load(&scene)?;
             let frames = frames.unwrap_or(scene.len()).min(scene.len());
-            let report = omicam::localise::track_scene(&scene, frames)?;
-            let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": { "lm": report } });
+            let mut out = serde_json::Map::new();
+            for (name, m) in methods {
+                let report = omicam::localise::track_scene(&scene, frames, m)?;
+                out.insert(name.to_string(), serde_json::to_value(report)?);
+            }
+            let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": out });
             if json {
                 println!("{v}");
             } else {

@@ -2,7 +2,7 @@
 
 use omicam::config::Config;
 use omicam::coords::Pose;
-use omicam::localise::{Localiser, Status};
+use omicam::localise::{self, Localiser, Status};
 use omicam::vision::Vision;
 use omicam::world::{Renderer, Scene, Scratch};
 
@@ -95,4 +95,24 @@ fn tracks_a_lap_with_odometry_as_the_estimate() {
     errors.sort_by(f64::total_cmp);
     let (median, max) = (errors[errors.len() / 2], errors[errors.len() - 1]);
     assert!(median < 1.5 && max < 10.0, "median {median:.2} cm, max {max:.2} cm");
+}
+
+#[test]
+fn the_2020_parity_method_localises_a_rendered_frame_near_its_start() {
+    let mut r = rig("centre-still");
+    let truth = Pose { x_cm: 30.0, y_cm: -20.0, heading_deg: 40.0 };
+    let (img, _) = r.renderer.render(&r.scene.state_at_pose(truth), &mut Scratch::default());
+    let out = r.vision.process(&img);
+    let mut cfg = Config::default();
+    r.scene.spec.camera.apply_to(&mut cfg.vision);
+    let mask = &out.masks[cfg.class_id("line").expect("line") as usize];
+    let v = &cfg.vision;
+    let observed = localise::observed_rays(mask, v.mirror_centre_px, v.mirror_radius_px, &v.dewarp, truth.heading_deg);
+    assert!(observed.iter().filter(|&&l| l > 0.0).count() > 40);
+    let grid = omicam::field::FieldGrid::rasterise(&r.scene.field, 1);
+    let start = Pose { x_cm: 36.0, y_cm: -14.0, heading_deg: truth.heading_deg };
+    let fixed = localise::ParityConfig { fix_zero_cells: true, ..localise::ParityConfig::default() };
+    let s = localise::solve_parity(&grid, &observed, start, &fixed);
+    assert!((s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm) < 3.0, "{s:?}");
+    assert!(s.evaluations > 3);
 }

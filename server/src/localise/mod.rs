@@ -5,14 +5,16 @@
 //! [`solve`] refines a pose from an estimate, [`search`] finds one from nothing.
 
 mod observe;
+mod parity;
 mod search;
 mod solver;
 mod track;
 
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
+pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
 pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
-pub use track::{TrackReport, track_scene};
+pub use track::{Method, TrackReport, track_scene};
 
 use crate::config::VisionConfig;
 use crate::coords::Pose;

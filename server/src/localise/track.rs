@@ -36,13 +36,28 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
 }
 
+/// Which localiser to track with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Levenberg-Marquardt on the distance map, global search when lost.
+    Lm,
+    /// The 2020 method: Nelder-Mead on ray lengths with the IMU heading, optionally with its
+    /// zero-cell flaw fixed.
+    NelderMead {
+        /// Fix the zero-cell flaw.
+        fix_zero_cells: bool,
+    },
+}
+
 /// Renders `frames` frames of `scene` and localises each as a robot would.
-pub fn track_scene(scene: &Scene, frames: u64) -> Result<TrackReport, crate::vision::ClassifyError> {
+pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackReport, crate::vision::ClassifyError> {
     let renderer = Renderer::new(scene, crate::world::default_render_threads());
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
     let mut vision = Vision::new(&cfg)?;
     let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
+    let grid = crate::field::FieldGrid::rasterise(&scene.field, 1);
+    let line_class = cfg.class_id("line").map(|i| i as usize);
     let mut scratch = Scratch::default();
     let mut last: Option<Pose> = None;
     let (mut errors, mut heading_errors, mut times) = (Vec::new(), Vec::new(), Vec::new());
@@ -59,20 +74,47 @@ pub fn track_scene(scene: &Scene, frames: u64) -> Result<TrackReport, crate::vis
             let moved = p.field_from_robot([o.forward_cm, o.left_cm]);
             Pose { x_cm: moved[0], y_cm: moved[1], heading_deg: p.heading_deg + o.heading_deg }
         });
-        let mut fix = localiser.locate(&out, estimate, None);
-        if fix.status == Status::Lost && fix.method == "lm" {
-            let t = fix.time_us;
-            fix = localiser.locate(&out, None, None);
-            fix.time_us += t;
-        }
-        if fix.method == "search" {
-            searches += 1;
-        }
-        times.push(fix.time_us as f64 / 1e3);
-        let Some(s) = fix.solution.filter(|_| fix.status == Status::Tracking) else {
+        let pose = match method {
+            Method::Lm => {
+                let mut fix = localiser.locate(&out, estimate, None);
+                if fix.status == Status::Lost && fix.method == "lm" {
+                    let t = fix.time_us;
+                    fix = localiser.locate(&out, None, None);
+                    fix.time_us += t;
+                }
+                if fix.method == "search" {
+                    searches += 1;
+                }
+                times.push(fix.time_us as f64 / 1e3);
+                fix.solution.filter(|_| fix.status == Status::Tracking).map(|s| s.pose)
+            }
+            Method::NelderMead { fix_zero_cells } => {
+                let start_time = std::time::Instant::now();
+                let Some(mask) = line_class.and_then(|i| out.masks.get(i)) else { continue };
+                let v = &cfg.vision;
+                let observed = super::observed_rays(
+                    mask,
+                    v.mirror_centre_px,
+                    v.mirror_radius_px,
+                    &v.dewarp,
+                    state.imu_heading_deg,
+                );
+                // With no estimate, the 2020 code started at the centre and searched the grid.
+                let (start, bound) = match estimate {
+                    Some(e) => (Pose { heading_deg: state.imu_heading_deg, ..e }, 45.0),
+                    None => (Pose { x_cm: 0.0, y_cm: 0.0, heading_deg: state.imu_heading_deg }, 500.0),
+                };
+                let pcfg = super::ParityConfig { fix_zero_cells, bound_cm: bound, ..super::ParityConfig::default() };
+                let sol = super::solve_parity(&grid, &observed, start, &pcfg);
+                times.push(start_time.elapsed().as_secs_f64() * 1e3);
+                Some(sol.pose)
+            }
+        };
+        let Some(pose) = pose else {
             last = None;
             continue;
         };
+        let s = super::Solution { pose, sigma: [0.0; 3], iterations: 0, cost: 0.0, inliers: 0, points: 0 };
         tracking += 1;
         last = Some(s.pose);
         let err = (s.pose.x_cm - state.pose.x_cm).hypot(s.pose.y_cm - state.pose.y_cm);

@@ -83,6 +83,7 @@ impl Localiser {
             end_px: vision.mirror_radius_px,
             max_distance_cm: 200.0,
             dewarp: vision.dewarp.clone(),
+            max_run_cm: 8.0,
         };
         let rays = RayTable::new(&observe, vision.crop.width, vision.crop.height);
         Localiser {

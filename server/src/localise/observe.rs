@@ -19,6 +19,9 @@ pub struct ObserveConfig {
     pub max_distance_cm: f64,
     /// Pixel radius to ground distance.
     pub dewarp: DewarpModel,
+    /// Runs longer than this along the ray (cm on the floor) are not lines but white robots,
+    /// walls or glare: a 2 cm line crossed at 20 degrees is 6 cm long.
+    pub max_run_cm: f64,
 }
 
 /// One line crossing, robot-relative.
@@ -87,7 +90,9 @@ impl RayTable {
                     (false, Some((r0, r1))) => {
                         let mid = 0.5 * f64::from(r0 + r1);
                         let d = cfg.dewarp.distance_cm(mid);
-                        if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm {
+                        let run_cm =
+                            cfg.dewarp.distance_cm(f64::from(r1) + 0.5) - cfg.dewarp.distance_cm(f64::from(r0) - 0.5);
+                        if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm && run_cm <= cfg.max_run_cm {
                             out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
                         }
                         run = None;
@@ -123,7 +128,8 @@ pub fn observe(mask: &Mask, cfg: &ObserveConfig) -> Vec<LinePoint> {
                 (false, Some(r0)) => {
                     let mid = 0.5 * (r0 + r - step);
                     let d = cfg.dewarp.distance_cm(mid);
-                    if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm {
+                    let run_cm = cfg.dewarp.distance_cm(r - step + 0.5) - cfg.dewarp.distance_cm(r0 - 0.5);
+                    if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm && run_cm <= cfg.max_run_cm {
                         out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
                     }
                     run_start = None;
@@ -148,7 +154,7 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 let r = (f64::from(x) - 100.0).hypot(f64::from(y) - 100.0);
-                if (40.0..=43.0).contains(&r) || (70.0..=72.0).contains(&r) {
+                if (40.0..=50.0).contains(&r) || (70.0..=72.0).contains(&r) {
                     mask.data[(y * w + x) as usize] = 255;
                 }
             }
@@ -160,12 +166,13 @@ mod tests {
             end_px: 95.0,
             max_distance_cm: 1e9,
             dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
+            max_run_cm: 20.0,
         };
         let direct = observe(&mask, &cfg);
         assert_eq!(direct.len(), 32);
         for p in &direct {
             let d = p.xy_cm[0].hypot(p.xy_cm[1]);
-            assert!((d - 41.5).abs() < 1.0 || (d - 71.0).abs() < 1.0, "{d}");
+            assert!((d - 45.0).abs() < 1.0 || (d - 71.0).abs() < 1.0, "{d}");
         }
         let table = RayTable::new(&cfg, w, h).observe(&mask, &cfg).unwrap();
         assert_eq!(table.len(), direct.len());
@@ -174,5 +181,11 @@ mod tests {
             assert!((a.radius_px - b.radius_px).abs() < 0.6, "{a:?} vs {b:?}");
         }
         assert!(RayTable::new(&cfg, 10, 10).observe(&mask, &cfg).is_none());
+        // The 11 cm wide inner ring is no line (a white robot's width): dropped; the 3 cm one stays.
+        let narrow = ObserveConfig { max_run_cm: 6.0, ..cfg.clone() };
+        let kept = observe(&mask, &narrow);
+        assert_eq!(kept.len(), 16);
+        assert!(kept.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 71.0).abs() < 1.0));
+        assert_eq!(RayTable::new(&narrow, w, h).observe(&mask, &narrow).unwrap().len(), 16);
     }
 }

@@ -15,12 +15,18 @@ fn crop_rect(cfg: &Config) -> [u32; 4] {
     [c.x, c.y, c.width, c.height]
 }
 
-#[test]
-fn ball_distance_is_within_2cm_or_2_percent_up_to_150cm() {
-    let scene = Scene::load("centre-still").expect("scene");
+/// A scene, its renderer and the default vision, as each test starts.
+fn rig(scene: &str) -> (Scene, Renderer, Config, Vision) {
+    let scene = Scene::load(scene).expect("scene");
     let renderer = Renderer::new(&scene, 2);
     let cfg = Config::default();
-    let mut vision = Vision::new(&cfg).expect("vision");
+    let vision = Vision::new(&cfg).expect("vision");
+    (scene, renderer, cfg, vision)
+}
+
+#[test]
+fn ball_distance_is_within_2cm_or_2_percent_up_to_150cm() {
+    let (scene, renderer, cfg, mut vision) = rig("centre-still");
     let mut scratch = Scratch::default();
     let off = crop_offset(&cfg);
     let crop = crop_rect(&cfg);
@@ -64,10 +70,7 @@ fn ball_distance_is_within_2cm_or_2_percent_up_to_150cm() {
 
 #[test]
 fn goal_blobs_sit_where_the_truth_says_along_a_lap() {
-    let scene = Scene::load("lap").expect("scene");
-    let renderer = Renderer::new(&scene, 2);
-    let cfg = Config::default();
-    let mut vision = Vision::new(&cfg).expect("vision");
+    let (scene, renderer, cfg, mut vision) = rig("lap");
     let mut scratch = Scratch::default();
     let off = crop_offset(&cfg);
     let crop = crop_rect(&cfg);
@@ -95,10 +98,7 @@ fn goal_blobs_sit_where_the_truth_says_along_a_lap() {
 
 #[test]
 fn true_line_points_fall_on_the_rendered_line_mask() {
-    let scene = Scene::load("centre-still").expect("scene");
-    let renderer = Renderer::new(&scene, 2);
-    let cfg = Config::default();
-    let mut vision = Vision::new(&cfg).expect("vision");
+    let (scene, renderer, cfg, mut vision) = rig("centre-still");
     let line = cfg.class_id("line").expect("line class") as usize;
     let off = crop_offset(&cfg);
     for pose in [Pose { x_cm: 0.0, y_cm: 0.0, heading_deg: 0.0 }, Pose { x_cm: 55.0, y_cm: -30.0, heading_deg: 133.0 }]

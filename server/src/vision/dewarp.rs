@@ -40,30 +40,47 @@ pub enum DewarpModel {
     },
 }
 
-/// Fritsch-Carlson tangents: a cubic Hermite spline through monotone data that stays monotone.
-fn spline_tangents(p: &[[f64; 2]]) -> Vec<f64> {
+/// Secant slope of interval `k` (between knots k and k+1).
+fn secant(p: &[[f64; 2]], k: usize) -> f64 {
+    (p[k + 1][1] - p[k][1]) / (p[k + 1][0] - p[k][0])
+}
+
+/// Scale that keeps interval `k`'s Hermite cubic monotone (Fritsch-Carlson's circle of radius 3),
+/// given the unscaled tangents at its ends.
+fn interval_limit(p: &[[f64; 2]], k: usize) -> f64 {
+    let d = secant(p, k);
+    if d == 0.0 {
+        return 0.0;
+    }
+    let h = (raw_tangent(p, k) / d).hypot(raw_tangent(p, k + 1) / d);
+    if h > 3.0 { 3.0 / h } else { 1.0 }
+}
+
+/// Mean of the neighbouring secants (zero at a local extremum), one-sided at the ends.
+fn raw_tangent(p: &[[f64; 2]], k: usize) -> f64 {
     let n = p.len();
-    let secant: Vec<f64> = p.windows(2).map(|w| (w[1][1] - w[0][1]) / (w[1][0] - w[0][0])).collect();
-    let mut m = vec![0.0; n];
-    m[0] = secant[0];
-    m[n - 1] = secant[n - 2];
-    for k in 1..n - 1 {
-        m[k] = if secant[k - 1] * secant[k] <= 0.0 { 0.0 } else { 0.5 * (secant[k - 1] + secant[k]) };
+    if k == 0 {
+        return secant(p, 0);
     }
-    for k in 0..n - 1 {
-        if secant[k] == 0.0 {
-            m[k] = 0.0;
-            m[k + 1] = 0.0;
-            continue;
-        }
-        let (a, b) = (m[k] / secant[k], m[k + 1] / secant[k]);
-        let h = a.hypot(b);
-        if h > 3.0 {
-            m[k] = 3.0 / h * a * secant[k];
-            m[k + 1] = 3.0 / h * b * secant[k];
-        }
+    if k == n - 1 {
+        return secant(p, n - 2);
     }
-    m
+    let (a, b) = (secant(p, k - 1), secant(p, k));
+    if a * b <= 0.0 { 0.0 } else { 0.5 * (a + b) }
+}
+
+/// Tangent at knot `k`, limited by both intervals it belongs to: computed locally, so evaluating
+/// the spline costs O(log n) with no allocation (the renderer evaluates it per pixel).
+fn spline_tangent(p: &[[f64; 2]], k: usize) -> f64 {
+    let n = p.len();
+    let mut limit: f64 = 1.0;
+    if k > 0 {
+        limit = limit.min(interval_limit(p, k - 1));
+    }
+    if k < n - 1 {
+        limit = limit.min(interval_limit(p, k));
+    }
+    raw_tangent(p, k) * limit
 }
 
 fn spline_eval(p: &[[f64; 2]], r: f64) -> f64 {
@@ -71,12 +88,11 @@ fn spline_eval(p: &[[f64; 2]], r: f64) -> f64 {
     if n == 1 {
         return p[0][1];
     }
-    let m = spline_tangents(p);
     if r <= p[0][0] {
-        return p[0][1] + m[0] * (r - p[0][0]);
+        return p[0][1] + spline_tangent(p, 0) * (r - p[0][0]);
     }
     if r >= p[n - 1][0] {
-        return p[n - 1][1] + m[n - 1] * (r - p[n - 1][0]);
+        return p[n - 1][1] + spline_tangent(p, n - 1) * (r - p[n - 1][0]);
     }
     let k = p.partition_point(|q| q[0] <= r).saturating_sub(1).min(n - 2);
     let (x0, x1) = (p[k][0], p[k + 1][0]);
@@ -84,9 +100,9 @@ fn spline_eval(p: &[[f64; 2]], r: f64) -> f64 {
     let t = (r - x0) / h;
     let (t2, t3) = (t * t, t * t * t);
     (2.0 * t3 - 3.0 * t2 + 1.0) * p[k][1]
-        + (t3 - 2.0 * t2 + t) * h * m[k]
+        + (t3 - 2.0 * t2 + t) * h * spline_tangent(p, k)
         + (-2.0 * t3 + 3.0 * t2) * p[k + 1][1]
-        + (t3 - t2) * h * m[k + 1]
+        + (t3 - t2) * h * spline_tangent(p, k + 1)
 }
 
 impl Default for DewarpModel {
@@ -221,6 +237,16 @@ mod tests {
         // Beyond the last knot: a straight line.
         let (a, b, c) = (m.distance_cm(400.0), m.distance_cm(410.0), m.distance_cm(420.0));
         assert!(((b - a) - (c - b)).abs() < 1e-9);
+        // Steps and flats that an unlimited cubic would overshoot stay monotone too.
+        let steep = DewarpModel::Spline {
+            points: vec![[0.0, 0.0], [10.0, 0.1], [20.0, 10.0], [30.0, 10.1], [40.0, 30.0], [50.0, 30.0]],
+        };
+        let mut prev = f64::NEG_INFINITY;
+        for i in 0..=5000 {
+            let d = steep.distance_cm(f64::from(i) * 0.01);
+            assert!(d >= prev - 1e-12, "steep spline not monotone at {}", f64::from(i) * 0.01);
+            prev = d;
+        }
         let bad = DewarpModel::Spline { points: vec![[10.0, 1.0], [5.0, 2.0]] };
         assert!(bad.validate().unwrap_err().contains("radius must increase"));
     }

@@ -487,20 +487,7 @@ impl Renderer {
         let base = row0 * w * 3;
         // What a ray meets beyond the board: the wall, or the hall above it.
         let off_board = |tan: f32, ux: f32, uy: f32| -> ([f32; 3], f32, f32, f32) {
-            let tx = if ux > 0.0 {
-                (hx - px) / ux
-            } else if ux < 0.0 {
-                (-hx - px) / ux
-            } else {
-                f32::INFINITY
-            };
-            let ty = if uy > 0.0 {
-                (hy - py) / uy
-            } else if uy < 0.0 {
-                (-hy - py) / uy
-            } else {
-                f32::INFINITY
-            };
+            let (tx, ty) = (distance_to_edge(px, ux, hx), distance_to_edge(py, uy, hy));
             let exit = tx.min(ty).max(0.0);
             let z = hgt - exit * tan;
             match walls {
@@ -636,6 +623,19 @@ impl Renderer {
             }
         }
         accs
+    }
+}
+
+/// Distance along a unit direction component `u` from coordinate `p` to the board edge at
+/// `±half` (infinite when the ray runs parallel to it).
+#[inline]
+fn distance_to_edge(p: f32, u: f32, half: f32) -> f32 {
+    if u > 0.0 {
+        (half - p) / u
+    } else if u < 0.0 {
+        (-half - p) / u
+    } else {
+        f32::INFINITY
     }
 }
 

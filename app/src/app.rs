@@ -52,20 +52,28 @@ impl OmicontrolApp {
         let server = EmbeddedServer::start(cfg, source, SocketAddr::from(([127, 0, 0, 1], 0)))?;
         let addr = server.addr();
         tracing::info!("demo server on {addr}");
+        let token = server.token().to_string();
         self.embedded = Some(server);
         self.connect.set_address(&addr.to_string());
-        self.connect_to(ctx, addr.to_string(), false);
+        self.connect_with_token(ctx, addr.to_string(), token, false);
         Ok(addr)
     }
 
     /// Begins connecting to `addr`; `remember` adds it to the recent robots once connected.
     pub fn connect_to(&mut self, ctx: &egui::Context, addr: String, remember: bool) {
+        let token = std::env::var("OMICAM_TOKEN").unwrap_or_default();
+        self.connect_with_token(ctx, addr, token, remember);
+    }
+
+    /// Begins connecting with the robot's token (empty: watch only).
+    pub fn connect_with_token(&mut self, ctx: &egui::Context, addr: String, token: String, remember: bool) {
         let repaint_ctx = ctx.clone();
         self.camera = CameraView::new();
         self.connect.connecting = true;
         self.connect.message = None;
-        let conn =
-            Connection::start(self.runtime.handle(), addr, "omicontrol".into(), move || repaint_ctx.request_repaint());
+        let conn = Connection::start(self.runtime.handle(), addr, "omicontrol".into(), token, move || {
+            repaint_ctx.request_repaint()
+        });
         self.connection = Some(conn);
         self.remember_on_connect = remember;
     }

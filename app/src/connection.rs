@@ -85,11 +85,13 @@ impl Drop for Connection {
 }
 
 impl Connection {
-    /// Starts connecting to `addr` on `runtime`; `repaint` is called whenever there is news.
+    /// Starts connecting to `addr` on `runtime` with the robot's `token` (empty: watch only);
+    /// `repaint` is called whenever there is news.
     pub fn start(
         runtime: &tokio::runtime::Handle,
         addr: String,
         client_name: String,
+        token: String,
         repaint: impl Fn() + Send + Sync + 'static,
     ) -> Self {
         let shared = Arc::new(Mutex::new(Shared {
@@ -103,7 +105,7 @@ impl Connection {
         let task_addr = addr.clone();
         let task = runtime.spawn(async move {
             let repaint = Arc::new(repaint);
-            let reason = match run(&task_addr, &client_name, &task_shared, rx, repaint.clone()).await {
+            let reason = match run(&task_addr, &client_name, &token, &task_shared, rx, repaint.clone()).await {
                 Ok(()) => "disconnected".to_string(),
                 Err(e) => e,
             };
@@ -152,11 +154,13 @@ fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 async fn run(
     addr: &str,
     name: &str,
+    token: &str,
     shared: &Arc<Mutex<Shared>>,
     mut commands: mpsc::Receiver<Command>,
     repaint: Arc<impl Fn() + Send + Sync + 'static>,
 ) -> Result<(), String> {
-    let client = Client::connect(addr, name, None, CONNECT_TIMEOUT).await.map_err(|e| e.to_string())?;
+    let client =
+        Client::connect_with_token(addr, name, token, None, CONNECT_TIMEOUT).await.map_err(|e| e.to_string())?;
     let welcome = client.welcome().clone();
     let colours: Vec<(u32, Color32)> = welcome
         .classes

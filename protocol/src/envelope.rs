@@ -14,5 +14,14 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::Ack(_)) => "Ack",
         Some(Body::Ping(_)) => "Ping",
         Some(Body::Pong(_)) => "Pong",
+        Some(Body::GetConfig(_)) => "GetConfig",
+        Some(Body::ConfigReply(_)) => "ConfigReply",
+        Some(Body::SetConfig(_)) => "SetConfig",
+        Some(Body::SaveConfig(_)) => "SaveConfig",
+        Some(Body::ReloadConfig(_)) => "ReloadConfig",
+        Some(Body::RevertConfig(_)) => "RevertConfig",
+        Some(Body::SetPaused(_)) => "SetPaused",
+        Some(Body::Odometry(_)) => "Odometry",
+        Some(Body::SetPose(_)) => "SetPose",
     }
 }

@@ -84,10 +84,21 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connects and handshakes within `timeout`.
+    /// Connects and handshakes within `timeout`, without a token (watch only).
     pub async fn connect(
         addr: &str,
         client_name: &str,
+        stream: Option<pb::StreamSettings>,
+        timeout: Duration,
+    ) -> Result<Self, ClientError> {
+        Self::connect_with_token(addr, client_name, "", stream, timeout).await
+    }
+
+    /// Connects with the robot's token, which state-changing requests need.
+    pub async fn connect_with_token(
+        addr: &str,
+        client_name: &str,
+        token: &str,
         stream: Option<pb::StreamSettings>,
         timeout: Duration,
     ) -> Result<Self, ClientError> {
@@ -101,7 +112,7 @@ impl Client {
             let hello = pb::Hello {
                 protocol_version: PROTOCOL_VERSION,
                 client_name: client_name.to_string(),
-                token: String::new(),
+                token: token.to_string(),
                 stream,
             };
             framed.send(Envelope { request_id: 1, body: Some(Body::Hello(hello)) }).await?;

@@ -23,6 +23,77 @@ pub struct Config {
     pub stream: StreamConfig,
     /// Vision pipeline.
     pub vision: VisionConfig,
+    /// Self-localisation, fusion and obstacles. Optional section; every key has a default.
+    #[serde(default)]
+    pub localisation: LocalisationConfig,
+}
+
+/// Self-localisation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalisationConfig {
+    /// Run the localiser on every frame.
+    pub enabled: bool,
+    /// Field: a preset (`international`, `australian`, `superteam`, `msl`) or a field TOML path.
+    pub field: String,
+    /// Rays cast from the mirror centre for line points.
+    pub rays: u32,
+    /// Line points farther than this are dropped (the mirror model is least reliable far out), cm.
+    pub max_distance_cm: f64,
+    /// A run of line pixels longer than this along a ray is a white robot or wall, not a line, cm.
+    pub max_run_cm: f64,
+    /// Keep a line point only with carpet on both sides (NUbots' green-white-green test).
+    pub green_white_green: bool,
+    /// Carpet colour, HSV lower corner (hue deg, saturation %, value %).
+    pub floor_hsv_min: [f64; 3],
+    /// Carpet colour, HSV upper corner.
+    pub floor_hsv_max: [f64; 3],
+    /// Take the heading from the robot's IMU (sent in Odometry) and solve only x, y.
+    pub use_imu_heading: bool,
+    /// Fusion: `kalman`, `average` (moving average carried by odometry) or `none`.
+    pub filter: crate::localise::FilterKind,
+    /// Fixes averaged by the `average` filter.
+    pub average_window: u32,
+    /// Odometry translation noise as a share of the distance moved (Kalman prediction).
+    pub odometry_noise: f64,
+    /// Disagreeing fixes that agree with each other this many frames in a row reset the filter.
+    pub persistence_frames: u32,
+    /// Least share of line points within 4 cm of a line for a fix to be trusted.
+    pub min_inlier_share: f64,
+    /// Frames without a trusted fix before the status turns lost (dead reckoning until then).
+    pub coast_frames: u32,
+    /// Find obstacles from rays whose free floor ends short.
+    pub obstacles: bool,
+    /// Rays cast for obstacles.
+    pub obstacle_rays: u32,
+    /// A ray must end at least this much short of the empty field to be suspicious, cm.
+    pub obstacle_min_shortfall_cm: f64,
+}
+
+impl Default for LocalisationConfig {
+    fn default() -> Self {
+        let o = crate::localise::ObstacleConfig::default();
+        LocalisationConfig {
+            enabled: true,
+            field: "international".into(),
+            rays: 64,
+            max_distance_cm: 200.0,
+            max_run_cm: 8.0,
+            green_white_green: false,
+            floor_hsv_min: o.floor_hsv_min,
+            floor_hsv_max: o.floor_hsv_max,
+            use_imu_heading: false,
+            filter: crate::localise::FilterKind::Kalman,
+            average_window: 8,
+            odometry_noise: 0.1,
+            persistence_frames: 4,
+            min_inlier_share: 0.75,
+            coast_frames: 15,
+            obstacles: true,
+            obstacle_rays: 96,
+            obstacle_min_shortfall_cm: o.min_shortfall_cm,
+        }
+    }
 }
 
 /// Network and identity settings.
@@ -274,6 +345,7 @@ impl Config {
         {
             bad("vision.camera_height_cm".into(), format!("expected a positive height, got {h}"));
         }
+        self.validate_localisation(&mut bad);
         let mut seen = std::collections::HashSet::new();
         let mut total_boxes = 0;
         for (i, c) in v.classes.iter().enumerate() {
@@ -356,6 +428,55 @@ impl Config {
     }
 }
 
+impl Config {
+    fn validate_localisation(&self, bad: &mut impl FnMut(String, String)) {
+        let l = &self.localisation;
+        let key = |k: &str| format!("localisation.{k}");
+        if let Err(e) = crate::field::FieldModel::preset_or_file(&l.field) {
+            bad(key("field"), format!("expected a field preset or field TOML file: {e}"));
+        }
+        if !(4..=1024).contains(&l.rays) {
+            bad(key("rays"), format!("expected 4 to 1024, got {}", l.rays));
+        }
+        if !(4..=1024).contains(&l.obstacle_rays) {
+            bad(key("obstacle_rays"), format!("expected 4 to 1024, got {}", l.obstacle_rays));
+        }
+        for (k, v) in [
+            ("max_distance_cm", l.max_distance_cm),
+            ("max_run_cm", l.max_run_cm),
+            ("obstacle_min_shortfall_cm", l.obstacle_min_shortfall_cm),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                bad(key(k), format!("expected a positive distance, got {v}"));
+            }
+        }
+        if !(0.0..=1.0).contains(&l.min_inlier_share) {
+            bad(key("min_inlier_share"), format!("expected 0 to 1, got {}", l.min_inlier_share));
+        }
+        if !(l.odometry_noise >= 0.0 && l.odometry_noise.is_finite()) {
+            bad(key("odometry_noise"), format!("expected 0 or more, got {}", l.odometry_noise));
+        }
+        if l.average_window == 0 || l.persistence_frames == 0 {
+            bad(key("average_window / persistence_frames"), "expected at least 1".into());
+        }
+        let ranges = ColourSpace::Hsv.ranges();
+        for k in 0..3 {
+            let (lo, hi) = (l.floor_hsv_min[k], l.floor_hsv_max[k]);
+            if !(lo <= hi && lo >= ranges[k].0 && hi <= ranges[k].1) {
+                bad(
+                    key("floor_hsv_min / floor_hsv_max"),
+                    format!(
+                        "channel {} range {lo} to {hi} must lie within {} to {}",
+                        ["H", "S", "V"][k],
+                        ranges[k].0,
+                        ranges[k].1
+                    ),
+                );
+            }
+        }
+    }
+}
+
 /// Parses `#rrggbb` into `0xRRGGBB`.
 pub fn parse_hex_colour(s: &str) -> Option<u32> {
     let hex = s.strip_prefix('#')?;
@@ -365,6 +486,18 @@ pub fn parse_hex_colour(s: &str) -> Option<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_shipped_localisation_section_shows_the_defaults_and_bad_values_are_named() {
+        assert_eq!(Config::default().localisation, LocalisationConfig::default());
+        let text = DEFAULT_CONFIG_TOML
+            .replace("rays = 64", "rays = 2")
+            .replace("field = \"international\"", "field = \"moon\"");
+        let err = Config::from_toml_str(&text, "t.toml").unwrap_err().to_string();
+        assert!(err.contains("localisation.rays") && err.contains("localisation.field"), "{err}");
+        let without = DEFAULT_CONFIG_TOML.split("\n[localisation]").next().unwrap_or_default();
+        assert_eq!(Config::from_toml_str(without, "t.toml").unwrap().localisation, LocalisationConfig::default());
+    }
 
     #[test]
     fn shipped_default_parses_and_validates() {

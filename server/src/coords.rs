@@ -35,6 +35,41 @@ impl Pose {
     }
 }
 
+/// Robot-frame motion since the previous frame, as odometry reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct OdometryDelta {
+    /// Forward, cm.
+    pub forward_cm: f64,
+    /// Left, cm.
+    pub left_cm: f64,
+    /// Heading change, degrees.
+    pub heading_deg: f64,
+}
+
+impl OdometryDelta {
+    /// Where a robot at `pose` ends up after this motion (translation in the start frame).
+    pub fn apply(&self, pose: Pose) -> Pose {
+        let [x, y] = pose.field_from_robot([self.forward_cm, self.left_cm]);
+        Pose { x_cm: x, y_cm: y, heading_deg: pose.heading_deg + self.heading_deg }
+    }
+
+    /// This motion followed by `next` (given in the frame this one ends in), as one motion.
+    pub fn then(&self, next: &OdometryDelta) -> OdometryDelta {
+        let end = next.apply(self.apply(Pose::default()));
+        OdometryDelta { forward_cm: end.x_cm, left_cm: end.y_cm, heading_deg: end.heading_deg }
+    }
+
+    /// Whether every component is a finite number.
+    pub fn is_finite(&self) -> bool {
+        self.forward_cm.is_finite() && self.left_cm.is_finite() && self.heading_deg.is_finite()
+    }
+}
+
+/// Smallest signed difference `a - b` between two headings, degrees in [-180, 180).
+pub fn heading_diff_deg(a: f64, b: f64) -> f64 {
+    (a - b + 540.0).rem_euclid(360.0) - 180.0
+}
+
 /// Unit direction (robot frame) of an image offset from the mirror centre, and its radius in px.
 ///
 /// `dx_px`, `dy_px` are image offsets (x right, y down). Returns `(forward, left, radius_px)`.
@@ -71,6 +106,17 @@ mod tests {
         let f = pose.field_from_robot(p);
         let back = pose.robot_from_field(f);
         assert!((back[0] - p[0]).abs() < 1e-9 && (back[1] - p[1]).abs() < 1e-9);
+    }
+
+    #[test]
+    fn odometry_composes_like_applying_twice() {
+        let a = OdometryDelta { forward_cm: 10.0, left_cm: 2.0, heading_deg: 30.0 };
+        let b = OdometryDelta { forward_cm: -3.0, left_cm: 5.0, heading_deg: -12.0 };
+        let start = Pose { x_cm: 5.0, y_cm: -7.0, heading_deg: 100.0 };
+        let (one, two) = (a.then(&b).apply(start), b.apply(a.apply(start)));
+        assert!((one.x_cm - two.x_cm).abs() < 1e-9 && (one.y_cm - two.y_cm).abs() < 1e-9);
+        assert!((one.heading_deg - two.heading_deg).abs() < 1e-9);
+        assert!((heading_diff_deg(-170.0, 170.0) - 20.0).abs() < 1e-12);
     }
 
     #[test]

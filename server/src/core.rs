@@ -6,15 +6,18 @@
 //! so an edit applies from the next frame and [`ProcessedFrame::config_generation`] says which.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use tokio::sync::watch;
 
 use crate::config::Config;
+use crate::config_edit::{ConfigEditor, EditError};
+use crate::coords::{OdometryDelta, Pose};
+use crate::localise::{Motion, Step, Tracker};
 use crate::source::FrameSource;
-use crate::vision::{Vision, VisionOutput};
+use crate::vision::{StageTime, Vision, VisionOutput};
 
 /// Wall clock in microseconds since the Unix epoch.
 pub fn now_us() -> u64 {
@@ -26,12 +29,34 @@ pub fn now_us() -> u64 {
 pub struct ConfigStore {
     current: RwLock<Arc<Config>>,
     generation: AtomicU64,
+    editor: Mutex<ConfigEditor>,
 }
 
 impl ConfigStore {
-    /// A store holding a validated config at generation 1.
+    /// A store holding a validated config at generation 1, with no file behind it.
     pub fn new(config: Config) -> Self {
-        Self { current: RwLock::new(Arc::new(config)), generation: AtomicU64::new(1) }
+        let editor = ConfigEditor::detached(&config);
+        Self::with_editor(config, editor)
+    }
+
+    /// A store whose edits go through `editor` (the config file's document).
+    pub fn with_editor(config: Config, editor: ConfigEditor) -> Self {
+        Self { current: RwLock::new(Arc::new(config)), generation: AtomicU64::new(1), editor: Mutex::new(editor) }
+    }
+
+    /// Runs an editor operation; a config it returns is put in force. Returns the new
+    /// generation when the config changed.
+    pub fn edit(
+        &self,
+        op: impl FnOnce(&mut ConfigEditor) -> Result<Option<Config>, EditError>,
+    ) -> Result<Option<u64>, EditError> {
+        let mut editor = self.editor.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(op(&mut editor)?.map(|cfg| self.set(cfg)))
+    }
+
+    /// A read of the editor (text, dirty flag, path, one key).
+    pub fn read<T>(&self, f: impl FnOnce(&ConfigEditor) -> T) -> T {
+        f(&self.editor.lock().unwrap_or_else(|p| p.into_inner()))
     }
 
     /// The config in force.
@@ -71,6 +96,27 @@ pub struct ProcessedFrame {
     pub total_us: u32,
     /// Generation of the config that produced this frame.
     pub config_generation: u64,
+    /// Self-localisation, when enabled.
+    pub localisation: Option<Step>,
+}
+
+/// A request for the frame loop, applied just before the next frame is processed.
+#[derive(Debug)]
+pub enum CoreCommand {
+    /// Place the robot; the reply is the number of the first frame localised from it.
+    SetPose {
+        /// Where the robot stands.
+        pose: Pose,
+        /// Receives the effective frame number.
+        reply: tokio::sync::oneshot::Sender<u64>,
+    },
+    /// Motion reported by the robot since its previous report.
+    Odometry {
+        /// Robot-relative motion.
+        delta: OdometryDelta,
+        /// Absolute IMU heading, degrees, if the robot has one.
+        imu_heading_deg: Option<f64>,
+    },
 }
 
 /// A cheap, cloneable view of a running core for network handlers.
@@ -80,6 +126,10 @@ pub struct CoreHandle {
     pub frames: watch::Receiver<Option<Arc<ProcessedFrame>>>,
     /// Running config.
     pub config: Arc<ConfigStore>,
+    /// Requests for the frame loop.
+    pub commands: std::sync::mpsc::Sender<CoreCommand>,
+    /// Processing is paused (no frames are captured or published).
+    pub paused: Arc<AtomicBool>,
 }
 
 /// The frame loop thread; stops when dropped.
@@ -93,14 +143,16 @@ impl Core {
     /// Starts the loop on its own thread.
     pub fn start(config: Arc<ConfigStore>, mut source: Box<dyn FrameSource>) -> std::io::Result<Self> {
         let (tx, rx) = watch::channel(None);
+        let (commands, inbox) = std::sync::mpsc::channel();
         let stop = Arc::new(AtomicBool::new(false));
+        let paused = Arc::new(AtomicBool::new(false));
         let store = config.clone();
-        let stop_flag = stop.clone();
+        let (stop_flag, pause_flag) = (stop.clone(), paused.clone());
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
-            frame_loop(&store, source.as_mut(), &tx, &stop_flag);
+            frame_loop(&store, source.as_mut(), &tx, &inbox, &stop_flag, &pause_flag);
         })?;
-        Ok(Self { handle: CoreHandle { frames: rx, config }, stop, thread: Some(thread) })
+        Ok(Self { handle: CoreHandle { frames: rx, config, commands, paused }, stop, thread: Some(thread) })
     }
 
     /// A handle for handlers.
@@ -118,11 +170,72 @@ impl Drop for Core {
     }
 }
 
+/// The parts of a config the tracker is built from: a change elsewhere (a threshold) keeps it.
+fn tracker_key(cfg: &Config) -> (crate::config::LocalisationConfig, String) {
+    let v = &cfg.vision;
+    let names: Vec<&str> = v.classes.iter().map(|c| c.name.as_str()).collect();
+    let geometry = format!(
+        "{:?}{:?}{}{}{:?}{:?}",
+        v.crop, v.mirror_centre_px, v.mirror_radius_px, v.robot_mask_radius_px, v.dewarp, names
+    );
+    (cfg.localisation.clone(), geometry)
+}
+
+/// Builds the tracker for a config, keeping the pose of the previous one.
+fn build_tracker(cfg: &Config, old: Option<&Tracker>) -> Option<Tracker> {
+    if !cfg.localisation.enabled {
+        return None;
+    }
+    match crate::field::FieldModel::preset_or_file(&cfg.localisation.field) {
+        Ok(field) => {
+            let mut t = Tracker::new(field, &cfg.vision, &cfg.localisation);
+            if let Some(old) = old {
+                t.carry_over(old);
+            }
+            Some(t)
+        }
+        Err(e) => {
+            tracing::error!("localisation.field: {e}; localisation is off");
+            None
+        }
+    }
+}
+
+/// Odometry and placements received since the last frame.
+#[derive(Default)]
+struct Pending {
+    odometry: Option<OdometryDelta>,
+    imu_heading_deg: Option<f64>,
+    place: Option<Pose>,
+    replies: Vec<tokio::sync::oneshot::Sender<u64>>,
+}
+
+impl Pending {
+    fn take(&mut self, inbox: &std::sync::mpsc::Receiver<CoreCommand>) {
+        while let Ok(cmd) = inbox.try_recv() {
+            match cmd {
+                CoreCommand::SetPose { pose, reply } => {
+                    self.place = Some(pose);
+                    self.replies.push(reply);
+                }
+                CoreCommand::Odometry { delta, imu_heading_deg } => {
+                    self.odometry = Some(self.odometry.map_or(delta, |d| d.then(&delta)));
+                    if imu_heading_deg.is_some() {
+                        self.imu_heading_deg = imu_heading_deg;
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn frame_loop(
     store: &ConfigStore,
     source: &mut dyn FrameSource,
     tx: &watch::Sender<Option<Arc<ProcessedFrame>>>,
+    inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
+    paused: &AtomicBool,
 ) {
     let period = Duration::from_secs_f64(1.0 / source.fps().clamp(0.1, 1000.0));
     let mut generation = 0;
@@ -131,13 +244,28 @@ fn frame_loop(
     let mut next_deadline = Instant::now();
     let mut window: std::collections::VecDeque<Instant> = std::collections::VecDeque::new();
     let mut consecutive_errors = 0u32;
+    let mut tracker: Option<Tracker> = None;
+    let mut tracker_built_for = None;
+    let mut pending = Pending::default();
     while !stop.load(Ordering::Acquire) {
+        if paused.load(Ordering::Acquire) {
+            std::thread::sleep(period.min(Duration::from_millis(20)));
+            next_deadline = Instant::now();
+            continue;
+        }
         let started = Instant::now();
         let g = store.generation();
         if g != generation || vision.is_none() {
             let cfg = store.get();
             match Vision::new(&cfg) {
-                Ok(v) => vision = Some(v),
+                Ok(v) => {
+                    vision = Some(v);
+                    let key = tracker_key(&cfg);
+                    if tracker_built_for.as_ref() != Some(&key) {
+                        tracker = build_tracker(&cfg, tracker.as_ref());
+                        tracker_built_for = Some(key);
+                    }
+                }
                 // Only validated configs reach the store, so this keeps the previous vision.
                 Err(e) => tracing::error!("config generation {g} not applied: {e}"),
             }
@@ -162,8 +290,30 @@ fn frame_loop(
             std::thread::sleep(period);
             continue;
         };
-        let out = v.process(&image);
+        let mut out = v.process(&image);
         frame_number += 1;
+        pending.take(inbox);
+        let localisation = tracker.as_mut().map(|t| {
+            if let Some(pose) = pending.place.take() {
+                t.set_pose(pose);
+            }
+            let from_source = source.motion().unwrap_or_default();
+            let odometry = match (from_source.odometry, pending.odometry.take()) {
+                (Some(a), Some(b)) => Some(a.then(&b)),
+                (a, b) => a.or(b),
+            };
+            let motion = Motion { odometry, imu_heading_deg: pending.imu_heading_deg.or(from_source.imu_heading_deg) };
+            let step = t.step(&out, &motion);
+            out.timings.push(StageTime { stage: "localise", elapsed_us: step.time_us as u32 });
+            step
+        });
+        // Without a tracker the replies are dropped, which tells the requester the localiser is off.
+        pending.place = None;
+        for reply in pending.replies.drain(..) {
+            if tracker.is_some() {
+                let _ = reply.send(frame_number);
+            }
+        }
         let now = Instant::now();
         window.push_back(now);
         while window.front().is_some_and(|&t| now.duration_since(t) > Duration::from_secs(1)) {
@@ -185,6 +335,7 @@ fn frame_loop(
             fps,
             total_us: now.duration_since(started).as_micros() as u32,
             config_generation: generation,
+            localisation,
         };
         tx.send_replace(Some(Arc::new(frame)));
         next_deadline += period;

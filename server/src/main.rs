@@ -44,6 +44,26 @@ enum Command {
         /// Frame rate of file sources (default 30) and synthetic scenes (default: the scene's).
         #[arg(long)]
         fps: Option<f64>,
+        /// Token that state-changing commands need (default: $OMICAM_TOKEN, else the one in
+        /// omicam.token next to --config, made on first start; without --config a new one per run).
+        #[arg(long)]
+        token: Option<String>,
+    },
+    /// Live tuning from a terminal: `get [KEY]`, `set KEY=VALUE...`, `save`, `reload`, `revert`,
+    /// `pause`, `resume`. Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
+    /// values TOML. Exits non-zero when the server refuses.
+    Config {
+        /// Server address, HOST or HOST:PORT (default port 42708).
+        addr: String,
+        /// The command and its arguments.
+        #[arg(required = true, num_args = 1..)]
+        command: Vec<String>,
+        /// The robot's token (default: $OMICAM_TOKEN); `get` works without one.
+        #[arg(long)]
+        token: Option<String>,
+        /// Print the reply as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Connect to a server, receive and decode frames, print per-frame lines or a JSON summary.
     Watch {
@@ -149,7 +169,7 @@ enum Command {
         /// Frames to render and localise (default: the whole scene).
         #[arg(long)]
         frames: Option<u64>,
-        /// `all`, `lm`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`.
+        /// `all`, `lm` (fixes as is), `lm-kalman`, `lm-average`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`.
         #[arg(long, default_value = "all")]
         method: String,
         /// Print JSON.
@@ -213,19 +233,23 @@ fn run(cli: Cli) -> Result<()> {
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
         Command::BenchLocalise { scene, frames, method, json } => {
-            use omicam::localise::Method;
+            use omicam::localise::{FilterKind, Method};
+            let all = [
+                ("lm", Method::Lm { filter: FilterKind::None }),
+                ("lm-kalman", Method::Lm { filter: FilterKind::Kalman }),
+                ("lm-average", Method::Lm { filter: FilterKind::Average }),
+                ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
+                ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
+            ];
             let methods: Vec<(&str, Method)> = match method.as_str() {
-                "all" => vec![
-                    ("lm", Method::Lm),
-                    ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
-                    ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
-                ],
-                "lm" => vec![("lm", Method::Lm)],
-                "nelder-mead" => vec![("nelder-mead", Method::NelderMead { fix_zero_cells: false })],
-                "nelder-mead-fixed" => vec![("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true })],
-                other => anyhow::bail!(
-                    "--method {other}: expected all, lm, nelder-mead (the 2020 method) or nelder-mead-fixed"
-                ),
+                "all" => all.to_vec(),
+                name => match all.iter().find(|(n, _)| *n == name) {
+                    Some(m) => vec![*m],
+                    None => anyhow::bail!(
+                        "--method {name}: expected all, lm, lm-kalman, lm-average, nelder-mead (the 2020 method) \
+                         or nelder-mead-fixed"
+                    ),
+                },
             };
             let scene = omicam::world::Scene::load(&scene)?;
             let frames = frames.unwrap_or(scene.len()).min(scene.len());
@@ -256,7 +280,12 @@ fn run(cli: Cli) -> Result<()> {
             print!("# Imported from {} by omicam import-ini.\n{}", ini.display(), cfg.to_toml());
             Ok(())
         }
-        Command::Serve { config, source, listen, fps } => serve(config, &source, listen, fps),
+        Command::Serve { config, source, listen, fps, token } => serve(config, &source, listen, fps, token),
+        Command::Config { addr, command, token, json } => {
+            let action = cli::config::parse_action(&command)?;
+            let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
+            runtime()?.block_on(cli::config::run(&addr, action, &token, json))
+        }
         Command::Watch { addr, frames, json, quality, scale, max_fps, timeout } => {
             let settings = omicam_protocol::pb::StreamSettings {
                 jpeg_quality: quality.unwrap_or(0),
@@ -402,10 +431,45 @@ fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads:
     Ok(())
 }
 
-fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps: Option<f64>) -> Result<()> {
-    let cfg = match &config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
+fn serve(
+    config: Option<PathBuf>,
+    source: &str,
+    listen: Option<SocketAddr>,
+    fps: Option<f64>,
+    token: Option<String>,
+) -> Result<()> {
+    let (cfg, editor) = match &config {
+        Some(p) => {
+            let cfg = Config::load(p)?;
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.clone()))?)
+        }
+        None => {
+            let cfg = Config::default();
+            let editor = omicam::config_edit::ConfigEditor::detached(&cfg);
+            (cfg, editor)
+        }
+    };
+    let control_token = match token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).filter(|t| !t.is_empty()) {
+        Some(t) => t,
+        None => match &config {
+            Some(p) => {
+                let (t, created) = omicam::token::load_or_create(p)
+                    .with_context(|| format!("cannot read or create {}", omicam::token::path_for(p).display()))?;
+                let where_ = omicam::token::path_for(p);
+                if created {
+                    tracing::info!("made a new control token {t}, stored in {} (mode 0600)", where_.display());
+                } else {
+                    tracing::info!("control token {t} (from {})", where_.display());
+                }
+                t
+            }
+            None => {
+                let t = omicam::token::generate().context("cannot make a token")?;
+                tracing::info!("control token for this run: {t} (pass --config to keep one in a file)");
+                t
+            }
+        },
     };
     let spec: SourceSpec = source.parse()?;
     let listen: SocketAddr = match listen {
@@ -417,7 +481,8 @@ fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps:
             .with_context(|| format!("server.listen `{}` is not an address", cfg.server.listen))?,
     };
     let src = source::open(&spec, fps)?;
-    let core = Core::start(Arc::new(ConfigStore::new(cfg)), src).context("cannot start the frame loop")?;
+    let core =
+        Core::start(Arc::new(ConfigStore::with_editor(cfg, editor)), src).context("cannot start the frame loop")?;
     runtime()?.block_on(async move {
         let listener =
             tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
@@ -429,7 +494,7 @@ fn serve(config: Option<PathBuf>, source: &str, listen: Option<SocketAddr>, fps:
             tracing::info!("shutting down");
             token.cancel();
         });
-        omicam::net::run(listener, core.handle(), shutdown).await?;
+        omicam::net::run(listener, core.handle(), shutdown, control_token).await?;
         drop(core);
         Ok(())
     })

@@ -216,3 +216,27 @@ fn localise_finds_a_rendered_pose_with_no_estimate() {
     assert_eq!(v["method"], "search");
     std::fs::remove_dir_all(dir).expect("cleanup");
 }
+
+#[test]
+fn config_sets_saves_and_refuses_without_the_token() {
+    let dir = temp_dir("config-cli");
+    let path = dir.join("omicam.toml");
+    std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
+    let path_s = path.display().to_string();
+    let server = serve(&["--source", "synthetic:centre-still", "--config", &path_s, "--token", "sekrit"]);
+    let run = |args: &[&str]| Command::new(BIN).arg("config").arg(&server.1).args(args).output().expect("config runs");
+    let out = run(&["set", "stream.max_fps=20", "localisation.filter=average", "--token", "sekrit"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("in force from frame"));
+    let out = run(&["get", "stream.max_fps"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "20");
+    let out = run(&["save", "--token", "sekrit"]);
+    assert!(out.status.success());
+    assert!(std::fs::read_to_string(&path).expect("saved").contains("max_fps = 20"));
+    let out = run(&["set", "stream.max_fps=5"]);
+    assert!(!out.status.success(), "no token, no change");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("token"));
+    let out = run(&["set", "stream.jpeg_quality=0", "--token", "sekrit"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("stream.jpeg_quality"));
+}

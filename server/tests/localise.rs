@@ -116,3 +116,86 @@ fn the_2020_parity_method_localises_a_rendered_frame_near_its_start() {
     assert!((s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm) < 3.0, "{s:?}");
     assert!(s.evaluations > 3);
 }
+
+#[test]
+fn obstacles_are_found_where_the_other_robots_stand() {
+    // Every 4 s of the match-like scene: three robots (dark, white, red), a hand, worn lines
+    // with dark marks; obstacles are sought at the true pose.
+    let mut r = rig("match-like");
+    let (mut found, mut expected, mut false_positives) = (0, 0, Vec::new());
+    let near = |p: [f64; 2], q: [f64; 2], tol: f64| (p[0] - q[0]).hypot(p[1] - q[1]) < tol;
+    for n in (0..1800).step_by(60) {
+        let state = r.scene.state(n).clone();
+        let (img, truth) = r.renderer.render(&state, &mut Scratch::default());
+        let out = r.vision.process(&img);
+        let (_, obstacles) = r.localiser.obstacles(&out, state.pose);
+        // Robots in range that are not mostly hidden behind another robot or a hand.
+        for robot in truth.objects.iter().filter(|o| o.class == "robot") {
+            if (25.0..=110.0).contains(&robot.distance_cm) && robot.visible_fraction > 0.6 {
+                expected += 1;
+                let tol = 15.0f64.max(0.15 * robot.distance_cm);
+                found += usize::from(obstacles.iter().any(|o| near(o.field_xy_cm, robot.field_xy_cm, tol)));
+            }
+        }
+        for o in &obstacles {
+            let explained = truth
+                .objects
+                .iter()
+                .filter(|t| t.class == "robot" || t.class == "hand")
+                .any(|t| near(o.field_xy_cm, t.field_xy_cm, 30.0));
+            if !explained {
+                false_positives.push((n, *o));
+            }
+        }
+    }
+    eprintln!("obstacles: {found} of {expected} visible robots found, {} unexplained", false_positives.len());
+    assert!(expected >= 40, "the scene keeps robots in view ({expected})");
+    assert!(found * 20 >= expected * 19, "found {found} of {expected} visible robots");
+    assert!(false_positives.len() <= 1, "obstacles where nothing stands: {false_positives:?}");
+}
+
+#[test]
+fn the_tracker_recovers_from_a_kidnap_and_reports_lost_when_blind() {
+    use omicam::localise::{Motion, TrackStatus, Tracker};
+    let scene = Scene::load("kidnap").expect("scene");
+    let renderer = Renderer::new(&scene, 2);
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let mut vision = Vision::new(&cfg).expect("vision");
+    let mut tracker = Tracker::new(scene.field.clone(), &cfg.vision, &cfg.localisation);
+    let kidnap = scene.spec.kidnap[0].frame;
+    tracker.set_pose(scene.state(kidnap - 10).pose);
+    let mut recovered = None;
+    for n in kidnap - 10..kidnap + 15 {
+        let state = scene.state(n).clone();
+        let (img, _) = renderer.render(&state, &mut Scratch::default());
+        let motion = Motion { odometry: Some(state.odometry), imu_heading_deg: Some(state.imu_heading_deg) };
+        let step = tracker.step(&vision.process(&img), &motion);
+        let err = step.pose.map_or(f64::INFINITY, |p| (p.x_cm - state.pose.x_cm).hypot(p.y_cm - state.pose.y_cm));
+        if n == kidnap - 10 {
+            assert_eq!(step.status, TrackStatus::Relocalised, "placing the robot restarts the track");
+        }
+        if n < kidnap {
+            assert!(err < 2.0, "frame {n}: {err:.2} cm before the kidnap");
+        } else if recovered.is_none() && err < 3.0 && step.status != TrackStatus::Lost {
+            recovered = Some(n - kidnap);
+        }
+    }
+    let recovered = recovered.expect("recovers from the kidnap");
+    assert!(recovered <= 10, "recovered {recovered} frames after the kidnap");
+    // Blind (blank masks): coasts on odometry, then says it is lost and gives no pose.
+    let state = scene.state(kidnap + 15).clone();
+    let (img, _) = renderer.render(&state, &mut Scratch::default());
+    let mut out = vision.process(&img);
+    for m in &mut out.masks {
+        m.data.fill(0);
+    }
+    let mut statuses = Vec::new();
+    for _ in 0..=cfg.localisation.coast_frames + 1 {
+        statuses.push(tracker.step(&out, &Motion::default()));
+    }
+    assert_eq!(statuses[0].status, TrackStatus::Tracking, "one blind frame coasts");
+    let last = statuses.last().expect("steps");
+    assert_eq!(last.status, TrackStatus::Lost);
+    assert!(last.pose.is_none());
+}

@@ -31,3 +31,29 @@ pub fn start_server_with(config: Config, fps: f64) -> EmbeddedServer {
 pub async fn connect(addr: SocketAddr) -> Client {
     Client::connect(&addr.to_string(), "e2e", None, Duration::from_secs(5)).await.expect("client connects")
 }
+
+/// Starts a server with the default config playing a synthetic scene at `fps`.
+pub fn start_scene(scene: &str, fps: f64) -> EmbeddedServer {
+    let camera = SyntheticCamera::open(scene, Some(fps)).expect("built-in scene");
+    EmbeddedServer::start(Config::default(), Box::new(camera), SocketAddr::from(([127, 0, 0, 1], 0)))
+        .expect("embedded server starts")
+}
+
+/// Starts a server editing the config file at `path` (which must hold a valid config), with
+/// `token`, playing a synthetic scene at `fps`.
+pub fn start_with_file(path: &std::path::Path, token: &str, scene: &str, fps: f64) -> EmbeddedServer {
+    let text = std::fs::read_to_string(path).expect("config file");
+    let cfg = Config::from_toml_str(&text, &path.display().to_string()).expect("valid config");
+    let editor = omicam::config_edit::ConfigEditor::new(&text, Some(path.to_path_buf())).expect("editor");
+    let store = std::sync::Arc::new(omicam::core::ConfigStore::with_editor(cfg, editor));
+    let camera = SyntheticCamera::open(scene, Some(fps)).expect("built-in scene");
+    EmbeddedServer::start_with(store, Box::new(camera), SocketAddr::from(([127, 0, 0, 1], 0)), token.to_string())
+        .expect("embedded server starts")
+}
+
+/// Connects a client that sends `token`.
+pub async fn connect_with_token(addr: SocketAddr, token: &str) -> Client {
+    Client::connect_with_token(&addr.to_string(), "e2e", token, None, Duration::from_secs(5))
+        .await
+        .expect("client connects")
+}

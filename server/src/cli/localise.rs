@@ -42,12 +42,13 @@ pub fn run(
             scene.spec.camera.apply_to(&mut cfg.vision);
             scene.field
         }
-        None => FieldModel::preset("international")?,
+        None => FieldModel::preset_or_file(&cfg.localisation.field)
+            .with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?,
     };
     let frame = decode_image_file(image)?;
     let mut vision = Vision::new(&cfg).context("vision config")?;
     let out = vision.process(&frame);
-    let localiser = Localiser::new(field, &cfg.vision);
+    let localiser = Localiser::with_config(field, &cfg.vision, &cfg.localisation);
     let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
     let fix = localiser.locate(&out, estimate, heading);
     let s = fix.solution.as_ref();

@@ -4,19 +4,25 @@
 //! Each stage is a pure function: [`observe`] turns a line mask into robot-relative points,
 //! [`solve`] refines a pose from an estimate, [`search`] finds one from nothing.
 
+mod filter;
 mod observe;
+mod obstacles;
 mod parity;
 mod search;
 mod solver;
 mod track;
+mod tracker;
 
+pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
+pub use obstacles::{FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
 pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
 pub use track::{Method, TrackReport, track_scene};
+pub use tracker::{Motion, Step, TrackStatus, Tracker};
 
-use crate::config::VisionConfig;
+use crate::config::{LocalisationConfig, VisionConfig};
 use crate::coords::Pose;
 use crate::field::{DistanceMap, FieldModel, GoalColour};
 use crate::vision::VisionOutput;
@@ -53,11 +59,17 @@ pub struct Localiser {
     map: DistanceMap,
     observe: ObserveConfig,
     rays: RayTable,
+    obstacle_rays: RayTable,
+    /// Carpet colour and obstacle rules.
+    pub floor: ObstacleConfig,
+    /// Keep line points only with carpet on both sides.
+    pub green_white_green: bool,
     /// Solver settings.
     pub solver: SolverConfig,
     /// Global search settings.
     pub search: SearchConfig,
     line_class: Option<usize>,
+    ball_class: Option<usize>,
     goal_classes: Vec<(usize, GoalColour)>,
     /// Least share of points within `inlier_cm` of a line for a fix to count as tracking.
     pub min_inlier_share: f64,
@@ -68,8 +80,13 @@ pub struct Localiser {
 }
 
 impl Localiser {
-    /// A localiser for `field`, reading the `line`, `yellow_goal` and `blue_goal` classes.
+    /// A localiser for `field` with default localisation settings.
     pub fn new(field: FieldModel, vision: &VisionConfig) -> Self {
+        Self::with_config(field, vision, &LocalisationConfig::default())
+    }
+
+    /// A localiser for `field`, reading the `line`, `yellow_goal` and `blue_goal` classes.
+    pub fn with_config(field: FieldModel, vision: &VisionConfig, loc: &LocalisationConfig) -> Self {
         let map = DistanceMap::build(&field, 1.0, 100.0);
         let find = |name: &str| vision.classes.iter().position(|c| c.name == name);
         let goal_classes = [GoalColour::Yellow, GoalColour::Blue]
@@ -77,25 +94,38 @@ impl Localiser {
             .filter_map(|g| find(g.class_name()).map(|i| (i, g)))
             .collect();
         let observe = ObserveConfig {
-            rays: 64,
+            rays: loc.rays as usize,
             centre_px: vision.mirror_centre_px,
             start_px: vision.robot_mask_radius_px,
             end_px: vision.mirror_radius_px,
-            max_distance_cm: 200.0,
+            max_distance_cm: loc.max_distance_cm,
             dewarp: vision.dewarp.clone(),
-            max_run_cm: 8.0,
+            max_run_cm: loc.max_run_cm,
         };
         let rays = RayTable::new(&observe, vision.crop.width, vision.crop.height);
+        let obstacle_observe = ObserveConfig { rays: loc.obstacle_rays as usize, ..observe.clone() };
+        let obstacle_rays = RayTable::new(&obstacle_observe, vision.crop.width, vision.crop.height);
+        let floor = ObstacleConfig {
+            floor_hsv_min: loc.floor_hsv_min,
+            floor_hsv_max: loc.floor_hsv_max,
+            min_shortfall_cm: loc.obstacle_min_shortfall_cm,
+            ..ObstacleConfig::default()
+        };
+        let ball_class = find("ball");
         Localiser {
             field,
             map,
             observe,
             rays,
+            obstacle_rays,
+            floor,
+            green_white_green: loc.green_white_green,
+            ball_class,
             solver: SolverConfig::default(),
             search: SearchConfig::default(),
             line_class: find("line"),
             goal_classes,
-            min_inlier_share: 0.75,
+            min_inlier_share: loc.min_inlier_share,
             min_points: 12,
             max_goal_error_deg: 30.0,
         }
@@ -106,13 +136,28 @@ impl Localiser {
         &self.map
     }
 
+    /// The field.
+    pub fn field(&self) -> &FieldModel {
+        &self.field
+    }
+
+    /// Free floor per obstacle ray against the empty field at `pose`, and the obstacles found.
+    pub fn obstacles(&self, out: &VisionOutput, pose: Pose) -> (Vec<FreeRay>, Vec<Obstacle>) {
+        let line = self.line_class.and_then(|i| out.masks.get(i));
+        let ball: Vec<&crate::frame::Mask> = self.ball_class.and_then(|i| out.masks.get(i)).into_iter().collect();
+        let observed = free_floor(&out.view, line, &ball, &self.obstacle_rays, &self.observe, &self.floor);
+        let cap = self.observe.max_distance_cm.min(self.observe.dewarp.distance_cm(self.observe.end_px));
+        detect(&observed, &self.field, pose, cap, &self.floor)
+    }
+
     /// Localises one frame: from `estimate` if given, else by global search; `heading_deg` (the
     /// IMU's) fixes the heading when given.
     pub fn locate(&self, out: &VisionOutput, estimate: Option<Pose>, heading_deg: Option<f64>) -> Fix {
         let start = std::time::Instant::now();
         let points = match self.line_class.and_then(|i| out.masks.get(i)) {
             Some(mask) if mask.width > 0 => {
-                self.rays.observe(mask, &self.observe).unwrap_or_else(|| observe(mask, &self.observe))
+                let green = self.green_white_green.then_some((&out.view, &self.floor));
+                self.rays.observe(mask, &self.observe, green).unwrap_or_else(|| observe(mask, &self.observe))
             }
             _ => Vec::new(),
         };

@@ -1,7 +1,8 @@
 //! Line points: where each ray from the mirror centre crosses a painted line in the line mask.
 
+use super::obstacles::ObstacleConfig;
 use crate::coords;
-use crate::frame::Mask;
+use crate::frame::{Mask, RgbImage};
 use crate::vision::DewarpModel;
 
 /// How observations are taken.
@@ -72,38 +73,81 @@ impl RayTable {
         RayTable { size: [width, height], rays }
     }
 
+    /// Rays in the table.
+    pub fn len(&self) -> usize {
+        self.rays.len()
+    }
+
+    /// Whether the table has no rays.
+    pub fn is_empty(&self) -> bool {
+        self.rays.is_empty()
+    }
+
+    /// The (pixel index, radius px) samples of one ray, outward.
+    pub fn samples(&self, ray: usize) -> &[(u32, f32)] {
+        &self.rays[ray]
+    }
+
     /// Line crossings in `mask` (which must be this table's size), as [`observe`] finds them.
-    pub fn observe(&self, mask: &Mask, cfg: &ObserveConfig) -> Option<Vec<LinePoint>> {
+    ///
+    /// With `green` (the view and the carpet's colour), a crossing counts only if the pixels
+    /// `GREEN_GAP` beyond both ends of its run are carpet (NUbots' green-white-green test): the
+    /// edge of a white robot or wall has no carpet behind it.
+    pub fn observe(
+        &self,
+        mask: &Mask,
+        cfg: &ObserveConfig,
+        green: Option<(&RgbImage, &ObstacleConfig)>,
+    ) -> Option<Vec<LinePoint>> {
         if [mask.width, mask.height] != self.size {
             return None;
         }
+        let green = green.filter(|(v, _)| [v.width, v.height] == self.size);
         let mut out = Vec::new();
         for (ray, samples) in self.rays.iter().enumerate() {
             let bearing = std::f64::consts::TAU * ray as f64 / cfg.rays as f64;
             let (f, l) = (bearing.cos(), bearing.sin());
-            let mut run: Option<(f32, f32)> = None;
-            for &(idx, r) in samples.iter().chain(std::iter::once(&(u32::MAX, f32::MAX))) {
-                let on = idx != u32::MAX && mask.data[idx as usize] != 0;
+            let is_green = |k: Option<usize>| match (green, k.and_then(|k| samples.get(k))) {
+                (None, _) => true,
+                (Some((view, floor)), Some(&(idx, _))) => {
+                    let i = idx as usize * 3;
+                    floor.is_floor([view.data[i], view.data[i + 1], view.data[i + 2]])
+                }
+                (Some(_), None) => false,
+            };
+            let mut run: Option<usize> = None;
+            for k in 0..=samples.len() {
+                let on = samples.get(k).is_some_and(|&(idx, _)| mask.data[idx as usize] != 0);
                 match (on, run) {
-                    (true, None) => run = Some((r, r)),
-                    (true, Some((r0, _))) => run = Some((r0, r)),
-                    (false, Some((r0, r1))) => {
+                    (true, None) => run = Some(k),
+                    (false, Some(k0)) => {
+                        run = None;
+                        let (r0, r1) = (samples[k0].1, samples[k - 1].1);
                         let mid = 0.5 * f64::from(r0 + r1);
                         let d = cfg.dewarp.distance_cm(mid);
                         let run_cm =
                             cfg.dewarp.distance_cm(f64::from(r1) + 0.5) - cfg.dewarp.distance_cm(f64::from(r0) - 0.5);
-                        if d.is_finite() && d > 0.0 && d <= cfg.max_distance_cm && run_cm <= cfg.max_run_cm {
+                        if d.is_finite()
+                            && d > 0.0
+                            && d <= cfg.max_distance_cm
+                            && run_cm <= cfg.max_run_cm
+                            && is_green(k0.checked_sub(GREEN_GAP))
+                            && is_green(Some(k - 1 + GREEN_GAP))
+                        {
                             out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
                         }
-                        run = None;
                     }
-                    (false, None) => {}
+                    _ => {}
                 }
             }
         }
         Some(out)
     }
 }
+
+/// Pixels beyond a line's run where the green-white-green test looks for carpet (past the
+/// anti-aliased edge).
+const GREEN_GAP: usize = 2;
 
 /// Every line crossing along every ray (the centre of each run of line pixels, not only the
 /// first), dewarped to the floor.
@@ -174,18 +218,33 @@ mod tests {
             let d = p.xy_cm[0].hypot(p.xy_cm[1]);
             assert!((d - 45.0).abs() < 1.0 || (d - 71.0).abs() < 1.0, "{d}");
         }
-        let table = RayTable::new(&cfg, w, h).observe(&mask, &cfg).unwrap();
+        let table = RayTable::new(&cfg, w, h).observe(&mask, &cfg, None).unwrap();
         assert_eq!(table.len(), direct.len());
         for (a, b) in table.iter().zip(&direct) {
             assert_eq!(a.ray, b.ray);
             assert!((a.radius_px - b.radius_px).abs() < 0.6, "{a:?} vs {b:?}");
         }
-        assert!(RayTable::new(&cfg, 10, 10).observe(&mask, &cfg).is_none());
+        assert!(RayTable::new(&cfg, 10, 10).observe(&mask, &cfg, None).is_none());
         // The 11 cm wide inner ring is no line (a white robot's width): dropped; the 3 cm one stays.
         let narrow = ObserveConfig { max_run_cm: 6.0, ..cfg.clone() };
         let kept = observe(&mask, &narrow);
         assert_eq!(kept.len(), 16);
         assert!(kept.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 71.0).abs() < 1.0));
-        assert_eq!(RayTable::new(&narrow, w, h).observe(&mask, &narrow).unwrap().len(), 16);
+        assert_eq!(RayTable::new(&narrow, w, h).observe(&mask, &narrow, None).unwrap().len(), 16);
+        // Green-white-green: carpet outside the outer ring only, so only the inner ring (carpet
+        // on both sides) survives.
+        let mut view = RgbImage::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let r = (f64::from(x) - 100.0).hypot(f64::from(y) - 100.0);
+                let i = ((y * w + x) * 3) as usize;
+                let px = if r < 60.0 { [38, 135, 62] } else { [200, 200, 200] };
+                view.data[i..i + 3].copy_from_slice(&px);
+            }
+        }
+        let floor = ObstacleConfig::default();
+        let gwg = RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &floor))).unwrap();
+        assert_eq!(gwg.len(), 16);
+        assert!(gwg.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 45.0).abs() < 1.0));
     }
 }

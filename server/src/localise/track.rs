@@ -2,7 +2,7 @@
 //! the solver, and a global search when the fit says the robot is lost. Used by
 //! `omicam bench-localise` to score the localiser against a scene's ground truth.
 
-use super::{Localiser, Status};
+use super::{FilterKind, Motion, TrackStatus, Tracker};
 use crate::config::Config;
 use crate::coords::Pose;
 use crate::vision::Vision;
@@ -39,8 +39,12 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 /// Which localiser to track with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Method {
-    /// Levenberg-Marquardt on the distance map, global search when lost.
-    Lm,
+    /// Levenberg-Marquardt on the distance map, global search when lost, fused by a filter
+    /// (`FilterKind::None`: each fix as is).
+    Lm {
+        /// Fusion of fixes with odometry.
+        filter: FilterKind,
+    },
     /// The 2020 method: Nelder-Mead on ray lengths with the IMU heading, optionally with its
     /// zero-cell flaw fixed.
     NelderMead {
@@ -55,7 +59,15 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
     let mut vision = Vision::new(&cfg)?;
-    let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
+    let loc = crate::config::LocalisationConfig {
+        filter: match method {
+            Method::Lm { filter } => filter,
+            Method::NelderMead { .. } => FilterKind::None,
+        },
+        obstacles: false,
+        ..cfg.localisation.clone()
+    };
+    let mut tracker = Tracker::new(scene.field.clone(), &cfg.vision, &loc);
     let grid = crate::field::FieldGrid::rasterise(&scene.field, 1);
     let line_class = cfg.class_id("line").map(|i| i as usize);
     let mut scratch = Scratch::default();
@@ -75,18 +87,14 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
             Pose { x_cm: moved[0], y_cm: moved[1], heading_deg: p.heading_deg + o.heading_deg }
         });
         let pose = match method {
-            Method::Lm => {
-                let mut fix = localiser.locate(&out, estimate, None);
-                if fix.status == Status::Lost && fix.method == "lm" {
-                    let t = fix.time_us;
-                    fix = localiser.locate(&out, None, None);
-                    fix.time_us += t;
-                }
-                if fix.method == "search" {
+            Method::Lm { .. } => {
+                let motion = Motion { odometry: Some(o), imu_heading_deg: Some(state.imu_heading_deg) };
+                let step = tracker.step(&out, &motion);
+                if step.fix.method == "search" {
                     searches += 1;
                 }
-                times.push(fix.time_us as f64 / 1e3);
-                fix.solution.filter(|_| fix.status == Status::Tracking).map(|s| s.pose)
+                times.push(step.fix.time_us as f64 / 1e3);
+                step.pose.filter(|_| step.status != TrackStatus::Lost)
             }
             Method::NelderMead { fix_zero_cells } => {
                 let start_time = std::time::Instant::now();

@@ -15,7 +15,9 @@ use tokio_util::sync::CancellationToken;
 
 use super::encode::{EncodeCache, StreamParams, encode_frame};
 use crate::config::parse_hex_colour;
-use crate::core::{CoreHandle, now_us};
+use crate::config_edit::EditError;
+use crate::coords::{OdometryDelta, Pose};
+use crate::core::{CoreCommand, CoreHandle, now_us};
 
 /// Kernel send buffer per client: about four default frames.
 const SEND_BUFFER_BYTES: usize = 128 * 1024;
@@ -45,6 +47,8 @@ pub struct Shared {
     pub cache: EncodeCache,
     /// Number of connected clients.
     pub clients: std::sync::atomic::AtomicU32,
+    /// Token that state-changing requests need.
+    pub token: String,
 }
 
 fn error_env(request_id: u64, code: pb::ErrorCode, message: String) -> Envelope {
@@ -98,6 +102,7 @@ pub async fn serve_client(
         let _ = framed.send(error_env(request_id, pb::ErrorCode::VersionMismatch, msg.clone())).await;
         return Err(ConnectionError::Handshake(msg));
     }
+    let authorised = crate::token::matches(&hello.token, &shared.token);
     let cfg = core.config.get();
     let class_count = cfg.vision.classes.len();
     let mut params = StreamParams::from_config(&cfg);
@@ -123,7 +128,17 @@ pub async fn serve_client(
     let welcome = pb::Welcome {
         server_version: env!("CARGO_PKG_VERSION").to_string(),
         protocol_version: PROTOCOL_VERSION,
-        capabilities: vec!["frames".into(), "masks".into(), "detections".into(), "stream_settings".into()],
+        capabilities: [
+            "frames",
+            "masks",
+            "detections",
+            "stream_settings",
+            "localisation",
+            "config",
+            if authorised { "control" } else { "watch_only" },
+        ]
+        .map(String::from)
+        .to_vec(),
         config_toml: cfg.to_toml(),
         robot_name: cfg.server.robot_name.clone(),
         classes: cfg
@@ -140,11 +155,18 @@ pub async fn serve_client(
         stream: Some(params.to_pb()),
     };
     framed.send(Envelope { request_id, body: Some(Body::Welcome(welcome)) }).await?;
-    tracing::info!("{peer}: `{}` connected", hello.client_name);
+    tracing::info!(
+        "{peer}: `{}` connected ({})",
+        hello.client_name,
+        if authorised { "with the token: may change the robot" } else { "without the token: may only watch" }
+    );
+    let client_name = hello.client_name.clone();
 
     let (mut sink, mut source) = framed.split();
     let (reply_tx, mut reply_rx) = mpsc::channel::<Envelope>(32);
     let (params_tx, mut params_rx) = watch::channel(params.clone());
+    let commands = core.commands.clone();
+    let handle = core.clone();
     let reader_shutdown = shutdown.child_token();
     // Reader: turns requests into replies and settings changes; ends the connection on garbage.
     let reader = {
@@ -159,13 +181,54 @@ pub async fn serve_client(
                         Some(Ok(env)) => env,
                     },
                 };
+                let changes_robot = matches!(
+                    env.body,
+                    Some(
+                        Body::SetConfig(_)
+                            | Body::SaveConfig(_)
+                            | Body::ReloadConfig(_)
+                            | Body::RevertConfig(_)
+                            | Body::SetPaused(_)
+                            | Body::SetPose(_)
+                            | Body::Odometry(_)
+                    )
+                );
+                if changes_robot && !authorised {
+                    let what = body_name(env.body.as_ref());
+                    tracing::warn!("{peer}: `{client_name}` refused {what}: no valid token");
+                    let reply = Body::Error(pb::Error {
+                        code: pb::ErrorCode::Unauthorised as i32,
+                        message: format!(
+                            "{what} changes the robot and needs its token: connect with the token that \
+                             `omicam serve` printed at start (stored in omicam.token next to its config)"
+                        ),
+                        fields: vec![],
+                    });
+                    if reply_tx.send(Envelope { request_id: env.request_id, body: Some(reply) }).await.is_err() {
+                        return Ok(());
+                    }
+                    continue;
+                }
                 let reply = match env.body {
+                    Some(Body::GetConfig(g)) => get_config(&handle, &g.key),
+                    Some(Body::SetConfig(s)) => {
+                        let edits: Vec<(String, String)> = s.edits.into_iter().map(|e| (e.key, e.value_toml)).collect();
+                        edit_config(&handle, move |e| e.set(&edits).map(Some)).await
+                    }
+                    Some(Body::SaveConfig(_)) => edit_config(&handle, |e| e.save().map(|_| None)).await,
+                    Some(Body::ReloadConfig(_)) => edit_config(&handle, |e| e.reload().map(Some)).await,
+                    Some(Body::RevertConfig(_)) => edit_config(&handle, |e| e.revert().map(Some)).await,
+                    Some(Body::SetPaused(p)) => {
+                        handle.paused.store(p.paused, std::sync::atomic::Ordering::Release);
+                        tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
+                        Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
+                    }
                     Some(Body::SetStreamSettings(s)) => {
                         let current = params_tx.borrow().clone();
                         match current.merged(&s.settings.unwrap_or_default(), class_count) {
                             Ok(next) => {
                                 params_tx.send_replace(next);
-                                Body::Ack(pb::Ack { effective_frame: 0 })
+                                Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
                             }
                             Err(problems) => Body::Error(pb::Error {
                                 code: pb::ErrorCode::InvalidValue as i32,
@@ -180,6 +243,8 @@ pub async fn serve_client(
                     Some(Body::Ping(p)) => {
                         Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() })
                     }
+                    Some(Body::Odometry(o)) => odometry(&commands, &o),
+                    Some(Body::SetPose(p)) => set_pose(&commands, p).await,
                     other => Body::Error(pb::Error {
                         code: pb::ErrorCode::BadRequest as i32,
                         message: format!("{} is not a request this server accepts", body_name(other.as_ref())),
@@ -262,6 +327,117 @@ pub async fn serve_client(
     reader_shutdown.cancel();
     let reader_result = reader.await.unwrap_or(Ok(()));
     result.and(reader_result)
+}
+
+fn get_config(core: &CoreHandle, key: &str) -> Body {
+    let generation = core.config.generation();
+    core.config.read(|e| {
+        let text = if key.is_empty() { Ok(e.text()) } else { e.get(key) };
+        match text {
+            Ok(toml) => Body::ConfigReply(pb::ConfigReply {
+                toml,
+                dirty: e.dirty(),
+                path: e.path().map(|p| p.display().to_string()).unwrap_or_default(),
+                generation,
+                key: key.to_string(),
+            }),
+            Err(p) => invalid("GetConfig refused", vec![(p.field, p.reason)]),
+        }
+    })
+}
+
+/// Runs an editor operation; a changed config is acknowledged with the first frame that used it.
+async fn edit_config(
+    core: &CoreHandle,
+    op: impl FnOnce(&mut crate::config_edit::ConfigEditor) -> Result<Option<crate::config::Config>, EditError>,
+) -> Body {
+    let arrived_after_frame = core.frames.borrow().as_ref().map_or(0, |f| f.frame_number);
+    match core.config.edit(op) {
+        Ok(None) => Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame }),
+        Ok(Some(generation)) => {
+            tracing::info!("config generation {generation} in force");
+            let mut frames = core.frames.clone();
+            let wait = frames.wait_for(|f| f.as_ref().is_some_and(|f| f.config_generation >= generation));
+            // Paused or a stalled camera: the change is in force, but no frame has used it yet.
+            let frame = match tokio::time::timeout(Duration::from_secs(5), wait).await {
+                Ok(Ok(f)) => f.as_ref().map_or(0, |f| f.frame_number),
+                _ => 0,
+            };
+            Body::Ack(pb::Ack { effective_frame: frame, arrived_after_frame })
+        }
+        Err(EditError::Refused(problems)) => invalid(
+            "config change refused; nothing changed",
+            problems.into_iter().map(|p| (p.field, p.reason)).collect(),
+        ),
+        Err(e) => Body::Error(pb::Error {
+            code: match e {
+                EditError::Load(_) => pb::ErrorCode::InvalidValue,
+                _ => pb::ErrorCode::Internal,
+            } as i32,
+            message: e.to_string(),
+            fields: vec![],
+        }),
+    }
+}
+
+fn invalid(message: &str, fields: Vec<(String, String)>) -> Body {
+    Body::Error(pb::Error {
+        code: pb::ErrorCode::InvalidValue as i32,
+        message: message.into(),
+        fields: fields.into_iter().map(|(field, reason)| pb::FieldError { field, reason }).collect(),
+    })
+}
+
+fn non_finite(names_values: &[(&str, f32)]) -> Vec<(String, String)> {
+    names_values
+        .iter()
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(n, v)| (n.to_string(), format!("expected a finite number, got {v}")))
+        .collect()
+}
+
+fn odometry(commands: &std::sync::mpsc::Sender<CoreCommand>, o: &pb::Odometry) -> Body {
+    let mut bad = non_finite(&[("forward_cm", o.forward_cm), ("left_cm", o.left_cm), ("turn_deg", o.turn_deg)]);
+    if o.has_imu {
+        bad.extend(non_finite(&[("imu_heading_deg", o.imu_heading_deg)]));
+    }
+    if !bad.is_empty() {
+        return invalid("Odometry refused; nothing changed", bad);
+    }
+    let delta = OdometryDelta {
+        forward_cm: f64::from(o.forward_cm),
+        left_cm: f64::from(o.left_cm),
+        heading_deg: f64::from(o.turn_deg),
+    };
+    let imu_heading_deg = o.has_imu.then_some(f64::from(o.imu_heading_deg));
+    if commands.send(CoreCommand::Odometry { delta, imu_heading_deg }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
+}
+
+async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetPose) -> Body {
+    let Some(p) = req.pose else {
+        return invalid("SetPose refused", vec![("pose".into(), "expected a pose".into())]);
+    };
+    let bad = non_finite(&[("pose.x_cm", p.x_cm), ("pose.y_cm", p.y_cm), ("pose.heading_deg", p.heading_deg)]);
+    if !bad.is_empty() {
+        return invalid("SetPose refused; nothing changed", bad);
+    }
+    let pose = Pose { x_cm: f64::from(p.x_cm), y_cm: f64::from(p.y_cm), heading_deg: f64::from(p.heading_deg) };
+    let (reply, applied) = tokio::sync::oneshot::channel();
+    if commands.send(CoreCommand::SetPose { pose, reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), applied).await {
+        Ok(Ok(frame)) => Body::Ack(pb::Ack { effective_frame: frame, arrived_after_frame: 0 }),
+        Ok(Err(_)) => internal("the localiser is off (localisation.enabled = false): no pose to set"),
+        Err(_) => internal("no frame was processed within 5 s (is the camera delivering?)"),
+    }
+}
+
+fn internal(message: &str) -> Body {
+    Body::Error(pb::Error { code: pb::ErrorCode::Internal as i32, message: message.into(), fields: vec![] })
 }
 
 async fn send_with_timeout<S>(sink: &mut S, env: Envelope) -> Result<(), ConnectionError>

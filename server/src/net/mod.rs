@@ -21,27 +21,40 @@ use crate::source::FrameSource;
 /// A complete server (frame loop + TCP) running on its own threads; stops when dropped.
 pub struct EmbeddedServer {
     addr: SocketAddr,
+    token: String,
     shutdown: CancellationToken,
     thread: Option<std::thread::JoinHandle<()>>,
     _core: Core,
 }
 
 impl EmbeddedServer {
-    /// Binds `addr` (use port 0 for any free port) and starts serving `source` with `config`.
+    /// Binds `addr` (use port 0 for any free port) and starts serving `source` with `config`
+    /// (no file behind it) and a fresh random token.
     pub fn start(config: Config, source: Box<dyn FrameSource>, addr: SocketAddr) -> std::io::Result<Self> {
-        let core = Core::start(Arc::new(ConfigStore::new(config)), source)?;
+        Self::start_with(Arc::new(ConfigStore::new(config)), source, addr, crate::token::generate()?)
+    }
+
+    /// Starts serving with a prepared config store (e.g. one editing a file) and token.
+    pub fn start_with(
+        store: Arc<ConfigStore>,
+        source: Box<dyn FrameSource>,
+        addr: SocketAddr,
+        token: String,
+    ) -> std::io::Result<Self> {
+        let core = Core::start(store, source)?;
         let std_listener = std::net::TcpListener::bind(addr)?;
         std_listener.set_nonblocking(true)?;
         let addr = std_listener.local_addr()?;
         let shutdown = CancellationToken::new();
         let handle = core.handle();
-        let token = shutdown.clone();
+        let cancel = shutdown.clone();
+        let server_token = token.clone();
         let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
         let thread = std::thread::Builder::new().name("omicam-net".into()).spawn(move || {
             runtime.block_on(async move {
                 match tokio::net::TcpListener::from_std(std_listener) {
                     Ok(listener) => {
-                        if let Err(e) = run(listener, handle, token).await {
+                        if let Err(e) = run(listener, handle, cancel, server_token).await {
                             tracing::error!("embedded server stopped: {e}");
                         }
                     }
@@ -49,12 +62,17 @@ impl EmbeddedServer {
                 }
             });
         })?;
-        Ok(Self { addr, shutdown, thread: Some(thread), _core: core })
+        Ok(Self { addr, token, shutdown, thread: Some(thread), _core: core })
     }
 
     /// The bound address.
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// The token that lets a client change this server.
+    pub fn token(&self) -> &str {
+        &self.token
     }
 }
 

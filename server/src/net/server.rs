@@ -9,12 +9,18 @@ use tokio_util::sync::CancellationToken;
 use super::connection::{Shared, refuse, serve_client};
 use crate::core::CoreHandle;
 
-/// Serves clients on an already bound listener until `shutdown` is cancelled.
+/// Serves clients on an already bound listener until `shutdown` is cancelled; `token` is what
+/// a client must send in Hello to change the robot.
 ///
 /// Taking a bound listener lets tests bind port 0 and read the port back. A failing connection
 /// is logged in its own task and never stops the listener.
-pub async fn run(listener: TcpListener, core: CoreHandle, shutdown: CancellationToken) -> std::io::Result<()> {
-    let shared = Arc::new(Shared::default());
+pub async fn run(
+    listener: TcpListener,
+    core: CoreHandle,
+    shutdown: CancellationToken,
+    token: String,
+) -> std::io::Result<()> {
+    let shared = Arc::new(Shared { token, ..Shared::default() });
     let tracker = tokio_util::task::TaskTracker::new();
     loop {
         let (stream, peer) = tokio::select! {

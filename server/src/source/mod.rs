@@ -92,6 +92,11 @@ pub trait FrameSource: Send {
     fn fps(&self) -> f64;
     /// Human-readable description for logs.
     fn describe(&self) -> String;
+    /// Odometry and IMU reported with the frame last returned, when the source has them (the
+    /// synthetic world does; a camera does not, its robot sends them over the protocol).
+    fn motion(&self) -> Option<crate::localise::Motion> {
+        None
+    }
 }
 
 /// Opens a source; `fps` sets the pace of file sources and, when given, of synthetic scenes

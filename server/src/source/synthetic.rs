@@ -70,6 +70,11 @@ impl FrameSource for SyntheticCamera {
     fn fps(&self) -> f64 {
         self.fps
     }
+    fn motion(&self) -> Option<crate::localise::Motion> {
+        self.last_truth
+            .as_ref()
+            .map(|t| crate::localise::Motion { odometry: Some(t.odometry), imu_heading_deg: Some(t.imu_heading_deg) })
+    }
     fn describe(&self) -> String {
         let [w, h] = self.renderer.camera().frame_size;
         format!("synthetic scene `{}` ({} frames, {w}x{h}) at {} fps", self.scene.spec.name, self.scene.len(), self.fps)

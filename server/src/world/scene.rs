@@ -361,16 +361,7 @@ pub struct SceneSpec {
     pub imu: ImuNoise,
 }
 
-/// Robot-frame motion since the previous frame, as odometry reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct OdometryDelta {
-    /// Forward, cm.
-    pub forward_cm: f64,
-    /// Left, cm.
-    pub left_cm: f64,
-    /// Heading change, degrees.
-    pub heading_deg: f64,
-}
+pub use crate::coords::OdometryDelta;
 
 /// Everything true about one frame of a scene.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -1,0 +1,136 @@
+//! `omicam config ADDR ...`: the live-tuning commands from a terminal (a team sets up a robot
+//! over SSH). Prints the reply and, for a change, the first frame that used it; a refusal exits
+//! non-zero with every reason.
+
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use omicam_protocol::pb::{self, envelope::Body};
+
+use omicam::client::{Client, describe_error};
+
+/// One command, parsed from the words after the address.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Whole config, or one key.
+    Get(Option<String>),
+    /// `KEY=VALUE` edits, applied together.
+    Set(Vec<(String, String)>),
+    /// Save to the robot's file.
+    Save,
+    /// Reload the file.
+    Reload,
+    /// Drop unsaved edits.
+    Revert,
+    /// Pause or resume processing.
+    Pause(bool),
+}
+
+/// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume`.
+pub fn parse_action(words: &[String]) -> Result<Action> {
+    let Some((verb, rest)) = words.split_first() else {
+        bail!("expected a command: get [KEY], set KEY=VALUE..., save, reload, revert, pause or resume");
+    };
+    let none = |a: Action| if rest.is_empty() { Ok(a) } else { bail!("`{verb}` takes no arguments") };
+    match verb.as_str() {
+        "get" if rest.len() <= 1 => Ok(Action::Get(rest.first().cloned())),
+        "get" => bail!("`get` takes at most one key"),
+        "set" => {
+            if rest.is_empty() {
+                bail!("`set` needs KEY=VALUE, e.g. stream.max_fps=20 or 'vision.classes[ball].boxes=[...]'");
+            }
+            rest.iter()
+                .map(|kv| match kv.split_once('=') {
+                    Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.to_string())),
+                    _ => bail!("`{kv}`: expected KEY=VALUE"),
+                })
+                .collect::<Result<_>>()
+                .map(Action::Set)
+        }
+        "save" => none(Action::Save),
+        "reload" => none(Action::Reload),
+        "revert" => none(Action::Revert),
+        "pause" => none(Action::Pause(true)),
+        "resume" => none(Action::Pause(false)),
+        other => bail!("unknown command `{other}`: expected get, set, save, reload, revert, pause or resume"),
+    }
+}
+
+/// Connects, sends the command and prints the reply.
+pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<()> {
+    let mut client = Client::connect_with_token(addr, "omicam config", token, None, Duration::from_secs(5)).await?;
+    let body = match &action {
+        Action::Get(key) => Body::GetConfig(pb::GetConfig { key: key.clone().unwrap_or_default() }),
+        Action::Set(edits) => Body::SetConfig(pb::SetConfig {
+            edits: edits.iter().map(|(k, v)| pb::ConfigEdit { key: k.clone(), value_toml: v.clone() }).collect(),
+        }),
+        Action::Save => Body::SaveConfig(pb::SaveConfig {}),
+        Action::Reload => Body::ReloadConfig(pb::ReloadConfig {}),
+        Action::Revert => Body::RevertConfig(pb::RevertConfig {}),
+        Action::Pause(p) => Body::SetPaused(pb::SetPaused { paused: *p }),
+    };
+    match client.request(body).await? {
+        Body::ConfigReply(r) => {
+            if json {
+                let v = serde_json::json!({
+                    "key": r.key, "toml": r.toml, "dirty": r.dirty, "path": r.path, "generation": r.generation,
+                });
+                println!("{v}");
+            } else {
+                print!("{}", r.toml);
+                if !r.toml.ends_with('\n') {
+                    println!();
+                }
+                if r.dirty {
+                    eprintln!(
+                        "(unsaved changes; `save` writes them to {})",
+                        if r.path.is_empty() { "-" } else { &r.path }
+                    );
+                }
+            }
+            Ok(())
+        }
+        Body::Ack(a) => {
+            if json {
+                println!("{}", serde_json::json!({ "ok": true, "effective_frame": a.effective_frame }));
+            } else if a.effective_frame > 0 {
+                println!("ok: in force from frame {}", a.effective_frame);
+            } else {
+                println!("ok");
+            }
+            Ok(())
+        }
+        Body::Error(e) => {
+            if json {
+                let fields: Vec<_> =
+                    e.fields.iter().map(|f| serde_json::json!({"field": f.field, "reason": f.reason})).collect();
+                println!("{}", serde_json::json!({ "ok": false, "message": e.message, "fields": fields }));
+            }
+            bail!("{}", describe_error(&e))
+        }
+        other => bail!("unexpected reply {}", omicam_protocol::body_name(Some(&other))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn words(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn commands_parse_and_mistakes_say_what_is_expected() {
+        assert_eq!(parse_action(&words("get")).unwrap(), Action::Get(None));
+        assert_eq!(parse_action(&words("get stream.max_fps")).unwrap(), Action::Get(Some("stream.max_fps".into())));
+        assert_eq!(
+            parse_action(&words("set a=1 b.c=[1,2]")).unwrap(),
+            Action::Set(vec![("a".into(), "1".into()), ("b.c".into(), "[1,2]".into())])
+        );
+        assert!(parse_action(&words("set a")).unwrap_err().to_string().contains("KEY=VALUE"));
+        assert!(parse_action(&words("save now")).unwrap_err().to_string().contains("no arguments"));
+        assert!(parse_action(&words("frobnicate")).unwrap_err().to_string().contains("unknown command"));
+        assert_eq!(parse_action(&words("resume")).unwrap(), Action::Pause(false));
+    }
+}

@@ -1,0 +1,84 @@
+//! Localisation over the wire: poses in every frame, placing the robot, odometry in.
+
+use omicam_protocol::pb::{self, envelope::Body};
+use omicron_e2e::{connect_with_token, serial, start_scene};
+
+fn status(l: &pb::Localisation) -> pb::LocaliserStatus {
+    pb::LocaliserStatus::try_from(l.status).unwrap_or(pb::LocaliserStatus::Unspecified)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_carry_the_pose_and_placing_the_robot_restarts_from_it() {
+    let _serial = serial().await;
+    // The robot stands on the centre spot facing +x.
+    let server = start_scene("centre-still", 30.0);
+    let mut client = connect_with_token(server.addr(), server.token()).await;
+    let mut tracked = 0;
+    for _ in 0..20 {
+        let f = client.next_frame().await.unwrap();
+        let l = f.localisation.expect("every frame carries localisation");
+        if status(&l) == pb::LocaliserStatus::Lost {
+            continue;
+        }
+        let p = l.pose.expect("a pose when not lost");
+        assert!(p.x_cm.hypot(p.y_cm) < 2.0 && p.heading_deg.abs() < 1.0, "{p:?}");
+        assert!(l.points >= 12 && l.line_points_cm.len() == 2 * l.points as usize);
+        assert!(l.rays.len() == 96 && l.rays.iter().all(|r| r.expected_cm > 0.0));
+        assert_eq!(l.filter, "kalman");
+        // The ball is ahead-left; its field position comes from the pose.
+        if let Some(ball) = f.detections.iter().find(|d| d.class_id == 0 && d.rank == 0) {
+            assert!(ball.has_field_position);
+            assert!((ball.field_x_cm - 45.0).hypot(ball.field_y_cm - 20.0) < 6.0, "{ball:?}");
+        }
+        tracked += 1;
+    }
+    assert!(tracked >= 15, "tracking in {tracked} of 20 frames");
+
+    let placed = pb::Pose { x_cm: 8.0, y_cm: -6.0, heading_deg: 5.0 };
+    let effective = match client.request(Body::SetPose(pb::SetPose { pose: Some(placed) })).await.unwrap() {
+        Body::Ack(a) => a.effective_frame,
+        other => panic!("expected Ack, got {other:?}"),
+    };
+    assert!(effective > 0);
+    loop {
+        let f = client.next_frame().await.unwrap();
+        if f.frame_number < effective {
+            continue;
+        }
+        assert_eq!(f.frame_number, effective, "the frame the Ack names is streamed");
+        let l = f.localisation.expect("localisation");
+        assert_eq!(status(&l), pb::LocaliserStatus::Relocalised);
+        let e = l.estimate.expect("the solver started from the placed pose");
+        assert!((e.x_cm - 8.0).abs() < 0.5 && (e.y_cm + 6.0).abs() < 0.5, "{e:?}");
+        // ...and the fit still finds the true pose from there.
+        let p = l.pose.expect("pose");
+        assert!(p.x_cm.hypot(p.y_cm) < 2.0, "{p:?}");
+        break;
+    }
+
+    let bad = pb::SetPose { pose: Some(pb::Pose { x_cm: f32::NAN, ..placed }) };
+    match client.request(Body::SetPose(bad)).await.unwrap() {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field == "pose.x_cm"), "{e:?}"),
+        other => panic!("expected an error, got {other:?}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn odometry_is_accepted_and_a_bad_value_is_refused_by_name() {
+    let _serial = serial().await;
+    let server = start_scene("centre-still", 30.0);
+    let mut client = connect_with_token(server.addr(), server.token()).await;
+    let ok = pb::Odometry { forward_cm: 0.0, left_cm: 0.0, turn_deg: 0.0, has_imu: true, imu_heading_deg: 0.0 };
+    assert!(matches!(client.request(Body::Odometry(ok)).await.unwrap(), Body::Ack(_)));
+    let bad = pb::Odometry { turn_deg: f32::INFINITY, has_imu: true, imu_heading_deg: f32::NAN, ..ok };
+    match client.request(Body::Odometry(bad)).await.unwrap() {
+        Body::Error(e) => {
+            let fields: Vec<&str> = e.fields.iter().map(|f| f.field.as_str()).collect();
+            assert_eq!(fields, ["turn_deg", "imu_heading_deg"]);
+        }
+        other => panic!("expected an error, got {other:?}"),
+    }
+    // The server still tracks after both.
+    let f = client.next_frame().await.unwrap();
+    assert!(f.localisation.and_then(|l| l.pose).is_some());
+}

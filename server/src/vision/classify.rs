@@ -70,8 +70,12 @@ fn space_distance(space: ColourSpace, a: [f64; 3], b: [f64; 3]) -> f64 {
 
 impl ClassDef {
     /// The direct definition the compiled tables must reproduce.
+    ///
+    /// The colour is converted at f32 precision, as the cube stores it: otherwise a colour
+    /// within 1e-5 of a box edge (Y = 75.744 against a max of 75.744003) could fall on
+    /// different sides in the table and here, a difference no user could see or set.
     pub fn contains(&self, rgb: [u8; 3]) -> bool {
-        self.contains_value(self.space.from_rgb(rgb))
+        self.contains_value(self.space.from_rgb(rgb).map(|x| f64::from(x as f32)))
     }
 
     fn contains_value(&self, v: [f64; 3]) -> bool {

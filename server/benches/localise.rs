@@ -1,5 +1,5 @@
 //! The localiser on a rendered frame: observing line points, one LM solve from a 10 cm / 5°
-//! estimate, and a global search with no estimate.
+//! estimate, a global search with no estimate, obstacles, and one whole tracker step.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use omicam::config::Config;
@@ -28,6 +28,16 @@ fn bench(c: &mut Criterion) {
         b.iter(|| localiser.locate(&out, Some(estimate), None))
     });
     c.bench_function("localise/global-search", |b| b.iter(|| localiser.locate(&out, None, None)));
+    c.bench_function("localise/obstacles (96 rays, free floor + clustering)", |b| {
+        b.iter(|| localiser.obstacles(&out, truth))
+    });
+    // One frame of the server's tracker: odometry prediction, observe + LM, Kalman, obstacles.
+    let mut tracker = localise::Tracker::new(scene.field.clone(), &cfg.vision, &cfg.localisation);
+    tracker.set_pose(truth);
+    let still = localise::Motion { odometry: Some(Default::default()), imu_heading_deg: None };
+    c.bench_function("localise/tracker-step (predict, observe, LM, Kalman, obstacles)", |b| {
+        b.iter(|| tracker.step(&out, &still))
+    });
 }
 
 criterion_group!(benches, bench);

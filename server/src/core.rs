@@ -171,14 +171,24 @@ impl Drop for Core {
 }
 
 /// The parts of a config the tracker is built from: a change elsewhere (a threshold) keeps it.
-fn tracker_key(cfg: &Config) -> (crate::config::LocalisationConfig, String) {
+#[derive(PartialEq)]
+struct TrackerInputs {
+    localisation: crate::config::LocalisationConfig,
+    crop: crate::frame::CropRect,
+    mirror: [f64; 4],
+    dewarp: crate::vision::DewarpModel,
+    class_names: Vec<String>,
+}
+
+fn tracker_key(cfg: &Config) -> TrackerInputs {
     let v = &cfg.vision;
-    let names: Vec<&str> = v.classes.iter().map(|c| c.name.as_str()).collect();
-    let geometry = format!(
-        "{:?}{:?}{}{}{:?}{:?}",
-        v.crop, v.mirror_centre_px, v.mirror_radius_px, v.robot_mask_radius_px, v.dewarp, names
-    );
-    (cfg.localisation.clone(), geometry)
+    TrackerInputs {
+        localisation: cfg.localisation.clone(),
+        crop: v.crop,
+        mirror: [v.mirror_centre_px[0], v.mirror_centre_px[1], v.mirror_radius_px, v.robot_mask_radius_px],
+        dewarp: v.dewarp.clone(),
+        class_names: v.classes.iter().map(|c| c.name.clone()).collect(),
+    }
 }
 
 /// Builds the tracker for a config, keeping the pose of the previous one.

@@ -82,6 +82,17 @@ pub enum Update {
     Reset,
 }
 
+impl Update {
+    /// Name used in output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Update::Accepted => "accepted",
+            Update::Rejected => "rejected",
+            Update::Reset => "reset",
+        }
+    }
+}
+
 type Mat3 = [[f64; 3]; 3];
 
 /// The fused pose over time.

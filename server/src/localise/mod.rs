@@ -15,7 +15,7 @@ mod tracker;
 
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
-pub use obstacles::{FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
+pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
 pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
@@ -60,8 +60,9 @@ pub struct Localiser {
     observe: ObserveConfig,
     rays: RayTable,
     obstacle_rays: RayTable,
-    /// Carpet colour and obstacle rules.
-    pub floor: ObstacleConfig,
+    /// Carpet colour and obstacle rules (private: `floor_table` is built from it).
+    floor: ObstacleConfig,
+    floor_table: FloorTable,
     /// Keep line points only with carpet on both sides.
     pub green_white_green: bool,
     /// Solver settings.
@@ -118,6 +119,7 @@ impl Localiser {
             observe,
             rays,
             obstacle_rays,
+            floor_table: FloorTable::new(&floor),
             floor,
             green_white_green: loc.green_white_green,
             ball_class,
@@ -145,7 +147,8 @@ impl Localiser {
     pub fn obstacles(&self, out: &VisionOutput, pose: Pose) -> (Vec<FreeRay>, Vec<Obstacle>) {
         let line = self.line_class.and_then(|i| out.masks.get(i));
         let ball: Vec<&crate::frame::Mask> = self.ball_class.and_then(|i| out.masks.get(i)).into_iter().collect();
-        let observed = free_floor(&out.view, line, &ball, &self.obstacle_rays, &self.observe, &self.floor);
+        let observed =
+            free_floor(&out.view, line, &ball, &self.obstacle_rays, &self.observe, &self.floor, &self.floor_table);
         let cap = self.observe.max_distance_cm.min(self.observe.dewarp.distance_cm(self.observe.end_px));
         detect(&observed, &self.field, pose, cap, &self.floor)
     }
@@ -156,7 +159,7 @@ impl Localiser {
         let start = std::time::Instant::now();
         let points = match self.line_class.and_then(|i| out.masks.get(i)) {
             Some(mask) if mask.width > 0 => {
-                let green = self.green_white_green.then_some((&out.view, &self.floor));
+                let green = self.green_white_green.then_some((&out.view, &self.floor_table));
                 self.rays.observe(mask, &self.observe, green).unwrap_or_else(|| observe(mask, &self.observe))
             }
             _ => Vec::new(),
@@ -194,7 +197,7 @@ impl Localiser {
                 self.field.goal(g.colour).is_none_or(|goal| {
                     let rel = pose.robot_from_field(goal.mouth_centre());
                     let expected = crate::coords::bearing_deg(rel[0], rel[1]);
-                    ((expected - g.bearing_deg + 540.0).rem_euclid(360.0) - 180.0).abs() <= self.max_goal_error_deg
+                    crate::coords::heading_diff_deg(expected, g.bearing_deg).abs() <= self.max_goal_error_deg
                 })
             })
         };

@@ -1,6 +1,6 @@
 //! Line points: where each ray from the mirror centre crosses a painted line in the line mask.
 
-use super::obstacles::ObstacleConfig;
+use super::obstacles::FloorTable;
 use crate::coords;
 use crate::frame::{Mask, RgbImage};
 use crate::vision::DewarpModel;
@@ -97,7 +97,7 @@ impl RayTable {
         &self,
         mask: &Mask,
         cfg: &ObserveConfig,
-        green: Option<(&RgbImage, &ObstacleConfig)>,
+        green: Option<(&RgbImage, &FloorTable)>,
     ) -> Option<Vec<LinePoint>> {
         if [mask.width, mask.height] != self.size {
             return None;
@@ -111,7 +111,7 @@ impl RayTable {
                 (None, _) => true,
                 (Some((view, floor)), Some(&(idx, _))) => {
                     let i = idx as usize * 3;
-                    floor.is_floor([view.data[i], view.data[i + 1], view.data[i + 2]])
+                    floor.contains([view.data[i], view.data[i + 1], view.data[i + 2]])
                 }
                 (Some(_), None) => false,
             };
@@ -242,7 +242,7 @@ mod tests {
                 view.data[i..i + 3].copy_from_slice(&px);
             }
         }
-        let floor = ObstacleConfig::default();
+        let floor = FloorTable::new(&super::super::ObstacleConfig::default());
         let gwg = RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &floor))).unwrap();
         assert_eq!(gwg.len(), 16);
         assert!(gwg.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 45.0).abs() < 1.0));

@@ -51,10 +51,39 @@ impl Default for ObstacleConfig {
 }
 
 impl ObstacleConfig {
-    /// Whether a pixel is carpet.
+    /// Whether a pixel is carpet, by the HSV box (the definition [`FloorTable`] tabulates).
     pub fn is_floor(&self, rgb: [u8; 3]) -> bool {
         let [h, s, v] = ColourSpace::Hsv.from_rgb(rgb);
         (0..3).all(|k| [h, s, v][k] >= self.floor_hsv_min[k] && [h, s, v][k] <= self.floor_hsv_max[k])
+    }
+}
+
+/// The carpet test as a bit per cell of a 6-bit-per-channel RGB cube (32 KiB, evaluated at each
+/// cell's centre): the obstacle walk tests tens of thousands of pixels a frame, and an HSV
+/// conversion per pixel made it cost more than the pose solve.
+#[derive(Debug, Clone)]
+pub struct FloorTable {
+    bits: Vec<u64>,
+}
+
+impl FloorTable {
+    /// Tabulates `cfg`'s carpet colour.
+    pub fn new(cfg: &ObstacleConfig) -> Self {
+        let mut bits = vec![0u64; (1 << 18) / 64];
+        for idx in 0..1usize << 18 {
+            let centre = |shift: usize| (((idx >> shift) & 63) as u8) << 2 | 2;
+            if cfg.is_floor([centre(12), centre(6), centre(0)]) {
+                bits[idx >> 6] |= 1 << (idx & 63);
+            }
+        }
+        FloorTable { bits }
+    }
+
+    /// Whether a pixel is carpet.
+    #[inline]
+    pub fn contains(&self, rgb: [u8; 3]) -> bool {
+        let idx = usize::from(rgb[0] >> 2) << 12 | usize::from(rgb[1] >> 2) << 6 | usize::from(rgb[2] >> 2);
+        self.bits[idx >> 6] >> (idx & 63) & 1 == 1
     }
 }
 
@@ -113,6 +142,7 @@ pub fn free_floor(
     table: &RayTable,
     observe: &ObserveConfig,
     cfg: &ObstacleConfig,
+    floor: &FloorTable,
 ) -> Vec<f64> {
     let cap = observe.max_distance_cm.min(observe.dewarp.distance_cm(observe.end_px));
     let size_ok = |m: &Mask| m.width == view.width && m.height == view.height;
@@ -140,7 +170,7 @@ pub fn free_floor(
                 }
                 line_start = None;
                 let px = [view.data[i * 3], view.data[i * 3 + 1], view.data[i * 3 + 2]];
-                if cfg.is_floor(px) {
+                if floor.contains(px) {
                     other = None;
                     continue;
                 }
@@ -295,6 +325,25 @@ pub fn detect(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_floor_table_agrees_with_the_hsv_box_away_from_its_edges() {
+        let cfg = ObstacleConfig::default();
+        let table = FloorTable::new(&cfg);
+        let (mut agree, mut total) = (0, 0);
+        for r in (0..=255u8).step_by(5) {
+            for g in (0..=255u8).step_by(5) {
+                for b in (0..=255u8).step_by(5) {
+                    total += 1;
+                    agree += usize::from(table.contains([r, g, b]) == cfg.is_floor([r, g, b]));
+                }
+            }
+        }
+        // Cells straddling the box's faces may differ; they are a thin shell of the cube.
+        assert!(agree as f64 >= 0.97 * total as f64, "{agree} of {total}");
+        assert!(table.contains([38, 135, 62]) && !table.contains([200, 200, 205]) && !table.contains([30, 30, 36]));
+        assert!(!table.contains([120, 40, 40]) && !table.contains([236, 236, 230]));
+    }
 
     #[test]
     fn quartiles_interpolate_like_the_textbook() {

@@ -105,7 +105,7 @@ pub fn search(
     let mut seeds: Vec<Pose> = Vec::new();
     for (_, p) in &scored {
         let distinct = seeds.iter().all(|s| {
-            let dh = ((s.heading_deg - p.heading_deg + 540.0).rem_euclid(360.0) - 180.0).abs();
+            let dh = crate::coords::heading_diff_deg(s.heading_deg, p.heading_deg).abs();
             (s.x_cm - p.x_cm).hypot(s.y_cm - p.y_cm) > 2.0 * cfg.grid_cm || dh > 2.0 * cfg.heading_step_deg
         });
         if distinct {

@@ -4,7 +4,7 @@
 
 use super::{FilterKind, Motion, TrackStatus, Tracker};
 use crate::config::Config;
-use crate::coords::Pose;
+use crate::coords::{Pose, heading_diff_deg};
 use crate::vision::Vision;
 use crate::world::{Renderer, Scene, Scratch};
 
@@ -82,10 +82,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
         let (img, _) = renderer.render(&state, &mut scratch);
         let out = vision.process(&img);
         let o = state.odometry;
-        let estimate = last.map(|p| {
-            let moved = p.field_from_robot([o.forward_cm, o.left_cm]);
-            Pose { x_cm: moved[0], y_cm: moved[1], heading_deg: p.heading_deg + o.heading_deg }
-        });
+        let estimate = last.map(|p| o.apply(p));
         let pose = match method {
             Method::Lm { .. } => {
                 let motion = Motion { odometry: Some(o), imu_heading_deg: Some(state.imu_heading_deg) };
@@ -122,15 +119,13 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
             last = None;
             continue;
         };
-        let s = super::Solution { pose, sigma: [0.0; 3], iterations: 0, cost: 0.0, inliers: 0, points: 0 };
         tracking += 1;
-        last = Some(s.pose);
-        let err = (s.pose.x_cm - state.pose.x_cm).hypot(s.pose.y_cm - state.pose.y_cm);
+        last = Some(pose);
+        let err = (pose.x_cm - state.pose.x_cm).hypot(pose.y_cm - state.pose.y_cm);
         converged |= err < 5.0;
         if converged {
             errors.push(err);
-            heading_errors
-                .push(((s.pose.heading_deg - state.pose.heading_deg + 540.0).rem_euclid(360.0) - 180.0).abs());
+            heading_errors.push(heading_diff_deg(pose.heading_deg, state.pose.heading_deg).abs());
         }
         for (k, &frame) in kidnaps.iter().enumerate() {
             if n >= frame && recovery[k].is_none() && err < 5.0 {

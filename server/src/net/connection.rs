@@ -14,7 +14,7 @@ use tokio_util::codec::Framed;
 use tokio_util::sync::CancellationToken;
 
 use super::encode::{EncodeCache, StreamParams, encode_frame};
-use crate::config::parse_hex_colour;
+use crate::config::{FieldProblem, parse_hex_colour};
 use crate::config_edit::EditError;
 use crate::coords::{OdometryDelta, Pose};
 use crate::core::{CoreCommand, CoreHandle, now_us};
@@ -52,7 +52,7 @@ pub struct Shared {
 }
 
 fn error_env(request_id: u64, code: pb::ErrorCode, message: String) -> Envelope {
-    Envelope { request_id, body: Some(Body::Error(pb::Error { code: code as i32, message, fields: vec![] })) }
+    Envelope { request_id, body: Some(error_body(code, message)) }
 }
 
 /// Sends an error and closes; used when a client is refused before its handshake.
@@ -110,16 +110,7 @@ pub async fn serve_client(
         match params.merged(req, class_count) {
             Ok(p) => params = p,
             Err(problems) => {
-                let fields =
-                    problems.into_iter().map(|p| pb::FieldError { field: p.field, reason: p.reason }).collect();
-                let env = Envelope {
-                    request_id,
-                    body: Some(Body::Error(pb::Error {
-                        code: pb::ErrorCode::InvalidValue as i32,
-                        message: "invalid stream settings in Hello".into(),
-                        fields,
-                    })),
-                };
+                let env = Envelope { request_id, body: Some(invalid("invalid stream settings in Hello", problems)) };
                 let _ = framed.send(env).await;
                 return Err(ConnectionError::Handshake("invalid stream settings".into()));
             }
@@ -139,7 +130,8 @@ pub async fn serve_client(
         ]
         .map(String::from)
         .to_vec(),
-        config_toml: cfg.to_toml(),
+        // The running document, with the file's comments.
+        config_toml: core.config.read(|e| e.text()),
         robot_name: cfg.server.robot_name.clone(),
         classes: cfg
             .vision
@@ -165,7 +157,6 @@ pub async fn serve_client(
     let (mut sink, mut source) = framed.split();
     let (reply_tx, mut reply_rx) = mpsc::channel::<Envelope>(32);
     let (params_tx, mut params_rx) = watch::channel(params.clone());
-    let commands = core.commands.clone();
     let handle = core.clone();
     let reader_shutdown = shutdown.child_token();
     // Reader: turns requests into replies and settings changes; ends the connection on garbage.
@@ -196,14 +187,13 @@ pub async fn serve_client(
                 if changes_robot && !authorised {
                     let what = body_name(env.body.as_ref());
                     tracing::warn!("{peer}: `{client_name}` refused {what}: no valid token");
-                    let reply = Body::Error(pb::Error {
-                        code: pb::ErrorCode::Unauthorised as i32,
-                        message: format!(
+                    let reply = error_body(
+                        pb::ErrorCode::Unauthorised,
+                        format!(
                             "{what} changes the robot and needs its token: connect with the token that \
                              `omicam serve` printed at start (stored in omicam.token next to its config)"
                         ),
-                        fields: vec![],
-                    });
+                    );
                     if reply_tx.send(Envelope { request_id: env.request_id, body: Some(reply) }).await.is_err() {
                         return Ok(());
                     }
@@ -221,35 +211,27 @@ pub async fn serve_client(
                     Some(Body::SetPaused(p)) => {
                         handle.paused.store(p.paused, std::sync::atomic::Ordering::Release);
                         tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
-                        Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
+                        ack(0, 0)
                     }
                     Some(Body::SetStreamSettings(s)) => {
                         let current = params_tx.borrow().clone();
                         match current.merged(&s.settings.unwrap_or_default(), class_count) {
                             Ok(next) => {
                                 params_tx.send_replace(next);
-                                Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
+                                ack(0, 0)
                             }
-                            Err(problems) => Body::Error(pb::Error {
-                                code: pb::ErrorCode::InvalidValue as i32,
-                                message: "stream settings refused; nothing changed".into(),
-                                fields: problems
-                                    .into_iter()
-                                    .map(|p| pb::FieldError { field: p.field, reason: p.reason })
-                                    .collect(),
-                            }),
+                            Err(problems) => invalid("stream settings refused; nothing changed", problems),
                         }
                     }
                     Some(Body::Ping(p)) => {
                         Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() })
                     }
-                    Some(Body::Odometry(o)) => odometry(&commands, &o),
-                    Some(Body::SetPose(p)) => set_pose(&commands, p).await,
-                    other => Body::Error(pb::Error {
-                        code: pb::ErrorCode::BadRequest as i32,
-                        message: format!("{} is not a request this server accepts", body_name(other.as_ref())),
-                        fields: vec![],
-                    }),
+                    Some(Body::Odometry(o)) => odometry(&handle.commands, &o),
+                    Some(Body::SetPose(p)) => set_pose(&handle.commands, p).await,
+                    other => error_body(
+                        pb::ErrorCode::BadRequest,
+                        format!("{} is not a request this server accepts", body_name(other.as_ref())),
+                    ),
                 };
                 if reply_tx.send(Envelope { request_id: env.request_id, body: Some(reply) }).await.is_err() {
                     return Ok(());
@@ -341,7 +323,7 @@ fn get_config(core: &CoreHandle, key: &str) -> Body {
                 generation,
                 key: key.to_string(),
             }),
-            Err(p) => invalid("GetConfig refused", vec![(p.field, p.reason)]),
+            Err(p) => invalid("GetConfig refused", vec![p]),
         }
     })
 }
@@ -353,7 +335,7 @@ async fn edit_config(
 ) -> Body {
     let arrived_after_frame = core.frames.borrow().as_ref().map_or(0, |f| f.frame_number);
     match core.config.edit(op) {
-        Ok(None) => Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame }),
+        Ok(None) => ack(0, arrived_after_frame),
         Ok(Some(generation)) => {
             tracing::info!("config generation {generation} in force");
             let mut frames = core.frames.clone();
@@ -363,36 +345,33 @@ async fn edit_config(
                 Ok(Ok(f)) => f.as_ref().map_or(0, |f| f.frame_number),
                 _ => 0,
             };
-            Body::Ack(pb::Ack { effective_frame: frame, arrived_after_frame })
+            ack(frame, arrived_after_frame)
         }
-        Err(EditError::Refused(problems)) => invalid(
-            "config change refused; nothing changed",
-            problems.into_iter().map(|p| (p.field, p.reason)).collect(),
+        Err(EditError::Refused(problems)) => invalid("config change refused; nothing changed", problems),
+        Err(e) => error_body(
+            if matches!(e, EditError::Load(_)) { pb::ErrorCode::InvalidValue } else { pb::ErrorCode::Internal },
+            e.to_string(),
         ),
-        Err(e) => Body::Error(pb::Error {
-            code: match e {
-                EditError::Load(_) => pb::ErrorCode::InvalidValue,
-                _ => pb::ErrorCode::Internal,
-            } as i32,
-            message: e.to_string(),
-            fields: vec![],
-        }),
     }
 }
 
-fn invalid(message: &str, fields: Vec<(String, String)>) -> Body {
+fn invalid(message: &str, problems: Vec<FieldProblem>) -> Body {
     Body::Error(pb::Error {
         code: pb::ErrorCode::InvalidValue as i32,
         message: message.into(),
-        fields: fields.into_iter().map(|(field, reason)| pb::FieldError { field, reason }).collect(),
+        fields: problems.into_iter().map(|p| pb::FieldError { field: p.field, reason: p.reason }).collect(),
     })
 }
 
-fn non_finite(names_values: &[(&str, f32)]) -> Vec<(String, String)> {
+fn problem(field: &str, reason: String) -> FieldProblem {
+    FieldProblem { field: field.to_string(), reason }
+}
+
+fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
     names_values
         .iter()
         .filter(|(_, v)| !v.is_finite())
-        .map(|(n, v)| (n.to_string(), format!("expected a finite number, got {v}")))
+        .map(|(n, v)| problem(n, format!("expected a finite number, got {v}")))
         .collect()
 }
 
@@ -413,12 +392,12 @@ fn odometry(commands: &std::sync::mpsc::Sender<CoreCommand>, o: &pb::Odometry) -
     if commands.send(CoreCommand::Odometry { delta, imu_heading_deg }).is_err() {
         return internal("the frame loop has stopped");
     }
-    Body::Ack(pb::Ack { effective_frame: 0, arrived_after_frame: 0 })
+    ack(0, 0)
 }
 
 async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetPose) -> Body {
     let Some(p) = req.pose else {
-        return invalid("SetPose refused", vec![("pose".into(), "expected a pose".into())]);
+        return invalid("SetPose refused", vec![problem("pose", "expected a pose".into())]);
     };
     let bad = non_finite(&[("pose.x_cm", p.x_cm), ("pose.y_cm", p.y_cm), ("pose.heading_deg", p.heading_deg)]);
     if !bad.is_empty() {
@@ -430,14 +409,22 @@ async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetP
         return internal("the frame loop has stopped");
     }
     match tokio::time::timeout(Duration::from_secs(5), applied).await {
-        Ok(Ok(frame)) => Body::Ack(pb::Ack { effective_frame: frame, arrived_after_frame: 0 }),
+        Ok(Ok(frame)) => ack(frame, 0),
         Ok(Err(_)) => internal("the localiser is off (localisation.enabled = false): no pose to set"),
         Err(_) => internal("no frame was processed within 5 s (is the camera delivering?)"),
     }
 }
 
 fn internal(message: &str) -> Body {
-    Body::Error(pb::Error { code: pb::ErrorCode::Internal as i32, message: message.into(), fields: vec![] })
+    error_body(pb::ErrorCode::Internal, message.into())
+}
+
+fn error_body(code: pb::ErrorCode, message: String) -> Body {
+    Body::Error(pb::Error { code: code as i32, message, fields: vec![] })
+}
+
+fn ack(effective_frame: u64, arrived_after_frame: u64) -> Body {
+    Body::Ack(pb::Ack { effective_frame, arrived_after_frame })
 }
 
 async fn send_with_timeout<S>(sink: &mut S, env: Envelope) -> Result<(), ConnectionError>

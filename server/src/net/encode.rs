@@ -191,21 +191,24 @@ pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &Encod
         .vision
         .detections
         .iter()
-        .map(|d| pb::Detection {
-            class_id: d.class_id,
-            visible: true,
-            area_px: d.area_px,
-            bbox: Some(pb::Rect { x: d.bbox[0], y: d.bbox[1], width: d.bbox[2], height: d.bbox[3] }),
-            centroid_x_px: d.centroid_px[0] as f32,
-            centroid_y_px: d.centroid_px[1] as f32,
-            bearing_deg: d.bearing_deg as f32,
-            distance_cm: d.distance_cm as f32,
-            robot_x_cm: d.robot_xy_cm[0] as f32,
-            robot_y_cm: d.robot_xy_cm[1] as f32,
-            rank: d.rank,
-            has_field_position: fused.is_some(),
-            field_x_cm: fused.map_or(0.0, |p| p.field_from_robot(d.robot_xy_cm)[0] as f32),
-            field_y_cm: fused.map_or(0.0, |p| p.field_from_robot(d.robot_xy_cm)[1] as f32),
+        .map(|d| {
+            let field_xy = fused.map(|p| p.field_from_robot(d.robot_xy_cm));
+            pb::Detection {
+                class_id: d.class_id,
+                visible: true,
+                area_px: d.area_px,
+                bbox: Some(pb::Rect { x: d.bbox[0], y: d.bbox[1], width: d.bbox[2], height: d.bbox[3] }),
+                centroid_x_px: d.centroid_px[0] as f32,
+                centroid_y_px: d.centroid_px[1] as f32,
+                bearing_deg: d.bearing_deg as f32,
+                distance_cm: d.distance_cm as f32,
+                robot_x_cm: d.robot_xy_cm[0] as f32,
+                robot_y_cm: d.robot_xy_cm[1] as f32,
+                rank: d.rank,
+                has_field_position: field_xy.is_some(),
+                field_x_cm: field_xy.map_or(0.0, |f| f[0] as f32),
+                field_y_cm: field_xy.map_or(0.0, |f| f[1] as f32),
+            }
         })
         .collect();
     let mut stages: Vec<pb::StageTiming> = frame
@@ -262,14 +265,7 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
         solve_us: step.fix.time_us as u32,
         step_us: step.time_us as u32,
         fix: sol.map(|s| pose_pb(s.pose)),
-        update: step.update.map_or(String::new(), |u| {
-            match u {
-                Update::Accepted => "accepted",
-                Update::Rejected => "rejected",
-                Update::Reset => "reset",
-            }
-            .to_string()
-        }),
+        update: step.update.map_or("", Update::name).to_string(),
         estimate: step.estimate.map(pose_pb),
         bound_cm: step.bound_cm as f32,
         line_points_cm: step.fix.points.iter().flat_map(|p| [p.xy_cm[0] as f32, p.xy_cm[1] as f32]).collect(),

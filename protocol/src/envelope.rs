@@ -21,6 +21,12 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::ReloadConfig(_)) => "ReloadConfig",
         Some(Body::RevertConfig(_)) => "RevertConfig",
         Some(Body::SetPaused(_)) => "SetPaused",
+        Some(Body::ListProfiles(_)) => "ListProfiles",
+        Some(Body::ProfileList(_)) => "ProfileList",
+        Some(Body::SaveProfile(_)) => "SaveProfile",
+        Some(Body::LoadProfile(_)) => "LoadProfile",
+        Some(Body::DiffProfiles(_)) => "DiffProfiles",
+        Some(Body::ProfileDiff(_)) => "ProfileDiff",
         Some(Body::Odometry(_)) => "Odometry",
         Some(Body::SetPose(_)) => "SetPose",
     }

@@ -283,6 +283,32 @@ impl ConfigEditor {
         Ok(cfg)
     }
 
+    /// The running document's top-level tables named in `sections`, as TOML (comments kept).
+    pub fn sections(&self, sections: &[&str]) -> String {
+        let mut doc = DocumentMut::new();
+        for name in sections {
+            if let Some(item) = self.current.get(name) {
+                doc.insert(name, item.clone());
+            }
+        }
+        doc.to_string()
+    }
+
+    /// Replaces the running document's top-level tables that `text` has; the result must be a
+    /// valid config, else nothing changes.
+    pub fn replace_sections(&mut self, text: &str, origin: &str) -> Result<Config, EditError> {
+        let incoming: DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
+            EditError::Load(ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })
+        })?;
+        let mut doc = self.current.clone();
+        for (name, item) in incoming.iter() {
+            doc.insert(name, item.clone());
+        }
+        let cfg = parse_config(&doc, origin).map_err(EditError::Refused)?;
+        self.current = doc;
+        Ok(cfg)
+    }
+
     /// Drops unsaved edits: back to the file as last loaded or saved.
     pub fn revert(&mut self) -> Result<Config, EditError> {
         let cfg = parse_config(&self.saved, &origin(self.path.as_deref())).map_err(EditError::Refused)?;

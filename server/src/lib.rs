@@ -24,6 +24,7 @@ pub mod jpeg;
 pub mod localise;
 pub mod logging;
 pub mod net;
+pub mod profiles;
 pub mod source;
 pub mod token;
 pub mod vision;

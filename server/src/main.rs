@@ -50,7 +50,7 @@ enum Command {
         token: Option<String>,
     },
     /// Live tuning from a terminal: `get [KEY]`, `set KEY=VALUE...`, `save`, `reload`, `revert`,
-    /// `pause`, `resume`. Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
+    /// `pause`, `resume`, `profile list | save NAME | load NAME | diff A B` (`running` = the running config). Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
     /// values TOML. Exits non-zero when the server refuses.
     Config {
         /// Server address, HOST or HOST:PORT (default port 42708).

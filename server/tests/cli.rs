@@ -239,4 +239,15 @@ fn config_sets_saves_and_refuses_without_the_token() {
     let out = run(&["set", "stream.jpeg_quality=0", "--token", "sekrit"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("stream.jpeg_quality"));
+    // Venue profiles: save the running calibration, change it, compare, load it back.
+    assert!(run(&["profile", "save", "home", "--token", "sekrit"]).status.success());
+    assert!(dir.join("profiles/home.toml").exists());
+    assert!(run(&["set", "stream.max_fps=12", "--token", "sekrit"]).status.success());
+    let out = run(&["profile", "diff", "home", "running"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "stream.max_fps: 20 -> 12");
+    let out = run(&["profile", "list", "--json"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), r#"{"profiles":["home"]}"#);
+    assert!(run(&["profile", "load", "home", "--token", "sekrit"]).status.success());
+    assert_eq!(String::from_utf8_lossy(&run(&["get", "stream.max_fps"]).stdout).trim(), "20");
+    assert!(!run(&["profile", "load", "home"]).status.success(), "loading needs the token");
 }

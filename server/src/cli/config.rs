@@ -24,6 +24,14 @@ pub enum Action {
     Revert,
     /// Pause or resume processing.
     Pause(bool),
+    /// List venue profiles.
+    ProfileList,
+    /// Save the running calibration as a profile.
+    ProfileSave(String),
+    /// Put a profile in force.
+    ProfileLoad(String),
+    /// Keys that differ between two profiles (`running` is the running config).
+    ProfileDiff(String, String),
 }
 
 /// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume`.
@@ -51,8 +59,15 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
         "reload" => none(Action::Reload),
         "revert" => none(Action::Revert),
         "pause" => none(Action::Pause(true)),
+        "profile" => match rest.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+            ["list"] => Ok(Action::ProfileList),
+            ["save", name] => Ok(Action::ProfileSave(name.to_string())),
+            ["load", name] => Ok(Action::ProfileLoad(name.to_string())),
+            ["diff", a, b] => Ok(Action::ProfileDiff(a.to_string(), b.to_string())),
+            _ => bail!("expected `profile list`, `profile save NAME`, `profile load NAME` or `profile diff A B`"),
+        },
         "resume" => none(Action::Pause(false)),
-        other => bail!("unknown command `{other}`: expected get, set, save, reload, revert, pause or resume"),
+        other => bail!("unknown command `{other}`: expected get, set, save, reload, revert, pause, resume or profile"),
     }
 }
 
@@ -68,6 +83,10 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
         Action::Reload => Body::ReloadConfig(pb::ReloadConfig {}),
         Action::Revert => Body::RevertConfig(pb::RevertConfig {}),
         Action::Pause(p) => Body::SetPaused(pb::SetPaused { paused: *p }),
+        Action::ProfileList => Body::ListProfiles(pb::ListProfiles {}),
+        Action::ProfileSave(name) => Body::SaveProfile(pb::SaveProfile { name: name.clone() }),
+        Action::ProfileLoad(name) => Body::LoadProfile(pb::LoadProfile { name: name.clone() }),
+        Action::ProfileDiff(a, b) => Body::DiffProfiles(pb::DiffProfiles { a: a.clone(), b: b.clone() }),
     };
     match client.request(body).await? {
         Body::ConfigReply(r) => {
@@ -87,6 +106,24 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
                         if r.path.is_empty() { "-" } else { &r.path }
                     );
                 }
+            }
+            Ok(())
+        }
+        Body::ProfileList(l) => {
+            if json {
+                println!("{}", serde_json::json!({ "profiles": l.names }));
+            } else {
+                l.names.iter().for_each(|n| println!("{n}"));
+            }
+            Ok(())
+        }
+        Body::ProfileDiff(d) => {
+            if json {
+                println!("{}", serde_json::json!({ "differences": d.lines }));
+            } else if d.lines.is_empty() {
+                println!("no differences");
+            } else {
+                d.lines.iter().for_each(|l| println!("{l}"));
             }
             Ok(())
         }
@@ -132,5 +169,10 @@ mod tests {
         assert!(parse_action(&words("save now")).unwrap_err().to_string().contains("no arguments"));
         assert!(parse_action(&words("frobnicate")).unwrap_err().to_string().contains("unknown command"));
         assert_eq!(parse_action(&words("resume")).unwrap(), Action::Pause(false));
+        assert_eq!(
+            parse_action(&words("profile diff home running")).unwrap(),
+            Action::ProfileDiff("home".into(), "running".into())
+        );
+        assert!(parse_action(&words("profile load")).unwrap_err().to_string().contains("profile load NAME"));
     }
 }

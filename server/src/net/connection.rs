@@ -180,6 +180,8 @@ pub async fn serve_client(
                             | Body::ReloadConfig(_)
                             | Body::RevertConfig(_)
                             | Body::SetPaused(_)
+                            | Body::SaveProfile(_)
+                            | Body::LoadProfile(_)
                             | Body::SetPose(_)
                             | Body::Odometry(_)
                     )
@@ -208,6 +210,20 @@ pub async fn serve_client(
                     Some(Body::SaveConfig(_)) => edit_config(&handle, |e| e.save().map(|_| None)).await,
                     Some(Body::ReloadConfig(_)) => edit_config(&handle, |e| e.reload().map(Some)).await,
                     Some(Body::RevertConfig(_)) => edit_config(&handle, |e| e.revert().map(Some)).await,
+                    Some(Body::ListProfiles(_)) => match handle.config.read(crate::profiles::list) {
+                        Ok(names) => Body::ProfileList(pb::ProfileList { names }),
+                        Err(e) => edit_error(e),
+                    },
+                    Some(Body::DiffProfiles(d)) => match handle.config.read(|e| crate::profiles::diff(e, &d.a, &d.b)) {
+                        Ok(lines) => Body::ProfileDiff(pb::ProfileDiff { lines }),
+                        Err(e) => edit_error(e),
+                    },
+                    Some(Body::SaveProfile(p)) => {
+                        edit_config(&handle, |e| crate::profiles::save_as(e, &p.name).map(|_| None)).await
+                    }
+                    Some(Body::LoadProfile(p)) => {
+                        edit_config(&handle, |e| crate::profiles::load(e, &p.name).map(Some)).await
+                    }
                     Some(Body::SetPaused(p)) => {
                         handle.paused.store(p.paused, std::sync::atomic::Ordering::Release);
                         tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
@@ -347,11 +363,15 @@ async fn edit_config(
             };
             ack(frame, arrived_after_frame)
         }
-        Err(EditError::Refused(problems)) => invalid("config change refused; nothing changed", problems),
-        Err(e) => error_body(
-            if matches!(e, EditError::Load(_)) { pb::ErrorCode::InvalidValue } else { pb::ErrorCode::Internal },
-            e.to_string(),
-        ),
+        Err(e) => edit_error(e),
+    }
+}
+
+fn edit_error(e: EditError) -> Body {
+    match e {
+        EditError::Refused(problems) => invalid("config change refused; nothing changed", problems),
+        EditError::Load(_) => error_body(pb::ErrorCode::InvalidValue, e.to_string()),
+        _ => error_body(pb::ErrorCode::Internal, e.to_string()),
     }
 }
 

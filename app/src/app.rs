@@ -3,12 +3,16 @@
 use std::net::SocketAddr;
 use std::sync::Arc;
 
-use egui::RichText;
+use egui::{Color32, RichText};
+use omicam::config_edit::ConfigEditor;
+use omicam::core::ConfigStore;
 use omicam::net::EmbeddedServer;
+use omicam_protocol::pb::{self, envelope::Body};
 
-use crate::connection::{Connection, Status};
+use crate::connection::{Command, Connection, Status};
 use crate::recent::RecentRobots;
-use crate::views::{CameraView, ConnectAction, ConnectView};
+use crate::tuning::{Notice, Session, sampling};
+use crate::views::{CameraView, ConfigView, ConnectAction, ConnectView, ThresholdEditor};
 
 /// Top-level app state, drawn by [`OmicontrolApp::draw`] (also used by tests without eframe).
 pub struct OmicontrolApp {
@@ -17,10 +21,44 @@ pub struct OmicontrolApp {
     pub connect: ConnectView,
     /// Camera view state.
     pub camera: CameraView,
+    /// Threshold editor state.
+    pub threshold: ThresholdEditor,
+    /// Config view state.
+    pub config_view: ConfigView,
+    /// The side panel's tab.
+    pub tab: Tab,
+    /// The config session with the connected robot.
+    pub session: Option<Session>,
     connection: Option<Connection>,
     recent: RecentRobots,
     remember_on_connect: bool,
+    token: String,
+    stream: pb::StreamSettings,
+    server_error: Option<String>,
+    leave: Option<Leave>,
+    leave_after_save: Option<Leave>,
+    allow_close: bool,
     embedded: Option<EmbeddedServer>,
+    demo_dir: Option<DemoDir>,
+}
+
+/// The demo server's config directory, removed when the app ends.
+struct DemoDir(std::path::PathBuf);
+
+impl DemoDir {
+    fn create() -> std::io::Result<Self> {
+        static COUNT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("omicontrol-demo-{}-{n}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for DemoDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 impl OmicontrolApp {
@@ -35,33 +73,62 @@ impl OmicontrolApp {
             runtime: Arc::new(runtime),
             connect: ConnectView::default(),
             camera: CameraView::new(),
+            threshold: ThresholdEditor::default(),
+            config_view: ConfigView::default(),
+            tab: Tab::default(),
+            session: None,
             connection: None,
             recent,
             remember_on_connect: false,
+            token: String::new(),
+            stream: pb::StreamSettings::default(),
+            server_error: None,
+            leave: None,
+            leave_after_save: None,
+            allow_close: false,
             embedded: None,
+            demo_dir: None,
         })
     }
 
     /// Starts an embedded omicam server on a loopback port with the synthetic camera, and
-    /// connects to it: the one-command demo.
+    /// connects to it: the one-command demo. The server edits a fresh copy of the shipped config
+    /// in a temporary directory, so saving, reloading and venue profiles work as on a robot.
     pub fn start_demo(&mut self, ctx: &egui::Context) -> std::io::Result<SocketAddr> {
         let source =
             omicam::source::open(&omicam::source::SourceSpec::Synthetic(None), None).map_err(std::io::Error::other)?;
-        let mut cfg = omicam::config::Config::default();
-        cfg.server.robot_name = "demo (synthetic camera)".into();
-        let server = EmbeddedServer::start(cfg, source, SocketAddr::from(([127, 0, 0, 1], 0)))?;
+        let dir = DemoDir::create()?;
+        let path = dir.0.join("omicam.toml");
+        let mut editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path.clone()))
+            .map_err(std::io::Error::other)?;
+        let cfg = editor
+            .set(&[("server.robot_name".into(), "\"demo (synthetic camera)\"".into())])
+            .map_err(std::io::Error::other)?;
+        editor.save().map_err(std::io::Error::other)?;
+        let store = Arc::new(ConfigStore::with_editor(cfg, editor));
+        let token = omicam::token::generate()?;
+        let server = EmbeddedServer::start_with(store, source, SocketAddr::from(([127, 0, 0, 1], 0)), token.clone())?;
         let addr = server.addr();
-        tracing::info!("demo server on {addr}");
-        let token = server.token().to_string();
+        tracing::info!("demo server on {addr}, config {}", path.display());
         self.embedded = Some(server);
+        self.demo_dir = Some(dir);
         self.connect.set_address(&addr.to_string());
         self.connect_with_token(ctx, addr.to_string(), token, false);
         Ok(addr)
     }
 
-    /// Begins connecting to `addr`; `remember` adds it to the recent robots once connected.
+    /// Begins connecting to `addr` with the token typed on the connect screen, else the one
+    /// remembered for it, else `$OMICAM_TOKEN`; `remember` adds it to the recent robots (and a
+    /// token the robot accepted to its tokens) once connected.
     pub fn connect_to(&mut self, ctx: &egui::Context, addr: String, remember: bool) {
-        let token = std::env::var("OMICAM_TOKEN").unwrap_or_default();
+        let typed = self.connect.token.trim().to_string();
+        let token = if !typed.is_empty() {
+            typed
+        } else if let Some(t) = self.recent.token_for(&addr) {
+            t.to_string()
+        } else {
+            std::env::var("OMICAM_TOKEN").unwrap_or_default()
+        };
         self.connect_with_token(ctx, addr, token, remember);
     }
 
@@ -69,6 +136,9 @@ impl OmicontrolApp {
     pub fn connect_with_token(&mut self, ctx: &egui::Context, addr: String, token: String, remember: bool) {
         let repaint_ctx = ctx.clone();
         self.camera = CameraView::new();
+        self.session = None;
+        self.server_error = None;
+        self.token = token.clone();
         self.connect.connecting = true;
         self.connect.message = None;
         let conn = Connection::start(self.runtime.handle(), addr, "omicontrol".into(), token, move || {
@@ -99,12 +169,39 @@ impl OmicontrolApp {
                 Status::Connected => {
                     if self.connect.connecting {
                         self.connect.connecting = false;
+                        let welcome = conn.welcome().unwrap_or_default();
                         if self.remember_on_connect {
                             self.recent.remember(conn.addr());
+                            // Only a token the robot accepted is worth remembering.
+                            if welcome.capabilities.iter().any(|c| c == "control") {
+                                self.recent.remember_token(conn.addr(), &self.token);
+                            }
+                        }
+                        self.stream = welcome.stream.clone().unwrap_or_default();
+                        match Session::new(&welcome) {
+                            Ok(mut s) => {
+                                s.refresh(conn);
+                                s.list_profiles(conn);
+                                self.session = Some(s);
+                            }
+                            Err(e) => tracing::warn!("the robot's config cannot be edited here: {e}"),
                         }
                     }
                     if let Some(f) = conn.take_frame() {
                         self.camera.set_frame(&ctx, f);
+                        if let Some(s) = &mut self.session {
+                            s.frame_shown(self.camera.frame_number());
+                        }
+                    }
+                    let replies = conn.take_replies();
+                    let rest = match &mut self.session {
+                        Some(s) => s.handle(conn, replies),
+                        None => replies,
+                    };
+                    for r in rest {
+                        if let Body::Error(e) = r.body {
+                            self.server_error = Some(omicam::client::describe_error(&e));
+                        }
                     }
                 }
                 Status::Closed(reason) => closed = Some((conn.addr().to_string(), reason)),
@@ -112,8 +209,7 @@ impl OmicontrolApp {
         }
         if let Some((addr, reason)) = closed {
             let was_connected = !self.connect.connecting;
-            self.connection = None;
-            self.connect.connecting = false;
+            self.disconnect();
             self.connect.message = Some(if was_connected {
                 format!("Disconnected from {addr}: {reason}")
             } else {
@@ -121,36 +217,240 @@ impl OmicontrolApp {
             });
         }
         if self.is_connected() {
+            self.shortcuts(&ctx);
             self.camera_screen(ui);
+            self.leave_dialog(&ctx);
+            if let (Some(conn), Some(s)) = (&self.connection, &mut self.session) {
+                s.flush(conn);
+            }
         } else {
+            let recent = self.recent.addresses.clone();
+            let tokens = self.recent.clone();
             egui::CentralPanel::default().show(ui, |ui| {
-                if let Some(ConnectAction::Connect(addr)) = self.connect.ui(ui, &self.recent.addresses.clone()) {
+                if let Some(ConnectAction::Connect(addr)) =
+                    self.connect.ui(ui, &recent, &|a| tokens.token_for(a).map(String::from))
+                {
                     self.connect_to(&ctx, addr, true);
                 }
             });
         }
     }
 
+    /// Whether leaving now would lose edits the robot has not saved.
+    pub fn has_unsaved_changes(&self) -> bool {
+        self.session.as_ref().is_some_and(|s| s.dirty || s.busy())
+    }
+
+    /// Asks to leave (disconnect, or close the window): at once if nothing is unsaved, else
+    /// after the user confirms. Returns true if leaving now.
+    pub fn request_leave(&mut self, ctx: &egui::Context, leave: Leave) -> bool {
+        if self.has_unsaved_changes() {
+            self.leave = Some(leave);
+            false
+        } else {
+            self.do_leave(ctx, leave);
+            true
+        }
+    }
+
+    fn do_leave(&mut self, ctx: &egui::Context, leave: Leave) {
+        self.leave = None;
+        self.leave_after_save = None;
+        match leave {
+            Leave::Disconnect => {
+                self.disconnect();
+                self.connect.message = Some("Disconnected.".into());
+            }
+            Leave::CloseWindow => {
+                self.allow_close = true;
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        }
+    }
+
+    /// Whether the window may close without asking (set once the user confirmed).
+    pub fn close_allowed(&self) -> bool {
+        self.allow_close || !self.has_unsaved_changes()
+    }
+
+    fn disconnect(&mut self) {
+        self.connection = None;
+        self.session = None;
+        self.connect.connecting = false;
+        self.leave = None;
+        self.leave_after_save = None;
+    }
+
+    fn shortcuts(&mut self, ctx: &egui::Context) {
+        // In a text field Ctrl+Z belongs to the text.
+        if ctx.memory(|m| m.focused().is_some()) {
+            return;
+        }
+        let (undo, redo, save, reload) = ctx.input_mut(|i| {
+            let redo = i.consume_key(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z)
+                || i.consume_key(egui::Modifiers::COMMAND, egui::Key::Y);
+            (
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::Z),
+                redo,
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::S),
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::R),
+            )
+        });
+        let (Some(conn), Some(s)) = (&self.connection, &mut self.session) else { return };
+        if undo {
+            s.undo();
+        }
+        if redo {
+            s.redo();
+        }
+        if save {
+            s.save(conn);
+        }
+        if reload {
+            s.reload(conn);
+        }
+    }
+
+    fn leave_dialog(&mut self, ctx: &egui::Context) {
+        if let Some(leave) = self.leave_after_save
+            && let Some(s) = &self.session
+            && s.settled()
+        {
+            if s.dirty {
+                self.leave_after_save = None;
+            } else {
+                self.do_leave(ctx, leave);
+                return;
+            }
+        }
+        let Some(leave) = self.leave else { return };
+        let mut choice = None;
+        egui::Modal::new(egui::Id::unique("unsaved")).show(ctx, |ui| {
+            ui.heading("Unsaved changes");
+            ui.label("The robot is running edits that are not saved to its config file.");
+            ui.horizontal(|ui| {
+                if ui.button("Save and leave").clicked() {
+                    choice = Some(0);
+                }
+                if ui.button("Leave without saving").clicked() {
+                    choice = Some(1);
+                }
+                if ui.button("Cancel").clicked() {
+                    choice = Some(2);
+                }
+            });
+        });
+        match choice {
+            Some(0) => {
+                if let (Some(conn), Some(s)) = (&self.connection, &mut self.session) {
+                    s.save(conn);
+                }
+                self.leave = None;
+                self.leave_after_save = Some(leave);
+            }
+            Some(1) => self.do_leave(ctx, leave),
+            Some(2) => self.leave = None,
+            _ => {}
+        }
+    }
+
     fn camera_screen(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
         let Some(conn) = &self.connection else { return };
         let welcome = conn.welcome().unwrap_or_default();
         let link = conn.link_stats();
-        let mut disconnect = false;
+        let mut leave = false;
+        let mut stream_changed = false;
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(&welcome.robot_name).strong());
                 ui.separator();
-                self.camera.toolbar_ui(ui);
+                ui.menu_button("Overlays", |ui| {
+                    self.camera.overlays_ui(ui, &welcome.classes);
+                    ui.separator();
+                    ui.label(RichText::new("Streamed masks").strong());
+                    for c in &welcome.classes {
+                        let mut on = self.stream.mask_classes.contains(&c.id);
+                        if ui.checkbox(&mut on, format!("stream {}", c.name)).changed() {
+                            self.stream.mask_classes.retain(|id| *id != c.id);
+                            if on {
+                                self.stream.mask_classes.push(c.id);
+                            }
+                            stream_changed = true;
+                        }
+                    }
+                    ui.separator();
+                    let mut q = self.stream.jpeg_quality;
+                    if ui.add(egui::Slider::new(&mut q, 10..=100).text("JPEG quality")).changed() {
+                        self.stream.jpeg_quality = q;
+                        stream_changed = true;
+                    }
+                });
                 ui.separator();
+                if let Some(s) = &mut self.session {
+                    let paused = s.paused;
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new(if paused { "Resume" } else { "Pause" }))
+                        .clicked()
+                    {
+                        s.set_paused(conn, !paused);
+                    }
+                    ui.separator();
+                    let undo = s.history.undo_label().map(|l| format!("Undo {l}"));
+                    if ui
+                        .add_enabled(undo.is_some() && s.can_control, egui::Button::new("Undo"))
+                        .on_hover_text(undo.unwrap_or_else(|| "Nothing to undo".into()) + " (Ctrl+Z)")
+                        .clicked()
+                    {
+                        s.undo();
+                    }
+                    let redo = s.history.redo_label().map(|l| format!("Redo {l}"));
+                    if ui
+                        .add_enabled(redo.is_some() && s.can_control, egui::Button::new("Redo"))
+                        .on_hover_text(redo.unwrap_or_else(|| "Nothing to redo".into()) + " (Ctrl+Shift+Z)")
+                        .clicked()
+                    {
+                        s.redo();
+                    }
+                    ui.separator();
+                    let save = if s.dirty { "Save*" } else { "Save" };
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new(save))
+                        .on_hover_text("Save on the robot (Ctrl+S)")
+                        .clicked()
+                    {
+                        s.save(conn);
+                    }
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new("Reload"))
+                        .on_hover_text("Reload the robot's file (Ctrl+R)")
+                        .clicked()
+                    {
+                        s.reload(conn);
+                    }
+                    if ui
+                        .add_enabled(s.can_control && s.dirty, egui::Button::new("Revert"))
+                        .on_hover_text("Drop unsaved changes")
+                        .clicked()
+                    {
+                        s.revert(conn);
+                    }
+                    ui.separator();
+                }
                 if ui.button("Disconnect").clicked() {
-                    disconnect = true;
+                    leave = true;
                 }
             });
         });
+        if stream_changed {
+            conn.send(Command::SetStream(self.stream.clone()));
+        }
         egui::Panel::bottom("status").show(ui, |ui| {
             let stats = self.camera.server_stats();
             ui.horizontal(|ui| {
-                ui.label(format!("{} · omicam {}", conn.addr(), welcome.server_version));
+                ui.label(RichText::new(&welcome.robot_name).strong());
+                let role = if welcome.capabilities.iter().any(|c| c == "control") { "control" } else { "watch only" };
+                ui.label(format!("{} · {role} · omicam {}", conn.addr(), welcome.server_version));
                 ui.separator();
                 ui.label(format!("frame {}", self.camera.frame_number()));
                 ui.separator();
@@ -160,18 +460,118 @@ impl OmicontrolApp {
                 ui.label(format!("{:.0} kB/s", link.bytes_per_s / 1000.0));
                 ui.separator();
                 ui.label(format!("latency {:.1} ms", self.camera.latency_ms()));
+                if let Some(d) = self.session.as_ref().and_then(|s| s.edit_delay) {
+                    ui.separator();
+                    let ms = d.ms.map_or(String::new(), |ms| format!(", {ms:.0} ms"));
+                    ui.label(format!("edit -> frame +{}{ms}", d.frames)).on_hover_text(
+                        "Frames between the edit arriving and the first frame using it; time until it was on screen",
+                    );
+                }
+                if stats.cpu_temp_c.is_finite() && stats.cpu_temp_c > 0.0 {
+                    ui.separator();
+                    ui.label(format!("CPU {:.0} °C", stats.cpu_temp_c));
+                }
                 if stats.dropped_frames > 0 {
                     ui.separator();
                     ui.label(format!("{} dropped", stats.dropped_frames));
                 }
+                if self.session.as_ref().is_some_and(|s| s.dirty) {
+                    ui.separator();
+                    ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 190, 60)));
+                }
             });
         });
+        if let Some(s) = &mut self.session {
+            egui::Panel::right("tuning").default_size(400.0).show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.tab, Tab::Thresholds, "Thresholds");
+                    ui.selectable_value(&mut self.tab, Tab::Config, "Config");
+                });
+                if !s.can_control {
+                    ui.label(
+                        RichText::new("Watch only: reconnect with the robot's token to change it.")
+                            .color(Color32::from_rgb(255, 190, 60)),
+                    );
+                }
+                notice_ui(ui, s.notice.as_ref());
+                if let Some(e) = &self.server_error {
+                    ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+                }
+                ui.separator();
+                egui::ScrollArea::vertical().id_salt("tuning scroll").show(ui, |ui| match self.tab {
+                    Tab::Thresholds => {
+                        self.threshold.ui(ui, s);
+                        ui.separator();
+                        hover_ui(ui, self.camera.hovered);
+                        ui.label(
+                            RichText::new(
+                                "Shift-click: add colour · Alt-click: remove colour · drag: fit a box · \
+                                 right-drag: pan · scroll: zoom · double-click: fit",
+                            )
+                            .weak()
+                            .small(),
+                        );
+                    }
+                    Tab::Config => self.config_view.ui(ui, s, conn),
+                });
+            });
+        }
+        let robot_mask = self.session.as_ref().map(|s| s.config().vision.robot_mask_radius_px as f32);
         egui::CentralPanel::default().show(ui, |ui| {
-            self.camera.ui(ui, &welcome.classes);
+            if let Some(sample) = self.camera.ui(ui, &welcome.classes, robot_mask)
+                && let Some(s) = &mut self.session
+            {
+                let pixels = self.camera.pixels().clone();
+                self.threshold.apply_sample(s, &sample, &pixels);
+            }
         });
-        if disconnect {
-            self.connection = None;
-            self.connect.message = Some("Disconnected.".into());
+        if leave {
+            self.request_leave(&ctx, Leave::Disconnect);
+        }
+    }
+}
+
+/// What the user is leaving by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Leave {
+    /// The Disconnect button.
+    Disconnect,
+    /// Closing the window.
+    CloseWindow,
+}
+
+/// The side panel's tabs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tab {
+    /// The threshold editor.
+    #[default]
+    Thresholds,
+    /// The config view.
+    Config,
+}
+
+fn notice_ui(ui: &mut egui::Ui, notice: Option<&Notice>) {
+    let Some(n) = notice else { return };
+    let colour = if n.error { Color32::from_rgb(255, 110, 90) } else { Color32::from_rgb(140, 210, 140) };
+    ui.label(RichText::new(&n.text).color(colour));
+    for (field, reason) in &n.fields {
+        ui.label(RichText::new(format!("  {field}: {reason}")).color(colour).small());
+    }
+}
+
+fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>) {
+    ui.label(RichText::new("Pixel under the pointer").strong());
+    match hovered {
+        Some(([x, y], rgb)) => {
+            ui.horizontal(|ui| {
+                let (r, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
+                ui.painter().rect_filled(r, 2.0, Color32::from_rgb(rgb[0], rgb[1], rgb[2]));
+                ui.label(format!("({x}, {y})"));
+            });
+            ui.label(RichText::new(sampling::describe(rgb)).monospace());
+        }
+        None => {
+            ui.label(RichText::new("hover over the image").weak());
         }
     }
 }

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use egui::{Color32, ColorImage};
 use omicam::client::{Client, describe_error};
 use omicam::core::now_us;
+use omicam::frame::RgbImage;
 use omicam::jpeg::default_codec;
 use omicam_protocol::pb::{self, envelope::Body};
 use tokio::sync::mpsc;
@@ -32,6 +33,21 @@ pub struct DecodedFrame {
     pub latency_ms: f64,
     /// Scale of the image relative to the crop (for drawing crop-pixel detections).
     pub scale: f32,
+    /// The decoded frame's RGB pixels, kept for sampling colours from the image.
+    pub rgb: Arc<RgbImage>,
+    /// Localisation as sent.
+    pub localisation: Option<pb::Localisation>,
+    /// The crop rectangle in source pixels and the source's size.
+    pub crop: (pb::Rect, [u32; 2]),
+}
+
+/// A server reply to a request the UI made, matched by the tag [`Connection::request`] gave.
+#[derive(Debug, Clone)]
+pub struct Reply {
+    /// The tag returned by [`Connection::request`]; 0 for an unsolicited error.
+    pub tag: u64,
+    /// The reply.
+    pub body: Body,
 }
 
 /// Connection status as the UI sees it.
@@ -61,6 +77,7 @@ struct Shared {
     welcome: Option<pb::Welcome>,
     latest: Option<DecodedFrame>,
     link: LinkStats,
+    replies: Vec<Reply>,
 }
 
 /// Requests the UI can make.
@@ -68,6 +85,8 @@ struct Shared {
 pub enum Command {
     /// Change this client's stream settings.
     SetStream(pb::StreamSettings),
+    /// Send a request whose reply comes back as a [`Reply`] with this tag.
+    Request(u64, Box<Body>),
 }
 
 /// A live connection; dropping it disconnects.
@@ -76,6 +95,7 @@ pub struct Connection {
     shared: Arc<Mutex<Shared>>,
     commands: mpsc::Sender<Command>,
     task: tokio::task::JoinHandle<()>,
+    next_tag: std::sync::atomic::AtomicU64,
 }
 
 impl Drop for Connection {
@@ -99,6 +119,7 @@ impl Connection {
             welcome: None,
             latest: None,
             link: LinkStats::default(),
+            replies: Vec::new(),
         }));
         let (tx, rx) = mpsc::channel(16);
         let task_shared = shared.clone();
@@ -113,7 +134,7 @@ impl Connection {
             lock(&task_shared).status = Status::Closed(reason);
             repaint();
         });
-        Self { addr, shared, commands: tx, task }
+        Self { addr, shared, commands: tx, task, next_tag: std::sync::atomic::AtomicU64::new(1) }
     }
 
     /// The address this connection was made to.
@@ -144,6 +165,18 @@ impl Connection {
     /// Queues a request; false if the connection is gone or its queue is full.
     pub fn send(&self, cmd: Command) -> bool {
         self.commands.try_send(cmd).is_ok()
+    }
+
+    /// Sends `body` as a request; its reply will come from [`Connection::take_replies`] with the
+    /// returned tag. `None` if the connection is gone or its queue is full.
+    pub fn request(&self, body: Body) -> Option<u64> {
+        let tag = self.next_tag.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.send(Command::Request(tag, Box::new(body))).then_some(tag)
+    }
+
+    /// Replies that arrived since the last call, in arrival order.
+    pub fn take_replies(&self) -> Vec<Reply> {
+        std::mem::take(&mut lock(&self.shared).replies)
     }
 }
 
@@ -178,6 +211,7 @@ async fn run(
     let _decoder = AbortOnDrop(tokio::spawn(decode_loop(raw_rx, colours, shared.clone(), repaint.clone())));
     let mut window: std::collections::VecDeque<(Instant, usize)> = Default::default();
     let mut frames = 0u64;
+    let mut tags: std::collections::HashMap<u64, u64> = Default::default();
     loop {
         tokio::select! {
             cmd = commands.recv() => match cmd {
@@ -187,6 +221,10 @@ async fn run(
                         .send(Body::SetStreamSettings(pb::SetStreamSettings { settings: Some(s) }))
                         .await
                         .map_err(|e| e.to_string())?;
+                }
+                Some(Command::Request(tag, body)) => {
+                    let id = sender.send(*body).await.map_err(|e| e.to_string())?;
+                    tags.insert(id, tag);
                 }
             },
             msg = receiver.next_message() => {
@@ -208,8 +246,17 @@ async fn run(
                         // here instead of piling up in the socket as latency.
                         raw_tx.send_replace(Some(f));
                     }
-                    Some(Body::Error(e)) => tracing::warn!("server: {}", describe_error(&e)),
-                    _ => {}
+                    Some(body) => {
+                        let tag = tags.remove(&env.request_id);
+                        if tag.is_none() && let Body::Error(e) = &body {
+                            tracing::warn!("server: {}", describe_error(e));
+                        }
+                        if tag.is_some() || matches!(body, Body::Error(_)) {
+                            lock(shared).replies.push(Reply { tag: tag.unwrap_or(0), body });
+                            repaint();
+                        }
+                    }
+                    None => {}
                 }
             }
         }
@@ -248,11 +295,11 @@ async fn decode_loop(
 /// Decodes a frame's JPEG and masks into egui images.
 pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedFrame, String> {
     let (w, h) = (f.width as usize, f.height as usize);
-    let image = if f.jpeg.is_empty() {
-        ColorImage::filled([w.max(1), h.max(1)], Color32::BLACK)
+    let (image, rgb) = if f.jpeg.is_empty() {
+        (ColorImage::filled([w.max(1), h.max(1)], Color32::BLACK), RgbImage::new(0, 0))
     } else {
         let rgb = default_codec().decode(&f.jpeg).map_err(|e| format!("frame {}: {e}", f.frame_number))?;
-        ColorImage::from_rgb([rgb.width as usize, rgb.height as usize], &rgb.data)
+        (ColorImage::from_rgb([rgb.width as usize, rgb.height as usize], &rgb.data), rgb)
     };
     let mut masks = Vec::new();
     for m in &f.masks {
@@ -272,5 +319,8 @@ pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedF
         mirror: [f.mirror_centre_x, f.mirror_centre_y, f.mirror_radius_px],
         latency_ms: now_us().saturating_sub(f.capture_timestamp_us) as f64 / 1000.0,
         scale: f.width as f32 / crop_w as f32,
+        rgb: Arc::new(rgb),
+        localisation: f.localisation,
+        crop: (f.crop.unwrap_or_default(), [f.source_width, f.source_height]),
     })
 }

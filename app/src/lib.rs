@@ -11,6 +11,7 @@
 pub mod app;
 pub mod connection;
 pub mod recent;
+pub mod tuning;
 pub mod views;
 
 pub use app::OmicontrolApp;
@@ -20,6 +21,11 @@ pub struct EframeApp(pub OmicontrolApp);
 
 impl eframe::App for EframeApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        if ctx.input(|i| i.viewport().close_requested()) && !self.0.close_allowed() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.0.request_leave(&ctx, app::Leave::CloseWindow);
+        }
         self.0.draw(ui);
     }
 }

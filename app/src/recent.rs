@@ -5,12 +5,13 @@ use std::path::{Path, PathBuf};
 /// Most robots remembered.
 pub const MAX_RECENT: usize = 8;
 
-/// The list of recent robot addresses, newest first, and where it is kept.
+/// The list of recent robot addresses, newest first, their tokens, and where they are kept.
 #[derive(Debug, Clone, Default)]
 pub struct RecentRobots {
     path: Option<PathBuf>,
     /// Addresses, newest first.
     pub addresses: Vec<String>,
+    tokens: std::collections::BTreeMap<String, String>,
 }
 
 impl RecentRobots {
@@ -24,7 +25,32 @@ impl RecentRobots {
 
     /// A list that is never saved (for demos and screenshots).
     pub fn in_memory(addresses: Vec<String>) -> Self {
-        Self { path: None, addresses }
+        Self { path: None, addresses, tokens: Default::default() }
+    }
+
+    /// Where tokens are kept: `tokens.json` beside the list, readable by the owner only.
+    fn tokens_path(&self) -> Option<PathBuf> {
+        self.path.as_ref().map(|p| p.with_file_name("tokens.json"))
+    }
+
+    /// The token remembered for `addr`, if any.
+    pub fn token_for(&self, addr: &str) -> Option<&str> {
+        self.tokens.get(addr).map(String::as_str)
+    }
+
+    /// Remembers `token` for `addr` (an empty token forgets it) and saves with mode 0600.
+    pub fn remember_token(&mut self, addr: &str, token: &str) {
+        let changed = if token.is_empty() {
+            self.tokens.remove(addr).is_some()
+        } else {
+            self.tokens.insert(addr.to_string(), token.to_string()).as_deref() != Some(token)
+        };
+        if changed && let Some(p) = self.tokens_path() {
+            let text = serde_json::to_string_pretty(&self.tokens).unwrap_or_default();
+            if let Err(e) = omicam::atomic_file::write_private(&p, text.as_bytes()) {
+                tracing::warn!("cannot save robot tokens to {}: {e}", p.display());
+            }
+        }
     }
 
     /// Loads from `path`; a missing or unreadable file gives an empty list (logged), never an error.
@@ -46,7 +72,19 @@ impl RecentRobots {
                 }
             })
             .unwrap_or_default();
-        Self { path, addresses }
+        let tokens = path
+            .as_ref()
+            .map(|p| p.with_file_name("tokens.json"))
+            .and_then(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)))
+            .and_then(|(p, t)| match serde_json::from_str(&t) {
+                Ok(m) => Some(m),
+                Err(e) => {
+                    tracing::warn!("ignoring {}: not a JSON map of address to token: {e}", p.display());
+                    None
+                }
+            })
+            .unwrap_or_default();
+        Self { path, addresses, tokens }
     }
 
     /// Moves `addr` to the front and saves.
@@ -84,6 +122,24 @@ mod tests {
         assert_eq!(RecentRobots::load(Some(path.clone())).addresses, ["a:1", "b:2"]);
         std::fs::write(&path, "garbage").unwrap();
         assert!(RecentRobots::load(Some(path)).addresses.is_empty());
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn tokens_are_remembered_per_robot_in_a_private_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("omicontrol-tokens-{}", std::process::id()));
+        let path = dir.join("recent.json");
+        let mut r = RecentRobots::load(Some(path.clone()));
+        r.remember_token("a:1", "secret-a");
+        r.remember_token("b:2", "secret-b");
+        let again = RecentRobots::load(Some(path.clone()));
+        assert_eq!(again.token_for("a:1"), Some("secret-a"));
+        assert_eq!(again.token_for("b:2"), Some("secret-b"));
+        let mode = std::fs::metadata(dir.join("tokens.json")).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600);
+        r.remember_token("a:1", "");
+        assert_eq!(RecentRobots::load(Some(path)).token_for("a:1"), None);
         std::fs::remove_dir_all(dir).ok();
     }
 }

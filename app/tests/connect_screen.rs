@@ -75,6 +75,8 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     assert!(h.state().camera.frame_number() > 0);
     assert!(h.query_by_label("Disconnect").is_some(), "camera view is up");
     assert!(h.query_by_label_contains("camera").is_some(), "status bar shows the camera rate");
+    h.get_by_label("Overlays").click();
+    h.run_steps(2);
     h.get_by_label("Masks").click();
     h.step();
     assert!(!h.state().camera.show_masks, "mask overlay toggles off");

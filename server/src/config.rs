@@ -206,6 +206,20 @@ pub struct ClassConfig {
     pub sample_radius: f64,
 }
 
+impl ClassConfig {
+    /// The class as the classifier takes it.
+    pub fn def(&self) -> crate::vision::ClassDef {
+        crate::vision::ClassDef {
+            name: self.name.clone(),
+            space: self.space,
+            boxes: self.boxes.clone(),
+            exclude: self.exclude.clone(),
+            samples: self.samples.clone(),
+            sample_radius: self.sample_radius,
+        }
+    }
+}
+
 fn default_downscale() -> f64 {
     1.0
 }

@@ -98,6 +98,8 @@ pub struct ProcessedFrame {
     pub config_generation: u64,
     /// Self-localisation, when enabled.
     pub localisation: Option<Step>,
+    /// CPU temperature in °C, where the host exposes one.
+    pub cpu_temp_c: Option<f32>,
 }
 
 /// A request for the frame loop, applied just before the next frame is processed.
@@ -253,6 +255,7 @@ fn frame_loop(
     let mut frame_number = 0u64;
     let mut next_deadline = Instant::now();
     let mut window: std::collections::VecDeque<Instant> = std::collections::VecDeque::new();
+    let mut cpu_temp = crate::host::CpuTemperature::default();
     let mut consecutive_errors = 0u32;
     let mut tracker: Option<Tracker> = None;
     let mut tracker_built_for = None;
@@ -346,6 +349,7 @@ fn frame_loop(
             total_us: now.duration_since(started).as_micros() as u32,
             config_generation: generation,
             localisation,
+            cpu_temp_c: cpu_temp.get(),
         };
         tx.send_replace(Some(Arc::new(frame)));
         next_deadline += period;

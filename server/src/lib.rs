@@ -19,6 +19,7 @@ pub mod core;
 pub mod debug_images;
 pub mod field;
 pub mod frame;
+pub mod host;
 pub mod ini;
 pub mod jpeg;
 pub mod localise;

@@ -21,11 +21,13 @@ pub struct ConnectView {
     pub message: Option<String>,
     /// True while a connection attempt is running.
     pub connecting: bool,
+    /// The robot's token (empty: watch only).
+    pub token: String,
 }
 
 impl Default for ConnectView {
     fn default() -> Self {
-        Self { host: "127.0.0.1".into(), port: DEFAULT_PORT, message: None, connecting: false }
+        Self { host: "127.0.0.1".into(), port: DEFAULT_PORT, message: None, connecting: false, token: String::new() }
     }
 }
 
@@ -51,8 +53,14 @@ impl ConnectView {
         }
     }
 
-    /// Draws the screen; returns an action when the user asks to connect.
-    pub fn ui(&mut self, ui: &mut egui::Ui, recent: &[String]) -> Option<ConnectAction> {
+    /// Draws the screen; returns an action when the user asks to connect. `token_for` gives
+    /// the remembered token of a recent robot.
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        recent: &[String],
+        token_for: &dyn Fn(&str) -> Option<String>,
+    ) -> Option<ConnectAction> {
         let mut action = None;
         ui.vertical_centered(|ui| {
             ui.add_space(40.0);
@@ -69,6 +77,16 @@ impl ConnectView {
             ui.end_row();
             let l = ui.label("Port");
             ui.add(egui::DragValue::new(&mut self.port).range(1..=65535)).labelled_by(l.id);
+            ui.end_row();
+            let l = ui.label("Token");
+            ui.add(
+                egui::TextEdit::singleline(&mut self.token)
+                    .password(true)
+                    .hint_text("empty: watch only")
+                    .desired_width(240.0),
+            )
+            .labelled_by(l.id)
+            .on_hover_text("omicam.token next to the robot's config; remembered per robot");
             ui.end_row();
         });
         ui.add_space(8.0);
@@ -92,6 +110,7 @@ impl ConnectView {
             for addr in recent {
                 if ui.add_enabled(!self.connecting, egui::Button::new(addr.as_str())).clicked() {
                     self.set_address(addr);
+                    self.token = token_for(addr).unwrap_or_default();
                     action = Some(ConnectAction::Connect(self.address()));
                 }
             }

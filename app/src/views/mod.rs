@@ -1,7 +1,12 @@
-//! Views: each is a struct holding only UI state and a `ui()` method; none touches a socket.
+//! Views: each is a struct holding only UI state and a `ui()` method; none touches a socket
+//! (requests go through the tuning session, which the app flushes).
 
 mod camera;
+mod config_view;
 mod connect;
+mod threshold;
 
-pub use camera::CameraView;
+pub use camera::{CameraView, MaskStyle, Sample};
+pub use config_view::{ConfigView, Group, KeyRow, groups};
 pub use connect::{ConnectAction, ConnectView};
+pub use threshold::{BoxList, RegionFit, ThresholdEditor, boxes_toml, convert_box, region_colours};

@@ -227,7 +227,12 @@ pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &Encod
         crop: Some(pb::Rect { x: crop.x, y: crop.y, width: crop.width, height: crop.height }),
         masks,
         detections,
-        stats: Some(pb::Stats { fps: frame.fps, stages, ..Default::default() }),
+        stats: Some(pb::Stats {
+            fps: frame.fps,
+            stages,
+            cpu_temp_c: frame.cpu_temp_c.unwrap_or(f32::NAN),
+            ..Default::default()
+        }),
         sent_timestamp_us: 0,
         source_width: frame.source_size[0],
         source_height: frame.source_size[1],

@@ -105,21 +105,7 @@ impl Vision {
             }
         }
         for g in &mut groups {
-            let defs: Vec<ClassDef> = g
-                .class_ids
-                .iter()
-                .map(|&i| {
-                    let c = &cfg.classes[i];
-                    ClassDef {
-                        name: c.name.clone(),
-                        space: c.space,
-                        boxes: c.boxes.clone(),
-                        exclude: c.exclude.clone(),
-                        samples: c.samples.clone(),
-                        sample_radius: c.sample_radius,
-                    }
-                })
-                .collect();
+            let defs: Vec<ClassDef> = g.class_ids.iter().map(|&i| cfg.classes[i].def()).collect();
             g.table = ClassTable::compile(&defs)?;
         }
         Ok(Self { cfg, groups })

@@ -1,0 +1,427 @@
+//! The robot's config as the app edits it.
+//!
+//! Every edit is checked locally with the server's own validation (the server crate is a
+//! library), applied to a local copy at once so the editor never waits, recorded for undo, and
+//! sent as one `SetConfig` at a time: while one is in flight, newer values of the same keys
+//! replace older queued ones, so a slider drag costs one round trip per frame, not one per
+//! mouse event. Replies are folded back in by tag.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use omicam::config::{Config, FieldProblem};
+use omicam::config_edit::{ConfigEditor, EditError};
+use omicam_protocol::pb::{self, envelope::Body};
+
+use super::history::{History, KeyChange};
+use crate::connection::{Connection, Reply};
+
+/// A message for the user about the last request.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Notice {
+    /// True for a refusal or failure.
+    pub error: bool,
+    /// What happened.
+    pub text: String,
+    /// Problems by key, for a refused edit.
+    pub fields: Vec<(String, String)>,
+}
+
+impl Notice {
+    fn info(text: impl Into<String>) -> Self {
+        Self { error: false, text: text.into(), fields: Vec::new() }
+    }
+
+    fn refused(text: impl Into<String>, fields: Vec<(String, String)>) -> Self {
+        Self { error: true, text: text.into(), fields }
+    }
+}
+
+/// How long the last edit took to show up in the stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EditDelay {
+    /// `effective_frame - arrived_after_frame`: 1 means the very next processed frame used it.
+    pub frames: u64,
+    /// From sending the edit to its first frame on screen.
+    pub ms: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+enum Pending {
+    Set(Instant),
+    Get,
+    Save,
+    Reload,
+    Revert,
+    Pause(bool),
+    ListProfiles,
+    SaveProfile(String),
+    LoadProfile(String),
+    Diff(String, String),
+}
+
+/// The config session with one robot.
+pub struct Session {
+    editor: ConfigEditor,
+    config: Config,
+    /// The running config differs from the robot's file (as the robot last said, or since an edit).
+    pub dirty: bool,
+    /// The robot's config file, empty if it runs without one.
+    pub path: String,
+    /// Whether this client may change things (it sent the robot's token).
+    pub can_control: bool,
+    /// Undo and redo.
+    pub history: History,
+    /// Whether processing is paused on the robot.
+    pub paused: bool,
+    /// Names of the robot's venue profiles (after [`Session::list_profiles`]).
+    pub profiles: Vec<String>,
+    /// The last profile diff: `(a, b, lines)`.
+    pub diff: Option<(String, String, Vec<String>)>,
+    /// The last notice.
+    pub notice: Option<Notice>,
+    /// The last edit's delay.
+    pub edit_delay: Option<EditDelay>,
+    queued: Vec<(String, String)>,
+    set_in_flight: bool,
+    awaiting_frame: Option<(u64, Instant)>,
+    pending: HashMap<u64, Pending>,
+}
+
+/// Values of optional keys the config may omit, so undoing their first edit restores them.
+fn default_of(key: &str) -> Option<&'static str> {
+    let leaf = key.rsplit('.').next().unwrap_or(key);
+    match leaf {
+        "exclude" | "samples" => Some("[]"),
+        "space" => Some("\"rgb\""),
+        "sample_radius" | "min_roundness" | "merge_within_px" | "height_cm" => Some("0"),
+        _ => None,
+    }
+}
+
+fn problems_of(e: EditError) -> Vec<FieldProblem> {
+    match e {
+        EditError::Refused(p) => p,
+        other => vec![FieldProblem { field: "config".into(), reason: other.to_string() }],
+    }
+}
+
+impl Session {
+    /// A session over the config text the robot sent in its Welcome.
+    pub fn new(welcome: &pb::Welcome) -> Result<Self, String> {
+        let editor = ConfigEditor::new(&welcome.config_toml, None).map_err(|e| e.to_string())?;
+        let config = Config::from_toml_str(&welcome.config_toml, "robot config").map_err(|e| e.to_string())?;
+        Ok(Self {
+            editor,
+            config,
+            dirty: false,
+            path: String::new(),
+            can_control: welcome.capabilities.iter().any(|c| c == "control"),
+            history: History::default(),
+            paused: false,
+            profiles: Vec::new(),
+            diff: None,
+            notice: None,
+            edit_delay: None,
+            queued: Vec::new(),
+            set_in_flight: false,
+            awaiting_frame: None,
+            pending: HashMap::new(),
+        })
+    }
+
+    /// The running config as this app knows it (its own edits included at once).
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The running config's TOML text, with the file's comments.
+    pub fn text(&self) -> String {
+        self.editor.text()
+    }
+
+    /// One key's value as TOML.
+    pub fn value(&self, key: &str) -> Result<String, FieldProblem> {
+        self.editor.get(key)
+    }
+
+    /// Whether edits are still on their way to the robot.
+    pub fn busy(&self) -> bool {
+        self.set_in_flight || !self.queued.is_empty()
+    }
+
+    /// Checks edits against the server's rules without applying them.
+    pub fn check(&self, edits: &[(String, String)]) -> Result<(), Vec<FieldProblem>> {
+        self.editor.clone().set(edits).map(|_| ()).map_err(problems_of)
+    }
+
+    fn watch_only() -> Vec<FieldProblem> {
+        vec![FieldProblem {
+            field: "token".into(),
+            reason: "watch only: reconnect with the robot's token (omicam.token next to its config) to change it"
+                .into(),
+        }]
+    }
+
+    /// Applies edits locally, records them for undo as `label` (edits sharing `gesture` merge
+    /// into one step) and queues them for the robot. Nothing changes if any edit is invalid.
+    pub fn edit(
+        &mut self,
+        label: &str,
+        edits: Vec<(String, String)>,
+        gesture: Option<u64>,
+    ) -> Result<(), Vec<FieldProblem>> {
+        if !self.can_control {
+            return Err(Self::watch_only());
+        }
+        let before: Vec<String> = edits
+            .iter()
+            .map(|(k, _)| self.editor.get(k).ok().or_else(|| default_of(k).map(String::from)).unwrap_or_default())
+            .collect();
+        self.apply(&edits)?;
+        let changes = edits
+            .iter()
+            .zip(before)
+            .filter(|((_, after), before)| after != before)
+            .map(|((key, after), before)| KeyChange { key: key.clone(), before, after: after.clone() })
+            .collect::<Vec<_>>();
+        if !changes.is_empty() {
+            self.history.record(label, changes, gesture);
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, edits: &[(String, String)]) -> Result<(), Vec<FieldProblem>> {
+        let cfg = self.editor.set(edits).map_err(problems_of)?;
+        self.config = cfg;
+        for (k, v) in edits {
+            match self.queued.iter_mut().find(|(q, _)| q == k) {
+                Some(q) => q.1 = v.clone(),
+                None => self.queued.push((k.clone(), v.clone())),
+            }
+        }
+        Ok(())
+    }
+
+    /// Undoes the newest action (sending the exact prior values); false if there is none.
+    pub fn undo(&mut self) -> bool {
+        if !self.can_control {
+            return false;
+        }
+        let Some((label, edits)) = self.history.undo() else { return false };
+        match self.apply(&edits) {
+            Ok(()) => self.notice = Some(Notice::info(format!("Undid {label}"))),
+            Err(p) => self.notice = Some(Notice::refused(format!("Cannot undo {label}"), pairs(p))),
+        }
+        true
+    }
+
+    /// Redoes the newest undone action; false if there is none.
+    pub fn redo(&mut self) -> bool {
+        if !self.can_control {
+            return false;
+        }
+        let Some((label, edits)) = self.history.redo() else { return false };
+        match self.apply(&edits) {
+            Ok(()) => self.notice = Some(Notice::info(format!("Redid {label}"))),
+            Err(p) => self.notice = Some(Notice::refused(format!("Cannot redo {label}"), pairs(p))),
+        }
+        true
+    }
+
+    fn send(&mut self, conn: &Connection, body: Body, what: Pending) {
+        match conn.request(body) {
+            Some(tag) => {
+                self.pending.insert(tag, what);
+            }
+            None => self.notice = Some(Notice::refused("The connection is busy or gone; try again", Vec::new())),
+        }
+    }
+
+    /// Asks for the running config (text, dirty flag, file).
+    pub fn refresh(&mut self, conn: &Connection) {
+        self.send(conn, Body::GetConfig(pb::GetConfig { key: String::new() }), Pending::Get);
+    }
+
+    /// Saves the running config on the robot.
+    pub fn save(&mut self, conn: &Connection) {
+        self.flush(conn);
+        self.send(conn, Body::SaveConfig(pb::SaveConfig {}), Pending::Save);
+    }
+
+    /// Reloads the robot's config file (refused, keeping the running config, if it is invalid).
+    pub fn reload(&mut self, conn: &Connection) {
+        self.send(conn, Body::ReloadConfig(pb::ReloadConfig {}), Pending::Reload);
+    }
+
+    /// Drops unsaved changes on the robot.
+    pub fn revert(&mut self, conn: &Connection) {
+        self.send(conn, Body::RevertConfig(pb::RevertConfig {}), Pending::Revert);
+    }
+
+    /// Pauses or resumes processing.
+    pub fn set_paused(&mut self, conn: &Connection, paused: bool) {
+        self.send(conn, Body::SetPaused(pb::SetPaused { paused }), Pending::Pause(paused));
+    }
+
+    /// Asks for the robot's venue profiles.
+    pub fn list_profiles(&mut self, conn: &Connection) {
+        self.send(conn, Body::ListProfiles(pb::ListProfiles {}), Pending::ListProfiles);
+    }
+
+    /// Saves the running calibration as profile `name`.
+    pub fn save_profile(&mut self, conn: &Connection, name: &str) {
+        self.flush(conn);
+        self.send(conn, Body::SaveProfile(pb::SaveProfile { name: name.into() }), Pending::SaveProfile(name.into()));
+    }
+
+    /// Puts profile `name` in force as an unsaved edit.
+    pub fn load_profile(&mut self, conn: &Connection, name: &str) {
+        self.send(conn, Body::LoadProfile(pb::LoadProfile { name: name.into() }), Pending::LoadProfile(name.into()));
+    }
+
+    /// Asks how two profiles differ (`running` is the running config).
+    pub fn diff_profiles(&mut self, conn: &Connection, a: &str, b: &str) {
+        self.send(
+            conn,
+            Body::DiffProfiles(pb::DiffProfiles { a: a.into(), b: b.into() }),
+            Pending::Diff(a.into(), b.into()),
+        );
+    }
+
+    /// Sends queued edits if none are in flight.
+    pub fn flush(&mut self, conn: &Connection) {
+        if self.set_in_flight || self.queued.is_empty() {
+            return;
+        }
+        let edits = std::mem::take(&mut self.queued)
+            .into_iter()
+            .map(|(key, value_toml)| pb::ConfigEdit { key, value_toml })
+            .collect();
+        match conn.request(Body::SetConfig(pb::SetConfig { edits })) {
+            Some(tag) => {
+                self.pending.insert(tag, Pending::Set(Instant::now()));
+                self.set_in_flight = true;
+            }
+            None => self.notice = Some(Notice::refused("The connection is busy or gone; edit not sent", Vec::new())),
+        }
+    }
+
+    /// Notes that `frame_number` is on screen (to time the last edit).
+    pub fn frame_shown(&mut self, frame_number: u64) {
+        if let Some((effective, sent)) = self.awaiting_frame
+            && frame_number >= effective
+        {
+            if let Some(d) = &mut self.edit_delay {
+                d.ms = Some(sent.elapsed().as_secs_f64() * 1000.0);
+            }
+            self.awaiting_frame = None;
+        }
+    }
+
+    /// Folds in the replies meant for this session; returns the ones that are not.
+    pub fn handle(&mut self, conn: &Connection, replies: Vec<Reply>) -> Vec<Reply> {
+        let mut rest = Vec::new();
+        for r in replies {
+            match self.pending.remove(&r.tag) {
+                Some(p) => self.handle_one(conn, p, r.body),
+                None => rest.push(r),
+            }
+        }
+        self.flush(conn);
+        rest
+    }
+
+    fn handle_one(&mut self, conn: &Connection, what: Pending, body: Body) {
+        if let Body::Error(e) = &body {
+            let fields = e.fields.iter().map(|f| (f.field.clone(), f.reason.clone())).collect();
+            let what_failed = match &what {
+                Pending::Set(_) => "Edit refused",
+                Pending::Get => "Cannot read the config",
+                Pending::Save => "Save failed",
+                Pending::Reload => "Reload refused",
+                Pending::Revert => "Revert failed",
+                Pending::Pause(_) => "Pause refused",
+                Pending::ListProfiles | Pending::Diff(..) => "Profiles",
+                Pending::SaveProfile(_) => "Saving the profile failed",
+                Pending::LoadProfile(_) => "Loading the profile was refused",
+            };
+            self.notice = Some(Notice::refused(format!("{what_failed}: {}", e.message), fields));
+            if matches!(what, Pending::Set(_)) {
+                // The local copy took an edit the robot refused: take the robot's again.
+                self.set_in_flight = false;
+                self.queued.clear();
+                self.refresh(conn);
+            }
+            return;
+        }
+        match (what, body) {
+            (Pending::Set(sent), Body::Ack(a)) => {
+                self.set_in_flight = false;
+                self.dirty = true;
+                self.edit_delay =
+                    Some(EditDelay { frames: a.effective_frame.saturating_sub(a.arrived_after_frame), ms: None });
+                self.awaiting_frame = Some((a.effective_frame, sent));
+                if self.queued.is_empty() {
+                    self.refresh(conn);
+                }
+            }
+            (Pending::Get, Body::ConfigReply(c)) => {
+                self.dirty = c.dirty;
+                self.path = c.path.clone();
+                // Newer local edits are on their way; the robot's copy will catch up with them.
+                if !self.busy() {
+                    match (ConfigEditor::new(&c.toml, None), Config::from_toml_str(&c.toml, "robot config")) {
+                        (Ok(editor), Ok(config)) => {
+                            self.editor = editor;
+                            self.config = config;
+                        }
+                        (Err(e), _) => {
+                            self.notice = Some(Notice::refused(format!("The robot's config: {e}"), Vec::new()))
+                        }
+                        (_, Err(e)) => {
+                            self.notice = Some(Notice::refused(format!("The robot's config: {e}"), Vec::new()))
+                        }
+                    }
+                }
+            }
+            (Pending::Save, Body::Ack(_)) => {
+                self.dirty = false;
+                self.notice = Some(Notice::info(format!("Saved {}", self.path)));
+                self.refresh(conn);
+            }
+            (Pending::Reload, Body::Ack(a)) => {
+                self.notice =
+                    Some(Notice::info(format!("Reloaded from the file; frame {} uses it", a.effective_frame)));
+                self.refresh(conn);
+            }
+            (Pending::Revert, Body::Ack(_)) => {
+                self.notice = Some(Notice::info("Unsaved changes dropped"));
+                self.refresh(conn);
+            }
+            (Pending::Pause(p), Body::Ack(_)) => self.paused = p,
+            (Pending::ListProfiles, Body::ProfileList(l)) => self.profiles = l.names,
+            (Pending::SaveProfile(name), Body::Ack(_)) => {
+                self.notice = Some(Notice::info(format!("Saved profile {name}")));
+                self.list_profiles(conn);
+            }
+            (Pending::LoadProfile(name), Body::Ack(a)) => {
+                self.notice =
+                    Some(Notice::info(format!("Profile {name} in force from frame {} (unsaved)", a.effective_frame)));
+                self.refresh(conn);
+            }
+            (Pending::Diff(a, b), Body::ProfileDiff(d)) => self.diff = Some((a, b, d.lines)),
+            (_, other) => tracing::warn!("unexpected reply: {other:?}"),
+        }
+    }
+
+    /// Whether every request has been answered and no edit waits to be sent (to leave cleanly
+    /// after Save).
+    pub fn settled(&self) -> bool {
+        self.pending.is_empty() && self.queued.is_empty()
+    }
+}
+
+fn pairs(p: Vec<FieldProblem>) -> Vec<(String, String)> {
+    p.into_iter().map(|p| (p.field, p.reason)).collect()
+}

@@ -1,0 +1,339 @@
+//! The threshold editor and config view driven through egui_kittest against a real in-process
+//! omicam server on a loopback port; every assertion reads the config the server ends with.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui::{Event, Modifiers, PointerButton, Pos2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use omicam::config::Config;
+use omicam::config_edit::ConfigEditor;
+use omicam::core::ConfigStore;
+use omicam::net::EmbeddedServer;
+use omicam::source::SyntheticCamera;
+use omicontrol::OmicontrolApp;
+use omicontrol::recent::RecentRobots;
+
+struct Robot {
+    server: EmbeddedServer,
+    store: Arc<ConfigStore>,
+    dir: std::path::PathBuf,
+}
+
+impl Robot {
+    /// A server editing a real config file (the shipped one) in a temp dir.
+    fn start(tag: &str) -> Robot {
+        let dir = std::env::temp_dir().join(format!("omicontrol-tune-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("omicam.toml");
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/omicam.toml"))
+            .expect("shipped config");
+        std::fs::write(&path, &text).expect("config written");
+        let cfg = Config::load(&path).expect("shipped config is valid");
+        let editor = ConfigEditor::new(&text, Some(path)).expect("editor");
+        let store = Arc::new(ConfigStore::with_editor(cfg, editor));
+        let server = EmbeddedServer::start_with(
+            store.clone(),
+            Box::new(SyntheticCamera::new(30.0)),
+            SocketAddr::from(([127, 0, 0, 1], 0)),
+            "test-token".into(),
+        )
+        .expect("server starts");
+        Robot { server, store, dir }
+    }
+
+    /// The server's running value of `key`.
+    fn value(&self, key: &str) -> String {
+        self.store.read(|e| e.get(key)).unwrap_or_else(|p| panic!("{key}: {}", p.reason))
+    }
+
+    fn config(&self) -> Arc<Config> {
+        self.store.get()
+    }
+}
+
+impl Drop for Robot {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn harness(robot: &Robot, token: &str) -> Harness<'static, OmicontrolApp> {
+    let dir = robot.dir.join("app");
+    let app = OmicontrolApp::new(RecentRobots::load(Some(dir.join("recent.json")))).expect("app starts");
+    let mut h =
+        Harness::builder().with_size([1400.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    let ctx = h.ctx.clone();
+    let addr = robot.server.addr().to_string();
+    h.state_mut().connect_with_token(&ctx, addr, token.into(), false);
+    step_until(&mut h, "the camera view and the config session", |app| {
+        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
+    });
+    h
+}
+
+/// Steps the UI (the network runs on its own threads) until `done` or the deadline.
+fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !done(h.state()) {
+        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.step();
+}
+
+/// Steps until every edit has reached the server and been answered.
+fn settle(h: &mut Harness<'_, OmicontrolApp>) {
+    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
+}
+
+fn select_class(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "Class").click();
+    h.run_steps(2);
+    h.get_by_label(name).click();
+    h.run_steps(2);
+}
+
+fn click_at(h: &mut Harness<'_, OmicontrolApp>, pos: Pos2, modifiers: Modifiers) {
+    // The modifiers are held over the whole click, as a hand does.
+    h.event(Event::ModifiersChanged(modifiers));
+    h.event(Event::PointerMoved(pos));
+    h.step();
+    for pressed in [true, false] {
+        h.event(Event::PointerButton { pos, button: PointerButton::Primary, pressed, modifiers });
+    }
+    h.step();
+    h.event(Event::ModifiersChanged(Modifiers::NONE));
+    h.step();
+}
+
+fn drag(h: &mut Harness<'_, OmicontrolApp>, from: Pos2, to: Pos2) {
+    h.event(Event::PointerMoved(from));
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for i in 1..=8 {
+        h.event(Event::PointerMoved(from + (to - from) * (i as f32 / 8.0)));
+        h.step();
+    }
+    h.drop_at(to);
+    h.step();
+}
+
+/// A pixel of the frame on screen whose colour `blue_goal` does not take in, away from the edges.
+fn pixel_outside(app: &OmicontrolApp, class: &str) -> ([u32; 2], [u8; 3]) {
+    let session = app.session.as_ref().expect("a session");
+    let def = session.config().vision.classes.iter().find(|c| c.name == class).expect("the class").def();
+    let px = app.camera.pixels();
+    for y in (px.height / 3..px.height * 2 / 3).step_by(7) {
+        for x in (px.width / 3..px.width * 2 / 3).step_by(7) {
+            let c = px.pixel(x, y);
+            if !def.contains(c) && c.iter().any(|&v| v > 40) {
+                return ([x, y], c);
+            }
+        }
+    }
+    panic!("no pixel outside {class}");
+}
+
+#[test]
+fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_config() {
+    let robot = Robot::start("drive");
+    let mut h = harness(&robot, "test-token");
+    let key = "vision.classes[blue_goal].boxes";
+    let original = robot.value(key);
+
+    // Select the class.
+    select_class(&mut h, "blue_goal");
+    assert_eq!(h.state().threshold.class, "blue_goal");
+
+    // Drag the first box's H max slider to the left: one undo step, whatever it sent.
+    let rect = h.get_all_by_label("H max").next().expect("an H max slider").rect();
+    let before_max = h.state().session.as_ref().unwrap().config().vision.classes[2].boxes[0].max[0];
+    drag(&mut h, rect.center(), rect.center() - egui::vec2(rect.width() * 0.3, 0.0));
+    settle(&mut h);
+    let dragged = robot.value(key);
+    assert_ne!(dragged, original, "the drag changed the server's boxes");
+    let server_max = robot.config().vision.classes[2].boxes[0].max[0];
+    assert!(server_max < before_max, "H max went down on the server: {before_max} -> {server_max}");
+    assert_eq!(h.state().session.as_ref().unwrap().history.undo_len(), 1, "a drag is one undo step");
+
+    // Shift-click a pixel outside the class: the server's class now takes its colour in.
+    let (px, colour) = pixel_outside(h.state(), "blue_goal");
+    let pos = h.state().camera.screen_pos(px).unwrap();
+    click_at(&mut h, pos, Modifiers::SHIFT);
+    settle(&mut h);
+    let grown = robot.config().vision.classes[2].def();
+    assert!(grown.contains(colour), "the server's blue_goal takes in {colour:?} from pixel {px:?}");
+    let after_click = robot.value(key);
+
+    // Alt-click the same pixel: an exclusion box on the server removes it again.
+    click_at(&mut h, pos, Modifiers::ALT);
+    settle(&mut h);
+    let shrunk = robot.config().vision.classes[2].def();
+    assert!(!shrunk.contains(colour), "excluded again: {:?}", shrunk.exclude);
+
+    // Undo three times restores the exact prior definitions on the server; redo re-applies.
+    for _ in 0..3 {
+        h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+        h.step();
+        settle(&mut h);
+    }
+    assert_eq!(robot.value(key), original, "undo restores the exact boxes");
+    assert_eq!(robot.value("vision.classes[blue_goal].exclude"), "[]");
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    settle(&mut h);
+    assert_eq!(robot.value(key), dragged, "redo re-applies the drag");
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    settle(&mut h);
+    assert_eq!(robot.value(key), after_click, "and the click");
+
+    // The frame-to-edit delay is measured and shown.
+    let delay = h.state().session.as_ref().unwrap().edit_delay.expect("an edit delay");
+    assert!(delay.frames <= 2, "at most the frame in flight used the old class: {delay:?}");
+    assert!(h.query_by_label_contains("edit -> frame").is_some());
+    assert!(h.query_by_label_contains("unsaved").is_some(), "the dirty marker is up");
+
+    // Ctrl+S saves on the robot; the file has the new boxes and keeps its comments.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    settle(&mut h);
+    step_until(&mut h, "clean after save", |app| app.session.as_ref().is_some_and(|s| !s.dirty));
+    let file = std::fs::read_to_string(robot.dir.join("omicam.toml")).unwrap();
+    assert!(file.contains("# Colour classes in id order."), "comments kept");
+    let saved = ConfigEditor::new(&file, None).unwrap();
+    assert_eq!(saved.get(key).unwrap(), after_click);
+}
+
+#[test]
+fn a_dragged_region_fits_a_box_that_the_server_takes() {
+    let robot = Robot::start("region");
+    let mut h = harness(&robot, "test-token");
+    select_class(&mut h, "line");
+    let boxes_before = robot.config().vision.classes[3].boxes.len();
+    let (px, _) = pixel_outside(h.state(), "line");
+    let a = h.state().camera.screen_pos(px).unwrap();
+    let b = h.state().camera.screen_pos([px[0] + 6, px[1] + 6]).unwrap();
+    drag(&mut h, a, b);
+    let region = h.state().threshold.region.clone().expect("a region was selected");
+    assert_eq!(region.rect[0], px[0], "{:?}", region.rect);
+    assert!(!region.colours.is_empty());
+    assert!(h.query_by_label_contains("colours").is_some(), "the region's summary is shown");
+    h.get_by_label("Add as box").click();
+    h.step();
+    settle(&mut h);
+    let line = robot.config().vision.classes[3].def();
+    assert_eq!(line.boxes.len(), boxes_before + 1, "the fitted box is on the server");
+    let inside = region.colours.iter().filter(|&&c| line.contains(c)).count();
+    assert!(
+        inside * 100 >= region.colours.len() * 80,
+        "the box holds most of the region: {inside}/{}",
+        region.colours.len()
+    );
+}
+
+#[test]
+fn the_colour_space_selector_converts_the_boxes_on_the_server() {
+    let robot = Robot::start("space");
+    let mut h = harness(&robot, "test-token");
+    // ball is HSV in the shipped config; show it in Lab.
+    let ball_before = robot.config().vision.classes[0].def();
+    h.get_by_label("Lab").click();
+    h.step();
+    settle(&mut h);
+    let ball = robot.config().vision.classes[0].def();
+    assert_eq!(ball.space, omicam::vision::ColourSpace::Lab);
+    // The converted box covers every colour the HSV box did (it is their bounding box).
+    let mut covered = 0;
+    for r in (0..=255u8).step_by(8) {
+        for g in (0..=255u8).step_by(8) {
+            for b in (0..=255u8).step_by(8) {
+                if ball_before.contains([r, g, b]) {
+                    covered += 1;
+                    assert!(ball.contains([r, g, b]), "{:?} lost in Lab", [r, g, b]);
+                }
+            }
+        }
+    }
+    assert!(covered > 10);
+}
+
+#[test]
+fn the_config_view_validates_as_you_type_and_applies_live() {
+    let robot = Robot::start("config");
+    let mut h = harness(&robot, "test-token");
+    h.get_by_label("Config").click();
+    h.step();
+    h.get_by_label("Filter").focus();
+    h.get_by_label("Filter").type_text("max_fps");
+    h.step();
+    h.step();
+    let field = h.get_by_label("max_fps");
+    field.focus();
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::A);
+    h.get_by_label("max_fps").type_text("-3");
+    h.step();
+    h.step();
+    assert!(h.query_by_label_contains("stream.max_fps:").is_some(), "the problem is named by key");
+    assert!(h.query_by_label("invalid").is_some());
+    h.get_by_label("max_fps").focus();
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::A);
+    h.get_by_label("max_fps").type_text("12.5");
+    h.step();
+    h.get_by_label("Apply").click();
+    h.step();
+    settle(&mut h);
+    assert_eq!(robot.value("stream.max_fps"), "12.5");
+    assert_eq!(robot.config().stream.max_fps, 12.5);
+}
+
+#[test]
+fn without_the_token_the_editor_is_watch_only_and_the_server_unchanged() {
+    let robot = Robot::start("watch");
+    let mut h = harness(&robot, "");
+    let original = robot.value("vision.classes[ball].boxes");
+    assert!(h.query_by_label_contains("Watch only").is_some());
+    assert!(h.query_by_label_contains("watch only").is_some(), "the status bar says so");
+    let (px, _) = pixel_outside(h.state(), "ball");
+    let pos = h.state().camera.screen_pos(px).unwrap();
+    click_at(&mut h, pos, Modifiers::SHIFT);
+    for _ in 0..10 {
+        h.step();
+    }
+    let problem = h.state().threshold.problem.clone().unwrap_or_default();
+    assert!(problem.contains("token"), "{problem}");
+    assert_eq!(robot.value("vision.classes[ball].boxes"), original);
+    // Frames still flow.
+    let n = h.state().camera.frames_shown;
+    step_until(&mut h, "more frames", |app| app.camera.frames_shown > n + 2);
+}
+
+#[test]
+fn leaving_with_unsaved_changes_asks_first() {
+    let robot = Robot::start("leave");
+    let mut h = harness(&robot, "test-token");
+    let (px, _) = pixel_outside(h.state(), "ball");
+    let pos = h.state().camera.screen_pos(px).unwrap();
+    click_at(&mut h, pos, Modifiers::SHIFT);
+    settle(&mut h);
+    step_until(&mut h, "dirty", |app| app.session.as_ref().is_some_and(|s| s.dirty));
+    h.get_by_label("Disconnect").click();
+    h.step();
+    h.step();
+    assert!(h.query_by_label("Unsaved changes").is_some(), "a confirmation is shown");
+    h.get_by_label("Cancel").click();
+    h.step();
+    assert!(h.state().is_connected(), "cancel stays");
+    h.get_by_label("Disconnect").click();
+    h.step();
+    h.step();
+    h.get_by_label("Save and leave").click();
+    step_until(&mut h, "back on the connect screen", |app| !app.is_connected());
+    assert!(!robot.store.read(|e| e.dirty()), "saved before leaving");
+}

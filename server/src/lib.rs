@@ -11,6 +11,7 @@
 
 pub mod atomic_file;
 pub mod bench;
+pub mod calibrate;
 pub mod client;
 pub mod config;
 pub mod config_edit;

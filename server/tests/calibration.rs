@@ -1,0 +1,154 @@
+//! Mirror calibration on the 2020 team's own clicked points (`calibration/model.csv`), checked
+//! against an independent solver and the figures in `omicam-2020-facts.md`. Needs
+//! `../shared/data/omicron-2020`; without it these tests say so on stderr and, under CI, fail.
+
+use std::path::PathBuf;
+
+use omicam::calibrate::{self, CalPoint, ModelKind, points};
+use omicam::vision::DewarpModel;
+
+fn shared() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/omicron-2020");
+    if p.is_dir() {
+        return Some(p);
+    }
+    let msg = format!("shared data not found at {}: calibration tests on the 2020 data did not run", p.display());
+    if std::env::var_os("CI").is_some() {
+        panic!("{msg}");
+    }
+    eprintln!("SKIPPED: {msg}");
+    None
+}
+
+fn model_csv() -> Option<Vec<CalPoint>> {
+    let data = shared()?;
+    Some(points::load(&data.join("calibration/model.csv")).expect("model.csv reads"))
+}
+
+/// Reference degree-`d` least squares: normal equations in `t = (r - m) / s` solved by Gaussian
+/// elimination with partial pivoting, then expanded to raw powers by the binomial theorem.
+/// Shares no code with the library's QR fit.
+fn reference_poly(pts: &[CalPoint], d: usize) -> Vec<f64> {
+    let n = d + 1;
+    let m = pts.iter().map(|p| p.radius_px).sum::<f64>() / pts.len() as f64;
+    let s = pts.iter().map(|p| (p.radius_px - m).abs()).fold(0.0, f64::max);
+    // Augmented normal equations [T^T T | T^T y], one row per unknown.
+    let mut g = vec![vec![0.0; n + 1]; n];
+    for p in pts {
+        let t = (p.radius_px - m) / s;
+        for (i, row) in g.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().take(n).enumerate() {
+                *v += t.powi(i as i32) * t.powi(j as i32);
+            }
+            row[n] += t.powi(i as i32) * p.distance_cm;
+        }
+    }
+    for k in 0..n {
+        let piv = (k..n).max_by(|&a, &b| g[a][k].abs().total_cmp(&g[b][k].abs())).expect("k < n");
+        g.swap(k, piv);
+        let pivot_row = g[k].clone();
+        for row in g.iter_mut().skip(k + 1) {
+            let f = row[k] / pivot_row[k];
+            for (v, pv) in row.iter_mut().zip(&pivot_row).skip(k) {
+                *v -= f * pv;
+            }
+        }
+    }
+    let mut beta = vec![0.0; n];
+    for k in (0..n).rev() {
+        beta[k] = (g[k][n] - (k + 1..n).map(|j| g[k][j] * beta[j]).sum::<f64>()) / g[k][k];
+    }
+    // sum_k beta_k s^-k (r - m)^k, with (r - m)^k = sum_j C(k, j) r^j (-m)^(k - j).
+    let mut raw = vec![0.0; n];
+    for (k, b) in beta.iter().enumerate() {
+        let mut binom = 1.0;
+        for (j, r) in raw.iter_mut().enumerate().take(k + 1) {
+            *r += b / s.powi(k as i32) * binom * (-m).powi((k - j) as i32);
+            binom = binom * (k - j) as f64 / (j + 1) as f64;
+        }
+    }
+    raw
+}
+
+#[test]
+fn poly5_on_the_2020_points_matches_an_independent_solver_and_the_2020_figures() {
+    let Some(pts) = model_csv() else { return };
+    assert_eq!(pts.len(), 12);
+    let r = calibrate::report(ModelKind::Poly(5), &pts, 384.0).expect("poly5 fits");
+    eprintln!("poly5 on model.csv: {r:?}");
+    assert!(r.r2 >= 0.999, "R² {}", r.r2);
+    // The facts file's own figures for this fit: R² 0.99919, RMSE 0.49 cm.
+    assert!((r.r2 - 0.99919).abs() < 1e-5, "R² {}", r.r2);
+    assert!((r.rmse - 0.49).abs() < 0.005, "RMSE {}", r.rmse);
+    let ours = r.coefficients();
+    let reference = reference_poly(&pts, 5);
+    eprintln!("poly5 coefficients: ours {ours:?}\n                    reference {reference:?}");
+    // Tolerance: the normal equations square the condition number of the scaled Vandermonde
+    // matrix (about 30 for degree 5 on 12 points in [-1, 1], so about 1e3 squared: 13 of 16
+    // digits survive); expanding to raw powers multiplies rounding by at most
+    // (1 + |m| / s)^5 = (1 + 190 / 81)^5, about 400. 1e-12 * 1e3 * 400 is well under 1e-7.
+    for (k, (a, b)) in ours.iter().zip(&reference).enumerate() {
+        let rel = (a - b).abs() / b.abs();
+        assert!(rel < 1e-7, "c{k}: ours {a:e}, reference {b:e}, relative difference {rel:e}");
+    }
+    // And both predict the points alike to the micrometre.
+    let refm = DewarpModel::Polynomial { coefficients: reference };
+    for p in &pts {
+        assert!((r.dewarp.distance_cm(p.radius_px) - refm.distance_cm(p.radius_px)).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn exp_on_the_2020_points_matches_the_2020_figures_and_every_model_is_reported() {
+    let Some(pts) = model_csv() else { return };
+    let r = calibrate::report(ModelKind::Exp, &pts, 384.0).expect("exp fits");
+    let DewarpModel::Exp { a, b } = r.dewarp else { panic!("{:?}", r.dewarp) };
+    // The facts file: a = 1.7038, b = 0.013226, R² 0.9952.
+    assert!((a - 1.7038).abs() < 5e-4 && (b - 0.013226).abs() < 5e-7, "a {a} b {b}");
+    assert!((r.r2 - 0.9952).abs() < 1e-4, "R² {}", r.r2);
+    let all = calibrate::report_all(&pts, 384.0);
+    eprintln!(
+        "{:<11} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9}",
+        "model", "R²", "RMSE", "max", "LOO", "monotonic", "edge cm"
+    );
+    for (k, rep) in &all {
+        match rep {
+            Ok(r) => eprintln!(
+                "{:<11} {:>9.6} {:>8.4} {:>8.4} {:>8} {:>9} {:>9.1}",
+                r.model,
+                r.r2,
+                r.rmse,
+                r.max_residual,
+                r.loo_rmse.map_or("-".into(), |v| format!("{v:.4}")),
+                r.monotonic,
+                r.edge_cm
+            ),
+            Err(e) => eprintln!("{k:<11} {e}"),
+        }
+    }
+    for (k, rep) in &all {
+        let r = rep.as_ref().unwrap_or_else(|e| panic!("{k}: {e}"));
+        // A straight line is the worst fit (R² 0.936); everything else explains the curve.
+        let least = if *k == ModelKind::Poly(1) { 0.93 } else { 0.97 };
+        assert!(r.r2 > least, "{k}: {r:?}");
+        // Higher degrees can only fit the same points better (nested least squares).
+        if let ModelKind::Poly(d) = k
+            && *d > 1
+        {
+            let lower = all.iter().find(|(kk, _)| *kk == ModelKind::Poly(d - 1)).unwrap().1.as_ref().unwrap();
+            assert!(r.rmse <= lower.rmse + 1e-9, "poly{d} {} > poly{} {}", r.rmse, d - 1, lower.rmse);
+        }
+    }
+    let spline = all.iter().find(|(k, _)| *k == ModelKind::Spline).unwrap().1.as_ref().unwrap();
+    assert!(spline.rmse < 1e-9, "the spline passes through the points");
+    let auto = calibrate::choose_auto(&all).expect("some model is monotonic");
+    eprintln!("{}", auto.reason);
+    assert!(auto.chosen.monotonic);
+    let best_loo = all
+        .iter()
+        .filter_map(|(_, r)| r.as_ref().ok())
+        .filter(|r| r.monotonic)
+        .filter_map(|r| r.loo_rmse)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(auto.chosen.loo_rmse, Some(best_loo));
+}

@@ -190,6 +190,37 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fit a mirror model to calibration points (`Pixel dist,Real dist` CSV), print its figures
+    /// and config line; `--apply` sends it to a running robot.
+    FitDewarp {
+        /// The calibration CSV (as the 2020 Omicontrol and omicontrol save it).
+        points: PathBuf,
+        /// poly1 to poly7, exp, exp_offset, tan, spline, or auto (the monotonic model with the
+        /// lowest leave-one-out RMSE).
+        #[arg(long, default_value = "auto")]
+        model: String,
+        /// Mirror radius in pixels (default: `vision.mirror_radius_px` of --config or the built-in config).
+        #[arg(long)]
+        mirror_radius: Option<f64>,
+        /// Config to take the mirror radius from.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Also print every model's figures.
+        #[arg(long)]
+        all: bool,
+        /// Send the model to this server (HOST or HOST:PORT) as a `vision.dewarp` edit.
+        #[arg(long)]
+        apply: Option<String>,
+        /// The robot's token for --apply (default: $OMICAM_TOKEN).
+        #[arg(long, requires = "apply")]
+        token: Option<String>,
+        /// With --apply, also save the config on the robot.
+        #[arg(long, requires = "apply")]
+        save: bool,
+    },
     /// Convert a 2020 Omicam `omicam.ini` into this project's TOML config (printed to stdout).
     ImportIni {
         /// The INI file.
@@ -279,6 +310,23 @@ fn run(cli: Cli) -> Result<()> {
             }
             print!("# Imported from {} by omicam import-ini.\n{}", ini.display(), cfg.to_toml());
             Ok(())
+        }
+        Command::FitDewarp { points, model, mirror_radius, config, json, all, apply, token, save } => {
+            let mirror_radius_px = match mirror_radius {
+                Some(r) => r,
+                None => load_config(config.as_deref())?.vision.mirror_radius_px,
+            };
+            let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
+            cli::fit_dewarp::run(&cli::fit_dewarp::Options {
+                points: &points,
+                model: &model,
+                mirror_radius_px,
+                json,
+                all,
+                apply: apply.as_deref(),
+                token: &token,
+                save,
+            })
         }
         Command::Serve { config, source, listen, fps, token } => serve(config, &source, listen, fps, token),
         Command::Config { addr, command, token, json } => {

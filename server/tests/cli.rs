@@ -251,3 +251,96 @@ fn config_sets_saves_and_refuses_without_the_token() {
     assert_eq!(String::from_utf8_lossy(&run(&["get", "stream.max_fps"]).stdout).trim(), "20");
     assert!(!run(&["profile", "load", "home"]).status.success(), "loading needs the token");
 }
+
+/// A calibration CSV of an exact `2 exp(0.012 r)` mirror, 5 cm marks from 5 to 60 cm.
+fn write_exp_points(dir: &std::path::Path) -> std::path::PathBuf {
+    let mut csv = String::from("Pixel dist,Real dist\r\n");
+    for k in 1..=12 {
+        let d = 5.0 * f64::from(k);
+        csv.push_str(&format!("{},{d}\r\n", (d / 2.0).ln() / 0.012));
+    }
+    let path = dir.join("points.csv");
+    std::fs::write(&path, csv).expect("write points");
+    path
+}
+
+#[test]
+fn fit_dewarp_prints_the_fit_as_json_and_refuses_bad_files() {
+    let dir = temp_dir("fit-dewarp");
+    let path = write_exp_points(&dir);
+    let out = Command::new(BIN).args(["fit-dewarp", "--model", "exp", "--json"]).arg(&path).output().expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with(r#"{"model":"exp","coefficients":["#), "contract's fields first: {text}");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let c = v["coefficients"].as_array().expect("coefficients");
+    assert!((c[0].as_f64().unwrap() - 2.0).abs() < 1e-6 && (c[1].as_f64().unwrap() - 0.012).abs() < 1e-9, "{v}");
+    assert!(v["r2"].as_f64().unwrap() > 1.0 - 1e-12 && v["rmse"].as_f64().unwrap() < 1e-6, "{v}");
+    assert!(v["max_residual"].as_f64().unwrap() < 1e-6 && v["loo_rmse"].as_f64().unwrap() < 1e-6, "{v}");
+    // The default mirror radius is the built-in config's.
+    assert_eq!(v["mirror_radius_px"], 384.0);
+    // Human output: the extrapolation warning with the edge value and the config line.
+    let out = Command::new(BIN)
+        .args(["fit-dewarp", "--model", "poly3", "--mirror-radius", "300"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("beyond 283 px the model extrapolates; at the mirror edge (r=300 px)"), "{text}");
+    assert!(text.contains("dewarp = { kind = \"polynomial\", coefficients = ["), "{text}");
+    // --all lists every model; auto says why it chose.
+    let out = Command::new(BIN).args(["fit-dewarp", "--all"]).arg(&path).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    for m in ["poly1", "poly7", "exp_offset", "tan", "spline"] {
+        assert!(text.lines().any(|l| l.starts_with(m)), "{m} missing: {text}");
+    }
+    assert!(text.contains("auto: "), "{text}");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "Pixel dist,Real dist\n100,5\n120,ten\n").unwrap();
+    let out = Command::new(BIN).arg("fit-dewarp").arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.csv:3: column `Real dist`: expected a number, found `ten`"), "{err}");
+    let out = Command::new(BIN).args(["fit-dewarp", "--model", "poly7"]).arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}
+
+#[test]
+fn fit_dewarp_applies_the_model_to_a_running_server_and_saves_it() {
+    let dir = temp_dir("fit-dewarp-apply");
+    let points = write_exp_points(&dir);
+    let config = dir.join("omicam.toml");
+    std::fs::write(&config, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
+    let config_s = config.display().to_string();
+    let server = serve(&["--source", "synthetic:centre-still", "--config", &config_s, "--token", "sekrit"]);
+    let fit = |extra: &[&str]| {
+        Command::new(BIN)
+            .args(["fit-dewarp", "--model", "exp_offset", "--json", "--apply", &server.1])
+            .args(extra)
+            .arg(&points)
+            .output()
+            .expect("fit-dewarp runs")
+    };
+    let out = fit(&[]);
+    assert!(!out.status.success(), "no token, no change");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("token"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = fit(&["--token", "sekrit", "--save"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert!(v["applied"]["effective_frame"].as_u64().unwrap() > 0, "{v}");
+    #[derive(serde::Deserialize)]
+    struct Doc {
+        dewarp: omicam::vision::DewarpModel,
+    }
+    // The printed config line, read as TOML (serde_json's float parsing may be an ulp off).
+    let sent = toml::from_str::<Doc>(v["config"].as_str().expect("config line")).expect("config line parses").dewarp;
+    let got = Command::new(BIN).args(["config", &server.1, "get", "vision.dewarp"]).output().unwrap();
+    let text = String::from_utf8_lossy(&got.stdout);
+    let doc: Doc = toml::from_str(&format!("dewarp = {}", text.trim())).unwrap_or_else(|e| panic!("{text}: {e}"));
+    assert_eq!(doc.dewarp, sent);
+    assert!(matches!(sent, omicam::vision::DewarpModel::ExpOffset { .. }));
+    let saved = omicam::config::Config::load(&config).expect("saved config loads");
+    assert_eq!(saved.vision.dewarp, sent, "--save wrote it to the robot's file");
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}

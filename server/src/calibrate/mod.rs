@@ -3,7 +3,7 @@
 //! [`points`] reads and writes the 2020 calibration CSV; [`fit`] fits a model family to
 //! (pixel radius, cm) points; [`report`] scores a fit and picks one for `auto`; [`marks`] finds
 //! tape strips along a ray of an image; [`auto`] fits the model and the mirror centre to the
-//! field lines seen from a known pose.
+//! field lines seen from a known pose; [`snippet`] writes a model as config TOML.
 //!
 //! [`DewarpModel`]: crate::vision::DewarpModel
 
@@ -11,6 +11,7 @@ pub mod fit;
 mod linalg;
 pub mod points;
 pub mod report;
+pub mod snippet;
 
 pub use fit::{ALL_KINDS, FitError, MODEL_NAMES, ModelChoice, ModelKind, fit};
 pub use points::{CalPoint, PointsError};

@@ -2,5 +2,6 @@
 
 pub mod config;
 pub mod field;
+pub mod fit_dewarp;
 pub mod localise;
 pub mod render;

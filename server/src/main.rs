@@ -122,7 +122,7 @@ enum Command {
     },
     /// Render one frame of a synthetic scene and write its ground truth.
     Render {
-        /// Built-in scene (centre-still, lap, match-like, kidnap) or a scene TOML file.
+        /// Built-in scene (centre-still, lap, match-like, kidnap, tape) or a scene TOML file.
         #[arg(long)]
         scene: String,
         /// Frame of the scene's trajectory (default 0).

@@ -152,3 +152,104 @@ fn exp_on_the_2020_points_matches_the_2020_figures_and_every_model_is_reported()
         .fold(f64::INFINITY, f64::min);
     assert_eq!(auto.chosen.loo_rmse, Some(best_loo));
 }
+
+/// Renders the built-in `tape` scene, finds its strips along the tape, pairs them with 5, 10,
+/// ... cm, fits, and compares the fit with the scene's true mirror profile.
+#[test]
+fn tape_scene_round_trip_recovers_the_true_mirror_within_a_centimetre() {
+    use omicam::calibrate::marks::{self, MarkConfig, Polarity};
+    use omicam::world::{Renderer, Scene, Scratch};
+    let scene = Scene::load("tape").expect("tape scene");
+    let tape = scene.spec.tape.clone().expect("the tape scene has tape");
+    let cam = scene.spec.camera.clone();
+    let state = scene.state(0);
+    let (img, truth) = Renderer::new(&scene, 2).render(state, &mut Scratch::default());
+    let true_model = truth.camera.profile.clone();
+    // The "click": the far end of the tape, half a spacing beyond the last strip. The profile
+    // stops there: further out the outer line (76 cm away) is another white strip on green, which
+    // the detector finds too when let run to the mirror edge.
+    let (s, c) = tape.direction_deg.to_radians().sin_cos();
+    let end_cm = tape.first_cm + tape.spacing_cm * (f64::from(tape.count) - 0.5);
+    let far = [tape.origin[0] + c * end_cm, tape.origin[1] + s * end_cm];
+    let rel = state.pose.robot_from_field(far);
+    let towards = cam.project([rel[0], rel[1], 0.0]).expect("the tape's end is in view");
+    let cfg = MarkConfig {
+        start_px: cam.body_radius_px + 2.0,
+        end_px: (towards[0] - cam.centre_px[0]).hypot(towards[1] - cam.centre_px[1]),
+        polarity: Polarity::Bright,
+        ..MarkConfig::default()
+    };
+    let found = marks::find_marks(&img, cam.centre_px, towards, &cfg);
+    let distances = tape.distances_cm();
+    eprintln!("tape: {} strips laid, {} found", distances.len(), found.len());
+    assert_eq!(found.len(), distances.len(), "{found:?}");
+    let mut worst_px: f64 = 0.0;
+    for (m, d) in found.iter().zip(&distances) {
+        let r_true = true_model.radius_px(*d, cam.radius_px).expect("in range");
+        eprintln!("  {d:>4} cm: found {:.2} px, true {r_true:.2} px, contrast {:.0}", m.radius_px, m.contrast);
+        worst_px = worst_px.max((m.radius_px - r_true).abs());
+    }
+    let pts = marks::to_points(&found, tape.first_cm, tape.spacing_cm);
+    let (lo, hi) = (pts[0].radius_px, pts[pts.len() - 1].radius_px);
+    for kind in [ModelKind::Poly(5), ModelKind::ExpOffset, ModelKind::Spline] {
+        let r = calibrate::report(kind, &pts, cam.radius_px).expect("fits");
+        let err = (0..=400)
+            .map(|i| lo + (hi - lo) * f64::from(i) / 400.0)
+            .map(|px| (r.dewarp.distance_cm(px) - true_model.distance_cm(px)).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "  {kind}: RMSE {:.3} cm, max error against the true mirror over {lo:.0}-{hi:.0} px: {err:.3} cm",
+            r.rmse
+        );
+        assert!(err < 1.0, "{kind}: {err} cm");
+    }
+    eprintln!("  worst mark radius error {worst_px:.2} px");
+    assert!(worst_px < 1.0, "every strip within a pixel of where the true mirror puts it");
+}
+
+/// The 2020 team's real tape frame: dark marks on a white strip, to the robot's left in the image.
+#[test]
+fn frame7_tape_marks_are_found_on_the_real_image() {
+    use omicam::calibrate::marks::{self, MarkConfig, Polarity};
+    let Some(data) = shared() else { return };
+    let img = omicam::source::decode_image_file(&data.join("calibration/frame7_tape.jpg")).expect("decodes");
+    assert_eq!((img.width, img.height), (791, 711));
+    // The 2020 config's mirror centre: the crop centre (395, 355); mirror radius 384 px.
+    let text = std::fs::read_to_string(data.join("config/omicam.ini")).expect("omicam.ini");
+    let cfg2020 = omicam::ini::import_ini(&text).expect("imports");
+    let centre: [f64; 2] = [395.0, 355.0];
+    eprintln!(
+        "2020 config: mirror radius {} px, robot mask {} px",
+        cfg2020.vision.mirror_radius_px, cfg2020.vision.robot_mask_radius_px
+    );
+    // The far end of the tape as seen in the image (looked at by eye: the white strip ends at
+    // about (115, 393), 283 px out); the profile runs from the robot's bumper to there.
+    let towards: [f64; 2] = [115.0, 393.0];
+    let cfg = MarkConfig {
+        start_px: 90.0,
+        end_px: (towards[0] - centre[0]).hypot(towards[1] - centre[1]),
+        half_width_px: 2.0,
+        window_px: 21.0,
+        min_contrast: 8.0,
+        max_width_px: 14.0,
+        min_separation_px: 3.0,
+        polarity: Polarity::Dark,
+        ..MarkConfig::default()
+    };
+    let found = marks::find_marks(&img, centre, towards, &cfg);
+    let radii: Vec<String> = found.iter().map(|m| format!("{:.1} ({:.0})", m.radius_px, m.contrast)).collect();
+    eprintln!("frame7_tape: {} marks at px (contrast): {}", found.len(), radii.join(", "));
+    let clicked = points::load(&data.join("calibration/model.csv")).expect("model.csv");
+    let list: Vec<String> = clicked.iter().map(|c| format!("{:.1}", c.radius_px)).collect();
+    eprintln!("model.csv (clicked by the 2020 team): {}", list.join(", "));
+    // A person sees 12 strips (the 2020 team clicked 12); the outer four are 2-3 px wide and
+    // 5-10 levels darker than the tape after JPEG, below this threshold. The eight found are
+    // the clear ones.
+    assert!((8..=12).contains(&found.len()), "{radii:?}");
+    // Where the strips are distinct (180-240 px), each found mark is one the 2020 team clicked,
+    // to within the 2.5 px their clicks scatter by.
+    for m in found.iter().filter(|m| (180.0..240.0).contains(&m.radius_px)) {
+        let nearest = clicked.iter().map(|c| (c.radius_px - m.radius_px).abs()).fold(f64::INFINITY, f64::min);
+        assert!(nearest < 2.5, "mark at {:.1} px is {nearest:.1} px from every click", m.radius_px);
+    }
+}

@@ -9,6 +9,7 @@
 
 pub mod fit;
 mod linalg;
+pub mod marks;
 pub mod points;
 pub mod report;
 pub mod snippet;

@@ -14,7 +14,7 @@ pub use render::{BALL_RADIUS_CM, Renderer, Scratch};
 pub use rng::Rng;
 pub use scene::{
     DEFAULT_SCENE, HandSpec, HeadingSpec, ImuNoise, Kidnap, Lighting, Noise, OdometryDelta, OdometryNoise, OtherRobot,
-    PathSpec, RobotSpec, SCENE_NAMES, Scene, SceneError, SceneSpec, SceneState, Wear,
+    PathSpec, RobotSpec, SCENE_NAMES, Scene, SceneError, SceneSpec, SceneState, TapeSpec, Wear,
 };
 pub use texture::FloorTexture;
 pub use truth::{FrameTruth, LinePoint, ObjectTruth, line_points};

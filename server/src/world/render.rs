@@ -105,7 +105,7 @@ impl Renderer {
         let spec = scene.spec.clone();
         let camera = spec.camera.clone();
         let field = scene.field.clone();
-        let texture = FloorTexture::build(&field, &spec.wear, spec.seed);
+        let texture = FloorTexture::build(&field, &spec.wear, spec.tape.as_ref(), spec.seed);
         let [w, h] = camera.frame_size;
         let mut base = RgbImage::new(w, h);
         let mut rays = Vec::new();

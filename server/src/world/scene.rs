@@ -11,7 +11,7 @@ use crate::field::{FieldError, FieldModel};
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in scenes (files in `assets/scenes/`).
-pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap"];
+pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "tape"];
 
 /// The scene the plain `synthetic` source loops.
 pub const DEFAULT_SCENE: &str = "match-like";
@@ -22,6 +22,7 @@ fn builtin(name: &str) -> Option<&'static str> {
         "lap" => include_str!("../../../assets/scenes/lap.toml"),
         "match-like" => include_str!("../../../assets/scenes/match-like.toml"),
         "kidnap" => include_str!("../../../assets/scenes/kidnap.toml"),
+        "tape" => include_str!("../../../assets/scenes/tape.toml"),
         _ => return None,
     })
 }
@@ -264,6 +265,60 @@ impl Default for Wear {
     }
 }
 
+/// Calibration tape: strips across one direction at regular distances from a point (where the
+/// robot stands), as a team lays them out to calibrate the mirror.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TapeSpec {
+    /// Field point the distances are measured from (the robot's centre), cm.
+    pub origin: [f64; 2],
+    /// Direction the strips go out in, degrees counter-clockwise from field +x.
+    pub direction_deg: f64,
+    /// Distance of the first strip's centre, cm.
+    #[serde(default = "default_tape_spacing")]
+    pub first_cm: f64,
+    /// Distance between strip centres, cm.
+    #[serde(default = "default_tape_spacing")]
+    pub spacing_cm: f64,
+    /// Number of strips.
+    pub count: u32,
+    /// Strip width along the direction, cm.
+    #[serde(default = "default_tape_width")]
+    pub width_cm: f64,
+    /// Strip length across the direction, cm.
+    #[serde(default = "default_tape_length")]
+    pub length_cm: f64,
+    /// Tape colour.
+    #[serde(default = "default_tape_rgb")]
+    pub rgb: [u8; 3],
+}
+
+fn default_tape_spacing() -> f64 {
+    5.0
+}
+fn default_tape_width() -> f64 {
+    1.5
+}
+fn default_tape_length() -> f64 {
+    8.0
+}
+fn default_tape_rgb() -> [u8; 3] {
+    [235, 235, 228]
+}
+
+impl TapeSpec {
+    /// Distance of each strip's centre from the origin, cm, outward.
+    pub fn distances_cm(&self) -> Vec<f64> {
+        (0..self.count).map(|i| self.first_cm + self.spacing_cm * f64::from(i)).collect()
+    }
+
+    /// Field point of each strip's centre, outward.
+    pub fn centres(&self) -> Vec<[f64; 2]> {
+        let (s, c) = self.direction_deg.to_radians().sin_cos();
+        self.distances_cm().iter().map(|d| [self.origin[0] + c * d, self.origin[1] + s * d]).collect()
+    }
+}
+
 /// The robot is picked up and put down elsewhere (odometry does not see it).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -350,6 +405,9 @@ pub struct SceneSpec {
     /// Field wear.
     #[serde(default)]
     pub wear: Wear,
+    /// Calibration tape on the floor; absent = none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tape: Option<TapeSpec>,
     /// Kidnap events.
     #[serde(default)]
     pub kidnap: Vec<Kidnap>,
@@ -507,6 +565,23 @@ impl Scene {
         }
         if spec.noise.blur_px > 4 {
             return Err(bad("noise.blur_px", "expected 0 to 4"));
+        }
+        if let Some(t) = &spec.tape {
+            let ok = t.origin.iter().all(|v| v.is_finite())
+                && t.direction_deg.is_finite()
+                && t.first_cm >= 0.0
+                && t.spacing_cm > 0.0
+                && (1..=200).contains(&t.count)
+                && t.width_cm > 0.0
+                && t.width_cm < t.spacing_cm
+                && t.length_cm > 0.0;
+            if !ok {
+                return Err(bad(
+                    "tape",
+                    "expected a finite origin and direction, first_cm >= 0, 1 to 200 strips, \
+                     0 < width_cm < spacing_cm and a positive length_cm",
+                ));
+            }
         }
         if !(0.0..=1.0).contains(&spec.wear.line_wear) {
             return Err(bad("wear.line_wear", "expected a fraction 0 to 1"));

@@ -5,7 +5,7 @@
 //! lines fade as a camera's optics would blur them instead of flickering.
 
 use super::rng::Rng;
-use super::scene::Wear;
+use super::scene::{TapeSpec, Wear};
 use crate::field::{FieldModel, Primitive};
 
 struct Level {
@@ -58,8 +58,9 @@ fn texels_per_cm(board: [f64; 2]) -> f64 {
 }
 
 impl FloorTexture {
-    /// Rasterises a field's floor with the given wear; `seed` places wear and marks.
-    pub fn build(field: &FieldModel, wear: &Wear, seed: u64) -> Self {
+    /// Rasterises a field's floor with the given wear and calibration tape; `seed` places wear
+    /// and marks.
+    pub fn build(field: &FieldModel, wear: &Wear, tape: Option<&TapeSpec>, seed: u64) -> Self {
         let k = texels_per_cm(field.board_cm);
         let [hx, hy] = field.half_board();
         let w = (field.board_cm[0] * k).ceil() as usize;
@@ -105,6 +106,9 @@ impl FloorTexture {
             .collect();
         if wear.marks > 0 {
             paint_marks(&mut data, w, h, k, [hx, hy], &prims, field.line_width_cm, wear, seed);
+        }
+        if let Some(t) = tape {
+            paint_tape(&mut data, w, h, k, [hx, hy], t);
         }
         let mut levels = vec![Level::new(w, h, k as f32, data)];
         while levels.len() < 8 {
@@ -290,6 +294,45 @@ fn paint_marks(
     }
 }
 
+/// Tape strips with anti-aliased edges (4x4 supersampled coverage), over whatever is below.
+fn paint_tape(data: &mut [[u8; 4]], w: usize, h: usize, k: f64, half: [f64; 2], tape: &TapeSpec) {
+    let (s, c) = tape.direction_deg.to_radians().sin_cos();
+    let (hw, hl) = (tape.width_cm / 2.0, tape.length_cm / 2.0);
+    let inside = |x: f64, y: f64, centre: [f64; 2]| {
+        let (dx, dy) = (x - centre[0], y - centre[1]);
+        (dx * c + dy * s).abs() <= hw && (-dx * s + dy * c).abs() <= hl
+    };
+    let rgb = tape.rgb.map(f32::from);
+    for centre in tape.centres() {
+        let r = hw.hypot(hl) + 1.0 / k;
+        let i0 = (((centre[0] - r + half[0]) * k).floor().max(0.0)) as usize;
+        let i1 = ((((centre[0] + r + half[0]) * k).ceil()).max(0.0) as usize).min(w);
+        let j0 = (((half[1] - centre[1] - r) * k).floor().max(0.0)) as usize;
+        let j1 = ((((half[1] - centre[1] + r) * k).ceil()).max(0.0) as usize).min(h);
+        for j in j0..j1 {
+            for i in i0..i1 {
+                let mut n = 0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let x = (i as f64 + (f64::from(sx) + 0.5) / 4.0) / k - half[0];
+                        let y = half[1] - (j as f64 + (f64::from(sy) + 0.5) / 4.0) / k;
+                        if inside(x, y, centre) {
+                            n += 1;
+                        }
+                    }
+                }
+                if n > 0 {
+                    let a = n as f32 / 16.0;
+                    let t = &mut data[j * w + i];
+                    for ch in 0..3 {
+                        t[ch] = (f32::from(t[ch]) * (1.0 - a) + rgb[ch] * a).round() as u8;
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn downsample(l: &Level) -> Level {
     let (w, h) = (l.w / 2, l.h / 2);
     let mut data = Vec::with_capacity(w * h);
@@ -315,7 +358,7 @@ mod tests {
     #[test]
     fn lines_are_painted_where_the_field_says() {
         let f = FieldModel::preset("international").unwrap();
-        let t = FloorTexture::build(&f, &Wear::default(), 0);
+        let t = FloorTexture::build(&f, &Wear::default(), None, 0);
         assert_eq!(t.texels_per_cm(), 4.0);
         let line = t.sample(0, 96.5, 0.0);
         let grass = t.sample(0, 90.0, 0.0);
@@ -330,9 +373,9 @@ mod tests {
     #[test]
     fn wear_and_marks_change_the_lines_only() {
         let f = FieldModel::preset("international").unwrap();
-        let clean = FloorTexture::build(&f, &Wear::default(), 5);
-        let worn = FloorTexture::build(&f, &Wear { line_wear: 0.3, ..Wear::default() }, 5);
-        let marked = FloorTexture::build(&f, &Wear { marks: 10, ..Wear::default() }, 5);
+        let clean = FloorTexture::build(&f, &Wear::default(), None, 5);
+        let worn = FloorTexture::build(&f, &Wear { line_wear: 0.3, ..Wear::default() }, None, 5);
+        let marked = FloorTexture::build(&f, &Wear { marks: 10, ..Wear::default() }, None, 5);
         let dark = marked.levels[0].data.iter().filter(|t| t[0] < 30 && t[1] < 30).count();
         assert!(dark > 500, "{dark} mark texels");
         let (mut changed, mut changed_off_line) = (0, 0);

@@ -3,7 +3,7 @@
 use std::net::SocketAddr;
 use std::sync::Arc;
 
-use egui::{Color32, RichText};
+use egui::{Color32, Pos2, RichText};
 use omicam::config_edit::ConfigEditor;
 use omicam::core::ConfigStore;
 use omicam::net::EmbeddedServer;
@@ -12,7 +12,7 @@ use omicam_protocol::pb::{self, envelope::Body};
 use crate::connection::{Command, Connection, Status};
 use crate::recent::RecentRobots;
 use crate::tuning::{Notice, Session, sampling};
-use crate::views::{CameraView, ConfigView, ConnectAction, ConnectView, ThresholdEditor};
+use crate::views::{CalibrationView, CameraView, ConfigView, ConnectAction, ConnectView, Sample, ThresholdEditor};
 
 /// Top-level app state, drawn by [`OmicontrolApp::draw`] (also used by tests without eframe).
 pub struct OmicontrolApp {
@@ -25,6 +25,8 @@ pub struct OmicontrolApp {
     pub threshold: ThresholdEditor,
     /// Config view state.
     pub config_view: ConfigView,
+    /// Mirror calibration view state.
+    pub calibration: CalibrationView,
     /// The side panel's tab.
     pub tab: Tab,
     /// The config session with the connected robot.
@@ -75,6 +77,7 @@ impl OmicontrolApp {
             camera: CameraView::new(),
             threshold: ThresholdEditor::default(),
             config_view: ConfigView::default(),
+            calibration: CalibrationView::default(),
             tab: Tab::default(),
             session: None,
             connection: None,
@@ -485,6 +488,7 @@ impl OmicontrolApp {
             egui::Panel::right("tuning").default_size(400.0).show(ui, |ui| {
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.tab, Tab::Thresholds, "Thresholds");
+                    ui.selectable_value(&mut self.tab, Tab::Calibration, "Mirror");
                     ui.selectable_value(&mut self.tab, Tab::Config, "Config");
                 });
                 if !s.can_control {
@@ -512,17 +516,53 @@ impl OmicontrolApp {
                             .small(),
                         );
                     }
+                    Tab::Calibration => {
+                        let pixels = self.camera.pixels().clone();
+                        let scale = f64::from(self.camera.scale().max(1e-3));
+                        self.calibration.ui(ui, s, &pixels, scale, self.camera.frame_number());
+                    }
                     Tab::Config => self.config_view.ui(ui, s, conn),
                 });
             });
         }
         let robot_mask = self.session.as_ref().map(|s| s.config().vision.robot_mask_radius_px as f32);
+        self.camera.calibrating = self.tab == Tab::Calibration;
         egui::CentralPanel::default().show(ui, |ui| {
-            if let Some(sample) = self.camera.ui(ui, &welcome.classes, robot_mask)
-                && let Some(s) = &mut self.session
-            {
-                let pixels = self.camera.pixels().clone();
-                self.threshold.apply_sample(s, &sample, &pixels);
+            let sample = self.camera.ui(ui, &welcome.classes, robot_mask);
+            let Some(s) = &mut self.session else { return };
+            let scale = f64::from(self.camera.scale().max(1e-3));
+            match sample {
+                Some(Sample::Click(at)) => {
+                    let pixels = self.camera.pixels().clone();
+                    self.calibration.click(s, [at[0] / scale, at[1] / scale], &pixels, scale);
+                }
+                Some(Sample::MoveCentre(at, done)) => {
+                    let c = [at[0] / scale, at[1] / scale];
+                    if done {
+                        self.calibration.dragged_centre = None;
+                        let edit = vec![("vision.mirror_centre_px".to_string(), format!("[{:.1}, {:.1}]", c[0], c[1]))];
+                        if let Err(p) = s.edit("move mirror centre", edit, None) {
+                            self.calibration.message = Some((
+                                true,
+                                p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "),
+                            ));
+                        }
+                    } else {
+                        self.calibration.dragged_centre = Some(c);
+                    }
+                }
+                Some(other) => {
+                    let pixels = self.camera.pixels().clone();
+                    self.threshold.apply_sample(s, &other, &pixels);
+                }
+                None => {}
+            }
+            if self.tab == Tab::Calibration {
+                let painter = ui.painter().clone();
+                let cam = &self.camera;
+                let k = cam.crop_to_screen([0.0, 0.0]).map_or(1.0, |(_, k)| k);
+                let to_screen = |p: [f64; 2]| cam.crop_to_screen(p).map_or(Pos2::ZERO, |(q, _)| q);
+                self.calibration.draw_overlay(&painter, s, &to_screen, k);
             }
         });
         if leave {
@@ -546,6 +586,8 @@ pub enum Tab {
     /// The threshold editor.
     #[default]
     Thresholds,
+    /// Mirror calibration.
+    Calibration,
     /// The config view.
     Config,
 }

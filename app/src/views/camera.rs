@@ -52,6 +52,10 @@ pub enum Sample {
     Remove([u32; 2]),
     /// A dragged rectangle, `[x0, y0, x1, y1]` inclusive-exclusive.
     Region([u32; 4]),
+    /// A plain click (calibration mode), sub-pixel.
+    Click([f64; 2]),
+    /// The mirror centre dragged here (calibration mode), sub-pixel; `done` on release.
+    MoveCentre([f64; 2], bool),
 }
 
 /// UI state of the camera view; owns the textures it updates in place.
@@ -88,6 +92,9 @@ pub struct CameraView {
     pub frames_shown: u64,
     /// Where the image was last drawn and its points per image pixel.
     placed: Option<(Rect, f32)>,
+    /// Calibration mode: a plain click is a mark, dragging the mirror centre moves it.
+    pub calibrating: bool,
+    dragging_centre: bool,
 }
 
 impl Default for CameraView {
@@ -118,6 +125,8 @@ impl CameraView {
             region: None,
             frames_shown: 0,
             placed: None,
+            calibrating: false,
+            dragging_centre: false,
         }
     }
 
@@ -134,6 +143,13 @@ impl CameraView {
     /// Detections of the frame on screen.
     pub fn detections(&self) -> &[pb::Detection] {
         &self.shown.detections
+    }
+
+    /// Where a point in crop pixels was last drawn on screen, and screen points per crop pixel.
+    pub fn crop_to_screen(&self, crop: [f64; 2]) -> Option<(Pos2, f32)> {
+        let (rect, k) = self.placed?;
+        let s = self.shown.scale.max(1e-3) * k;
+        Some((rect.min + vec2(crop[0] as f32 * s, crop[1] as f32 * s), s))
     }
 
     /// Where image pixel `px`'s centre was last drawn on screen.
@@ -351,6 +367,9 @@ impl CameraView {
             (x < self.pixels.width && y < self.pixels.height).then(|| ([x, y], self.pixels.pixel(x, y)))
         });
         let mods = ui.input(|i| i.modifiers);
+        if self.calibrating {
+            return self.calibration_gesture(resp, rect, k);
+        }
         let mut out = None;
         if resp.clicked()
             && let Some((px, _)) = self.hovered
@@ -387,6 +406,35 @@ impl CameraView {
             self.draw_region(painter, rect, k, px, Color32::from_rgb(255, 255, 120));
         }
         out
+    }
+
+    fn calibration_gesture(&mut self, resp: &egui::Response, rect: Rect, k: f32) -> Option<Sample> {
+        let to_px = |p: Pos2| -> [f64; 2] {
+            let q = (p - rect.min) / k;
+            [f64::from(q.x), f64::from(q.y)]
+        };
+        let s = self.shown.scale.max(1e-3);
+        let centre = rect.min + vec2(self.shown.mirror[0] * s * k, self.shown.mirror[1] * s * k);
+        if resp.drag_started_by(egui::PointerButton::Primary) {
+            let origin = resp.ctx.input(|i| i.pointer.press_origin());
+            self.dragging_centre = origin.is_some_and(|o| o.distance(centre) < 16.0);
+        }
+        if self.dragging_centre
+            && let Some(p) = resp.interact_pointer_pos()
+        {
+            let done = resp.drag_stopped();
+            if done {
+                self.dragging_centre = false;
+            }
+            return Some(Sample::MoveCentre(to_px(p), done));
+        }
+        if resp.drag_stopped() {
+            self.dragging_centre = false;
+        }
+        if resp.clicked() {
+            return resp.interact_pointer_pos().map(|p| Sample::Click(to_px(p)));
+        }
+        None
     }
 
     fn draw_region(&self, painter: &egui::Painter, rect: Rect, k: f32, px: [u32; 4], colour: Color32) {

@@ -1,11 +1,13 @@
 //! Views: each is a struct holding only UI state and a `ui()` method; none touches a socket
 //! (requests go through the tuning session, which the app flushes).
 
+mod calibration;
 mod camera;
 mod config_view;
 mod connect;
 mod threshold;
 
+pub use calibration::{CalibrationView, PREVIEW_CM, Tool, dewarped_preview};
 pub use camera::{CameraView, MaskStyle, Sample};
 pub use config_view::{ConfigView, Group, KeyRow, groups};
 pub use connect::{ConnectAction, ConnectView};

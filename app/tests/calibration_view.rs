@@ -1,0 +1,263 @@
+//! The mirror calibration view driven through egui_kittest against a real in-process omicam
+//! server playing the rendered `tape` scene, whose true mirror is known.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui::{Event, Modifiers, PointerButton, Pos2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use omicam::config::Config;
+use omicam::config_edit::ConfigEditor;
+use omicam::core::ConfigStore;
+use omicam::net::EmbeddedServer;
+use omicam::source::{SourceSpec, open};
+use omicam::vision::DewarpModel;
+use omicam::world::Scene;
+use omicontrol::OmicontrolApp;
+use omicontrol::recent::RecentRobots;
+
+struct Robot {
+    server: EmbeddedServer,
+    store: Arc<ConfigStore>,
+    dir: std::path::PathBuf,
+}
+
+impl Drop for Robot {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn tape_robot(tag: &str) -> Robot {
+    let dir = std::env::temp_dir().join(format!("omicontrol-calib-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("omicam.toml");
+    std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("config written");
+    let cfg = Config::load(&path).expect("shipped config");
+    let editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path)).expect("editor");
+    let store = Arc::new(ConfigStore::with_editor(cfg, editor));
+    let source = open(&SourceSpec::Synthetic(Some("tape".into())), Some(15.0)).expect("tape scene");
+    let server = EmbeddedServer::start_with(store.clone(), source, SocketAddr::from(([127, 0, 0, 1], 0)), "tok".into())
+        .expect("server starts");
+    Robot { server, store, dir }
+}
+
+fn harness(robot: &Robot) -> Harness<'static, OmicontrolApp> {
+    let app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new())).expect("app");
+    let mut h =
+        Harness::builder().with_size([1500.0, 1000.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    let ctx = h.ctx.clone();
+    h.state_mut().connect_with_token(&ctx, robot.server.addr().to_string(), "tok".into(), false);
+    step_until(&mut h, "frames and a session", |app| {
+        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
+    });
+    h.get_by_label("Mirror").click();
+    h.run_steps(2);
+    h
+}
+
+fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !done(h.state()) {
+        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.step();
+}
+
+fn settle(h: &mut Harness<'_, OmicontrolApp>) {
+    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
+}
+
+fn click(h: &mut Harness<'_, OmicontrolApp>, pos: Pos2) {
+    h.event(Event::PointerMoved(pos));
+    h.step();
+    for pressed in [true, false] {
+        h.event(Event::PointerButton { pos, button: PointerButton::Primary, pressed, modifiers: Modifiers::NONE });
+    }
+    h.run_steps(2);
+}
+
+/// The tape scene's true mirror and where its strip centres and far end are, in crop pixels.
+struct Truth {
+    model: DewarpModel,
+    marks_crop: Vec<[f64; 2]>,
+    far_end_crop: [f64; 2],
+    centre_crop: [f64; 2],
+}
+
+fn truth() -> Truth {
+    let scene = Scene::load("tape").expect("tape scene");
+    let tape = scene.spec.tape.clone().expect("tape");
+    let cam = scene.spec.camera.clone();
+    let pose = scene.state(0).pose;
+    let crop = Config::default().vision.crop;
+    let to_crop = |field: [f64; 2]| {
+        let rel = pose.robot_from_field(field);
+        let p = cam.project([rel[0], rel[1], 0.0]).expect("in view");
+        [p[0] - f64::from(crop.x), p[1] - f64::from(crop.y)]
+    };
+    let (s, c) = tape.direction_deg.to_radians().sin_cos();
+    let at = |d: f64| to_crop([tape.origin[0] + c * d, tape.origin[1] + s * d]);
+    let marks_crop = (0..tape.count).map(|i| at(tape.first_cm + tape.spacing_cm * f64::from(i))).collect();
+    let far_end_crop = at(tape.first_cm + tape.spacing_cm * (f64::from(tape.count) - 0.5));
+    Truth {
+        model: cam.profile.clone(),
+        marks_crop,
+        far_end_crop,
+        centre_crop: [cam.centre_px[0] - f64::from(crop.x), cam.centre_px[1] - f64::from(crop.y)],
+    }
+}
+
+fn screen(h: &Harness<'_, OmicontrolApp>, crop: [f64; 2]) -> Pos2 {
+    h.state().camera.crop_to_screen(crop).expect("image on screen").0
+}
+
+fn choose_model(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "Model").click();
+    h.run_steps(2);
+    h.get_by_label(name).click();
+    h.run_steps(2);
+}
+
+/// Largest difference between two models over a radius range, cm.
+fn max_error(a: &DewarpModel, b: &DewarpModel, range: [f64; 2]) -> f64 {
+    (0..=100)
+        .map(|i| range[0] + (range[1] - range[0]) * f64::from(i) / 100.0)
+        .map(|r| (a.distance_cm(r) - b.distance_cm(r)).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn clicking_tape_marks_and_fitting_applies_the_true_mirror_to_the_server() {
+    let robot = tape_robot("click");
+    let t = truth();
+    let mut h = harness(&robot);
+    for m in &t.marks_crop {
+        let p = screen(&h, *m);
+        click(&mut h, p);
+    }
+    let points = h.state().calibration.points.clone();
+    assert_eq!(points.len(), t.marks_crop.len(), "one point per click");
+    let centre = robot.store.get().vision.mirror_centre_px;
+    for (i, (p, m)) in points.iter().zip(&t.marks_crop).enumerate() {
+        assert_eq!(p.distance_cm, 5.0 * (i as f64 + 1.0), "auto-increment by 5 cm");
+        let r = (m[0] - centre[0]).hypot(m[1] - centre[1]);
+        assert!((p.radius_px - r).abs() < 0.6, "mark {i}: {} px vs {r} px", p.radius_px);
+    }
+    choose_model(&mut h, "poly3");
+    h.get_by_label("Fit").click();
+    h.run_steps(2);
+    let report = h.state().calibration.fit.clone().expect("a fit").expect("fits");
+    assert_eq!(report.model, "poly3");
+    assert!(report.r2 > 0.999, "R² {}", report.r2);
+    assert!(h.query_by_label_contains("R²").is_some(), "the figures are shown");
+    h.get_by_label("Apply").click();
+    h.step();
+    settle(&mut h);
+    let applied = robot.store.get().vision.dewarp.clone();
+    assert_eq!(applied, report.dewarp, "the server runs the fitted model");
+    let err = max_error(&applied, &t.model, report.range_px);
+    assert!(err < 1.0, "within 1 cm of the true mirror over the tape: {err:.3} cm");
+}
+
+#[test]
+fn detecting_marks_along_a_ray_then_saving_persists_the_model() {
+    let robot = tape_robot("detect");
+    let t = truth();
+    let mut h = harness(&robot);
+    h.get_by_label("Detect along a ray").click();
+    h.run_steps(2);
+    let far = screen(&h, t.far_end_crop);
+    click(&mut h, far);
+    let n = h.state().calibration.proposals.len();
+    assert_eq!(n, t.marks_crop.len(), "every strip is proposed: {:?}", h.state().calibration.proposals);
+    h.get_by_label(&format!("Accept {n} marks")).click();
+    h.run_steps(2);
+    choose_model(&mut h, "spline");
+    h.get_by_label("Fit").click();
+    h.run_steps(2);
+    let report = h.state().calibration.fit.clone().expect("a fit").expect("fits");
+    let err = max_error(&report.dewarp, &t.model, report.range_px);
+    assert!(err < 1.0, "detected marks fit the true mirror within 1 cm: {err:.3} cm");
+    h.get_by_label("Apply").click();
+    h.step();
+    settle(&mut h);
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    settle(&mut h);
+    step_until(&mut h, "saved", |app| app.session.as_ref().is_some_and(|s| !s.dirty));
+    let saved = Config::load(&robot.dir.join("omicam.toml")).expect("saved config loads");
+    assert_eq!(saved.vision.dewarp, report.dewarp, "save persists the model");
+}
+
+#[test]
+fn the_mirror_centre_drags_and_the_circle_fit_finds_the_true_one() {
+    let robot = tape_robot("centre");
+    let t = truth();
+    let mut h = harness(&robot);
+    let before = robot.store.get().vision.mirror_centre_px;
+    let (from, k) = h.state().camera.crop_to_screen(before).expect("on screen");
+    let to = from + egui::vec2(12.0 * k, -8.0 * k);
+    h.event(Event::PointerMoved(from));
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for i in 1..=6 {
+        h.event(Event::PointerMoved(from + (to - from) * (i as f32 / 6.0)));
+        h.step();
+    }
+    h.drop_at(to);
+    h.step();
+    settle(&mut h);
+    let moved = robot.store.get().vision.mirror_centre_px;
+    assert!(
+        (moved[0] - before[0] - 12.0).abs() < 0.6 && (moved[1] - before[1] + 8.0).abs() < 0.6,
+        "{before:?} -> {moved:?}"
+    );
+    h.get_by_label("Fit mirror circle").click();
+    h.step();
+    settle(&mut h);
+    let fitted = robot.store.get().vision.mirror_centre_px;
+    let err = (fitted[0] - t.centre_crop[0]).hypot(fitted[1] - t.centre_crop[1]);
+    assert!(err < 1.0, "fitted centre {fitted:?} vs true {:?}: {err:.2} px", t.centre_crop);
+    // Undo puts the dragged centre back, exactly.
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    settle(&mut h);
+    assert_eq!(robot.store.get().vision.mirror_centre_px, moved);
+}
+
+#[test]
+fn a_bad_csv_is_refused_by_line_and_the_table_kept() {
+    let robot = tape_robot("csv");
+    let mut h = harness(&robot);
+    let good = robot.dir.join("marks.csv");
+    std::fs::write(&good, "Pixel dist,Real dist\n100.5,5\n140,10\n170.25,15\n").expect("csv");
+    let bad = robot.dir.join("bad.csv");
+    std::fs::write(&bad, "Pixel dist,Real dist\n100,5\nabc,10\n").expect("csv");
+    for (path, ok) in [(&good, true), (&bad, false)] {
+        h.state_mut().calibration.csv_path = path.display().to_string();
+        h.step();
+        h.get_by_label("Import").click();
+        h.run_steps(2);
+        let (err, msg) = h.state().calibration.message.clone().expect("a message");
+        assert_eq!(err, !ok, "{msg}");
+        if !ok {
+            assert!(msg.contains("bad.csv:3:") && msg.contains("abc"), "the file, line and cell are named: {msg}");
+        }
+    }
+    assert_eq!(h.state().calibration.points.len(), 3, "the good table stays");
+    // Export writes the 2020 format back.
+    let out = robot.dir.join("out.csv");
+    h.state_mut().calibration.csv_path = out.display().to_string();
+    h.step();
+    h.get_by_label("Export").click();
+    h.run_steps(2);
+    let back = omicam::calibrate::points::load(&out).expect("exported csv loads");
+    assert_eq!(back, h.state().calibration.points);
+}

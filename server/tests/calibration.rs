@@ -253,3 +253,64 @@ fn frame7_tape_marks_are_found_on_the_real_image() {
         assert!(nearest < 2.5, "mark at {:.1} px is {nearest:.1} px from every click", m.radius_px);
     }
 }
+
+/// A scene like `centre-still` whose mirror differs from the default config's: a different
+/// profile and the centre 3 px right, 2 px up of where the config says.
+fn miscalibrated_scene() -> omicam::world::Scene {
+    use omicam::world::Scene;
+    let mut spec = Scene::load("centre-still").expect("scene").spec;
+    spec.camera.profile = DewarpModel::ExpOffset { a: 2.4, b: 0.0125, c: -2.0 };
+    spec.camera.centre_px = [spec.camera.centre_px[0] + 3.0, spec.camera.centre_px[1] - 2.0];
+    Scene::from_spec(spec, "miscalibrated").expect("valid scene")
+}
+
+#[test]
+fn field_lines_at_a_known_pose_recover_the_mirror_and_its_centre() {
+    use omicam::calibrate::auto::{self, AutoConfig};
+    use omicam::config::Config;
+    use omicam::field::DistanceMap;
+    use omicam::vision::Vision;
+    use omicam::world::{Renderer, Scratch};
+    let scene = miscalibrated_scene();
+    let state = scene.state(0);
+    let (img, truth) = Renderer::new(&scene, 2).render(state, &mut Scratch::default());
+    let cfg = Config::default();
+    let out = Vision::new(&cfg).expect("vision").process(&img);
+    let line = cfg.vision.classes.iter().position(|c| c.name == "line").expect("line class");
+    let mask = &out.masks[line];
+    let acfg = AutoConfig {
+        start_px: cfg.vision.robot_mask_radius_px + 2.0,
+        end_px: cfg.vision.mirror_radius_px - 10.0,
+        ..AutoConfig::default()
+    };
+    let nominal = cfg.vision.mirror_centre_px;
+    let runs = auto::observe_runs(mask, nominal, &acfg);
+    let map = DistanceMap::build(&scene.field, 1.0, 100.0);
+    let start = std::time::Instant::now();
+    let r = auto::calibrate_lines(&runs, nominal, &cfg.vision.dewarp, state.pose, &map, &acfg).expect("fits");
+    let secs = start.elapsed().as_secs_f64();
+    let true_model = &truth.camera.profile;
+    let true_centre =
+        [truth.camera.centre_px[0] - f64::from(out.crop.x), truth.camera.centre_px[1] - f64::from(out.crop.y)];
+    let [lo, hi] = r.radius_range_px;
+    let max_err = |m: &DewarpModel| {
+        (0..=200)
+            .map(|i| lo + (hi - lo) * f64::from(i) / 200.0)
+            .map(|px| (m.distance_cm(px) - true_model.distance_cm(px)).abs())
+            .fold(0.0, f64::max)
+    };
+    let before = max_err(&cfg.vision.dewarp);
+    let after = max_err(&r.model);
+    let centre_err = (r.centre_px[0] - true_centre[0]).hypot(r.centre_px[1] - true_centre[1]);
+    eprintln!(
+        "line calibration: {} runs, {} inliers, RMS {:.3} cm, median {:.3} cm, {} grid evaluations, {} LM iterations, {secs:.2} s",
+        r.points, r.inliers, r.rms_cm, r.median_cm, r.grid_evaluations, r.iterations
+    );
+    eprintln!(
+        "  over {lo:.0}-{hi:.0} px: starting model off by up to {before:.2} cm, fitted by {after:.3} cm; centre {:?} (true {true_centre:?}), {centre_err:.2} px off",
+        r.centre_px
+    );
+    assert!(before > 5.0, "the starting config is really wrong ({before} cm)");
+    assert!(after < 1.0, "recovered within 1 cm over the radii where lines are seen: {after} cm");
+    assert!(centre_err < 1.0, "centre within a pixel: {centre_err} px");
+}

@@ -7,6 +7,7 @@
 //!
 //! [`DewarpModel`]: crate::vision::DewarpModel
 
+pub mod auto;
 pub mod fit;
 mod linalg;
 pub mod marks;

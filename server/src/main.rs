@@ -221,6 +221,21 @@ enum Command {
         #[arg(long, requires = "apply")]
         save: bool,
     },
+    /// Fit the mirror model and centre from the field lines seen with the robot at a known pose.
+    CalibrateLines {
+        /// Config to start from (mirror centre, model, line class); default: the built-in one.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// `synthetic:SCENE` (rendered at --pose) or `image:PATH` (field from localisation.field).
+        #[arg(long)]
+        source: String,
+        /// The robot's pose X,Y,HEADING (cm, cm, degrees).
+        #[arg(long, allow_hyphen_values = true)]
+        pose: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Convert a 2020 Omicam `omicam.ini` into this project's TOML config (printed to stdout).
     ImportIni {
         /// The INI file.
@@ -327,6 +342,10 @@ fn run(cli: Cli) -> Result<()> {
                 token: &token,
                 save,
             })
+        }
+        Command::CalibrateLines { config, source, pose, json } => {
+            let pose = cli::render::parse_pose(&pose)?;
+            cli::calibrate_lines::run(config.as_deref(), &source, pose, json)
         }
         Command::Serve { config, source, listen, fps, token } => serve(config, &source, listen, fps, token),
         Command::Config { addr, command, token, json } => {

@@ -344,3 +344,33 @@ fn fit_dewarp_applies_the_model_to_a_running_server_and_saves_it() {
     assert_eq!(saved.vision.dewarp, sent, "--save wrote it to the robot's file");
     std::fs::remove_dir_all(dir).expect("cleanup");
 }
+
+#[test]
+fn calibrate_lines_recovers_a_miscalibrated_mirror_from_a_rendered_scene() {
+    let dir = temp_dir("calibrate-lines");
+    // centre-still with a mirror the default config does not describe: other profile, centre
+    // moved 3 px right and 2 px up.
+    let scene = omicam::world::Scene::load("centre-still").expect("scene");
+    let mut spec = scene.spec.clone();
+    spec.name = "miscalibrated".into();
+    spec.camera.profile = omicam::vision::DewarpModel::ExpOffset { a: 2.4, b: 0.0125, c: -2.0 };
+    spec.camera.centre_px = [646.0, 359.0];
+    let path = dir.join("miscalibrated.toml");
+    std::fs::write(&path, toml::to_string(&spec).expect("scene as toml")).expect("write scene");
+    let source = format!("synthetic:{}", path.display());
+    let out = Command::new(BIN)
+        .args(["calibrate-lines", "--source", &source, "--pose", "20,-15,30", "--json"])
+        .output()
+        .expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert!(v["true_model_max_error_cm"].as_f64().unwrap() < 1.0, "{v}");
+    assert!(v["true_centre_error_px"].as_f64().unwrap() < 1.0, "{v}");
+    let off = v["centre_offset_px"].as_array().unwrap();
+    assert!((off[0].as_f64().unwrap() - 3.0).abs() < 1.0 && (off[1].as_f64().unwrap() + 2.0).abs() < 1.0, "{v}");
+    let out =
+        Command::new(BIN).args(["calibrate-lines", "--source", "webcam", "--pose", "0,0,0"]).output().expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("synthetic:SCENE or image:PATH"));
+    std::fs::remove_dir_all(dir).expect("cleanup");
+}

@@ -7,6 +7,7 @@
 //!
 //! [`DewarpModel`]: crate::vision::DewarpModel
 
+pub mod auto;
 pub mod circle;
 pub mod fit;
 mod linalg;

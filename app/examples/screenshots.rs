@@ -59,6 +59,48 @@ fn drag(h: &mut H, from: Pos2, to: Pos2) {
     h.step();
 }
 
+/// The calibration view on the rendered tape scene: marks detected along the tape, a fit, its
+/// plots and the dewarped preview.
+fn calibration(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+    let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new()))?;
+    app.start_demo_scene(&egui::Context::default(), Some("tape"))?;
+    let mut h: H =
+        Harness::builder().with_size([1440.0, 1180.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    wait(&mut h, "tape frames", |app| app.camera.frames_shown >= 10 && app.session.is_some())?;
+    h.state_mut().tab = Tab::Calibration;
+    h.run_steps(2);
+    // The tape's far end, from the scene's ground truth.
+    let scene = omicam::world::Scene::load("tape")?;
+    let tape = scene.spec.tape.clone().ok_or("the tape scene has no tape")?;
+    let cam = scene.spec.camera.clone();
+    let pose = scene.state(0).pose;
+    let (s, c) = tape.direction_deg.to_radians().sin_cos();
+    let end = tape.first_cm + tape.spacing_cm * (f64::from(tape.count) - 0.5);
+    let rel = pose.robot_from_field([tape.origin[0] + c * end, tape.origin[1] + s * end]);
+    let p = cam.project([rel[0], rel[1], 0.0]).ok_or("tape end out of view")?;
+    let crop = omicam::config::Config::default().vision.crop;
+    let far = [p[0] - f64::from(crop.x), p[1] - f64::from(crop.y)];
+    h.get_by_label("Detect along a ray").click();
+    h.run_steps(2);
+    let at = h.state().camera.crop_to_screen(far).ok_or("no image")?.0;
+    h.event(Event::PointerMoved(at));
+    h.step();
+    for pressed in [true, false] {
+        h.event(Event::PointerButton { pos: at, button: PointerButton::Primary, pressed, modifiers: Modifiers::NONE });
+    }
+    h.run_steps(2);
+    let n = h.state().calibration.proposals.len();
+    h.get_by_label(&format!("Accept {n} marks")).click();
+    h.run_steps(2);
+    h.state_mut().calibration.model = omicam::calibrate::ModelChoice::Kind(omicam::calibrate::ModelKind::ExpOffset);
+    h.get_by_label("Fit").click();
+    h.run_steps(4);
+    h.event(Event::PointerGone);
+    h.run_steps(2);
+    h.render()?.save(out.join("calibration.png"))?;
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../screenshots");
     std::fs::create_dir_all(&out)?;
@@ -101,6 +143,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     h.state_mut().config_view.filter = "vision".into();
     h.run_steps(3);
     h.render()?.save(out.join("config.png"))?;
-    println!("wrote {}/connect.png, camera.png, threshold.png and config.png", out.display());
+    calibration(&out)?;
+    println!("wrote {}/connect.png, camera.png, threshold.png, config.png and calibration.png", out.display());
     Ok(())
 }

@@ -98,8 +98,14 @@ impl OmicontrolApp {
     /// connects to it: the one-command demo. The server edits a fresh copy of the shipped config
     /// in a temporary directory, so saving, reloading and venue profiles work as on a robot.
     pub fn start_demo(&mut self, ctx: &egui::Context) -> std::io::Result<SocketAddr> {
-        let source =
-            omicam::source::open(&omicam::source::SourceSpec::Synthetic(None), None).map_err(std::io::Error::other)?;
+        self.start_demo_scene(ctx, None)
+    }
+
+    /// As [`OmicontrolApp::start_demo`], playing a built-in scene (e.g. `tape` to practise
+    /// mirror calibration) or a scene file; `None` is `match-like`.
+    pub fn start_demo_scene(&mut self, ctx: &egui::Context, scene: Option<&str>) -> std::io::Result<SocketAddr> {
+        let spec = omicam::source::SourceSpec::Synthetic(scene.map(String::from));
+        let source = omicam::source::open(&spec, None).map_err(std::io::Error::other)?;
         let dir = DemoDir::create()?;
         let path = dir.0.join("omicam.toml");
         let mut editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path.clone()))

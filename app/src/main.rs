@@ -12,6 +12,10 @@ struct Cli {
     /// Start an embedded omicam server with the synthetic camera and connect to it.
     #[arg(long)]
     demo: bool,
+    /// With --demo: the synthetic scene to play (`match-like`, `tape` to practise mirror
+    /// calibration, `centre-still`, `lap`, `kidnap`, or a scene TOML file).
+    #[arg(long, requires = "demo")]
+    scene: Option<String>,
     /// Connect to this robot at start (HOST or HOST:PORT).
     #[arg(long, conflicts_with = "demo")]
     connect: Option<String>,
@@ -44,7 +48,7 @@ fn run(cli: Cli) -> Result<()> {
         options,
         Box::new(move |cc| {
             if cli.demo {
-                app.start_demo(&cc.egui_ctx)?;
+                app.start_demo_scene(&cc.egui_ctx, cli.scene.as_deref())?;
             } else if let Some(addr) = cli.connect {
                 app.connect.set_address(&addr);
                 let addr = app.connect.address();

@@ -261,3 +261,46 @@ fn a_bad_csv_is_refused_by_line_and_the_table_kept() {
     let back = omicam::calibrate::points::load(&out).expect("exported csv loads");
     assert_eq!(back, h.state().calibration.points);
 }
+
+#[test]
+fn calibrating_from_field_lines_recovers_a_wrong_mirror_over_the_stream() {
+    // The robot on the centre spot; its mirror and centre are not what the config says.
+    let mut spec = Scene::load("centre-still").expect("scene").spec;
+    spec.camera.profile = DewarpModel::ExpOffset { a: 2.4, b: 0.0125, c: -2.0 };
+    spec.camera.centre_px = [spec.camera.centre_px[0] + 3.0, spec.camera.centre_px[1] - 2.0];
+    let scene = Scene::from_spec(spec.clone(), "miscalibrated").expect("scene");
+    let pose = scene.state(0).pose;
+    let dir = std::env::temp_dir().join(format!("omicontrol-calib-lines-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("omicam.toml");
+    std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("config written");
+    let editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path)).expect("editor");
+    let store = Arc::new(ConfigStore::with_editor(Config::default(), editor));
+    let source = Box::new(omicam::source::SyntheticCamera::from_scene(scene, Some(10.0)));
+    let server = EmbeddedServer::start_with(store.clone(), source, SocketAddr::from(([127, 0, 0, 1], 0)), "tok".into())
+        .expect("server");
+    let robot = Robot { server, store, dir };
+    let mut h = harness(&robot);
+    h.state_mut().calibration.line_pose = [pose.x_cm, pose.y_cm, pose.heading_deg];
+    h.get_by_label("Calibrate from lines").click();
+    h.step();
+    step_until(&mut h, "the line calibration", |app| app.calibration.line_result.is_some());
+    let r = h.state().calibration.line_result.clone().expect("a result").expect("it fits");
+    h.get_by_label("Apply line calibration").click();
+    h.step();
+    settle(&mut h);
+    let v = robot.store.get().vision.clone();
+    assert_eq!(v.dewarp, r.model, "the fitted model runs on the server");
+    let truth_centre = [spec.camera.centre_px[0] - 248.0, spec.camera.centre_px[1] - 6.0];
+    let centre_err = (v.mirror_centre_px[0] - truth_centre[0]).hypot(v.mirror_centre_px[1] - truth_centre[1]);
+    let err = max_error(&v.dewarp, &spec.camera.profile, r.radius_range_px);
+    let before = max_error(&Config::default().vision.dewarp, &spec.camera.profile, r.radius_range_px);
+    eprintln!(
+        "line calibration over the stream: {err:.3} cm worst over {:.0}-{:.0} px (config was {before:.2} cm off), centre {centre_err:.2} px off, RMS {:.3} cm",
+        r.radius_range_px[0], r.radius_range_px[1], r.rms_cm
+    );
+    assert!(before > 5.0, "the config started wrong");
+    assert!(err < 1.0, "within 1 cm of the true mirror where lines are seen: {err:.3} cm");
+    assert!(centre_err < 1.0, "centre within a pixel: {centre_err:.2} px");
+}

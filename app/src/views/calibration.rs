@@ -8,6 +8,7 @@
 
 use egui::{Color32, ColorImage, Pos2, RichText, Stroke, TextureHandle, TextureOptions, vec2};
 use egui_plot::{Legend, Line, LineStyle, Plot, Points};
+use omicam::calibrate::auto::{self, AutoConfig, AutoResult};
 use omicam::calibrate::marks::{self, Mark, MarkConfig, Polarity};
 use omicam::calibrate::{self, CalPoint, FitReport, ModelChoice, ModelKind, circle};
 use omicam::coords;
@@ -57,6 +58,11 @@ pub struct CalibrationView {
     pub dragged_centre: Option<[f64; 2]>,
     /// Show the dewarped preview.
     pub show_preview: bool,
+    /// The known pose for calibrating from field lines: x, y (cm), heading (deg).
+    pub line_pose: [f64; 3],
+    /// The last calibration from field lines, or why it failed.
+    pub line_result: Option<Result<AutoResult, String>>,
+    line_job: Option<std::sync::mpsc::Receiver<Result<AutoResult, String>>>,
     preview: Option<TextureHandle>,
     preview_of: Option<(u64, String)>,
 }
@@ -77,6 +83,9 @@ impl Default for CalibrationView {
             message: None,
             dragged_centre: None,
             show_preview: true,
+            line_pose: [0.0, 0.0, 0.0],
+            line_result: None,
+            line_job: None,
             preview: None,
             preview_of: None,
         }
@@ -305,6 +314,105 @@ impl CalibrationView {
             ui.separator();
             self.preview_ui(ui, &report.dewarp.clone(), centre, scale, pixels, frame_number);
         }
+        ui.separator();
+        self.lines_ui(ui, session, pixels, scale);
+    }
+
+    /// Whether a calibration from field lines is running.
+    pub fn line_job_running(&self) -> bool {
+        self.line_job.is_some()
+    }
+
+    fn lines_ui(&mut self, ui: &mut egui::Ui, session: &mut Session, pixels: &RgbImage, scale: f64) {
+        ui.label(RichText::new("From field lines").strong());
+        ui.label(
+            RichText::new("Stand the robot at a known pose with only field lines in view; the mirror model and centre are fitted so the line pixels fall on the field's lines.")
+                .weak()
+                .small(),
+        );
+        ui.horizontal(|ui| {
+            for (i, name) in ["x", "y", "heading"].iter().enumerate() {
+                let l = ui.label(*name);
+                let suffix = if i == 2 { "°" } else { " cm" };
+                ui.add(egui::DragValue::new(&mut self.line_pose[i]).speed(1.0).suffix(suffix)).labelled_by(l.id);
+            }
+        });
+        if let Some(rx) = &self.line_job {
+            match rx.try_recv() {
+                Ok(r) => {
+                    self.line_result = Some(r);
+                    self.line_job = None;
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => {
+                    ui.horizontal(|ui| {
+                        ui.spinner();
+                        ui.label("fitting…");
+                    });
+                    ui.ctx().request_repaint();
+                    return;
+                }
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    self.line_result = Some(Err("the calibration stopped unexpectedly".into()));
+                    self.line_job = None;
+                }
+            }
+        }
+        if ui.add_enabled(pixels.width > 0, egui::Button::new("Calibrate from lines")).clicked() {
+            let (tx, rx) = std::sync::mpsc::channel();
+            let cfg = session.config().clone();
+            let pixels = pixels.clone();
+            let pose = omicam::coords::Pose {
+                x_cm: self.line_pose[0],
+                y_cm: self.line_pose[1],
+                heading_deg: self.line_pose[2],
+            };
+            // Seconds of work: off the UI thread.
+            std::thread::spawn(move || {
+                let _ = tx.send(calibrate_from_lines(cfg, &pixels, scale, pose));
+            });
+            self.line_job = Some(rx);
+        }
+        let Some(result) = &self.line_result else { return };
+        match result {
+            Err(e) => {
+                ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+            }
+            Ok(r) => {
+                ui.label(
+                    RichText::new(format!(
+                        "{} of {} line crossings within 3 cm of a line; RMS {:.2} cm, median {:.2} cm",
+                        r.inliers, r.points, r.rms_cm, r.median_cm
+                    ))
+                    .monospace(),
+                );
+                ui.label(format!(
+                    "centre ({:.1}, {:.1}) px ({:+.1}, {:+.1}); lines seen {:.0}-{:.0} px: the model holds there only",
+                    r.centre_px[0],
+                    r.centre_px[1],
+                    r.centre_offset_px[0],
+                    r.centre_offset_px[1],
+                    r.radius_range_px[0],
+                    r.radius_range_px[1]
+                ));
+                let r = r.clone();
+                if ui.button("Apply line calibration").clicked() {
+                    let edits = vec![
+                        ("vision.dewarp".to_string(), calibrate::snippet::inline_table(&r.model)),
+                        (
+                            "vision.mirror_centre_px".to_string(),
+                            format!("[{:.2}, {:.2}]", r.centre_px[0], r.centre_px[1]),
+                        ),
+                    ];
+                    self.message = Some(match session.edit("calibration from lines", edits, None) {
+                        Ok(()) => (false, "line calibration applied; Save keeps it".into()),
+                        Err(p) => (
+                            true,
+                            p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "),
+                        ),
+                    });
+                }
+            }
+        }
     }
 
     fn table_ui(&mut self, ui: &mut egui::Ui) {
@@ -491,6 +599,36 @@ impl CalibrationView {
         }
         painter.circle_filled(rect.center(), 3.0, Color32::from_rgb(255, 80, 200));
     }
+}
+
+/// Calibrates the mirror from the field lines in `pixels` (the streamed crop, `scale` times the
+/// crop's size) seen from `pose`, with the running config's classes, mirror and field.
+pub fn calibrate_from_lines(
+    mut cfg: omicam::config::Config,
+    pixels: &RgbImage,
+    scale: f64,
+    pose: omicam::coords::Pose,
+) -> Result<AutoResult, String> {
+    if (scale - 1.0).abs() > 1e-6 {
+        return Err("set the stream scale to 1 (full resolution) to calibrate from lines".into());
+    }
+    // The streamed image is already cropped and flipped: process it whole.
+    cfg.vision.crop = omicam::frame::CropRect { x: 0, y: 0, width: pixels.width, height: pixels.height };
+    cfg.vision.flip_horizontal = false;
+    cfg.vision.flip_vertical = false;
+    let field = omicam::field::FieldModel::preset_or_file(&cfg.localisation.field)
+        .map_err(|e| format!("localisation.field `{}`: {e}", cfg.localisation.field))?;
+    let out = omicam::vision::Vision::new(&cfg).map_err(|e| e.to_string())?.process(pixels);
+    let line = cfg.vision.classes.iter().position(|c| c.name == "line").ok_or("the config has no `line` class")?;
+    let acfg = AutoConfig {
+        start_px: cfg.vision.robot_mask_radius_px + 2.0,
+        end_px: cfg.vision.mirror_radius_px - 10.0,
+        ..AutoConfig::default()
+    };
+    let nominal = cfg.vision.mirror_centre_px;
+    let runs = auto::observe_runs(&out.masks[line], nominal, &acfg);
+    let map = omicam::field::DistanceMap::build(&field, 1.0, 100.0);
+    auto::calibrate_lines(&runs, nominal, &cfg.vision.dewarp, pose, &map, &acfg).map_err(|e| e.to_string())
 }
 
 /// The floor around the robot as `model` maps it: [`PREVIEW_CM`] cm square at 1 cm per pixel,

@@ -39,6 +39,10 @@ pub struct OmicontrolApp {
     server_error: Option<String>,
     leave: Option<Leave>,
     leave_after_save: Option<Leave>,
+    /// The hovered pixel's raw colour: the request in flight, and the last answer.
+    hover_request: Option<(u64, [u32; 2])>,
+    /// The robot's raw colour of a hovered pixel, `(pixel, colour)`.
+    pub hover_raw: Option<([u32; 2], [u8; 3])>,
     allow_close: bool,
     embedded: Option<EmbeddedServer>,
     demo_dir: Option<DemoDir>,
@@ -88,6 +92,8 @@ impl OmicontrolApp {
             server_error: None,
             leave: None,
             leave_after_save: None,
+            hover_request: None,
+            hover_raw: None,
             allow_close: false,
             embedded: None,
             demo_dir: None,
@@ -512,7 +518,7 @@ impl OmicontrolApp {
                     Tab::Thresholds => {
                         self.threshold.ui(ui, s);
                         ui.separator();
-                        hover_ui(ui, self.camera.hovered);
+                        hover_ui(ui, self.camera.hovered, self.hover_raw);
                         ui.label(
                             RichText::new(
                                 "Shift-click: add colour · Alt-click: remove colour · drag: fit a box · \
@@ -558,10 +564,53 @@ impl OmicontrolApp {
                     }
                 }
                 Some(other) => {
-                    let pixels = self.camera.pixels().clone();
-                    self.threshold.apply_sample(s, &other, &pixels);
+                    // The robot's own pixels, not the JPEG's: ask, and apply when they arrive.
+                    let tag = ThresholdEditor::rect_of(&other, scale)
+                        .and_then(|rect| self.connection.as_ref().and_then(|c| s.request_pixels(c, rect)));
+                    match tag {
+                        Some(tag) => self.threshold.waiting = Some((tag, other)),
+                        None => {
+                            let pixels = self.camera.pixels().clone();
+                            self.threshold.apply_sample(s, &other, &pixels);
+                        }
+                    }
                 }
                 None => {}
+            }
+            // The hovered pixel's raw colour, one request at a time.
+            if let Some((tag, px)) = self.hover_request
+                && let Some(reply) = s.take_pixels(tag)
+            {
+                self.hover_request = None;
+                if let Ok(p) = reply
+                    && p.rgb.len() >= 3
+                {
+                    self.hover_raw = Some((px, [p.rgb[0], p.rgb[1], p.rgb[2]]));
+                }
+            }
+            if let Some((px, _)) = self.camera.hovered
+                && self.hover_request.is_none()
+                && self.hover_raw.is_none_or(|(p, _)| p != px)
+                && let Some(rect) = ThresholdEditor::rect_of(&Sample::Add(px), scale)
+                && let Some(conn) = self.connection.as_ref()
+            {
+                self.hover_request = s.request_pixels(conn, rect).map(|t| (t, px));
+            }
+            if let Some((tag, sample)) = self.threshold.waiting.clone()
+                && let Some(reply) = s.take_pixels(tag)
+            {
+                self.threshold.waiting = None;
+                match reply {
+                    Ok(p) => {
+                        let colours: Vec<[u8; 3]> = p.rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                        self.threshold.apply_colours(s, &sample, &colours, true);
+                    }
+                    Err(e) => {
+                        tracing::warn!("no raw pixels from the robot ({e}); sampling the JPEG");
+                        let pixels = self.camera.pixels().clone();
+                        self.threshold.apply_sample(s, &sample, &pixels);
+                    }
+                }
             }
             if self.tab == Tab::Calibration {
                 let painter = ui.painter().clone();
@@ -607,14 +656,19 @@ fn notice_ui(ui: &mut egui::Ui, notice: Option<&Notice>) {
     }
 }
 
-fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>) {
+fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>, raw: Option<([u32; 2], [u8; 3])>) {
     ui.label(RichText::new("Pixel under the pointer").strong());
     match hovered {
-        Some(([x, y], rgb)) => {
+        Some(([x, y], jpeg)) => {
+            // The robot's own colour once it answered for this pixel; the JPEG's until then.
+            let (rgb, from) = match raw {
+                Some((p, c)) if p == [x, y] => (c, "raw"),
+                _ => (jpeg, "JPEG"),
+            };
             ui.horizontal(|ui| {
                 let (r, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
                 ui.painter().rect_filled(r, 2.0, Color32::from_rgb(rgb[0], rgb[1], rgb[2]));
-                ui.label(format!("({x}, {y})"));
+                ui.label(format!("({x}, {y}) {from}"));
             });
             ui.label(RichText::new(sampling::describe(rgb)).monospace());
         }

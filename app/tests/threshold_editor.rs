@@ -124,6 +124,23 @@ fn drag(h: &mut Harness<'_, OmicontrolApp>, from: Pos2, to: Pos2) {
     h.step();
 }
 
+/// The robot's raw pixel at `px` of its newest frame, asked for over a socket of our own.
+fn raw_pixel(robot: &Robot, px: [u32; 2]) -> [u8; 3] {
+    use omicam_protocol::pb::{self, envelope::Body};
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let mut c =
+            omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(3))
+                .await
+                .expect("connects");
+        let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
+        match c.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0 })).await.expect("reply") {
+            Body::Pixels(p) => [p.rgb[0], p.rgb[1], p.rgb[2]],
+            other => panic!("expected Pixels, got {other:?}"),
+        }
+    })
+}
+
 /// A pixel of the frame on screen whose colour `blue_goal` does not take in, away from the edges.
 fn pixel_outside(app: &OmicontrolApp, class: &str) -> ([u32; 2], [u8; 3]) {
     let session = app.session.as_ref().expect("a session");
@@ -162,11 +179,19 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
     assert!(server_max < before_max, "H max went down on the server: {before_max} -> {server_max}");
     assert_eq!(h.state().session.as_ref().unwrap().history.undo_len(), 1, "a drag is one undo step");
 
-    // Shift-click a pixel outside the class: the server's class now takes its colour in.
-    let (px, colour) = pixel_outside(h.state(), "blue_goal");
+    // Pause, so the frame on screen is the one the robot holds; then shift-click a pixel
+    // outside the class: the server's class takes in that pixel's raw colour (not the JPEG's).
+    h.get_by_label("Pause").click();
+    step_until(&mut h, "paused", |app| app.session.as_ref().is_some_and(|s| s.paused));
+    std::thread::sleep(Duration::from_millis(300));
+    h.run_steps(3);
+    let (px, _) = pixel_outside(h.state(), "blue_goal");
     let pos = h.state().camera.screen_pos(px).unwrap();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
+    let (colour, raw) = h.state().threshold.last_colour.expect("a sampled colour");
+    assert!(raw, "sampled from the robot's raw pixels");
+    assert_eq!(colour, raw_pixel(&robot, px), "the colour is the robot's own pixel");
     let grown = robot.config().vision.classes[2].def();
     assert!(grown.contains(colour), "the server's blue_goal takes in {colour:?} from pixel {px:?}");
     let after_click = robot.value(key);
@@ -221,7 +246,9 @@ fn a_dragged_region_fits_a_box_that_the_server_takes() {
     let a = h.state().camera.screen_pos(px).unwrap();
     let b = h.state().camera.screen_pos([px[0] + 6, px[1] + 6]).unwrap();
     drag(&mut h, a, b);
+    settle(&mut h);
     let region = h.state().threshold.region.clone().expect("a region was selected");
+    assert!(region.raw, "the region's colours are the robot's raw pixels");
     assert_eq!(region.rect[0], px[0], "{:?}", region.rect);
     assert!(!region.colours.is_empty());
     assert!(h.query_by_label_contains("colours").is_some(), "the region's summary is shown");
@@ -303,9 +330,7 @@ fn without_the_token_the_editor_is_watch_only_and_the_server_unchanged() {
     let (px, _) = pixel_outside(h.state(), "ball");
     let pos = h.state().camera.screen_pos(px).unwrap();
     click_at(&mut h, pos, Modifiers::SHIFT);
-    for _ in 0..10 {
-        h.step();
-    }
+    step_until(&mut h, "the refusal", |app| app.threshold.problem.is_some());
     let problem = h.state().threshold.problem.clone().unwrap_or_default();
     assert!(problem.contains("token"), "{problem}");
     assert_eq!(robot.value("vision.classes[ball].boxes"), original);

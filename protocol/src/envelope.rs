@@ -27,6 +27,8 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::LoadProfile(_)) => "LoadProfile",
         Some(Body::DiffProfiles(_)) => "DiffProfiles",
         Some(Body::ProfileDiff(_)) => "ProfileDiff",
+        Some(Body::GetPixels(_)) => "GetPixels",
+        Some(Body::Pixels(_)) => "Pixels",
         Some(Body::Odometry(_)) => "Odometry",
         Some(Body::SetPose(_)) => "SetPose",
     }

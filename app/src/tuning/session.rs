@@ -58,6 +58,7 @@ enum Pending {
     SaveProfile(String),
     LoadProfile(String),
     Diff(String, String),
+    Pixels,
 }
 
 /// The config session with one robot.
@@ -86,6 +87,7 @@ pub struct Session {
     set_in_flight: bool,
     awaiting_frame: Option<(u64, Instant)>,
     pending: HashMap<u64, Pending>,
+    pixels: HashMap<u64, Result<pb::Pixels, String>>,
 }
 
 /// Values of optional keys the config may omit, so undoing their first edit restores them.
@@ -127,6 +129,7 @@ impl Session {
             set_in_flight: false,
             awaiting_frame: None,
             pending: HashMap::new(),
+            pixels: HashMap::new(),
         })
     }
 
@@ -289,6 +292,19 @@ impl Session {
         );
     }
 
+    /// Asks for the raw pixels of `rect` (crop pixels) of the newest processed frame; the reply
+    /// comes from [`Session::take_pixels`] with the returned tag.
+    pub fn request_pixels(&mut self, conn: &Connection, rect: pb::Rect) -> Option<u64> {
+        let tag = conn.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0 }))?;
+        self.pending.insert(tag, Pending::Pixels);
+        Some(tag)
+    }
+
+    /// The raw pixels asked for with `tag`, once they arrived (or why they did not).
+    pub fn take_pixels(&mut self, tag: u64) -> Option<Result<pb::Pixels, String>> {
+        self.pixels.remove(&tag)
+    }
+
     /// Sends queued edits if none are in flight.
     pub fn flush(&mut self, conn: &Connection) {
         if self.set_in_flight || self.queued.is_empty() {
@@ -324,7 +340,7 @@ impl Session {
         let mut rest = Vec::new();
         for r in replies {
             match self.pending.remove(&r.tag) {
-                Some(p) => self.handle_one(conn, p, r.body),
+                Some(p) => self.handle_one(conn, r.tag, p, r.body),
                 None => rest.push(r),
             }
         }
@@ -332,7 +348,16 @@ impl Session {
         rest
     }
 
-    fn handle_one(&mut self, conn: &Connection, what: Pending, body: Body) {
+    fn handle_one(&mut self, conn: &Connection, tag: u64, what: Pending, body: Body) {
+        if matches!(what, Pending::Pixels) {
+            let result = match body {
+                Body::Pixels(p) => Ok(p),
+                Body::Error(e) => Err(e.message),
+                other => Err(format!("unexpected reply {other:?}")),
+            };
+            self.pixels.insert(tag, result);
+            return;
+        }
         if let Body::Error(e) = &body {
             let fields = e.fields.iter().map(|f| (f.field.clone(), f.reason.clone())).collect();
             let what_failed = match &what {
@@ -345,6 +370,7 @@ impl Session {
                 Pending::ListProfiles | Pending::Diff(..) => "Profiles",
                 Pending::SaveProfile(_) => "Saving the profile failed",
                 Pending::LoadProfile(_) => "Loading the profile was refused",
+                Pending::Pixels => "Pixels",
             };
             self.notice = Some(Notice::refused(format!("{what_failed}: {}", e.message), fields));
             if matches!(what, Pending::Set(_)) {

@@ -40,6 +40,8 @@ pub struct CalibrationView {
     pub step_cm: f64,
     /// What a click does.
     pub tool: Tool,
+    /// White strips on carpet, or dark marks on white tape (the 2020 team's).
+    pub polarity: Polarity,
     /// Marks proposed by detection, for the user to accept.
     pub proposals: Vec<Mark>,
     /// Where the detection ray ended (crop pixels).
@@ -74,6 +76,7 @@ impl Default for CalibrationView {
             first_cm: 5.0,
             step_cm: 5.0,
             tool: Tool::default(),
+            polarity: Polarity::Bright,
             proposals: Vec::new(),
             ray_end: None,
             model: ModelChoice::Kind(ModelKind::Poly(5)),
@@ -132,7 +135,7 @@ impl CalibrationView {
                 let cfg = MarkConfig {
                     start_px: (v.robot_mask_radius_px + 2.0) * scale,
                     end_px: end * scale,
-                    polarity: Polarity::Bright,
+                    polarity: self.polarity,
                     ..MarkConfig::default()
                 };
                 let found =
@@ -261,6 +264,12 @@ impl CalibrationView {
             .weak()
             .small(),
         );
+        if self.tool == Tool::DetectAlongRay {
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut self.polarity, Polarity::Bright, "white strips");
+                ui.radio_value(&mut self.polarity, Polarity::Dark, "dark marks on white tape");
+            });
+        }
         ui.horizontal(|ui| {
             let l = ui.label("first");
             ui.add(egui::DragValue::new(&mut self.first_cm).range(0.0..=500.0).suffix(" cm").speed(0.5))

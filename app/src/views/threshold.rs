@@ -39,6 +39,8 @@ pub struct RegionFit {
     pub rect: [u32; 4],
     /// Its colours (subsampled to at most [`MAX_REGION_COLOURS`]).
     pub colours: Vec<[u8; 3]>,
+    /// Whether they are the robot's raw pixels (else the JPEG's).
+    pub raw: bool,
 }
 
 /// Most colours kept from a region; a regular subsample beyond that keeps fitting instant.
@@ -56,6 +58,11 @@ pub struct ThresholdEditor {
     pub region: Option<RegionFit>,
     /// Why the last edit was refused, if it was.
     pub problem: Option<String>,
+    /// The last colour added or removed by a click, and whether it was the robot's raw pixel
+    /// (else the JPEG's).
+    pub last_colour: Option<([u8; 3], bool)>,
+    /// A sampling gesture waiting for the robot's raw pixels: `(tag, gesture)`.
+    pub waiting: Option<(u64, Sample)>,
     next_gesture: u64,
     drag_gesture: Option<u64>,
 }
@@ -68,6 +75,8 @@ impl Default for ThresholdEditor {
             percentile: 95.0,
             region: None,
             problem: None,
+            last_colour: None,
+            waiting: None,
             next_gesture: 1,
             drag_gesture: None,
         }
@@ -136,13 +145,45 @@ impl ThresholdEditor {
             .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
     }
 
-    /// Acts on a sampling gesture from the camera view, reading colours from `pixels`.
+    /// The crop rectangle a gesture needs the colours of (`scale`: image pixels per crop pixel).
+    pub fn rect_of(sample: &Sample, scale: f64) -> Option<omicam_protocol::pb::Rect> {
+        let c = |v: u32| (f64::from(v) / scale).floor() as u32;
+        let e = |v: u32| (f64::from(v) / scale).ceil() as u32;
+        match *sample {
+            Sample::Add([x, y]) | Sample::Remove([x, y]) => {
+                Some(omicam_protocol::pb::Rect { x: c(x), y: c(y), width: 1, height: 1 })
+            }
+            Sample::Region([x0, y0, x1, y1]) => Some(omicam_protocol::pb::Rect {
+                x: c(x0),
+                y: c(y0),
+                width: (e(x1) - c(x0)).max(1),
+                height: (e(y1) - c(y0)).max(1),
+            }),
+            _ => None,
+        }
+    }
+
+    /// Acts on a sampling gesture with colours read from the JPEG `pixels` on screen (when the
+    /// robot cannot send raw ones).
     pub fn apply_sample(&mut self, session: &mut Session, sample: &Sample, pixels: &RgbImage) {
+        let colours = match *sample {
+            Sample::Add([x, y]) | Sample::Remove([x, y]) if x < pixels.width && y < pixels.height => {
+                vec![pixels.pixel(x, y)]
+            }
+            Sample::Region(rect) => region_colours(pixels, rect).colours,
+            _ => return,
+        };
+        self.apply_colours(session, sample, &colours, false);
+    }
+
+    /// Acts on a sampling gesture with its colours; `raw` says they are the robot's own pixels.
+    pub fn apply_colours(&mut self, session: &mut Session, sample: &Sample, colours: &[[u8; 3]], raw: bool) {
         let Some(class) = self.selected(session).cloned() else { return };
+        let Some(&first) = colours.first() else { return };
         let space = class.space;
         match *sample {
-            Sample::Add([x, y]) if x < pixels.width && y < pixels.height => {
-                let v = space.from_rgb(pixels.pixel(x, y));
+            Sample::Add([x, y]) => {
+                let v = space.from_rgb(first);
                 let mut boxes = class.boxes.clone();
                 match boxes.get_mut(self.target_box) {
                     Some(b) => *b = extend_box(b, space, v),
@@ -151,15 +192,17 @@ impl ThresholdEditor {
                         self.target_box = boxes.len() - 1;
                     }
                 }
+                self.last_colour = Some((first, raw));
                 self.set_list(session, &format!("add colour at ({x}, {y})"), BoxList::Include, &boxes, None);
             }
-            Sample::Remove([x, y]) if x < pixels.width && y < pixels.height => {
-                let v = space.from_rgb(pixels.pixel(x, y));
+            Sample::Remove([x, y]) => {
+                let v = space.from_rgb(first);
                 let mut exclude = class.exclude.clone();
                 exclude.push(box_around(space, v, default_margin(space)));
+                self.last_colour = Some((first, raw));
                 self.set_list(session, &format!("remove colour at ({x}, {y})"), BoxList::Exclude, &exclude, None);
             }
-            Sample::Region(rect) => self.region = Some(region_colours(pixels, rect)),
+            Sample::Region(rect) => self.region = Some(RegionFit { rect, colours: colours.to_vec(), raw }),
             _ => {}
         }
     }
@@ -321,7 +364,8 @@ impl ThresholdEditor {
         };
         let space = class.space;
         let [x0, y0, x1, y1] = region.rect;
-        ui.label(format!("{}x{} px at ({x0}, {y0}), {} colours", x1 - x0, y1 - y0, region.colours.len()));
+        let from = if region.raw { "the robot's raw pixels" } else { "the JPEG (the robot sent no raw pixels)" };
+        ui.label(format!("{}x{} px at ({x0}, {y0}), {} colours from {from}", x1 - x0, y1 - y0, region.colours.len()));
         ui.add(egui::Slider::new(&mut self.percentile, 50.0..=100.0).text("percentile %"));
         let Some(fitted) = fit_box(&region.colours, space, self.percentile) else { return };
         ui.label(RichText::new(format!("fitted: {}", swatch_text(space, &fitted))).monospace());
@@ -389,7 +433,7 @@ pub fn region_colours(pixels: &RgbImage, rect: [u32; 4]) -> RegionFit {
             colours.push(pixels.pixel(x, y));
         }
     }
-    RegionFit { rect, colours }
+    RegionFit { rect, colours, raw: false }
 }
 
 #[cfg(test)]

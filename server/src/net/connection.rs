@@ -203,6 +203,7 @@ pub async fn serve_client(
                 }
                 let reply = match env.body {
                     Some(Body::GetConfig(g)) => get_config(&handle, &g.key),
+                    Some(Body::GetPixels(g)) => get_pixels(&handle, &g),
                     Some(Body::SetConfig(s)) => {
                         let edits: Vec<(String, String)> = s.edits.into_iter().map(|e| (e.key, e.value_toml)).collect();
                         edit_config(&handle, move |e| e.set(&edits).map(Some)).await
@@ -342,6 +343,16 @@ fn get_config(core: &CoreHandle, key: &str) -> Body {
             Err(p) => invalid("GetConfig refused", vec![p]),
         }
     })
+}
+
+fn get_pixels(core: &CoreHandle, g: &pb::GetPixels) -> Body {
+    let Some(frame) = core.frames.borrow().clone() else {
+        return error_body(pb::ErrorCode::BadRequest, "no frame has been processed yet".into());
+    };
+    match super::pixels::pixels_of(&frame.vision.view, frame.frame_number, g.rect.as_ref(), g.max_pixels) {
+        Ok(p) => Body::Pixels(p),
+        Err(problems) => invalid("GetPixels refused", problems),
+    }
 }
 
 /// Runs an editor operation; a changed config is acknowledged with the first frame that used it.

@@ -3,6 +3,7 @@
 
 mod connection;
 mod encode;
+mod pixels;
 mod server;
 
 pub use connection::ConnectionError;

@@ -1,0 +1,72 @@
+//! Raw pixels for colour sampling (`GetPixels`) over a real socket: exactly the processed crop,
+//! not the JPEG the stream carries.
+
+use std::net::SocketAddr;
+
+use omicam::config::Config;
+use omicam::jpeg::default_codec;
+use omicam::net::EmbeddedServer;
+use omicam::source::{SourceSpec, decode_image_file, open};
+use omicam::world::{Renderer, Scene, Scratch};
+use omicam_protocol::pb::{self, envelope::Body};
+use omicron_e2e::connect;
+
+/// Serves one image file (a rendered `match-like` frame saved as a q95 JPEG); returns the
+/// server and the image as the server decodes it.
+fn serve_image(tag: &str) -> (EmbeddedServer, omicam::frame::RgbImage, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("omicron-pixels-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let scene = Scene::load("match-like").expect("scene");
+    let (img, _) = Renderer::new(&scene, 1).render(scene.state(10), &mut Scratch::default());
+    let path = dir.join("frame.jpg");
+    std::fs::write(&path, default_codec().encode(&img, 95).expect("encodes")).expect("written");
+    let source = open(&SourceSpec::Image(path.clone()), Some(20.0)).expect("image source");
+    let server =
+        EmbeddedServer::start(Config::default(), source, SocketAddr::from(([127, 0, 0, 1], 0))).expect("server");
+    (server, decode_image_file(&path).expect("decodes"), dir)
+}
+
+async fn get(client: &mut omicam::client::Client, rect: Option<pb::Rect>, max: u32) -> Body {
+    client.request(Body::GetPixels(pb::GetPixels { rect, max_pixels: max })).await.expect("a reply")
+}
+
+#[tokio::test]
+async fn raw_pixels_are_the_processed_crop_exactly_and_differ_from_the_stream() {
+    let (server, source, dir) = serve_image("exact");
+    let crop = Config::default().vision.crop;
+    let mut client = connect(server.addr()).await; // no token: sampling only reads
+    let frame = client.next_frame().await.expect("a frame");
+    let rect = pb::Rect { x: 300, y: 80, width: 120, height: 90 };
+    let Body::Pixels(p) = get(&mut client, Some(rect), 0).await else { panic!("expected Pixels") };
+    assert_eq!((p.columns, p.rows, p.step), (120, 90, 1));
+    assert!(p.frame_number >= 1);
+    let mut differs = 0usize;
+    let jpeg = default_codec().decode(&frame.jpeg).expect("stream JPEG decodes");
+    let mut worst = 0u8;
+    for row in 0..90u32 {
+        for col in 0..120u32 {
+            let i = ((row * 120 + col) * 3) as usize;
+            let got = [p.rgb[i], p.rgb[i + 1], p.rgb[i + 2]];
+            let want = source.pixel(crop.x + rect.x + col, crop.y + rect.y + row);
+            assert_eq!(got, want, "pixel ({}, {}) of the crop", rect.x + col, rect.y + row);
+            let streamed = jpeg.pixel(rect.x + col, rect.y + row);
+            let d = (0..3).map(|c| got[c].abs_diff(streamed[c])).max().unwrap_or(0);
+            worst = worst.max(d);
+            differs += usize::from(d > 0);
+        }
+    }
+    eprintln!("the q{} stream differs from the raw pixels on {differs} of 10800, by up to {worst} levels", 60);
+    assert!(differs > 0, "the raw pixels are not the stream's JPEG");
+    // A large rectangle is subsampled to the cap; bad ones are refused by field.
+    let Body::Pixels(big) = get(&mut client, Some(pb::Rect { x: 0, y: 0, width: 791, height: 711 }), 1000).await else {
+        panic!("expected Pixels")
+    };
+    assert!(big.columns * big.rows <= 1000 && big.step > 1, "{}x{} step {}", big.columns, big.rows, big.step);
+    assert_eq!(big.rgb.len() as u32, big.columns * big.rows * 3);
+    for rect in [None, Some(pb::Rect { x: 900, y: 0, width: 5, height: 5 })] {
+        let Body::Error(e) = get(&mut client, rect, 0).await else { panic!("expected a refusal") };
+        assert_eq!(e.fields.first().map(|f| f.field.as_str()), Some("rect"), "{e:?}");
+    }
+    drop(server);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -41,6 +41,7 @@ pub struct OmicontrolApp {
     leave_after_save: Option<Leave>,
     /// The hovered pixel's raw colour: the request in flight, and the last answer.
     hover_request: Option<(u64, [u32; 2])>,
+    discard: Option<Discard>,
     /// The robot's raw colour of a hovered pixel, `(pixel, colour)`.
     pub hover_raw: Option<([u32; 2], [u8; 3])>,
     allow_close: bool,
@@ -93,6 +94,7 @@ impl OmicontrolApp {
             leave: None,
             leave_after_save: None,
             hover_request: None,
+            discard: None,
             hover_raw: None,
             allow_close: false,
             embedded: None,
@@ -322,7 +324,7 @@ impl OmicontrolApp {
             s.save(conn);
         }
         if reload {
-            s.reload(conn);
+            self.discard = Some(Discard::Reload);
         }
     }
 
@@ -375,6 +377,7 @@ impl OmicontrolApp {
         let welcome = conn.welcome().unwrap_or_default();
         let link = conn.link_stats();
         let mut leave = false;
+        let mut discard = None;
         let mut stream_changed = false;
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
@@ -441,14 +444,14 @@ impl OmicontrolApp {
                         .on_hover_text("Reload the robot's file (Ctrl+R)")
                         .clicked()
                     {
-                        s.reload(conn);
+                        discard = Some(Discard::Reload);
                     }
                     if ui
                         .add_enabled(s.can_control && s.dirty, egui::Button::new("Revert"))
                         .on_hover_text("Drop unsaved changes")
                         .clicked()
                     {
-                        s.revert(conn);
+                        discard = Some(Discard::Revert);
                     }
                     ui.separator();
                 }
@@ -568,7 +571,7 @@ impl OmicontrolApp {
                     let tag = ThresholdEditor::rect_of(&other, scale)
                         .and_then(|rect| self.connection.as_ref().and_then(|c| s.request_pixels(c, rect)));
                     match tag {
-                        Some(tag) => self.threshold.waiting = Some((tag, other)),
+                        Some(tag) => self.threshold.waiting.push((tag, other)),
                         None => {
                             let pixels = self.camera.pixels().clone();
                             self.threshold.apply_sample(s, &other, &pixels);
@@ -596,10 +599,10 @@ impl OmicontrolApp {
             {
                 self.hover_request = s.request_pixels(conn, rect).map(|t| (t, px));
             }
-            if let Some((tag, sample)) = self.threshold.waiting.clone()
-                && let Some(reply) = s.take_pixels(tag)
-            {
-                self.threshold.waiting = None;
+            // Apply sampled colours in click order, each as its pixels arrive.
+            while let Some((tag, sample)) = self.threshold.waiting.first().cloned() {
+                let Some(reply) = s.take_pixels(tag) else { break };
+                self.threshold.waiting.remove(0);
                 match reply {
                     Ok(p) => {
                         let colours: Vec<[u8; 3]> = p.rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
@@ -623,7 +626,58 @@ impl OmicontrolApp {
         if leave {
             self.request_leave(&ctx, Leave::Disconnect);
         }
+        if discard.is_some() {
+            self.discard = discard;
+        }
+        self.discard_dialog(&ctx);
     }
+
+    /// Reload and Revert drop unsaved edits: at once if there are none, else once confirmed.
+    fn discard_dialog(&mut self, ctx: &egui::Context) {
+        let Some(what) = self.discard else { return };
+        let (Some(conn), Some(s)) = (&self.connection, &mut self.session) else { return };
+        let run = |s: &mut Session| match what {
+            Discard::Reload => s.reload(conn),
+            Discard::Revert => s.revert(conn),
+        };
+        if !s.dirty && !s.busy() {
+            run(s);
+            self.discard = None;
+            return;
+        }
+        let (title, verb) = match what {
+            Discard::Reload => ("Reload the robot's file?", "Reload"),
+            Discard::Revert => ("Drop the unsaved changes?", "Revert"),
+        };
+        let mut choice = None;
+        egui::Modal::new(egui::Id::unique("discard")).show(ctx, |ui| {
+            ui.heading(title);
+            ui.label("The robot is running edits that are not saved; they will be lost.");
+            ui.horizontal(|ui| {
+                if ui.button(verb).clicked() {
+                    choice = Some(true);
+                }
+                if ui.button("Cancel").clicked() {
+                    choice = Some(false);
+                }
+            });
+        });
+        match choice {
+            Some(true) => {
+                run(s);
+                self.discard = None;
+            }
+            Some(false) => self.discard = None,
+            None => {}
+        }
+    }
+}
+
+/// An action that drops unsaved edits, waiting for the user to confirm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Discard {
+    Reload,
+    Revert,
 }
 
 /// What the user is leaving by.

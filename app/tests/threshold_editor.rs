@@ -25,15 +25,20 @@ struct Robot {
 impl Robot {
     /// A server editing a real config file (the shipped one) in a temp dir.
     fn start(tag: &str) -> Robot {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/omicam.toml"))
+            .expect("shipped config");
+        Robot::start_with(tag, &text)
+    }
+
+    /// A server editing a config file holding `text`.
+    fn start_with(tag: &str, text: &str) -> Robot {
         let dir = std::env::temp_dir().join(format!("omicontrol-tune-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         let path = dir.join("omicam.toml");
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/omicam.toml"))
-            .expect("shipped config");
-        std::fs::write(&path, &text).expect("config written");
+        std::fs::write(&path, text).expect("config written");
         let cfg = Config::load(&path).expect("shipped config is valid");
-        let editor = ConfigEditor::new(&text, Some(path)).expect("editor");
+        let editor = ConfigEditor::new(text, Some(path)).expect("editor");
         let store = Arc::new(ConfigStore::with_editor(cfg, editor));
         let server = EmbeddedServer::start_with(
             store.clone(),
@@ -361,4 +366,30 @@ fn leaving_with_unsaved_changes_asks_first() {
     h.get_by_label("Save and leave").click();
     step_until(&mut h, "back on the connect screen", |app| !app.is_connected());
     assert!(!robot.store.read(|e| e.dirty()), "saved before leaving");
+}
+
+#[test]
+fn sampling_on_a_half_scale_stream_reads_the_right_crop_pixel() {
+    let shipped = omicam::config::DEFAULT_CONFIG_TOML;
+    assert!(shipped.contains("scale = 1.0"));
+    let robot = Robot::start_with("half", &shipped.replacen("scale = 1.0", "scale = 0.5", 1));
+    let mut h = harness(&robot, "test-token");
+    let scale = f64::from(h.state().camera.scale());
+    assert!((scale - 0.5).abs() < 0.01, "the stream is half the crop: {scale}");
+    h.get_by_label("Pause").click();
+    step_until(&mut h, "paused", |app| app.session.as_ref().is_some_and(|s| s.paused));
+    std::thread::sleep(Duration::from_millis(300));
+    h.run_steps(3);
+    let (px, _) = pixel_outside(h.state(), "ball");
+    let pos = h.state().camera.screen_pos(px).unwrap();
+    click_at(&mut h, pos, Modifiers::SHIFT);
+    settle(&mut h);
+    let (colour, raw) = h.state().threshold.last_colour.expect("a sampled colour");
+    assert!(raw);
+    // The crop pixel under the image pixel's centre (the stream is rounded to whole pixels, so
+    // the ratio is not exactly 0.5).
+    let crop_px = [px[0], px[1]].map(|v| ((f64::from(v) + 0.5) / scale).floor() as u32);
+    assert!(crop_px[0].abs_diff(px[0] * 2) <= 1 && crop_px[1].abs_diff(px[1] * 2) <= 1, "{px:?} -> {crop_px:?}");
+    assert_eq!(colour, raw_pixel(&robot, crop_px), "image pixel {px:?} is crop pixel {crop_px:?}");
+    assert!(robot.config().vision.classes[0].def().contains(colour));
 }

@@ -15,6 +15,7 @@ use tokio::sync::watch;
 use crate::config::Config;
 use crate::config_edit::{ConfigEditor, EditError};
 use crate::coords::{OdometryDelta, Pose};
+use crate::frame::RgbImage;
 use crate::localise::{Motion, Step, Tracker};
 use crate::source::FrameSource;
 use crate::vision::{StageTime, Vision, VisionOutput};
@@ -260,8 +261,12 @@ fn frame_loop(
     let mut tracker: Option<Tracker> = None;
     let mut tracker_built_for = None;
     let mut pending = Pending::default();
+    // The last camera frame, kept so a paused robot re-processes it when the config changes:
+    // a team tunes thresholds on a frozen frame and sees the masks follow.
+    let mut held: Option<RgbImage> = None;
     while !stop.load(Ordering::Acquire) {
-        if paused.load(Ordering::Acquire) {
+        let is_paused = paused.load(Ordering::Acquire);
+        if is_paused && (store.generation() == generation || held.is_none()) {
             std::thread::sleep(period.min(Duration::from_millis(20)));
             next_deadline = Instant::now();
             continue;
@@ -285,32 +290,35 @@ fn frame_loop(
             generation = g;
         }
         let capture_us = now_us();
-        let image = match source.next_frame() {
-            Ok(img) => {
-                consecutive_errors = 0;
-                img
-            }
-            Err(e) => {
-                consecutive_errors += 1;
-                if consecutive_errors == 1 || consecutive_errors.is_multiple_of(100) {
-                    tracing::warn!("camera frame failed ({consecutive_errors} in a row): {e}");
+        if !is_paused {
+            match source.next_frame() {
+                Ok(img) => {
+                    consecutive_errors = 0;
+                    held = Some(img);
                 }
-                std::thread::sleep(period);
-                continue;
+                Err(e) => {
+                    consecutive_errors += 1;
+                    if consecutive_errors == 1 || consecutive_errors.is_multiple_of(100) {
+                        tracing::warn!("camera frame failed ({consecutive_errors} in a row): {e}");
+                    }
+                    std::thread::sleep(period);
+                    continue;
+                }
             }
-        };
-        let Some(v) = vision.as_mut() else {
+        }
+        let (Some(v), Some(image)) = (vision.as_mut(), held.as_ref()) else {
             std::thread::sleep(period);
             continue;
         };
-        let mut out = v.process(&image);
+        let mut out = v.process(image);
         frame_number += 1;
         pending.take(inbox);
         let localisation = tracker.as_mut().map(|t| {
             if let Some(pose) = pending.place.take() {
                 t.set_pose(pose);
             }
-            let from_source = source.motion().unwrap_or_default();
+            // A re-processed held frame is the same instant: the robot has not moved.
+            let from_source = if is_paused { Default::default() } else { source.motion().unwrap_or_default() };
             let odometry = match (from_source.odometry, pending.odometry.take()) {
                 (Some(a), Some(b)) => Some(a.then(&b)),
                 (a, b) => a.or(b),

@@ -134,3 +134,39 @@ async fn without_the_token_a_client_may_watch_but_not_change() {
     assert_eq!(std::fs::read_to_string(&path).expect("file"), omicam::config::DEFAULT_CONFIG_TOML);
     std::fs::remove_dir_all(path.parent().expect("dir")).ok();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
+    let _serial = serial().await;
+    let path = temp_config("paused");
+    let server = start_with_file(&path, TOKEN, "match-like", 30.0);
+    let mut client = connect_with_token(server.addr(), TOKEN).await;
+    let ack = |b: Body| match b {
+        Body::Ack(a) => a,
+        other => panic!("expected Ack, got {other:?}"),
+    };
+    ack(client.request(Body::SetPaused(pb::SetPaused { paused: true })).await.expect("reply"));
+    // Drain what was in flight, then note the held frame.
+    let mut held = client.next_frame().await.expect("frame");
+    while let Ok(Ok(f)) = tokio::time::timeout(std::time::Duration::from_millis(300), client.next_frame()).await {
+        held = f;
+    }
+    assert!(ball_pixels(&held) > 20, "the ball is in the held frame");
+    let started = std::time::Instant::now();
+    let a = ack(client
+        .request(set(&[("vision.classes[ball].boxes", "[{ min = [200, 99, 99], max = [201, 100, 100] }]")]))
+        .await
+        .expect("reply"));
+    assert_eq!(a.effective_frame, held.frame_number + 1, "the held frame is processed again at once");
+    assert!(started.elapsed() < std::time::Duration::from_secs(3), "no wait for a camera frame");
+    let f = client.next_frame().await.expect("the re-processed frame is streamed");
+    assert_eq!(f.frame_number, a.effective_frame);
+    assert_eq!(ball_pixels(&f), 0, "with the new class");
+    assert_eq!(f.jpeg.len() > 0, held.jpeg.len() > 0);
+    // Same picture: the robot did not move while paused.
+    let pose = |f: &pb::Frame| f.localisation.as_ref().and_then(|l| l.pose.clone());
+    if let (Some(a), Some(b)) = (pose(&held), pose(&f)) {
+        assert!((a.x_cm - b.x_cm).abs() < 0.5 && (a.y_cm - b.y_cm).abs() < 0.5, "{a:?} vs {b:?}");
+    }
+    std::fs::remove_dir_all(path.parent().expect("dir")).ok();
+}

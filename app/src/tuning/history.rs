@@ -88,6 +88,18 @@ impl History {
         Some((label, edits))
     }
 
+    /// The label and `(key, before)` edits Undo would send, without taking the step.
+    pub fn peek_undo(&self) -> Option<(String, Vec<(String, String)>)> {
+        let a = self.undo.back()?;
+        Some((a.label.clone(), a.changes.iter().map(|c| (c.key.clone(), c.before.clone())).collect()))
+    }
+
+    /// The label and `(key, after)` edits Redo would send, without taking the step.
+    pub fn peek_redo(&self) -> Option<(String, Vec<(String, String)>)> {
+        let a = self.redo.last()?;
+        Some((a.label.clone(), a.changes.iter().map(|c| (c.key.clone(), c.after.clone())).collect()))
+    }
+
     /// Label of the action Undo would undo.
     pub fn undo_label(&self) -> Option<&str> {
         self.undo.back().map(|a| a.label.as_str())
@@ -125,6 +137,8 @@ mod tests {
         assert_eq!(h.undo(), Some(("b".into(), vec![("k".into(), "2".into())])));
         assert_eq!(h.undo(), Some(("a".into(), vec![("k".into(), "1".into())])));
         assert_eq!(h.undo(), None);
+        assert_eq!(h.peek_redo(), Some(("a".into(), vec![("k".into(), "2".into())])));
+        assert_eq!(h.redo_len(), 2, "peeking takes nothing");
         assert_eq!(h.redo(), Some(("a".into(), vec![("k".into(), "2".into())])));
         assert_eq!(h.redo(), Some(("b".into(), vec![("k".into(), "3".into())])));
         assert_eq!(h.redo(), None);

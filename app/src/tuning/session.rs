@@ -85,6 +85,7 @@ pub struct Session {
     pub edit_delay: Option<EditDelay>,
     queued: Vec<(String, String)>,
     set_in_flight: bool,
+    save_after_edits: bool,
     awaiting_frame: Option<(u64, Instant)>,
     pending: HashMap<u64, Pending>,
     pixels: HashMap<u64, Result<pb::Pixels, String>>,
@@ -127,6 +128,7 @@ impl Session {
             edit_delay: None,
             queued: Vec::new(),
             set_in_flight: false,
+            save_after_edits: false,
             awaiting_frame: None,
             pending: HashMap::new(),
             pixels: HashMap::new(),
@@ -151,6 +153,11 @@ impl Session {
     /// Whether edits are still on their way to the robot.
     pub fn busy(&self) -> bool {
         self.set_in_flight || !self.queued.is_empty()
+    }
+
+    /// Whether a save waits for edits to reach the robot first.
+    pub fn save_pending(&self) -> bool {
+        self.save_after_edits
     }
 
     /// Checks edits against the server's rules without applying them.
@@ -211,9 +218,13 @@ impl Session {
         if !self.can_control {
             return false;
         }
-        let Some((label, edits)) = self.history.undo() else { return false };
+        let Some((label, edits)) = self.history.peek_undo() else { return false };
+        // The step moves to redo only if it applies (a class renamed since cannot be undone).
         match self.apply(&edits) {
-            Ok(()) => self.notice = Some(Notice::info(format!("Undid {label}"))),
+            Ok(()) => {
+                self.history.undo();
+                self.notice = Some(Notice::info(format!("Undid {label}")));
+            }
             Err(p) => self.notice = Some(Notice::refused(format!("Cannot undo {label}"), pairs(p))),
         }
         true
@@ -224,9 +235,12 @@ impl Session {
         if !self.can_control {
             return false;
         }
-        let Some((label, edits)) = self.history.redo() else { return false };
+        let Some((label, edits)) = self.history.peek_redo() else { return false };
         match self.apply(&edits) {
-            Ok(()) => self.notice = Some(Notice::info(format!("Redid {label}"))),
+            Ok(()) => {
+                self.history.redo();
+                self.notice = Some(Notice::info(format!("Redid {label}")));
+            }
             Err(p) => self.notice = Some(Notice::refused(format!("Cannot redo {label}"), pairs(p))),
         }
         true
@@ -246,10 +260,11 @@ impl Session {
         self.send(conn, Body::GetConfig(pb::GetConfig { key: String::new() }), Pending::Get);
     }
 
-    /// Saves the running config on the robot.
+    /// Saves the running config on the robot, after every edit made so far has reached it.
     pub fn save(&mut self, conn: &Connection) {
+        self.save_after_edits = true;
         self.flush(conn);
-        self.send(conn, Body::SaveConfig(pb::SaveConfig {}), Pending::Save);
+        self.save_if_due(conn);
     }
 
     /// Reloads the robot's config file (refused, keeping the running config, if it is invalid).
@@ -310,16 +325,24 @@ impl Session {
         if self.set_in_flight || self.queued.is_empty() {
             return;
         }
-        let edits = std::mem::take(&mut self.queued)
-            .into_iter()
-            .map(|(key, value_toml)| pb::ConfigEdit { key, value_toml })
+        let edits = self
+            .queued
+            .iter()
+            .map(|(key, value_toml)| pb::ConfigEdit { key: key.clone(), value_toml: value_toml.clone() })
             .collect();
-        match conn.request(Body::SetConfig(pb::SetConfig { edits })) {
-            Some(tag) => {
-                self.pending.insert(tag, Pending::Set(Instant::now()));
-                self.set_in_flight = true;
-            }
-            None => self.notice = Some(Notice::refused("The connection is busy or gone; edit not sent", Vec::new())),
+        // Only a request that went out leaves the queue: a full command queue (a slow link)
+        // keeps the edits for the next frame instead of losing them.
+        if let Some(tag) = conn.request(Body::SetConfig(pb::SetConfig { edits })) {
+            self.queued.clear();
+            self.pending.insert(tag, Pending::Set(Instant::now()));
+            self.set_in_flight = true;
+        }
+    }
+
+    fn save_if_due(&mut self, conn: &Connection) {
+        if self.save_after_edits && !self.busy() {
+            self.save_after_edits = false;
+            self.send(conn, Body::SaveConfig(pb::SaveConfig {}), Pending::Save);
         }
     }
 
@@ -345,6 +368,7 @@ impl Session {
             }
         }
         self.flush(conn);
+        self.save_if_due(conn);
         rest
     }
 
@@ -444,7 +468,7 @@ impl Session {
     /// Whether every request has been answered and no edit waits to be sent (to leave cleanly
     /// after Save).
     pub fn settled(&self) -> bool {
-        self.pending.is_empty() && self.queued.is_empty()
+        self.pending.is_empty() && self.queued.is_empty() && !self.save_after_edits
     }
 }
 

@@ -125,8 +125,29 @@ impl CalibrationView {
         match self.tool {
             Tool::ClickMarks => {
                 let r = (at[0] - c[0]).hypot(at[1] - c[1]);
+                let on_grid = |pts: &[CalPoint]| {
+                    pts.iter()
+                        .enumerate()
+                        .all(|(i, p)| (p.distance_cm - (self.first_cm + self.step_cm * i as f64)).abs() < 1e-9)
+                };
+                let numbered = on_grid(&self.points);
+                let outward = self.points.last().is_none_or(|p| r > p.radius_px);
                 self.points.push(CalPoint { radius_px: r, distance_cm: self.next_cm() });
                 self.points.sort_by(|a, b| a.radius_px.total_cmp(&b.radius_px));
+                if !outward {
+                    if numbered {
+                        // A skipped mark clicked late: the marks stay evenly numbered outward.
+                        for (i, p) in self.points.iter_mut().enumerate() {
+                            p.distance_cm = self.first_cm + self.step_cm * i as f64;
+                        }
+                        self.message = Some((false, format!("mark at {r:.1} px inserted; marks renumbered outward")));
+                    } else {
+                        self.message = Some((
+                            true,
+                            format!("mark at {r:.1} px is inside earlier marks: check its distance in the table"),
+                        ));
+                    }
+                }
                 self.fit = None;
             }
             Tool::DetectAlongRay => {
@@ -679,6 +700,28 @@ pub fn dewarped_preview(pixels: &RgbImage, model: &DewarpModel, centre_img: [f64
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mark_clicked_late_is_inserted_and_the_marks_renumbered() {
+        let mut v = CalibrationView {
+            points: vec![
+                CalPoint { radius_px: 100.0, distance_cm: 5.0 },
+                CalPoint { radius_px: 160.0, distance_cm: 10.0 },
+            ],
+            ..Default::default()
+        };
+        let cfg = omicam::config::Config::default();
+        let welcome = omicam_protocol::pb::Welcome {
+            config_toml: omicam::config::DEFAULT_CONFIG_TOML.into(),
+            ..Default::default()
+        };
+        let session = Session::new(&welcome).unwrap();
+        let c = cfg.vision.mirror_centre_px;
+        v.click(&session, [c[0] + 130.0, c[1]], &RgbImage::new(0, 0), 1.0);
+        let d: Vec<f64> = v.points.iter().map(|p| p.distance_cm).collect();
+        assert_eq!(d, [5.0, 10.0, 15.0]);
+        assert!((v.points[1].radius_px - 130.0).abs() < 1e-9);
+    }
 
     #[test]
     fn clicked_marks_get_the_next_distance_and_are_kept_outward() {

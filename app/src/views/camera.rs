@@ -329,7 +329,8 @@ impl CameraView {
     }
 
     fn zoom_and_pan(&mut self, ui: &egui::Ui, resp: &egui::Response, area: Rect) {
-        if resp.double_clicked() {
+        // In calibration a double-click would be two marks, not "fit to window".
+        if resp.double_clicked() && !self.calibrating {
             self.zoom = 1.0;
             self.pan = Vec2::ZERO;
         }
@@ -431,7 +432,8 @@ impl CameraView {
         if resp.drag_stopped() {
             self.dragging_centre = false;
         }
-        if resp.clicked() {
+        // The second click of a double-click is not another mark.
+        if resp.clicked() && !resp.double_clicked() {
             return resp.interact_pointer_pos().map(|p| Sample::Click(to_px(p)));
         }
         None

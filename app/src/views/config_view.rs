@@ -115,6 +115,8 @@ pub struct ConfigView {
     pub profile_name: String,
     /// Filter on key names.
     pub filter: String,
+    /// A profile to load once the user confirms dropping unsaved edits.
+    pub confirm_load: Option<String>,
     cached: Option<(String, Vec<Group>)>,
 }
 
@@ -247,10 +249,29 @@ impl ConfigView {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(name).monospace());
                 if ui.small_button("Load").clicked() {
-                    session.load_profile(conn, name);
+                    if session.dirty {
+                        self.confirm_load = Some(name.clone());
+                    } else {
+                        session.load_profile(conn, name);
+                    }
                 }
                 if ui.small_button("Diff with running").clicked() {
                     session.diff_profiles(conn, name, "running");
+                }
+            });
+        }
+        if let Some(name) = self.confirm_load.clone() {
+            ui.horizontal(|ui| {
+                ui.label(
+                    RichText::new(format!("Load {name} and drop the unsaved changes?"))
+                        .color(Color32::from_rgb(255, 190, 60)),
+                );
+                if ui.button("Load anyway").clicked() {
+                    session.load_profile(conn, &name);
+                    self.confirm_load = None;
+                }
+                if ui.button("Keep editing").clicked() {
+                    self.confirm_load = None;
                 }
             });
         }

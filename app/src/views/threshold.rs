@@ -58,11 +58,13 @@ pub struct ThresholdEditor {
     pub region: Option<RegionFit>,
     /// Why the last edit was refused, if it was.
     pub problem: Option<String>,
+    /// What the last colour-space change did to the class.
+    pub space_note: Option<String>,
     /// The last colour added or removed by a click, and whether it was the robot's raw pixel
     /// (else the JPEG's).
     pub last_colour: Option<([u8; 3], bool)>,
-    /// A sampling gesture waiting for the robot's raw pixels: `(tag, gesture)`.
-    pub waiting: Option<(u64, Sample)>,
+    /// Sampling gestures waiting for the robot's raw pixels, in order: `(tag, gesture)`.
+    pub waiting: Vec<(u64, Sample)>,
     next_gesture: u64,
     drag_gesture: Option<u64>,
 }
@@ -75,8 +77,9 @@ impl Default for ThresholdEditor {
             percentile: 95.0,
             region: None,
             problem: None,
+            space_note: None,
             last_colour: None,
-            waiting: None,
+            waiting: Vec::new(),
             next_gesture: 1,
             drag_gesture: None,
         }
@@ -92,6 +95,20 @@ pub fn boxes_toml(boxes: &[ColourBox]) -> String {
 
 fn class_key(name: &str, leaf: &str) -> String {
     format!("vision.classes[{name}].{leaf}")
+}
+
+/// How many colours of a 64-level-per-channel sample of the RGB cube a class takes in.
+pub fn colour_count(def: &omicam::vision::ClassDef) -> usize {
+    let levels: Vec<u8> = (0..=255u8).step_by(4).collect();
+    let mut n = 0;
+    for &r in &levels {
+        for &g in &levels {
+            for &b in &levels {
+                n += usize::from(def.contains([r, g, b]));
+            }
+        }
+    }
+    n
 }
 
 /// The box in `to` that covers the colours `b` holds in `from` (their bounding box; hue as the
@@ -149,9 +166,11 @@ impl ThresholdEditor {
     pub fn rect_of(sample: &Sample, scale: f64) -> Option<omicam_protocol::pb::Rect> {
         let c = |v: u32| (f64::from(v) / scale).floor() as u32;
         let e = |v: u32| (f64::from(v) / scale).ceil() as u32;
+        // A clicked pixel is the crop pixel under its centre.
+        let centre = |v: u32| ((f64::from(v) + 0.5) / scale).floor() as u32;
         match *sample {
             Sample::Add([x, y]) | Sample::Remove([x, y]) => {
-                Some(omicam_protocol::pb::Rect { x: c(x), y: c(y), width: 1, height: 1 })
+                Some(omicam_protocol::pb::Rect { x: centre(x), y: centre(y), width: 1, height: 1 })
             }
             Sample::Region([x0, y0, x1, y1]) => Some(omicam_protocol::pb::Rect {
                 x: c(x0),
@@ -193,7 +212,17 @@ impl ThresholdEditor {
                     }
                 }
                 self.last_colour = Some((first, raw));
-                self.set_list(session, &format!("add colour at ({x}, {y})"), BoxList::Include, &boxes, None);
+                // Exclusions win over boxes: one that holds the colour would hide the addition.
+                let exclude: Vec<ColourBox> = class.exclude.iter().filter(|b| !b.contains(space, v)).copied().collect();
+                let mut edits = vec![(class_key(&self.class, "boxes"), boxes_toml(&boxes))];
+                if exclude.len() != class.exclude.len() {
+                    edits.push((class_key(&self.class, "exclude"), boxes_toml(&exclude)));
+                }
+                let label = format!("{}: add colour at ({x}, {y})", self.class);
+                self.problem = session
+                    .edit(&label, edits, None)
+                    .err()
+                    .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
             }
             Sample::Remove([x, y]) => {
                 let v = space.from_rgb(first);
@@ -243,6 +272,9 @@ impl ThresholdEditor {
         if let Some(p) = &self.problem {
             ui.label(RichText::new(p).color(Color32::from_rgb(255, 110, 90)));
         }
+        if let Some(n) = &self.space_note {
+            ui.label(RichText::new(n).small());
+        }
         ui.separator();
         let space = class.space;
         self.list_ui(ui, session, &class.boxes, space, BoxList::Include);
@@ -265,10 +297,23 @@ impl ThresholdEditor {
             (class_key(&class.name, "boxes"), boxes_toml(&conv(&class.boxes))),
             (class_key(&class.name, "exclude"), boxes_toml(&conv(&class.exclude))),
         ];
+        let before = colour_count(&class.def());
         self.problem = session
             .edit(&format!("{}: colour space {}", class.name, sampling::name(to)), edits, None)
             .err()
             .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
+        // A box in one space is not a box in another: say how much the class changed.
+        if self.problem.is_none()
+            && let Some(now) = session.config().vision.classes.iter().find(|c| c.name == class.name)
+        {
+            let after = colour_count(&now.def());
+            self.space_note = Some(format!(
+                "{} held {before} of 262144 sampled colours in {}, {after} in {}",
+                class.name,
+                sampling::name(class.space),
+                sampling::name(to)
+            ));
+        }
     }
 
     fn list_ui(
@@ -325,10 +370,19 @@ impl ThresholdEditor {
                     let mut min = b.min[c];
                     let mut max = b.max[c];
                     let step = if space == ColourSpace::Rgb || space == ColourSpace::Yuv { 1.0 } else { 0.5 };
-                    let rmin =
-                        ui.add(egui::Slider::new(&mut min, lo..=hi).step_by(step).text(format!("{} min", channels[c])));
-                    let rmax =
-                        ui.add(egui::Slider::new(&mut max, lo..=hi).step_by(step).text(format!("{} max", channels[c])));
+                    // Typed values apply when the field is left, not per keystroke.
+                    let rmin = ui.add(
+                        egui::Slider::new(&mut min, lo..=hi)
+                            .step_by(step)
+                            .text(format!("{} min", channels[c]))
+                            .update_while_editing(false),
+                    );
+                    let rmax = ui.add(
+                        egui::Slider::new(&mut max, lo..=hi)
+                            .step_by(step)
+                            .text(format!("{} max", channels[c]))
+                            .update_while_editing(false),
+                    );
                     for (r, which) in [(&rmin, "min"), (&rmax, "max")] {
                         if r.drag_started() {
                             self.drag_gesture = Some(self.gesture());

@@ -162,9 +162,9 @@ async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
     let f = client.next_frame().await.expect("the re-processed frame is streamed");
     assert_eq!(f.frame_number, a.effective_frame);
     assert_eq!(ball_pixels(&f), 0, "with the new class");
-    assert_eq!(f.jpeg.len() > 0, held.jpeg.len() > 0);
+    assert!(!f.jpeg.is_empty() && !held.jpeg.is_empty(), "both frames carry the picture");
     // Same picture: the robot did not move while paused.
-    let pose = |f: &pb::Frame| f.localisation.as_ref().and_then(|l| l.pose.clone());
+    let pose = |f: &pb::Frame| f.localisation.as_ref().and_then(|l| l.pose);
     if let (Some(a), Some(b)) = (pose(&held), pose(&f)) {
         assert!((a.x_cm - b.x_cm).abs() < 0.5 && (a.y_cm - b.y_cm).abs() < 0.5, "{a:?} vs {b:?}");
     }

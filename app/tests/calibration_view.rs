@@ -1,85 +1,31 @@
 //! The mirror calibration view driven through egui_kittest against a real in-process omicam
 //! server playing the rendered `tape` scene, whose true mirror is known.
 
-use std::net::SocketAddr;
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+mod common;
 
-use egui::{Event, Modifiers, PointerButton, Pos2};
+use common::{Robot, TOKEN, settle, step_until};
+use egui::{Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use omicam::config::Config;
-use omicam::config_edit::ConfigEditor;
-use omicam::core::ConfigStore;
-use omicam::net::EmbeddedServer;
-use omicam::source::{SourceSpec, open};
 use omicam::vision::DewarpModel;
 use omicam::world::Scene;
 use omicontrol::OmicontrolApp;
-use omicontrol::recent::RecentRobots;
-
-struct Robot {
-    server: EmbeddedServer,
-    store: Arc<ConfigStore>,
-    dir: std::path::PathBuf,
-}
-
-impl Drop for Robot {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
 
 fn tape_robot(tag: &str) -> Robot {
-    let dir = std::env::temp_dir().join(format!("omicontrol-calib-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let path = dir.join("omicam.toml");
-    std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("config written");
-    let cfg = Config::load(&path).expect("shipped config");
-    let editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path)).expect("editor");
-    let store = Arc::new(ConfigStore::with_editor(cfg, editor));
-    let source = open(&SourceSpec::Synthetic(Some("tape".into())), Some(15.0)).expect("tape scene");
-    let server = EmbeddedServer::start_with(store.clone(), source, SocketAddr::from(([127, 0, 0, 1], 0)), "tok".into())
-        .expect("server starts");
-    Robot { server, store, dir }
+    Robot::scene(tag, "tape", 15.0)
 }
 
+/// An app on the Mirror tab, connected to `robot`.
 fn harness(robot: &Robot) -> Harness<'static, OmicontrolApp> {
-    let app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new())).expect("app");
-    let mut h =
-        Harness::builder().with_size([1500.0, 1000.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
-    let ctx = h.ctx.clone();
-    h.state_mut().connect_with_token(&ctx, robot.server.addr().to_string(), "tok".into(), false);
-    step_until(&mut h, "frames and a session", |app| {
-        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
-    });
+    let mut h = common::connected(robot, TOKEN, [1500.0, 1000.0]);
     h.get_by_label("Mirror").click();
     h.run_steps(2);
     h
 }
 
-fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !done(h.state()) {
-        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
-}
-
-fn settle(h: &mut Harness<'_, OmicontrolApp>) {
-    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
-}
-
 fn click(h: &mut Harness<'_, OmicontrolApp>, pos: Pos2) {
-    h.event(Event::PointerMoved(pos));
-    h.step();
-    for pressed in [true, false] {
-        h.event(Event::PointerButton { pos, button: PointerButton::Primary, pressed, modifiers: Modifiers::NONE });
-    }
-    h.run_steps(2);
+    common::click_at(h, pos, Modifiers::NONE);
 }
 
 /// The tape scene's true mirror and where its strip centres and far end are, in crop pixels.
@@ -203,16 +149,7 @@ fn the_mirror_centre_drags_and_the_circle_fit_finds_the_true_one() {
     let before = robot.store.get().vision.mirror_centre_px;
     let (from, k) = h.state().camera.crop_to_screen(before).expect("on screen");
     let to = from + egui::vec2(12.0 * k, -8.0 * k);
-    h.event(Event::PointerMoved(from));
-    h.step();
-    h.drag_at(from);
-    h.step();
-    for i in 1..=6 {
-        h.event(Event::PointerMoved(from + (to - from) * (i as f32 / 6.0)));
-        h.step();
-    }
-    h.drop_at(to);
-    h.step();
+    common::drag(&mut h, from, to);
     settle(&mut h);
     let moved = robot.store.get().vision.mirror_centre_px;
     assert!(
@@ -270,17 +207,8 @@ fn calibrating_from_field_lines_recovers_a_wrong_mirror_over_the_stream() {
     spec.camera.centre_px = [spec.camera.centre_px[0] + 3.0, spec.camera.centre_px[1] - 2.0];
     let scene = Scene::from_spec(spec.clone(), "miscalibrated").expect("scene");
     let pose = scene.state(0).pose;
-    let dir = std::env::temp_dir().join(format!("omicontrol-calib-lines-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let path = dir.join("omicam.toml");
-    std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("config written");
-    let editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path)).expect("editor");
-    let store = Arc::new(ConfigStore::with_editor(Config::default(), editor));
     let source = Box::new(omicam::source::SyntheticCamera::from_scene(scene, Some(10.0)));
-    let server = EmbeddedServer::start_with(store.clone(), source, SocketAddr::from(([127, 0, 0, 1], 0)), "tok".into())
-        .expect("server");
-    let robot = Robot { server, store, dir };
+    let robot = Robot::start("lines", omicam::config::DEFAULT_CONFIG_TOML, source);
     let mut h = harness(&robot);
     h.state_mut().calibration.line_pose = [pose.x_cm, pose.y_cm, pose.heading_deg];
     h.get_by_label("Calibrate from lines").click();

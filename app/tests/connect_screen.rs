@@ -1,8 +1,10 @@
 //! The app driven through egui_kittest against real servers on loopback ports.
 
-use std::net::SocketAddr;
-use std::time::{Duration, Instant};
+mod common;
 
+use std::net::SocketAddr;
+
+use common::step_until;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use omicam::net::EmbeddedServer;
@@ -18,17 +20,6 @@ fn temp_recent(tag: &str) -> RecentRobots {
 
 fn harness(app: OmicontrolApp) -> Harness<'static, OmicontrolApp> {
     Harness::builder().with_size([1000.0, 800.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app)
-}
-
-/// Steps the UI (the network runs on its own threads) until `done` or the deadline.
-fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(15);
-    while !done(h.state()) {
-        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
 }
 
 fn server() -> EmbeddedServer {

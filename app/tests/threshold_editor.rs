@@ -1,99 +1,23 @@
 //! The threshold editor and config view driven through egui_kittest against a real in-process
 //! omicam server on a loopback port; every assertion reads the config the server ends with.
 
-use std::net::SocketAddr;
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+mod common;
 
-use egui::{Event, Modifiers, PointerButton, Pos2};
+use std::time::Duration;
+
+use common::{Robot, TOKEN, click_at, drag, settle, step_until};
+use egui::Modifiers;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use omicam::config::Config;
 use omicam::config_edit::ConfigEditor;
-use omicam::core::ConfigStore;
-use omicam::net::EmbeddedServer;
-use omicam::source::SyntheticCamera;
 use omicontrol::OmicontrolApp;
-use omicontrol::recent::RecentRobots;
 
-struct Robot {
-    server: EmbeddedServer,
-    store: Arc<ConfigStore>,
-    dir: std::path::PathBuf,
-}
-
-impl Robot {
-    /// A server editing a real config file (the shipped one) in a temp dir.
-    fn start(tag: &str) -> Robot {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/omicam.toml"))
-            .expect("shipped config");
-        Robot::start_with(tag, &text)
-    }
-
-    /// A server editing a config file holding `text`.
-    fn start_with(tag: &str, text: &str) -> Robot {
-        let dir = std::env::temp_dir().join(format!("omicontrol-tune-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let path = dir.join("omicam.toml");
-        std::fs::write(&path, text).expect("config written");
-        let cfg = Config::load(&path).expect("shipped config is valid");
-        let editor = ConfigEditor::new(text, Some(path)).expect("editor");
-        let store = Arc::new(ConfigStore::with_editor(cfg, editor));
-        let server = EmbeddedServer::start_with(
-            store.clone(),
-            Box::new(SyntheticCamera::new(30.0)),
-            SocketAddr::from(([127, 0, 0, 1], 0)),
-            "test-token".into(),
-        )
-        .expect("server starts");
-        Robot { server, store, dir }
-    }
-
-    /// The server's running value of `key`.
-    fn value(&self, key: &str) -> String {
-        self.store.read(|e| e.get(key)).unwrap_or_else(|p| panic!("{key}: {}", p.reason))
-    }
-
-    fn config(&self) -> Arc<Config> {
-        self.store.get()
-    }
-}
-
-impl Drop for Robot {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
+fn shipped(tag: &str) -> Robot {
+    Robot::scene(tag, "match-like", 30.0)
 }
 
 fn harness(robot: &Robot, token: &str) -> Harness<'static, OmicontrolApp> {
-    let dir = robot.dir.join("app");
-    let app = OmicontrolApp::new(RecentRobots::load(Some(dir.join("recent.json")))).expect("app starts");
-    let mut h =
-        Harness::builder().with_size([1400.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
-    let ctx = h.ctx.clone();
-    let addr = robot.server.addr().to_string();
-    h.state_mut().connect_with_token(&ctx, addr, token.into(), false);
-    step_until(&mut h, "the camera view and the config session", |app| {
-        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
-    });
-    h
-}
-
-/// Steps the UI (the network runs on its own threads) until `done` or the deadline.
-fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !done(h.state()) {
-        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
-}
-
-/// Steps until every edit has reached the server and been answered.
-fn settle(h: &mut Harness<'_, OmicontrolApp>) {
-    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
+    common::connected(robot, token, [1400.0, 900.0])
 }
 
 fn select_class(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
@@ -101,32 +25,6 @@ fn select_class(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
     h.run_steps(2);
     h.get_by_label(name).click();
     h.run_steps(2);
-}
-
-fn click_at(h: &mut Harness<'_, OmicontrolApp>, pos: Pos2, modifiers: Modifiers) {
-    // The modifiers are held over the whole click, as a hand does.
-    h.event(Event::ModifiersChanged(modifiers));
-    h.event(Event::PointerMoved(pos));
-    h.step();
-    for pressed in [true, false] {
-        h.event(Event::PointerButton { pos, button: PointerButton::Primary, pressed, modifiers });
-    }
-    h.step();
-    h.event(Event::ModifiersChanged(Modifiers::NONE));
-    h.step();
-}
-
-fn drag(h: &mut Harness<'_, OmicontrolApp>, from: Pos2, to: Pos2) {
-    h.event(Event::PointerMoved(from));
-    h.step();
-    h.drag_at(from);
-    h.step();
-    for i in 1..=8 {
-        h.event(Event::PointerMoved(from + (to - from) * (i as f32 / 8.0)));
-        h.step();
-    }
-    h.drop_at(to);
-    h.step();
 }
 
 /// The robot's raw pixel at `px` of its newest frame, asked for over a socket of our own.
@@ -164,8 +62,8 @@ fn pixel_outside(app: &OmicontrolApp, class: &str) -> ([u32; 2], [u8; 3]) {
 
 #[test]
 fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_config() {
-    let robot = Robot::start("drive");
-    let mut h = harness(&robot, "test-token");
+    let robot = shipped("drive");
+    let mut h = harness(&robot, TOKEN);
     let key = "vision.classes[blue_goal].boxes";
     let original = robot.value(key);
 
@@ -243,8 +141,8 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
 
 #[test]
 fn a_dragged_region_fits_a_box_that_the_server_takes() {
-    let robot = Robot::start("region");
-    let mut h = harness(&robot, "test-token");
+    let robot = shipped("region");
+    let mut h = harness(&robot, TOKEN);
     select_class(&mut h, "line");
     let boxes_before = robot.config().vision.classes[3].boxes.len();
     let (px, _) = pixel_outside(h.state(), "line");
@@ -272,8 +170,8 @@ fn a_dragged_region_fits_a_box_that_the_server_takes() {
 
 #[test]
 fn the_colour_space_selector_converts_the_boxes_on_the_server() {
-    let robot = Robot::start("space");
-    let mut h = harness(&robot, "test-token");
+    let robot = shipped("space");
+    let mut h = harness(&robot, TOKEN);
     // ball is HSV in the shipped config; show it in Lab.
     let ball_before = robot.config().vision.classes[0].def();
     h.get_by_label("Lab").click();
@@ -298,8 +196,8 @@ fn the_colour_space_selector_converts_the_boxes_on_the_server() {
 
 #[test]
 fn the_config_view_validates_as_you_type_and_applies_live() {
-    let robot = Robot::start("config");
-    let mut h = harness(&robot, "test-token");
+    let robot = shipped("config");
+    let mut h = harness(&robot, TOKEN);
     h.get_by_label("Config").click();
     h.step();
     h.get_by_label("Filter").focus();
@@ -327,7 +225,7 @@ fn the_config_view_validates_as_you_type_and_applies_live() {
 
 #[test]
 fn without_the_token_the_editor_is_watch_only_and_the_server_unchanged() {
-    let robot = Robot::start("watch");
+    let robot = shipped("watch");
     let mut h = harness(&robot, "");
     let original = robot.value("vision.classes[ball].boxes");
     assert!(h.query_by_label_contains("Watch only").is_some());
@@ -346,8 +244,8 @@ fn without_the_token_the_editor_is_watch_only_and_the_server_unchanged() {
 
 #[test]
 fn leaving_with_unsaved_changes_asks_first() {
-    let robot = Robot::start("leave");
-    let mut h = harness(&robot, "test-token");
+    let robot = shipped("leave");
+    let mut h = harness(&robot, TOKEN);
     let (px, _) = pixel_outside(h.state(), "ball");
     let pos = h.state().camera.screen_pos(px).unwrap();
     click_at(&mut h, pos, Modifiers::SHIFT);
@@ -372,8 +270,9 @@ fn leaving_with_unsaved_changes_asks_first() {
 fn sampling_on_a_half_scale_stream_reads_the_right_crop_pixel() {
     let shipped = omicam::config::DEFAULT_CONFIG_TOML;
     assert!(shipped.contains("scale = 1.0"));
-    let robot = Robot::start_with("half", &shipped.replacen("scale = 1.0", "scale = 0.5", 1));
-    let mut h = harness(&robot, "test-token");
+    let source = omicam::source::SyntheticCamera::open("match-like", Some(30.0)).expect("scene");
+    let robot = Robot::start("half", &shipped.replacen("scale = 1.0", "scale = 0.5", 1), Box::new(source));
+    let mut h = harness(&robot, TOKEN);
     let scale = f64::from(h.state().camera.scale());
     assert!((scale - 0.5).abs() < 0.01, "the stream is half the crop: {scale}");
     h.get_by_label("Pause").click();

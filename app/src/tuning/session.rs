@@ -215,33 +215,32 @@ impl Session {
 
     /// Undoes the newest action (sending the exact prior values); false if there is none.
     pub fn undo(&mut self) -> bool {
-        if !self.can_control {
-            return false;
-        }
-        let Some((label, edits)) = self.history.peek_undo() else { return false };
-        // The step moves to redo only if it applies (a class renamed since cannot be undone).
-        match self.apply(&edits) {
-            Ok(()) => {
-                self.history.undo();
-                self.notice = Some(Notice::info(format!("Undid {label}")));
-            }
-            Err(p) => self.notice = Some(Notice::refused(format!("Cannot undo {label}"), pairs(p))),
-        }
-        true
+        self.step_history(true)
     }
 
     /// Redoes the newest undone action; false if there is none.
     pub fn redo(&mut self) -> bool {
+        self.step_history(false)
+    }
+
+    fn step_history(&mut self, back: bool) -> bool {
         if !self.can_control {
             return false;
         }
-        let Some((label, edits)) = self.history.peek_redo() else { return false };
+        let (verb, peeked) = if back { ("undo", self.history.peek_undo()) } else { ("redo", self.history.peek_redo()) };
+        let Some((label, edits)) = peeked else { return false };
+        // The step moves only if it applies (a class renamed since cannot be undone).
         match self.apply(&edits) {
             Ok(()) => {
-                self.history.redo();
-                self.notice = Some(Notice::info(format!("Redid {label}")));
+                if back {
+                    self.history.undo();
+                } else {
+                    self.history.redo();
+                }
+                let done = if back { "Undid" } else { "Redid" };
+                self.notice = Some(Notice::info(format!("{done} {label}")));
             }
-            Err(p) => self.notice = Some(Notice::refused(format!("Cannot redo {label}"), pairs(p))),
+            Err(p) => self.notice = Some(Notice::refused(format!("Cannot {verb} {label}"), pairs(p))),
         }
         true
     }

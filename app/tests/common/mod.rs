@@ -1,0 +1,126 @@
+//! What the app's kittest tests share: a real omicam server editing a real config file, an app
+//! connected to it, and stepping the UI while the network runs on its own threads.
+#![allow(dead_code)] // each test binary uses its own part
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui::{Event, Modifiers, PointerButton, Pos2};
+use egui_kittest::Harness;
+use omicam::config::Config;
+use omicam::config_edit::ConfigEditor;
+use omicam::core::ConfigStore;
+use omicam::net::EmbeddedServer;
+use omicam::source::FrameSource;
+use omicontrol::OmicontrolApp;
+use omicontrol::recent::RecentRobots;
+
+/// The token every test robot takes.
+pub const TOKEN: &str = "test-token";
+
+/// A server on a loopback port editing `omicam.toml` in its own temp dir (removed on drop).
+pub struct Robot {
+    /// The server.
+    pub server: EmbeddedServer,
+    /// Its config, read directly to assert what the server ends with.
+    pub store: Arc<ConfigStore>,
+    /// The temp dir holding the config file.
+    pub dir: std::path::PathBuf,
+}
+
+impl Robot {
+    /// A robot whose config file holds `text`, playing `source`.
+    pub fn start(tag: &str, text: &str, source: Box<dyn FrameSource>) -> Robot {
+        let dir = std::env::temp_dir().join(format!("omicontrol-test-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("omicam.toml");
+        std::fs::write(&path, text).expect("config written");
+        let cfg = Config::load(&path).expect("a valid config");
+        let editor = ConfigEditor::new(text, Some(path)).expect("editor");
+        let store = Arc::new(ConfigStore::with_editor(cfg, editor));
+        let server =
+            EmbeddedServer::start_with(store.clone(), source, SocketAddr::from(([127, 0, 0, 1], 0)), TOKEN.into())
+                .expect("server starts");
+        Robot { server, store, dir }
+    }
+
+    /// A robot with the shipped config playing a built-in scene at `fps`.
+    pub fn scene(tag: &str, scene: &str, fps: f64) -> Robot {
+        let source = omicam::source::SyntheticCamera::open(scene, Some(fps)).expect("built-in scene");
+        Robot::start(tag, omicam::config::DEFAULT_CONFIG_TOML, Box::new(source))
+    }
+
+    /// The server's running value of `key`, as TOML.
+    pub fn value(&self, key: &str) -> String {
+        self.store.read(|e| e.get(key)).unwrap_or_else(|p| panic!("{key}: {}", p.reason))
+    }
+
+    /// The server's running config.
+    pub fn config(&self) -> Arc<Config> {
+        self.store.get()
+    }
+}
+
+impl Drop for Robot {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// An app of `size` connected to `robot` with `token`, once frames and the config session are up.
+pub fn connected(robot: &Robot, token: &str, size: [f32; 2]) -> Harness<'static, OmicontrolApp> {
+    let app =
+        OmicontrolApp::new(RecentRobots::load(Some(robot.dir.join("app").join("recent.json")))).expect("app starts");
+    let mut h = Harness::builder().with_size(size).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    let ctx = h.ctx.clone();
+    h.state_mut().connect_with_token(&ctx, robot.server.addr().to_string(), token.into(), false);
+    step_until(&mut h, "the camera view and the config session", |app| {
+        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
+    });
+    h
+}
+
+/// Steps the UI until `done` or a 20 s deadline.
+pub fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(&OmicontrolApp) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !done(h.state()) {
+        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.step();
+}
+
+/// Steps until every request has been answered and no edit waits to be sent.
+pub fn settle(h: &mut Harness<'_, OmicontrolApp>) {
+    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
+}
+
+/// A click at `pos` with `modifiers` held over the whole click, as a hand does.
+pub fn click_at(h: &mut Harness<'_, OmicontrolApp>, pos: Pos2, modifiers: Modifiers) {
+    h.event(Event::ModifiersChanged(modifiers));
+    h.event(Event::PointerMoved(pos));
+    h.step();
+    for pressed in [true, false] {
+        h.event(Event::PointerButton { pos, button: PointerButton::Primary, pressed, modifiers });
+    }
+    h.step();
+    h.event(Event::ModifiersChanged(Modifiers::NONE));
+    h.run_steps(2);
+}
+
+/// A primary-button drag from `from` to `to` in eight moves.
+pub fn drag(h: &mut Harness<'_, OmicontrolApp>, from: Pos2, to: Pos2) {
+    h.event(Event::PointerMoved(from));
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for i in 1..=8 {
+        h.event(Event::PointerMoved(from + (to - from) * (i as f32 / 8.0)));
+        h.step();
+    }
+    h.drop_at(to);
+    h.step();
+}

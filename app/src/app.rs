@@ -546,6 +546,8 @@ impl OmicontrolApp {
             let sample = self.camera.ui(ui, &welcome.classes, robot_mask);
             let Some(s) = &mut self.session else { return };
             let scale = f64::from(self.camera.scale().max(1e-3));
+            // Sample the frame on screen, not whatever the robot processed since.
+            let shown = self.camera.frame_number();
             match sample {
                 Some(Sample::Click(at)) => {
                     let pixels = self.camera.pixels().clone();
@@ -569,7 +571,7 @@ impl OmicontrolApp {
                 Some(other) => {
                     // The robot's own pixels, not the JPEG's: ask, and apply when they arrive.
                     let tag = ThresholdEditor::rect_of(&other, scale)
-                        .and_then(|rect| self.connection.as_ref().and_then(|c| s.request_pixels(c, rect)));
+                        .and_then(|rect| self.connection.as_ref().and_then(|c| s.request_pixels(c, rect, shown)));
                     match tag {
                         Some(tag) => self.threshold.waiting.push((tag, other)),
                         None => {
@@ -597,7 +599,7 @@ impl OmicontrolApp {
                 && let Some(rect) = ThresholdEditor::rect_of(&Sample::Add(px), scale)
                 && let Some(conn) = self.connection.as_ref()
             {
-                self.hover_request = s.request_pixels(conn, rect).map(|t| (t, px));
+                self.hover_request = s.request_pixels(conn, rect, shown).map(|t| (t, px));
             }
             // Apply sampled colours in click order, each as its pixels arrive.
             while let Some((tag, sample)) = self.threshold.waiting.first().cloned() {

@@ -37,7 +37,11 @@ fn raw_pixel(robot: &Robot, px: [u32; 2]) -> [u8; 3] {
                 .await
                 .expect("connects");
         let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
-        match c.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0 })).await.expect("reply") {
+        match c
+            .request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number: 0 }))
+            .await
+            .expect("reply")
+        {
             Body::Pixels(p) => [p.rgb[0], p.rgb[1], p.rgb[2]],
             other => panic!("expected Pixels, got {other:?}"),
         }

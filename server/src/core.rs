@@ -133,6 +133,36 @@ pub struct CoreHandle {
     pub commands: std::sync::mpsc::Sender<CoreCommand>,
     /// Processing is paused (no frames are captured or published).
     pub paused: Arc<AtomicBool>,
+    /// The last few frames, so a client can sample the one it shows.
+    pub recent: RecentFrames,
+}
+
+/// Frames kept for sampling: at 30 fps, 267 ms, more than a client's display latency.
+pub const RECENT_FRAMES: usize = 8;
+
+/// The last [`RECENT_FRAMES`] processed frames, newest last.
+#[derive(Clone, Default)]
+pub struct RecentFrames(Arc<std::sync::Mutex<std::collections::VecDeque<Arc<ProcessedFrame>>>>);
+
+impl RecentFrames {
+    fn push(&self, frame: Arc<ProcessedFrame>) {
+        let mut q = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        q.push_back(frame);
+        while q.len() > RECENT_FRAMES {
+            q.pop_front();
+        }
+    }
+
+    /// Frame `n` if it is still held.
+    pub fn get(&self, n: u64) -> Option<Arc<ProcessedFrame>> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|f| f.frame_number == n).cloned()
+    }
+
+    /// The oldest and newest frame numbers held.
+    pub fn span(&self) -> Option<(u64, u64)> {
+        let q = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        Some((q.front()?.frame_number, q.back()?.frame_number))
+    }
 }
 
 /// The frame loop thread; stops when dropped.
@@ -151,11 +181,13 @@ impl Core {
         let paused = Arc::new(AtomicBool::new(false));
         let store = config.clone();
         let (stop_flag, pause_flag) = (stop.clone(), paused.clone());
+        let recent = RecentFrames::default();
+        let kept = recent.clone();
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
-            frame_loop(&store, source.as_mut(), &tx, &inbox, &stop_flag, &pause_flag);
+            frame_loop(&store, source.as_mut(), &tx, &kept, &inbox, &stop_flag, &pause_flag);
         })?;
-        Ok(Self { handle: CoreHandle { frames: rx, config, commands, paused }, stop, thread: Some(thread) })
+        Ok(Self { handle: CoreHandle { frames: rx, config, commands, paused, recent }, stop, thread: Some(thread) })
     }
 
     /// A handle for handlers.
@@ -246,6 +278,7 @@ fn frame_loop(
     store: &ConfigStore,
     source: &mut dyn FrameSource,
     tx: &watch::Sender<Option<Arc<ProcessedFrame>>>,
+    recent: &RecentFrames,
     inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
     paused: &AtomicBool,
@@ -359,7 +392,9 @@ fn frame_loop(
             localisation,
             cpu_temp_c: cpu_temp.get(),
         };
-        tx.send_replace(Some(Arc::new(frame)));
+        let frame = Arc::new(frame);
+        recent.push(frame.clone());
+        tx.send_replace(Some(frame));
         next_deadline += period;
         let now = Instant::now();
         if next_deadline > now {

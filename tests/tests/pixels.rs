@@ -27,7 +27,7 @@ fn serve_image(tag: &str) -> (EmbeddedServer, omicam::frame::RgbImage, std::path
 }
 
 async fn get(client: &mut omicam::client::Client, rect: Option<pb::Rect>, max: u32) -> Body {
-    client.request(Body::GetPixels(pb::GetPixels { rect, max_pixels: max })).await.expect("a reply")
+    client.request(Body::GetPixels(pb::GetPixels { rect, max_pixels: max, frame_number: 0 })).await.expect("a reply")
 }
 
 #[tokio::test]
@@ -69,4 +69,26 @@ async fn raw_pixels_are_the_processed_crop_exactly_and_differ_from_the_stream() 
     }
     drop(server);
     let _ = std::fs::remove_dir_all(dir);
+}
+
+#[tokio::test]
+async fn the_frame_a_client_shows_can_be_sampled_until_it_falls_out_of_the_ring() {
+    let server = omicron_e2e::start_scene("match-like", 30.0);
+    let mut client = connect(server.addr()).await;
+    let shown = client.next_frame().await.expect("a frame").frame_number;
+    let ask = |n: u64| {
+        Body::GetPixels(pb::GetPixels {
+            rect: Some(pb::Rect { x: 10, y: 10, width: 4, height: 4 }),
+            max_pixels: 0,
+            frame_number: n,
+        })
+    };
+    let Body::Pixels(p) = client.request(ask(shown)).await.expect("a reply") else { panic!("expected Pixels") };
+    assert_eq!(p.frame_number, shown, "the frame asked for, not the newest");
+    // Long gone frames are refused by field, naming what is held.
+    let Body::Error(e) = client.request(ask(shown + 1_000_000)).await.expect("a reply") else {
+        panic!("expected a refusal")
+    };
+    assert_eq!(e.fields[0].field, "frame_number", "{e:?}");
+    assert!(e.fields[0].reason.contains("held"), "{e:?}");
 }

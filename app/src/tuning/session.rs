@@ -306,10 +306,11 @@ impl Session {
         );
     }
 
-    /// Asks for the raw pixels of `rect` (crop pixels) of the newest processed frame; the reply
+    /// Asks for the raw pixels of `rect` (crop pixels) of frame `frame_number` (the one on
+    /// screen; 0 = the newest); the reply
     /// comes from [`Session::take_pixels`] with the returned tag.
-    pub fn request_pixels(&mut self, conn: &Connection, rect: pb::Rect) -> Option<u64> {
-        let tag = conn.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0 }))?;
+    pub fn request_pixels(&mut self, conn: &Connection, rect: pb::Rect, frame_number: u64) -> Option<u64> {
+        let tag = conn.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number }))?;
         self.pending.insert(tag, Pending::Pixels);
         Some(tag)
     }

@@ -346,8 +346,14 @@ fn get_config(core: &CoreHandle, key: &str) -> Body {
 }
 
 fn get_pixels(core: &CoreHandle, g: &pb::GetPixels) -> Body {
-    let Some(frame) = core.frames.borrow().clone() else {
-        return error_body(pb::ErrorCode::BadRequest, "no frame has been processed yet".into());
+    let frame = if g.frame_number == 0 { core.frames.borrow().clone() } else { core.recent.get(g.frame_number) };
+    let Some(frame) = frame else {
+        let held = core.recent.span().map_or("none".to_string(), |(a, b)| format!("{a} to {b}"));
+        let problem = FieldProblem {
+            field: "frame_number".into(),
+            reason: format!("frame {} is not held (held: {held}); pause to sample a moving scene", g.frame_number),
+        };
+        return invalid("GetPixels refused", vec![problem]);
     };
     match super::pixels::pixels_of(&frame.vision.view, frame.frame_number, g.rect.as_ref(), g.max_pixels) {
         Ok(p) => Body::Pixels(p),

@@ -477,7 +477,12 @@ impl OmicontrolApp {
                 ui.separator();
                 ui.label(format!("{:.0} kB/s", link.bytes_per_s / 1000.0));
                 ui.separator();
-                ui.label(format!("latency {:.1} ms", self.camera.latency_ms()));
+                ui.label(format!("latency {:.1} ms", self.camera.latency_ms())).on_hover_text(
+                    "Capture on the robot to decoded here, with the robot's clock estimated by Ping/Pong",
+                );
+                if let Some(rtt) = link.rtt_ms {
+                    ui.label(format!("rtt {rtt:.1} ms"));
+                }
                 if let Some(d) = self.session.as_ref().and_then(|s| s.edit_delay) {
                     ui.separator();
                     let ms = d.ms.map_or(String::new(), |ms| format!(", {ms:.0} ms"));

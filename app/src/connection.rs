@@ -8,6 +8,8 @@ use egui::{Color32, ColorImage};
 use omicam::client::{Client, describe_error};
 use omicam::core::now_us;
 use omicam::frame::RgbImage;
+
+use crate::clock::ClockSync;
 use omicam::jpeg::default_codec;
 use omicam_protocol::pb::{self, envelope::Body};
 use tokio::sync::mpsc;
@@ -29,7 +31,7 @@ pub struct DecodedFrame {
     pub stats: pb::Stats,
     /// Mirror centre x, y and radius in crop pixels.
     pub mirror: [f32; 3],
-    /// Capture-to-decoded latency in ms.
+    /// Capture-to-decoded latency in ms, on the robot's clock (estimated by Ping/Pong).
     pub latency_ms: f64,
     /// Scale of the image relative to the crop (for drawing crop-pixel detections).
     pub scale: f32,
@@ -70,6 +72,8 @@ pub struct LinkStats {
     pub bytes_per_s: f64,
     /// Frames received in total.
     pub frames: u64,
+    /// Shortest recent Ping/Pong round trip, ms.
+    pub rtt_ms: Option<f64>,
 }
 
 struct Shared {
@@ -78,6 +82,7 @@ struct Shared {
     latest: Option<DecodedFrame>,
     link: LinkStats,
     replies: Vec<Reply>,
+    clock: ClockSync,
 }
 
 /// Requests the UI can make.
@@ -120,6 +125,7 @@ impl Connection {
             latest: None,
             link: LinkStats::default(),
             replies: Vec::new(),
+            clock: ClockSync::default(),
         }));
         let (tx, rx) = mpsc::channel(16);
         let task_shared = shared.clone();
@@ -212,8 +218,13 @@ async fn run(
     let mut window: std::collections::VecDeque<(Instant, usize)> = Default::default();
     let mut frames = 0u64;
     let mut tags: std::collections::HashMap<u64, u64> = Default::default();
+    // Ping every 2 s: the round trip, and the robot's clock against ours for latency.
+    let mut ping = tokio::time::interval(Duration::from_secs(2));
     loop {
         tokio::select! {
+            _ = ping.tick() => {
+                sender.send(Body::Ping(pb::Ping { client_time_us: now_us() })).await.map_err(|e| e.to_string())?;
+            }
             cmd = commands.recv() => match cmd {
                 None => return Ok(()),
                 Some(Command::SetStream(s)) => {
@@ -237,14 +248,21 @@ async fn run(
                             window.pop_front();
                         }
                         frames += 1;
-                        lock(shared).link = LinkStats {
+                        let mut s = lock(shared);
+                        let rtt_ms = s.clock.rtt_us().map(|r| r as f64 / 1000.0);
+                        s.link = LinkStats {
                             fps: window.len() as f64,
                             bytes_per_s: window.iter().map(|(_, b)| *b as f64).sum(),
                             frames,
+                            rtt_ms,
                         };
+                        drop(s);
                         // Newest wins: if decoding lags, the older undecoded frame is dropped
                         // here instead of piling up in the socket as latency.
                         raw_tx.send_replace(Some(f));
+                    }
+                    Some(Body::Pong(p)) if !tags.contains_key(&env.request_id) => {
+                        lock(shared).clock.add(p.client_time_us, p.server_time_us, now_us());
                     }
                     Some(body) => {
                         let tag = tags.remove(&env.request_id);
@@ -282,8 +300,9 @@ async fn decode_loop(
     while raw.changed().await.is_ok() {
         let Some(frame) = raw.borrow_and_update().clone() else { continue };
         let colours = colours.clone();
+        let clock = lock(&shared).clock.clone();
         // Decoding a 791x711 JPEG and its masks takes milliseconds: never on the UI thread.
-        match tokio::task::spawn_blocking(move || decode_frame(frame, &colours)).await {
+        match tokio::task::spawn_blocking(move || decode_frame(frame, &colours, &clock)).await {
             Ok(Ok(d)) => lock(&shared).latest = Some(d),
             Ok(Err(e)) => tracing::warn!("skipping frame: {e}"),
             Err(_) => return,
@@ -292,8 +311,9 @@ async fn decode_loop(
     }
 }
 
-/// Decodes a frame's JPEG and masks into egui images.
-pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedFrame, String> {
+/// Decodes a frame's JPEG and masks into egui images; `clock` relates the robot's capture
+/// timestamp to our clock for the latency.
+pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)], clock: &ClockSync) -> Result<DecodedFrame, String> {
     let (w, h) = (f.width as usize, f.height as usize);
     let (image, rgb) = if f.jpeg.is_empty() {
         (ColorImage::filled([w.max(1), h.max(1)], Color32::BLACK), RgbImage::new(0, 0))
@@ -317,7 +337,7 @@ pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)]) -> Result<DecodedF
         detections: f.detections,
         stats: f.stats.unwrap_or_default(),
         mirror: [f.mirror_centre_x, f.mirror_centre_y, f.mirror_radius_px],
-        latency_ms: now_us().saturating_sub(f.capture_timestamp_us) as f64 / 1000.0,
+        latency_ms: clock.since_server_time(f.capture_timestamp_us, now_us()) as f64 / 1000.0,
         scale: f.width as f32 / crop_w as f32,
         rgb: Arc::new(rgb),
         localisation: f.localisation,

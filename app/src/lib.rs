@@ -9,6 +9,7 @@
 //! `egui::Ui`, so the same code runs in the eframe window and in egui_kittest tests.
 
 pub mod app;
+pub mod clock;
 pub mod connection;
 pub mod recent;
 pub mod tuning;

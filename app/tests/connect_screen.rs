@@ -66,6 +66,12 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     assert!(h.state().camera.frame_number() > 0);
     assert!(h.query_by_label("Disconnect").is_some(), "camera view is up");
     assert!(h.query_by_label_contains("camera").is_some(), "status bar shows the camera rate");
+    step_until(&mut h, "a Ping/Pong round trip", |app| {
+        app.connection().is_some_and(|c| c.link_stats().rtt_ms.is_some())
+    });
+    assert!(h.query_by_label_contains("rtt").is_some(), "status bar shows the round trip");
+    let latency = h.state().camera.latency_ms();
+    assert!(latency > 0.0 && latency < 5000.0, "capture-to-decoded latency on one host: {latency} ms");
     h.get_by_label("Overlays").click();
     h.run_steps(2);
     h.get_by_label("Masks").click();

@@ -17,7 +17,10 @@ pub struct CircleFit {
     pub edges: usize,
 }
 
+/// Luma of the pixel nearest `(x, y)`; pixel centres are at whole coordinates, as everywhere
+/// in the project (the renderer, blob centroids, the mirror centre).
 fn luma(img: &RgbImage, x: f64, y: f64) -> Option<f64> {
+    let (x, y) = ((x + 0.5).floor(), (y + 0.5).floor());
     if x < 0.0 || y < 0.0 || x >= f64::from(img.width) || y >= f64::from(img.height) {
         return None;
     }
@@ -116,15 +119,15 @@ mod tests {
         let mut img = RgbImage::new(w, h);
         for y in 0..h {
             for x in 0..w {
-                let d = (f64::from(x) + 0.5 - cx).hypot(f64::from(y) + 0.5 - cy);
+                let d = (f64::from(x) - cx).hypot(f64::from(y) - cy);
                 let i = ((y * w + x) * 3) as usize;
                 let v = if d <= r { 90 + ((x * 7 + y * 3) % 60) as u8 } else { 4 };
                 img.data[i..i + 3].copy_from_slice(&[v / 2, v, v / 3]);
             }
         }
         let fit = fit_mirror_circle(&img, [195.0, 160.0], 150.0, 180).expect("a circle");
-        assert!((fit.centre[0] - cx).abs() < 1.0 && (fit.centre[1] - cy).abs() < 1.0, "{fit:?}");
-        assert!((fit.radius - r).abs() < 1.0, "{fit:?}");
+        assert!((fit.centre[0] - cx).abs() < 0.3 && (fit.centre[1] - cy).abs() < 0.3, "{fit:?}");
+        assert!((fit.radius - r).abs() < 0.6, "{fit:?}");
         assert!(fit.rms_px < 1.0);
     }
 

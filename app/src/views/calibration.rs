@@ -687,7 +687,8 @@ pub fn dewarped_preview(pixels: &RgbImage, model: &DewarpModel, centre_img: [f64
             let d = forward.hypot(left);
             let Some(r) = radius_of(d) else { continue };
             let (dx, dy) = coords::image_from_robot_direction(forward, left, r * scale);
-            let (x, y) = (centre_img[0] + dx, centre_img[1] + dy);
+            // The nearest pixel: centres are at whole coordinates.
+            let (x, y) = ((centre_img[0] + dx).round(), (centre_img[1] + dy).round());
             if x >= 0.0 && y >= 0.0 && (x as u32) < pixels.width && (y as u32) < pixels.height {
                 let p = pixels.pixel(x as u32, y as u32);
                 out.pixels[v * n + u] = Color32::from_rgb(p[0], p[1], p[2]);

@@ -149,7 +149,8 @@ impl CameraView {
     pub fn crop_to_screen(&self, crop: [f64; 2]) -> Option<(Pos2, f32)> {
         let (rect, k) = self.placed?;
         let s = self.shown.scale.max(1e-3) * k;
-        Some((rect.min + vec2(crop[0] as f32 * s, crop[1] as f32 * s), s))
+        // Pixel centres are at whole coordinates; on screen pixel i spans [i, i + 1).
+        Some((rect.min + vec2(crop[0] as f32 * s + 0.5 * k, crop[1] as f32 * s + 0.5 * k), s))
     }
 
     /// Where image pixel `px`'s centre was last drawn on screen.
@@ -410,12 +411,13 @@ impl CameraView {
     }
 
     fn calibration_gesture(&mut self, resp: &egui::Response, rect: Rect, k: f32) -> Option<Sample> {
+        // Sub-pixel image coordinates with pixel centres at whole numbers, as the config's are.
         let to_px = |p: Pos2| -> [f64; 2] {
             let q = (p - rect.min) / k;
-            [f64::from(q.x), f64::from(q.y)]
+            [f64::from(q.x) - 0.5, f64::from(q.y) - 0.5]
         };
         let s = self.shown.scale.max(1e-3);
-        let centre = rect.min + vec2(self.shown.mirror[0] * s * k, self.shown.mirror[1] * s * k);
+        let centre = rect.min + vec2((self.shown.mirror[0] * s + 0.5) * k, (self.shown.mirror[1] * s + 0.5) * k);
         if resp.drag_started_by(egui::PointerButton::Primary) {
             let origin = resp.ctx.input(|i| i.pointer.press_origin());
             self.dragging_centre = origin.is_some_and(|o| o.distance(centre) < 16.0);

@@ -260,7 +260,10 @@ impl Pending {
         while let Ok(cmd) = inbox.try_recv() {
             match cmd {
                 CoreCommand::SetPose { pose, reply } => {
+                    // Motion reported before the placement happened before it: drop it.
                     self.place = Some(pose);
+                    self.odometry = None;
+                    self.imu_heading_deg = None;
                     self.replies.push(reply);
                 }
                 CoreCommand::Odometry { delta, imu_heading_deg } => {
@@ -283,7 +286,14 @@ fn frame_loop(
     stop: &AtomicBool,
     paused: &AtomicBool,
 ) {
-    let period = Duration::from_secs_f64(1.0 / source.fps().clamp(0.1, 1000.0));
+    let fps = source.fps();
+    let fps = if fps.is_finite() && fps > 0.0 {
+        fps.clamp(0.1, 1000.0)
+    } else {
+        tracing::warn!("camera reports {fps} fps; pacing at 30");
+        30.0
+    };
+    let period = Duration::from_secs_f64(1.0 / fps);
     let mut generation = 0;
     let mut vision: Option<Vision> = None;
     let mut frame_number = 0u64;
@@ -296,13 +306,19 @@ fn frame_loop(
     let mut pending = Pending::default();
     // The last camera frame, kept so a paused robot re-processes it when the config changes:
     // a team tunes thresholds on a frozen frame and sees the masks follow.
-    let mut held: Option<RgbImage> = None;
+    let mut held: Option<(RgbImage, u64)> = None;
+    let mut last_step: Option<Step> = None;
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
-        if is_paused && (store.generation() == generation || held.is_none()) {
-            std::thread::sleep(period.min(Duration::from_millis(20)));
-            next_deadline = Instant::now();
-            continue;
+        if is_paused {
+            // A placement while paused is answered by re-processing the held frame too.
+            pending.take(inbox);
+            let placing = !pending.replies.is_empty();
+            if held.is_none() || (store.generation() == generation && !placing) {
+                std::thread::sleep(period.min(Duration::from_millis(20)));
+                next_deadline = Instant::now();
+                continue;
+            }
         }
         let started = Instant::now();
         let g = store.generation();
@@ -315,6 +331,7 @@ fn frame_loop(
                     if tracker_built_for.as_ref() != Some(&key) {
                         tracker = build_tracker(&cfg, tracker.as_ref());
                         tracker_built_for = Some(key);
+                        last_step = None;
                     }
                 }
                 // Only validated configs reach the store, so this keeps the previous vision.
@@ -322,12 +339,12 @@ fn frame_loop(
             }
             generation = g;
         }
-        let capture_us = now_us();
         if !is_paused {
+            let capture_us = now_us();
             match source.next_frame() {
                 Ok(img) => {
                     consecutive_errors = 0;
-                    held = Some(img);
+                    held = Some((img, capture_us));
                 }
                 Err(e) => {
                     consecutive_errors += 1;
@@ -339,28 +356,38 @@ fn frame_loop(
                 }
             }
         }
-        let (Some(v), Some(image)) = (vision.as_mut(), held.as_ref()) else {
+        let (Some(v), Some((image, capture_us))) = (vision.as_mut(), held.as_ref()) else {
             std::thread::sleep(period);
             continue;
         };
+        // A re-processed frame keeps the time it was captured.
+        let capture_us = *capture_us;
         let mut out = v.process(image);
         frame_number += 1;
         pending.take(inbox);
-        let localisation = tracker.as_mut().map(|t| {
-            if let Some(pose) = pending.place.take() {
-                t.set_pose(pose);
-            }
-            // A re-processed held frame is the same instant: the robot has not moved.
-            let from_source = if is_paused { Default::default() } else { source.motion().unwrap_or_default() };
-            let odometry = match (from_source.odometry, pending.odometry.take()) {
-                (Some(a), Some(b)) => Some(a.then(&b)),
-                (a, b) => a.or(b),
-            };
-            let motion = Motion { odometry, imu_heading_deg: pending.imu_heading_deg.or(from_source.imu_heading_deg) };
-            let step = t.step(&out, &motion);
-            out.timings.push(StageTime { stage: "localise", elapsed_us: step.time_us as u32 });
-            step
-        });
+        // The same picture again teaches the filter nothing new: a paused robot keeps its last
+        // localisation unless it was placed or its localiser was rebuilt.
+        let reuse = is_paused && pending.place.is_none() && last_step.is_some();
+        let localisation = if reuse {
+            last_step.clone()
+        } else {
+            tracker.as_mut().map(|t| {
+                if let Some(pose) = pending.place.take() {
+                    t.set_pose(pose);
+                }
+                // A re-processed held frame is the same instant: the robot has not moved.
+                let from_source = if is_paused { Default::default() } else { source.motion().unwrap_or_default() };
+                let odometry = match (from_source.odometry, pending.odometry.take()) {
+                    (Some(a), Some(b)) => Some(a.then(&b)),
+                    (a, b) => a.or(b),
+                };
+                let imu_heading_deg = pending.imu_heading_deg.take().or(from_source.imu_heading_deg);
+                let step = t.step(&out, &Motion { odometry, imu_heading_deg });
+                out.timings.push(StageTime { stage: "localise", elapsed_us: step.time_us as u32 });
+                step
+            })
+        };
+        last_step.clone_from(&localisation);
         // Without a tracker the replies are dropped, which tells the requester the localiser is off.
         pending.place = None;
         for reply in pending.replies.drain(..) {

@@ -168,5 +168,21 @@ async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
     if let (Some(a), Some(b)) = (pose(&held), pose(&f)) {
         assert!((a.x_cm - b.x_cm).abs() < 0.5 && (a.y_cm - b.y_cm).abs() < 0.5, "{a:?} vs {b:?}");
     }
+    // Placing the robot while paused is answered at once too, from the held frame.
+    let started = std::time::Instant::now();
+    let placed = pb::Pose { x_cm: 5.0, y_cm: 5.0, heading_deg: 0.0 };
+    let a = ack(client.request(Body::SetPose(pb::SetPose { pose: Some(placed) })).await.expect("reply"));
+    assert!(started.elapsed() < std::time::Duration::from_secs(3), "no wait for a camera frame");
+    loop {
+        let f = client.next_frame().await.expect("frame");
+        if f.frame_number < a.effective_frame {
+            continue;
+        }
+        let l = f.localisation.expect("localisation");
+        assert_eq!(l.status, pb::LocaliserStatus::Relocalised as i32, "the placed frame relocalises");
+        let e = l.estimate.expect("an estimate");
+        assert!((e.x_cm - 5.0).abs() < 0.5 && (e.y_cm - 5.0).abs() < 0.5, "started from the placed pose: {e:?}");
+        break;
+    }
     std::fs::remove_dir_all(path.parent().expect("dir")).ok();
 }

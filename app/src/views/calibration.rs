@@ -650,6 +650,13 @@ pub fn calibrate_from_lines(
         .map_err(|e| format!("localisation.field `{}`: {e}", cfg.localisation.field))?;
     let out = omicam::vision::Vision::new(&cfg).map_err(|e| e.to_string())?.process(pixels);
     let line = cfg.vision.classes.iter().position(|c| c.name == "line").ok_or("the config has no `line` class")?;
+    // Line runs are sampled in crop pixels; a downscaled mask is smaller than the crop.
+    if cfg.vision.classes[line].downscale != 1.0 {
+        return Err(format!(
+            "vision.classes[line].downscale is {}: calibrating from lines needs the full-resolution line mask (set it to 1)",
+            cfg.vision.classes[line].downscale
+        ));
+    }
     let acfg = AutoConfig {
         start_px: cfg.vision.robot_mask_radius_px + 2.0,
         end_px: cfg.vision.mirror_radius_px - 10.0,

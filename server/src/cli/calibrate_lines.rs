@@ -34,6 +34,13 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
     let Some(line) = cfg.vision.classes.iter().position(|c| c.name == "line") else {
         bail!("the config has no `line` class in vision.classes");
     };
+    // Line runs are sampled in crop pixels; a downscaled mask is smaller than the crop.
+    if cfg.vision.classes[line].downscale != 1.0 {
+        bail!(
+            "vision.classes[line].downscale is {}: calibrating from lines needs the full-resolution line mask (set it to 1)",
+            cfg.vision.classes[line].downscale
+        );
+    }
     let acfg = AutoConfig {
         start_px: cfg.vision.robot_mask_radius_px + 2.0,
         end_px: cfg.vision.mirror_radius_px - 10.0,

@@ -172,7 +172,18 @@ pub fn run(o: &Options<'_>) -> Result<()> {
         ModelChoice::Kind(k) => (calibrate::report(k, &points, o.mirror_radius_px)?, None),
         ModelChoice::Auto => {
             let a = calibrate::choose_auto(&all).with_context(|| {
-                format!("{}: no model is increasing over 0-{:.0} px", o.points.display(), o.mirror_radius_px)
+                // Say why each model was passed over, so the user knows what to change.
+                let why: Vec<String> = all
+                    .iter()
+                    .map(|(k, r)| match r {
+                        Err(e) => format!("  {k}: {e}"),
+                        Ok(r) if !r.monotonic => format!("  {k}: not increasing over 0-{:.0} px", o.mirror_radius_px),
+                        Ok(_) => format!(
+                            "  {k}: no leave-one-out figure (auto needs at least 3 points, and every refit to succeed)"
+                        ),
+                    })
+                    .collect();
+                format!("{}: `auto` found no model to choose:\n{}", o.points.display(), why.join("\n"))
             })?;
             (a.chosen, Some(a.reason))
         }

@@ -347,6 +347,9 @@ fn get_config(core: &CoreHandle, key: &str) -> Body {
 
 fn get_pixels(core: &CoreHandle, g: &pb::GetPixels) -> Body {
     let frame = if g.frame_number == 0 { core.frames.borrow().clone() } else { core.recent.get(g.frame_number) };
+    if frame.is_none() && core.recent.span().is_none() {
+        return error_body(pb::ErrorCode::BadRequest, "no frame has been processed yet".into());
+    }
     let Some(frame) = frame else {
         let held = core.recent.span().map_or("none".to_string(), |(a, b)| format!("{a} to {b}"));
         let problem = FieldProblem {

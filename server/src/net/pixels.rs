@@ -30,7 +30,11 @@ pub fn pixels_of(
     }
     let (w, h) = (r.width.min(view.width - r.x), r.height.min(view.height - r.y));
     let cap = if max_pixels == 0 { MAX_PIXELS } else { max_pixels.min(MAX_PIXELS) };
-    let step = ((f64::from(w) * f64::from(h) / f64::from(cap)).sqrt().ceil() as u32).max(1);
+    let mut step = ((f64::from(w) * f64::from(h) / f64::from(cap)).sqrt().ceil() as u32).max(1);
+    // A thin rectangle needs a larger step than the square-root estimate.
+    while u64::from(w.div_ceil(step)) * u64::from(h.div_ceil(step)) > u64::from(cap) {
+        step += 1;
+    }
     let (columns, rows) = (w.div_ceil(step), h.div_ceil(step));
     let mut rgb = Vec::with_capacity((columns * rows * 3) as usize);
     for y in (r.y..r.y + h).step_by(step as usize) {
@@ -78,6 +82,12 @@ mod tests {
         assert!(p.columns * p.rows <= 100, "{}x{}", p.columns, p.rows);
         assert_eq!(p.step, 5);
         assert_eq!(&p.rgb[3..6], &[5, 0, 7], "every step-th pixel");
+    }
+
+    #[test]
+    fn a_thin_rectangle_keeps_under_the_cap_too() {
+        let p = pixels_of(&image(), 1, Some(&pb::Rect { x: 0, y: 5, width: 50, height: 1 }), 10).unwrap();
+        assert!(p.columns * p.rows <= 10, "{}x{}", p.columns, p.rows);
     }
 
     #[test]

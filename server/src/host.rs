@@ -17,11 +17,13 @@ pub fn cpu_temperature_c(root: &Path) -> Option<f32> {
         .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("thermal_zone")))
         .filter_map(|p| Some((std::fs::read_to_string(p.join("type")).ok()?.trim().to_string(), p)))
         .collect();
-    zones.sort_by(|a, b| a.1.cmp(&b.1));
     let rank = |t: &str| CPU_ZONES.iter().position(|z| *z == t).unwrap_or(CPU_ZONES.len());
-    let (_, best) = zones.iter().min_by_key(|(t, _)| rank(t))?;
-    let millidegrees: f32 = std::fs::read_to_string(best.join("temp")).ok()?.trim().parse().ok()?;
-    Some(millidegrees / 1000.0).filter(|t| t.is_finite() && *t > -50.0 && *t < 200.0)
+    zones.sort_by(|a, b| rank(&a.0).cmp(&rank(&b.0)).then_with(|| a.1.cmp(&b.1)));
+    // The best-named zone that reads a sane value; an unreadable one falls through to the next.
+    zones.iter().find_map(|(_, zone)| {
+        let millidegrees: f32 = std::fs::read_to_string(zone.join("temp")).ok()?.trim().parse().ok()?;
+        Some(millidegrees / 1000.0).filter(|t| t.is_finite() && *t > -50.0 && *t < 200.0)
+    })
 }
 
 /// Reads the CPU temperature at most once every few seconds (sysfs reads cost a syscall each).
@@ -73,7 +75,7 @@ mod tests {
         zone(&root, 2, "iwlwifi_1", "40000");
         assert_eq!(cpu_temperature_c(&root), Some(61.0));
         zone(&root, 1, "x86_pkg_temp", "garbage");
-        assert_eq!(cpu_temperature_c(&root), None, "an unreadable value is not a temperature");
+        assert_eq!(cpu_temperature_c(&root), Some(27.8), "an unreadable zone falls through to the next");
         assert_eq!(cpu_temperature_c(&root.join("missing")), None);
         std::fs::remove_dir_all(root).ok();
     }

@@ -8,7 +8,7 @@
 
 use egui::{Color32, ColorImage, Pos2, RichText, Stroke, TextureHandle, TextureOptions, vec2};
 use egui_plot::{Legend, Line, LineStyle, Plot, Points};
-use omicam::calibrate::auto::{self, AutoConfig, AutoResult};
+use omicam::calibrate::auto::{self, AutoResult};
 use omicam::calibrate::marks::{self, Mark, MarkConfig, Polarity};
 use omicam::calibrate::{self, CalPoint, FitReport, ModelChoice, ModelKind, circle};
 use omicam::coords;
@@ -649,23 +649,7 @@ pub fn calibrate_from_lines(
     let field = omicam::field::FieldModel::preset_or_file(&cfg.localisation.field)
         .map_err(|e| format!("localisation.field `{}`: {e}", cfg.localisation.field))?;
     let out = omicam::vision::Vision::new(&cfg).map_err(|e| e.to_string())?.process(pixels);
-    let line = cfg.vision.classes.iter().position(|c| c.name == "line").ok_or("the config has no `line` class")?;
-    // Line runs are sampled in crop pixels; a downscaled mask is smaller than the crop.
-    if cfg.vision.classes[line].downscale != 1.0 {
-        return Err(format!(
-            "vision.classes[line].downscale is {}: calibrating from lines needs the full-resolution line mask (set it to 1)",
-            cfg.vision.classes[line].downscale
-        ));
-    }
-    let acfg = AutoConfig {
-        start_px: cfg.vision.robot_mask_radius_px + 2.0,
-        end_px: cfg.vision.mirror_radius_px - 10.0,
-        ..AutoConfig::default()
-    };
-    let nominal = cfg.vision.mirror_centre_px;
-    let runs = auto::observe_runs(&out.masks[line], nominal, &acfg);
-    let map = omicam::field::DistanceMap::build(&field, 1.0, 100.0);
-    auto::calibrate_lines(&runs, nominal, &cfg.vision.dewarp, pose, &map, &acfg).map_err(|e| e.to_string())
+    auto::calibrate_frame(&cfg.vision, &out, &field, pose).map_err(|e| e.to_string())
 }
 
 /// The floor around the robot as `model` maps it: [`PREVIEW_CM`] cm square at 1 cm per pixel,

@@ -9,10 +9,11 @@
 
 use super::fit::scaled_to_raw;
 use super::linalg::{least_squares, levenberg_marquardt};
+use crate::config::VisionConfig;
 use crate::coords::{self, Pose};
-use crate::field::DistanceMap;
+use crate::field::{DistanceMap, FieldModel};
 use crate::frame::Mask;
-use crate::vision::DewarpModel;
+use crate::vision::{DewarpModel, VisionOutput};
 
 /// How lines are observed and the fit is run.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,6 +107,37 @@ pub enum AutoError {
     /// The optimiser failed.
     #[error("the fit did not converge: {0}")]
     NoFit(String),
+    /// The config has no class named `line`.
+    #[error("the config has no `line` class in vision.classes")]
+    NoLineClass,
+    /// The line class is classified on a smaller copy, but runs are sampled in crop pixels.
+    #[error(
+        "vision.classes[line].downscale is {0}: calibrating from lines needs the full-resolution line mask (set it to 1)"
+    )]
+    Downscaled(f64),
+}
+
+/// Calibrates from one frame processed with `vision`: the `line` class's mask, searched between
+/// the robot mask and the mirror's edge, starting from the config's centre and model, against
+/// `field` seen from `pose`.
+pub fn calibrate_frame(
+    vision: &VisionConfig,
+    out: &VisionOutput,
+    field: &FieldModel,
+    pose: Pose,
+) -> Result<AutoResult, AutoError> {
+    let line = vision.classes.iter().position(|c| c.name == "line").ok_or(AutoError::NoLineClass)?;
+    if vision.classes[line].downscale != 1.0 {
+        return Err(AutoError::Downscaled(vision.classes[line].downscale));
+    }
+    let cfg = AutoConfig {
+        start_px: vision.robot_mask_radius_px + 2.0,
+        end_px: vision.mirror_radius_px - 10.0,
+        ..AutoConfig::default()
+    };
+    let runs = observe_runs(&out.masks[line], vision.mirror_centre_px, &cfg);
+    let map = DistanceMap::build(field, 1.0, 100.0);
+    calibrate_lines(&runs, vision.mirror_centre_px, &vision.dewarp, pose, &map, &cfg)
 }
 
 /// Line runs along `cfg.rays` rays from `centre` in `mask`.

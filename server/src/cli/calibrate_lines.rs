@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use omicam::calibrate::auto::{self, AutoConfig};
 use omicam::calibrate::snippet;
 use omicam::coords::Pose;
-use omicam::field::{DistanceMap, FieldModel};
+use omicam::field::FieldModel;
 use omicam::vision::Vision;
 use omicam::world::{Renderer, Scene, Scratch};
 
@@ -31,26 +31,8 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
         bail!("--source {source}: expected synthetic:SCENE or image:PATH");
     };
     let out = Vision::new(&cfg)?.process(&img);
-    let Some(line) = cfg.vision.classes.iter().position(|c| c.name == "line") else {
-        bail!("the config has no `line` class in vision.classes");
-    };
-    // Line runs are sampled in crop pixels; a downscaled mask is smaller than the crop.
-    if cfg.vision.classes[line].downscale != 1.0 {
-        bail!(
-            "vision.classes[line].downscale is {}: calibrating from lines needs the full-resolution line mask (set it to 1)",
-            cfg.vision.classes[line].downscale
-        );
-    }
-    let acfg = AutoConfig {
-        start_px: cfg.vision.robot_mask_radius_px + 2.0,
-        end_px: cfg.vision.mirror_radius_px - 10.0,
-        ..AutoConfig::default()
-    };
     let started = std::time::Instant::now();
-    let nominal = cfg.vision.mirror_centre_px;
-    let runs = auto::observe_runs(&out.masks[line], nominal, &acfg);
-    let map = DistanceMap::build(&field, 1.0, 100.0);
-    let r = auto::calibrate_lines(&runs, nominal, &cfg.vision.dewarp, pose, &map, &acfg)?;
+    let r = auto::calibrate_frame(&cfg.vision, &out, &field, pose)?;
     let secs = started.elapsed().as_secs_f64();
     // On a rendered scene the true mirror is known: say how far off the result is.
     let truth_err = truth.map(|t| {
@@ -75,7 +57,12 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
     }
     println!(
         "{} line crossings, {} within {} cm of a line after the fit; RMS {:.3} cm, median {:.3} cm ({:.2} s)",
-        r.points, r.inliers, acfg.huber_cm, r.rms_cm, r.median_cm, secs
+        r.points,
+        r.inliers,
+        AutoConfig::default().huber_cm,
+        r.rms_cm,
+        r.median_cm,
+        secs
     );
     println!(
         "mirror centre ({:.2}, {:.2}) px, {:+.2}, {:+.2} px from the config's",

@@ -11,7 +11,7 @@ use omicam_protocol::pb::{self, envelope::Body};
 
 use crate::connection::{Command, Connection, Status};
 use crate::recent::RecentRobots;
-use crate::tuning::{Notice, Session, sampling};
+use crate::tuning::{Notice, Session, problems_text, sampling};
 use crate::views::{CalibrationView, CameraView, ConfigView, ConnectAction, ConnectView, Sample, ThresholdEditor};
 
 /// Top-level app state, drawn by [`OmicontrolApp::draw`] (also used by tests without eframe).
@@ -564,10 +564,7 @@ impl OmicontrolApp {
                         self.calibration.dragged_centre = None;
                         let edit = vec![("vision.mirror_centre_px".to_string(), format!("[{:.1}, {:.1}]", c[0], c[1]))];
                         if let Err(p) = s.edit("move mirror centre", edit, None) {
-                            self.calibration.message = Some((
-                                true,
-                                p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "),
-                            ));
+                            self.calibration.message = Some((true, problems_text(&p, "; ")));
                         }
                     } else {
                         self.calibration.dragged_centre = Some(c);

@@ -15,7 +15,7 @@ use omicam::coords;
 use omicam::frame::RgbImage;
 use omicam::vision::DewarpModel;
 
-use crate::tuning::Session;
+use crate::tuning::{Session, problems_text};
 
 /// What a plain click on the image does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -259,10 +259,7 @@ impl CalibrationView {
                     ];
                     self.message = Some(match session.edit("mirror circle fit", edits, None) {
                         Ok(()) => (false, format!("circle from {} edge points, RMS {:.2} px", fit.edges, fit.rms_px)),
-                        Err(p) => (
-                            true,
-                            p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "),
-                        ),
+                        Err(p) => (true, problems_text(&p, "; ")),
                     });
                 }
                 None => {
@@ -435,10 +432,7 @@ impl CalibrationView {
                     ];
                     self.message = Some(match session.edit("calibration from lines", edits, None) {
                         Ok(()) => (false, "line calibration applied; Save keeps it".into()),
-                        Err(p) => (
-                            true,
-                            p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "),
-                        ),
+                        Err(p) => (true, problems_text(&p, "; ")),
                     });
                 }
             }
@@ -537,9 +531,7 @@ impl CalibrationView {
                 let edit = vec![("vision.dewarp".to_string(), calibrate::snippet::inline_table(&report.dewarp))];
                 self.message = Some(match session.edit(&format!("dewarp {}", report.model), edit, None) {
                     Ok(()) => (false, format!("{} applied; Save keeps it", report.model)),
-                    Err(p) => {
-                        (true, p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; "))
-                    }
+                    Err(p) => (true, problems_text(&p, "; ")),
                 });
             }
             ui.checkbox(&mut self.show_preview, "Dewarped preview");

@@ -8,7 +8,7 @@ use egui::{Color32, RichText};
 use toml_edit::{DocumentMut, Item, Table};
 
 use crate::connection::Connection;
-use crate::tuning::Session;
+use crate::tuning::{Session, problems_text};
 
 /// One editable key.
 #[derive(Debug, Clone, PartialEq)]
@@ -207,7 +207,7 @@ impl ConfigView {
                     out = Some((r.key.clone(), draft.clone()));
                 }
                 if let Err(p) = check {
-                    let why = p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("; ");
+                    let why = problems_text(&p, "; ");
                     ui.end_row();
                     resp.on_hover_text(&why);
                     ui.label(RichText::new("invalid").color(Color32::from_rgb(255, 110, 90))).on_hover_text(why);

@@ -11,8 +11,8 @@ use omicam::frame::RgbImage;
 use omicam::vision::{ColourBox, ColourSpace};
 
 use super::camera::Sample;
-use crate::tuning::Session;
 use crate::tuning::sampling::{self, box_around, default_margin, extend_box, fit_box};
+use crate::tuning::{Session, problems_text};
 
 /// Which list of a class a box is in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -156,10 +156,8 @@ impl ThresholdEditor {
         gesture: Option<u64>,
     ) {
         let edit = vec![(class_key(&self.class, list.key()), boxes_toml(boxes))];
-        self.problem = session
-            .edit(&format!("{}: {label}", self.class), edit, gesture)
-            .err()
-            .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
+        self.problem =
+            session.edit(&format!("{}: {label}", self.class), edit, gesture).err().map(|p| problems_text(&p, "\n"));
     }
 
     /// The crop rectangle a gesture needs the colours of (`scale`: image pixels per crop pixel).
@@ -219,10 +217,7 @@ impl ThresholdEditor {
                     edits.push((class_key(&self.class, "exclude"), boxes_toml(&exclude)));
                 }
                 let label = format!("{}: add colour at ({x}, {y})", self.class);
-                self.problem = session
-                    .edit(&label, edits, None)
-                    .err()
-                    .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
+                self.problem = session.edit(&label, edits, None).err().map(|p| problems_text(&p, "\n"));
             }
             Sample::Remove([x, y]) => {
                 let v = space.from_rgb(first);
@@ -301,7 +296,7 @@ impl ThresholdEditor {
         self.problem = session
             .edit(&format!("{}: colour space {}", class.name, sampling::name(to)), edits, None)
             .err()
-            .map(|p| p.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect::<Vec<_>>().join("\n"));
+            .map(|p| problems_text(&p, "\n"));
         // A box in one space is not a box in another: say how much the class changed.
         if self.problem.is_none()
             && let Some(now) = session.config().vision.classes.iter().find(|c| c.name == class.name)

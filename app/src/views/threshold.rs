@@ -97,18 +97,18 @@ fn class_key(name: &str, leaf: &str) -> String {
     format!("vision.classes[{name}].{leaf}")
 }
 
-/// How many colours of a 64-level-per-channel sample of the RGB cube a class takes in.
+/// Every fourth level per channel plus 255 (65³ = 274,625 colours): enough to measure a class
+/// or bound a box, in tens of milliseconds.
+pub const CUBE_SAMPLE: usize = 65 * 65 * 65;
+
+fn cube_sample() -> impl Iterator<Item = [u8; 3]> {
+    let levels = || (0..=255u8).step_by(4).chain(std::iter::once(255));
+    levels().flat_map(move |r| levels().flat_map(move |g| levels().map(move |b| [r, g, b])))
+}
+
+/// How many colours of the cube sample a class takes in.
 pub fn colour_count(def: &omicam::vision::ClassDef) -> usize {
-    let levels: Vec<u8> = (0..=255u8).step_by(4).collect();
-    let mut n = 0;
-    for &r in &levels {
-        for &g in &levels {
-            for &b in &levels {
-                n += usize::from(def.contains([r, g, b]));
-            }
-        }
-    }
-    n
+    cube_sample().filter(|&c| def.contains(c)).count()
 }
 
 /// The box in `to` that covers the colours `b` holds in `from` (their bounding box; hue as the
@@ -117,19 +117,7 @@ pub fn convert_box(b: &ColourBox, from: ColourSpace, to: ColourSpace) -> Option<
     if from == to {
         return Some(*b);
     }
-    // Every fourth level per channel, plus 255: 262k colours, enough for a bounding box.
-    let levels: Vec<u8> = (0..=255u8).step_by(4).chain(std::iter::once(255)).collect();
-    let mut inside = Vec::new();
-    for &r in &levels {
-        for &g in &levels {
-            for &bl in &levels {
-                let c = [r, g, bl];
-                if b.contains(from, from.from_rgb(c)) {
-                    inside.push(c);
-                }
-            }
-        }
-    }
+    let inside: Vec<[u8; 3]> = cube_sample().filter(|&c| b.contains(from, from.from_rgb(c))).collect();
     fit_box(&inside, to, 100.0)
 }
 
@@ -303,7 +291,7 @@ impl ThresholdEditor {
         {
             let after = colour_count(&now.def());
             self.space_note = Some(format!(
-                "{} held {before} of 262144 sampled colours in {}, {after} in {}",
+                "{} held {before} of {CUBE_SAMPLE} sampled colours in {}, {after} in {}",
                 class.name,
                 sampling::name(class.space),
                 sampling::name(to)

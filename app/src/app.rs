@@ -537,7 +537,7 @@ impl OmicontrolApp {
                         );
                     }
                     Tab::Calibration => {
-                        let pixels = self.camera.pixels().clone();
+                        let pixels = self.camera.pixels();
                         let scale = f64::from(self.camera.scale().max(1e-3));
                         self.calibration.ui(ui, s, &pixels, scale, self.camera.frame_number());
                     }
@@ -555,7 +555,7 @@ impl OmicontrolApp {
             let shown = self.camera.frame_number();
             match sample {
                 Some(Sample::Click(at)) => {
-                    let pixels = self.camera.pixels().clone();
+                    let pixels = self.camera.pixels();
                     self.calibration.click(s, [at[0] / scale, at[1] / scale], &pixels, scale);
                 }
                 Some(Sample::MoveCentre(at, done)) => {
@@ -577,7 +577,7 @@ impl OmicontrolApp {
                     match tag {
                         Some(tag) => self.threshold.waiting.push((tag, other)),
                         None => {
-                            let pixels = self.camera.pixels().clone();
+                            let pixels = self.camera.pixels();
                             self.threshold.apply_sample(s, &other, &pixels);
                         }
                     }
@@ -614,7 +614,7 @@ impl OmicontrolApp {
                     }
                     Err(e) => {
                         tracing::warn!("no raw pixels from the robot ({e}); sampling the JPEG");
-                        let pixels = self.camera.pixels().clone();
+                        let pixels = self.camera.pixels();
                         self.threshold.apply_sample(s, &sample, &pixels);
                     }
                 }

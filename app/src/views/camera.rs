@@ -135,9 +135,9 @@ impl CameraView {
         self.shown.frame_number
     }
 
-    /// The pixels of the frame on screen (for sampling).
-    pub fn pixels(&self) -> &RgbImage {
-        &self.pixels
+    /// The pixels of the frame on screen (for sampling), shared, not copied.
+    pub fn pixels(&self) -> Arc<RgbImage> {
+        self.pixels.clone()
     }
 
     /// Detections of the frame on screen.

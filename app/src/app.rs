@@ -12,7 +12,9 @@ use omicam_protocol::pb::{self, envelope::Body};
 use crate::connection::{Command, Connection, Status};
 use crate::recent::RecentRobots;
 use crate::tuning::{Notice, Session, problems_text, sampling};
-use crate::views::{CalibrationView, CameraView, ConfigView, ConnectAction, ConnectView, Sample, ThresholdEditor};
+use crate::views::{
+    CalibrationView, CameraView, ConfigView, ConnectAction, ConnectView, PixelSource, Sample, ThresholdEditor,
+};
 
 /// Top-level app state, drawn by [`OmicontrolApp::draw`] (also used by tests without eframe).
 pub struct OmicontrolApp {
@@ -471,6 +473,10 @@ impl OmicontrolApp {
                 ui.label(format!("{} · {role} · omicam {}", conn.addr(), welcome.server_version));
                 ui.separator();
                 ui.label(format!("frame {}", self.camera.frame_number()));
+                if let Some(held) = self.session.as_ref().and_then(|s| s.held_frame) {
+                    ui.label(RichText::new(format!("paused on frame {held}")).strong())
+                        .on_hover_text("The robot holds this frame: edits re-process it and sampling reads its pixels");
+                }
                 ui.separator();
                 ui.label(format!("camera {:.1} fps", stats.fps));
                 ui.label(format!("received {:.1} fps", link.fps));
@@ -578,7 +584,7 @@ impl OmicontrolApp {
                         Some(tag) => self.threshold.waiting.push((tag, other)),
                         None => {
                             let pixels = self.camera.pixels();
-                            self.threshold.apply_sample(s, &other, &pixels);
+                            self.threshold.apply_sample(s, &other, &pixels, shown);
                         }
                     }
                 }
@@ -610,12 +616,13 @@ impl OmicontrolApp {
                 match reply {
                     Ok(p) => {
                         let colours: Vec<[u8; 3]> = p.rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-                        self.threshold.apply_colours(s, &sample, &colours, true);
+                        let source = PixelSource { frame_number: p.frame_number, raw: true };
+                        self.threshold.apply_colours(s, &sample, &colours, source);
                     }
                     Err(e) => {
                         tracing::warn!("no raw pixels from the robot ({e}); sampling the JPEG");
                         let pixels = self.camera.pixels();
-                        self.threshold.apply_sample(s, &sample, &pixels);
+                        self.threshold.apply_sample(s, &sample, &pixels, self.camera.frame_number());
                     }
                 }
             }

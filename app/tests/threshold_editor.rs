@@ -3,9 +3,7 @@
 
 mod common;
 
-use std::time::Duration;
-
-use common::{Robot, TOKEN, click_at, drag, settle, step_until};
+use common::{Robot, TOKEN, click_at, drag, pause, raw_pixel, settle, step_until};
 use egui::Modifiers;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -25,27 +23,6 @@ fn select_class(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
     h.run_steps(2);
     h.get_by_label(name).click();
     h.run_steps(2);
-}
-
-/// The robot's raw pixel at `px` of its newest frame, asked for over a socket of our own.
-fn raw_pixel(robot: &Robot, px: [u32; 2]) -> [u8; 3] {
-    use omicam_protocol::pb::{self, envelope::Body};
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
-    rt.block_on(async {
-        let mut c =
-            omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(3))
-                .await
-                .expect("connects");
-        let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
-        match c
-            .request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number: 0 }))
-            .await
-            .expect("reply")
-        {
-            Body::Pixels(p) => [p.rgb[0], p.rgb[1], p.rgb[2]],
-            other => panic!("expected Pixels, got {other:?}"),
-        }
-    })
 }
 
 /// A pixel of the frame on screen whose colour `blue_goal` does not take in, away from the edges.
@@ -88,17 +65,18 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
 
     // Pause, so the frame on screen is the one the robot holds; then shift-click a pixel
     // outside the class: the server's class takes in that pixel's raw colour (not the JPEG's).
-    h.get_by_label("Pause").click();
-    step_until(&mut h, "paused", |app| app.session.as_ref().is_some_and(|s| s.paused));
-    std::thread::sleep(Duration::from_millis(300));
-    h.run_steps(3);
+    let held = pause(&mut h);
     let (px, _) = pixel_outside(h.state(), "blue_goal");
     let pos = h.state().camera.screen_pos(px).unwrap();
+    let shown = h.state().camera.frame_number();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
-    let (colour, raw) = h.state().threshold.last_colour.expect("a sampled colour");
-    assert!(raw, "sampled from the robot's raw pixels");
-    assert_eq!(colour, raw_pixel(&robot, px), "the colour is the robot's own pixel");
+    let sampled = h.state().threshold.last_colour.expect("a sampled colour");
+    let colour = sampled.rgb;
+    assert!(sampled.source.raw, "sampled from the robot's raw pixels");
+    assert_eq!(sampled.source.frame_number, shown, "sampled the frame on screen");
+    assert!(shown >= held, "the frame on screen is the held one (or its re-processing): {shown} vs {held}");
+    assert_eq!(colour, raw_pixel(&robot, px, shown), "the colour is the robot's own pixel of frame {shown}");
     let grown = robot.config().vision.classes[2].def();
     assert!(grown.contains(colour), "the server's blue_goal takes in {colour:?} from pixel {px:?}");
     let after_click = robot.value(key);
@@ -279,20 +257,20 @@ fn sampling_on_a_half_scale_stream_reads_the_right_crop_pixel() {
     let mut h = harness(&robot, TOKEN);
     let scale = f64::from(h.state().camera.scale());
     assert!((scale - 0.5).abs() < 0.01, "the stream is half the crop: {scale}");
-    h.get_by_label("Pause").click();
-    step_until(&mut h, "paused", |app| app.session.as_ref().is_some_and(|s| s.paused));
-    std::thread::sleep(Duration::from_millis(300));
-    h.run_steps(3);
+    pause(&mut h);
     let (px, _) = pixel_outside(h.state(), "ball");
     let pos = h.state().camera.screen_pos(px).unwrap();
+    let shown = h.state().camera.frame_number();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
-    let (colour, raw) = h.state().threshold.last_colour.expect("a sampled colour");
-    assert!(raw);
+    let sampled = h.state().threshold.last_colour.expect("a sampled colour");
+    let colour = sampled.rgb;
+    assert!(sampled.source.raw);
+    assert_eq!(sampled.source.frame_number, shown, "sampled the frame on screen");
     // The crop pixel under the image pixel's centre (the stream is rounded to whole pixels, so
     // the ratio is not exactly 0.5).
     let crop_px = [px[0], px[1]].map(|v| ((f64::from(v) + 0.5) / scale).floor() as u32);
     assert!(crop_px[0].abs_diff(px[0] * 2) <= 1 && crop_px[1].abs_diff(px[1] * 2) <= 1, "{px:?} -> {crop_px:?}");
-    assert_eq!(colour, raw_pixel(&robot, crop_px), "image pixel {px:?} is crop pixel {crop_px:?}");
+    assert_eq!(colour, raw_pixel(&robot, crop_px, shown), "image pixel {px:?} is crop pixel {crop_px:?}");
     assert!(robot.config().vision.classes[0].def().contains(colour));
 }

@@ -113,6 +113,12 @@ pub enum CoreCommand {
         /// Receives the effective frame number.
         reply: tokio::sync::oneshot::Sender<u64>,
     },
+    /// Answered once the loop is paused, with the number of the frame it holds (0 if none yet,
+    /// dropped if it was resumed first): the frame every client ends up showing.
+    Paused {
+        /// Receives the held frame number.
+        reply: tokio::sync::oneshot::Sender<u64>,
+    },
     /// Motion reported by the robot since its previous report.
     Odometry {
         /// Robot-relative motion.
@@ -253,6 +259,7 @@ struct Pending {
     imu_heading_deg: Option<f64>,
     place: Option<Pose>,
     replies: Vec<tokio::sync::oneshot::Sender<u64>>,
+    pause_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
 }
 
 impl Pending {
@@ -266,6 +273,7 @@ impl Pending {
                     self.imu_heading_deg = None;
                     self.replies.push(reply);
                 }
+                CoreCommand::Paused { reply } => self.pause_replies.push(reply),
                 CoreCommand::Odometry { delta, imu_heading_deg } => {
                     self.odometry = Some(self.odometry.map_or(delta, |d| d.then(&delta)));
                     if imu_heading_deg.is_some() {
@@ -313,6 +321,10 @@ fn frame_loop(
         if is_paused {
             // A placement while paused is answered by re-processing the held frame too.
             pending.take(inbox);
+            // Every frame processed before the pause is published by now: the last is held.
+            for reply in pending.pause_replies.drain(..) {
+                let _ = reply.send(if held.is_some() { frame_number } else { 0 });
+            }
             let placing = !pending.replies.is_empty();
             if held.is_none() || (store.generation() == generation && !placing) {
                 std::thread::sleep(period.min(Duration::from_millis(20)));
@@ -320,6 +332,8 @@ fn frame_loop(
                 continue;
             }
         }
+        // Resumed before the pause took effect: there is no held frame to name.
+        pending.pause_replies.clear();
         let started = Instant::now();
         let g = store.generation();
         if g != generation || vision.is_none() {

@@ -57,3 +57,26 @@ pub async fn connect_with_token(addr: SocketAddr, token: &str) -> Client {
         .await
         .expect("client connects")
 }
+
+/// Writes a rendered `match-like` frame as a q95 JPEG in a temp dir of its own; returns the
+/// file (its dir is the caller's to remove).
+pub fn rendered_still(tag: &str) -> std::path::PathBuf {
+    use omicam::world::{Renderer, Scene, Scratch};
+    let dir = std::env::temp_dir().join(format!("omicron-still-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let scene = Scene::load("match-like").expect("scene");
+    let (img, _) = Renderer::new(&scene, 1).render(scene.state(10), &mut Scratch::default());
+    let path = dir.join("frame.jpg");
+    let jpeg = omicam::jpeg::default_codec().encode(&img, 95).expect("encodes");
+    std::fs::write(&path, jpeg).expect("written");
+    path
+}
+
+/// Starts a server with the default config serving the image file at `path` at `fps`: a camera
+/// whose frames cost only the vision, so a test of the network is not a test of the renderer.
+pub fn start_still(path: &std::path::Path, fps: f64) -> EmbeddedServer {
+    let source =
+        omicam::source::open(&omicam::source::SourceSpec::Image(path.to_path_buf()), Some(fps)).expect("image source");
+    EmbeddedServer::start(Config::default(), source, SocketAddr::from(([127, 0, 0, 1], 0)))
+        .expect("embedded server starts")
+}

@@ -10,8 +10,9 @@ fn status(l: &pb::Localisation) -> pb::LocaliserStatus {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn frames_carry_the_pose_and_placing_the_robot_restarts_from_it() {
     let _serial = serial().await;
-    // The robot stands on the centre spot facing +x.
-    let server = start_scene("centre-still", 30.0);
+    // The robot stands on the centre spot facing +x. At 15 fps one frame's encode for this
+    // client (about 10 ms) never outlasts the frame period, so no frame is coalesced away.
+    let server = start_scene("centre-still", 15.0);
     let mut client = connect_with_token(server.addr(), server.token()).await;
     let mut tracked = 0;
     for _ in 0..20 {

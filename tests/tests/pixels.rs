@@ -1,28 +1,19 @@
 //! Raw pixels for colour sampling (`GetPixels`) over a real socket: exactly the processed crop,
 //! not the JPEG the stream carries.
 
-use std::net::SocketAddr;
-
 use omicam::config::Config;
 use omicam::jpeg::default_codec;
 use omicam::net::EmbeddedServer;
-use omicam::source::{SourceSpec, decode_image_file, open};
-use omicam::world::{Renderer, Scene, Scratch};
+use omicam::source::decode_image_file;
 use omicam_protocol::pb::{self, envelope::Body};
 use omicron_e2e::connect;
 
 /// Serves one image file (a rendered `match-like` frame saved as a q95 JPEG); returns the
 /// server and the image as the server decodes it.
 fn serve_image(tag: &str) -> (EmbeddedServer, omicam::frame::RgbImage, std::path::PathBuf) {
-    let dir = std::env::temp_dir().join(format!("omicron-pixels-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let scene = Scene::load("match-like").expect("scene");
-    let (img, _) = Renderer::new(&scene, 1).render(scene.state(10), &mut Scratch::default());
-    let path = dir.join("frame.jpg");
-    std::fs::write(&path, default_codec().encode(&img, 95).expect("encodes")).expect("written");
-    let source = open(&SourceSpec::Image(path.clone()), Some(20.0)).expect("image source");
-    let server =
-        EmbeddedServer::start(Config::default(), source, SocketAddr::from(([127, 0, 0, 1], 0))).expect("server");
+    let path = omicron_e2e::rendered_still(tag);
+    let server = omicron_e2e::start_still(&path, 20.0);
+    let dir = path.parent().expect("dir").to_path_buf();
     (server, decode_image_file(&path).expect("decodes"), dir)
 }
 
@@ -73,7 +64,9 @@ async fn raw_pixels_are_the_processed_crop_exactly_and_differ_from_the_stream() 
 
 #[tokio::test]
 async fn the_frame_a_client_shows_can_be_sampled_until_it_falls_out_of_the_ring() {
-    let server = omicron_e2e::start_scene("match-like", 30.0);
+    // 10 fps: the ring of 8 holds 0.8 s, far longer than one request takes even on a loaded
+    // machine, so the frame just received is still held when asked for.
+    let server = omicron_e2e::start_scene("match-like", 10.0);
     let mut client = connect(server.addr()).await;
     let shown = client.next_frame().await.expect("a frame").frame_number;
     let ask = |n: u64| {

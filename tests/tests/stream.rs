@@ -6,7 +6,7 @@ use futures_util::{SinkExt, StreamExt};
 use omicam::watch::verify_frame;
 use omicam_protocol::pb::{self, Envelope, envelope::Body};
 use omicam_protocol::{EnvelopeCodec, PROTOCOL_VERSION};
-use omicron_e2e::{connect, serial, start_server};
+use omicron_e2e::{connect, rendered_still, serial, start_server, start_still};
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
@@ -43,8 +43,10 @@ async fn thirty_frames_arrive_in_order_and_decode() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_client_does_not_slow_another() {
     let _serial = serial().await;
-    // 15 fps leaves this 2-core machine headroom, so the test sees the stall, not the CPU.
-    let server = start_server(15.0);
+    // A still image at 15 fps costs the server only the vision and one encode per frame, so the
+    // test sees the stall and not the CPU, even with a build loading both cores.
+    let still = rendered_still("stall");
+    let server = start_still(&still, 15.0);
     // Client A handshakes, then never reads: its socket buffers fill and its sends block.
     let tcp = TcpStream::connect(server.addr()).await.unwrap();
     let mut stalled = Framed::new(tcp, EnvelopeCodec::default());
@@ -76,6 +78,8 @@ async fn a_stalled_client_does_not_slow_another() {
     );
     assert!(n as u64 >= produced * 8 / 10, "received {n} of {produced} frames produced meanwhile");
     drop(stalled);
+    drop(server);
+    std::fs::remove_dir_all(still.parent().expect("dir")).ok();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -25,6 +25,23 @@ fn ball_pixels(f: &pb::Frame) -> usize {
     decode_mask(&m.zlib, m.width, m.height).expect("mask decodes").iter().filter(|&&v| v != 0).count()
 }
 
+/// Reads frames until frame `n`, which must come within 10 s and not be skipped.
+async fn frame_numbered(client: &mut omicam::client::Client, n: u64) -> pb::Frame {
+    let wait = async {
+        loop {
+            let f = client.next_frame().await.expect("frames");
+            if f.frame_number >= n {
+                return f;
+            }
+        }
+    };
+    let f = tokio::time::timeout(std::time::Duration::from_secs(10), wait)
+        .await
+        .unwrap_or_else(|_| panic!("timed out waiting for frame {n}"));
+    assert_eq!(f.frame_number, n, "frame {n} was streamed, not skipped");
+    f
+}
+
 async fn running_config(client: &mut omicam::client::Client) -> pb::ConfigReply {
     match client.request(Body::GetConfig(pb::GetConfig::default())).await.expect("reply") {
         Body::ConfigReply(r) => r,
@@ -145,12 +162,10 @@ async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
         Body::Ack(a) => a,
         other => panic!("expected Ack, got {other:?}"),
     };
-    ack(client.request(Body::SetPaused(pb::SetPaused { paused: true })).await.expect("reply"));
-    // Drain what was in flight, then note the held frame.
-    let mut held = client.next_frame().await.expect("frame");
-    while let Ok(Ok(f)) = tokio::time::timeout(std::time::Duration::from_millis(300), client.next_frame()).await {
-        held = f;
-    }
+    let paused = ack(client.request(Body::SetPaused(pb::SetPaused { paused: true })).await.expect("reply"));
+    assert!(paused.held_frame > 0, "the pause names the frame it holds: {paused:?}");
+    // Frames in flight arrive, then the held one: the newest frame always reaches a client.
+    let held = frame_numbered(&mut client, paused.held_frame).await;
     assert!(ball_pixels(&held) > 20, "the ball is in the held frame");
     let started = std::time::Instant::now();
     let a = ack(client
@@ -159,8 +174,7 @@ async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
         .expect("reply"));
     assert_eq!(a.effective_frame, held.frame_number + 1, "the held frame is processed again at once");
     assert!(started.elapsed() < std::time::Duration::from_secs(3), "no wait for a camera frame");
-    let f = client.next_frame().await.expect("the re-processed frame is streamed");
-    assert_eq!(f.frame_number, a.effective_frame);
+    let f = frame_numbered(&mut client, a.effective_frame).await;
     assert_eq!(ball_pixels(&f), 0, "with the new class");
     assert!(!f.jpeg.is_empty() && !held.jpeg.is_empty(), "both frames carry the picture");
     // Same picture: the robot did not move while paused.

@@ -75,6 +75,9 @@ pub struct Session {
     pub history: History,
     /// Whether processing is paused on the robot.
     pub paused: bool,
+    /// While paused, the frame the robot holds (re-processed on every edit); the screen shows
+    /// it once a frame numbered at least this has arrived.
+    pub held_frame: Option<u64>,
     /// Names of the robot's venue profiles (after [`Session::list_profiles`]).
     pub profiles: Vec<String>,
     /// The last profile diff: `(a, b, lines)`.
@@ -122,6 +125,7 @@ impl Session {
             can_control: welcome.capabilities.iter().any(|c| c == "control"),
             history: History::default(),
             paused: false,
+            held_frame: None,
             profiles: Vec::new(),
             diff: None,
             notice: None,
@@ -449,7 +453,10 @@ impl Session {
                 self.notice = Some(Notice::info("Unsaved changes dropped"));
                 self.refresh(conn);
             }
-            (Pending::Pause(p), Body::Ack(_)) => self.paused = p,
+            (Pending::Pause(p), Body::Ack(a)) => {
+                self.paused = p;
+                self.held_frame = p.then_some(a.held_frame);
+            }
             (Pending::ListProfiles, Body::ProfileList(l)) => self.profiles = l.names,
             (Pending::SaveProfile(name), Body::Ack(_)) => {
                 self.notice = Some(Notice::info(format!("Saved profile {name}")));

@@ -11,4 +11,6 @@ pub use calibration::{CalibrationView, PREVIEW_CM, Tool, dewarped_preview};
 pub use camera::{CameraView, MaskStyle, Sample};
 pub use config_view::{ConfigView, Group, KeyRow, groups};
 pub use connect::{ConnectAction, ConnectView};
-pub use threshold::{BoxList, RegionFit, ThresholdEditor, boxes_toml, convert_box, region_colours};
+pub use threshold::{
+    BoxList, PixelSource, RegionFit, SampledColour, ThresholdEditor, boxes_toml, convert_box, region_colours,
+};

@@ -41,6 +41,27 @@ pub struct RegionFit {
     pub colours: Vec<[u8; 3]>,
     /// Whether they are the robot's raw pixels (else the JPEG's).
     pub raw: bool,
+    /// The frame they were read from.
+    pub frame_number: u64,
+}
+
+/// Where sampled colours came from: which frame, and whether they are the robot's raw pixels
+/// (else the JPEG's on screen).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelSource {
+    /// The frame the colours were read from (the one on screen when the user clicked).
+    pub frame_number: u64,
+    /// The robot's raw pixels, not the JPEG's.
+    pub raw: bool,
+}
+
+/// A colour added or removed by a click, and where it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampledColour {
+    /// The colour, RGB.
+    pub rgb: [u8; 3],
+    /// Where it was read.
+    pub source: PixelSource,
 }
 
 /// Most colours kept from a region; a regular subsample beyond that keeps fitting instant.
@@ -60,9 +81,8 @@ pub struct ThresholdEditor {
     pub problem: Option<String>,
     /// What the last colour-space change did to the class.
     pub space_note: Option<String>,
-    /// The last colour added or removed by a click, and whether it was the robot's raw pixel
-    /// (else the JPEG's).
-    pub last_colour: Option<([u8; 3], bool)>,
+    /// The last colour added or removed by a click.
+    pub last_colour: Option<SampledColour>,
     /// Sampling gestures waiting for the robot's raw pixels, in order: `(tag, gesture)`.
     pub waiting: Vec<(u64, Sample)>,
     next_gesture: u64,
@@ -168,9 +188,9 @@ impl ThresholdEditor {
         }
     }
 
-    /// Acts on a sampling gesture with colours read from the JPEG `pixels` on screen (when the
-    /// robot cannot send raw ones).
-    pub fn apply_sample(&mut self, session: &mut Session, sample: &Sample, pixels: &RgbImage) {
+    /// Acts on a sampling gesture with colours read from the JPEG `pixels` of frame
+    /// `frame_number` on screen (when the robot cannot send raw ones).
+    pub fn apply_sample(&mut self, session: &mut Session, sample: &Sample, pixels: &RgbImage, frame_number: u64) {
         let colours = match *sample {
             Sample::Add([x, y]) | Sample::Remove([x, y]) if x < pixels.width && y < pixels.height => {
                 vec![pixels.pixel(x, y)]
@@ -178,11 +198,11 @@ impl ThresholdEditor {
             Sample::Region(rect) => region_colours(pixels, rect).colours,
             _ => return,
         };
-        self.apply_colours(session, sample, &colours, false);
+        self.apply_colours(session, sample, &colours, PixelSource { frame_number, raw: false });
     }
 
-    /// Acts on a sampling gesture with its colours; `raw` says they are the robot's own pixels.
-    pub fn apply_colours(&mut self, session: &mut Session, sample: &Sample, colours: &[[u8; 3]], raw: bool) {
+    /// Acts on a sampling gesture with its colours, read from `source`.
+    pub fn apply_colours(&mut self, session: &mut Session, sample: &Sample, colours: &[[u8; 3]], source: PixelSource) {
         let Some(class) = self.selected(session).cloned() else { return };
         let Some(&first) = colours.first() else { return };
         let space = class.space;
@@ -197,7 +217,7 @@ impl ThresholdEditor {
                         self.target_box = boxes.len() - 1;
                     }
                 }
-                self.last_colour = Some((first, raw));
+                self.last_colour = Some(SampledColour { rgb: first, source });
                 // Exclusions win over boxes: one that holds the colour would hide the addition.
                 let exclude: Vec<ColourBox> = class.exclude.iter().filter(|b| !b.contains(space, v)).copied().collect();
                 let mut edits = vec![(class_key(&self.class, "boxes"), boxes_toml(&boxes))];
@@ -211,10 +231,17 @@ impl ThresholdEditor {
                 let v = space.from_rgb(first);
                 let mut exclude = class.exclude.clone();
                 exclude.push(box_around(space, v, default_margin(space)));
-                self.last_colour = Some((first, raw));
+                self.last_colour = Some(SampledColour { rgb: first, source });
                 self.set_list(session, &format!("remove colour at ({x}, {y})"), BoxList::Exclude, &exclude, None);
             }
-            Sample::Region(rect) => self.region = Some(RegionFit { rect, colours: colours.to_vec(), raw }),
+            Sample::Region(rect) => {
+                self.region = Some(RegionFit {
+                    rect,
+                    colours: colours.to_vec(),
+                    raw: source.raw,
+                    frame_number: source.frame_number,
+                })
+            }
             _ => {}
         }
     }
@@ -470,7 +497,7 @@ pub fn region_colours(pixels: &RgbImage, rect: [u32; 4]) -> RegionFit {
             colours.push(pixels.pixel(x, y));
         }
     }
-    RegionFit { rect, colours, raw: false }
+    RegionFit { rect, colours, raw: false, frame_number: 0 }
 }
 
 #[cfg(test)]

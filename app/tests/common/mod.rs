@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use egui::{Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
 use omicam::config::Config;
 use omicam::config_edit::ConfigEditor;
 use omicam::core::ConfigStore;
@@ -91,6 +92,39 @@ pub fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(
         std::thread::sleep(Duration::from_millis(10));
     }
     h.step();
+}
+
+/// Pauses the robot with the Pause button and steps until the frame it holds is on screen, so
+/// what the test samples is what the robot re-processes.
+pub fn pause(h: &mut Harness<'_, OmicontrolApp>) -> u64 {
+    h.get_by_label("Pause").click();
+    step_until(h, "the robot paused and its held frame on screen", |app| {
+        app.session.as_ref().and_then(|s| s.held_frame).is_some_and(|held| app.camera.frame_number() >= held)
+    });
+    let held = h.state().session.as_ref().and_then(|s| s.held_frame).unwrap_or(0);
+    assert!(held > 0, "the robot holds a frame");
+    held
+}
+
+/// The robot's raw pixel at crop pixel `px` of frame `frame`, asked for over a socket of our own.
+pub fn raw_pixel(robot: &Robot, px: [u32; 2], frame: u64) -> [u8; 3] {
+    use omicam_protocol::pb::{self, envelope::Body};
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let mut c =
+            omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(5))
+                .await
+                .expect("connects");
+        let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
+        let ask = Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number: frame });
+        match c.request(ask).await.expect("reply") {
+            Body::Pixels(p) => {
+                assert_eq!(p.frame_number, frame, "the robot answered for the frame asked for");
+                [p.rgb[0], p.rgb[1], p.rgb[2]]
+            }
+            other => panic!("expected Pixels of frame {frame}, got {other:?}"),
+        }
+    })
 }
 
 /// Steps until every request has been answered and no edit waits to be sent.

@@ -17,7 +17,7 @@ use super::encode::{EncodeCache, StreamParams, encode_frame};
 use crate::config::{FieldProblem, parse_hex_colour};
 use crate::config_edit::EditError;
 use crate::coords::{OdometryDelta, Pose};
-use crate::core::{CoreCommand, CoreHandle, now_us};
+use crate::core::{CoreCommand, CoreHandle, ProcessedFrame, now_us};
 
 /// Kernel send buffer per client: about four default frames.
 const SEND_BUFFER_BYTES: usize = 128 * 1024;
@@ -226,9 +226,8 @@ pub async fn serve_client(
                         edit_config(&handle, |e| crate::profiles::load(e, &p.name).map(Some)).await
                     }
                     Some(Body::SetPaused(p)) => {
-                        handle.paused.store(p.paused, std::sync::atomic::Ordering::Release);
                         tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
-                        ack(0, 0)
+                        set_paused(&handle, p.paused).await
                     }
                     Some(Body::SetStreamSettings(s)) => {
                         let current = params_tx.borrow().clone();
@@ -259,13 +258,9 @@ pub async fn serve_client(
 
     let mut frames = core.frames.clone();
     frames.mark_changed();
-    let mut last_sent: Option<u64> = None;
-    // Rate limit by a schedule, not by the time since the last send, so frames that arrive
-    // with jitter at exactly the allowed rate are all sent.
-    let mut next_due = Instant::now();
-    let mut dropped = 0u64;
-    let mut sent_window: VecDeque<(Instant, usize)> = VecDeque::new();
+    let mut out = FrameOut::default();
     let result = loop {
+        let deferred = out.pacer.deferred();
         tokio::select! {
             _ = shutdown.cancelled() => break Ok(()),
             reply = reply_rx.recv() => match reply {
@@ -282,50 +277,126 @@ pub async fn serve_client(
                 }
                 let Some(frame) = frames.borrow_and_update().clone() else { continue };
                 let params = params_rx.borrow_and_update().clone();
-                let now = Instant::now();
-                if params.max_fps > 0.0 {
-                    let period = Duration::from_secs_f64(1.0 / f64::from(params.max_fps));
-                    if now + period / 2 < next_due {
-                        continue;
-                    }
-                    next_due = if next_due + period < now { now + period } else { next_due + period };
-                }
-                if let Some(n) = last_sent {
-                    dropped += frame.frame_number.saturating_sub(n + 1);
-                }
-                let shared_enc = shared.clone();
-                let encode_params = params.clone();
-                let encode_frame_ref = frame.clone();
-                let Ok(mut msg) = tokio::task::spawn_blocking(move || {
-                    encode_frame(&encode_frame_ref, &encode_params, &shared_enc.cache)
-                })
-                .await else {
-                    break Ok(());
-                };
-                while sent_window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
-                    sent_window.pop_front();
-                }
-                let bytes: usize = sent_window.iter().map(|(_, b)| b).sum();
-                if let Some(stats) = msg.stats.as_mut() {
-                    stats.bytes_per_s = bytes as u64;
-                    stats.sent_fps = sent_window.len() as f32;
-                    stats.dropped_frames = dropped;
-                    stats.clients = shared.clients.load(std::sync::atomic::Ordering::Relaxed);
-                }
-                msg.sent_timestamp_us = now_us();
-                let env = Envelope { request_id: 0, body: Some(Body::Frame(msg)) };
-                let len = prost::Message::encoded_len(&env);
-                if let Err(e) = send_with_timeout(&mut sink, env).await {
+                if out.pacer.admit(Instant::now(), params.max_fps)
+                    && let Err(e) = out.send(&mut sink, &frame, &params, &shared).await
+                {
                     break Err(e);
                 }
-                sent_window.push_back((now, len));
-                last_sent = Some(frame.frame_number);
+            },
+            // A frame held back by the rate limit goes out when its turn comes, unless a newer
+            // one already went: the newest frame always reaches the client, even when it is the
+            // last (a paused robot's held frame).
+            _ = tokio::time::sleep_until(deferred.unwrap_or_else(Instant::now).into()), if deferred.is_some() => {
+                out.pacer.resume();
+                let Some(frame) = frames.borrow_and_update().clone() else { continue };
+                let params = params_rx.borrow_and_update().clone();
+                if out.last_sent != Some(frame.frame_number)
+                    && out.pacer.admit(Instant::now(), params.max_fps)
+                    && let Err(e) = out.send(&mut sink, &frame, &params, &shared).await
+                {
+                    break Err(e);
+                }
             }
         }
     };
     reader_shutdown.cancel();
     let reader_result = reader.await.unwrap_or(Ok(()));
     result.and(reader_result)
+}
+
+/// A client's outgoing frames: what went, what was skipped, the bytes of the last second.
+#[derive(Default)]
+struct FrameOut {
+    pacer: Pacer,
+    last_sent: Option<u64>,
+    dropped: u64,
+    sent_window: VecDeque<(Instant, usize)>,
+}
+
+impl FrameOut {
+    /// Encodes `frame` for this client (off the runtime) and sends it with its link stats.
+    async fn send<S>(
+        &mut self,
+        sink: &mut S,
+        frame: &Arc<ProcessedFrame>,
+        params: &StreamParams,
+        shared: &Arc<Shared>,
+    ) -> Result<(), ConnectionError>
+    where
+        S: futures_util::Sink<Envelope, Error = omicam_protocol::CodecError> + Unpin,
+    {
+        if let Some(n) = self.last_sent {
+            self.dropped += frame.frame_number.saturating_sub(n + 1);
+        }
+        let (shared_enc, encode_params, encode_frame_ref) = (shared.clone(), params.clone(), frame.clone());
+        let Ok(mut msg) =
+            tokio::task::spawn_blocking(move || encode_frame(&encode_frame_ref, &encode_params, &shared_enc.cache))
+                .await
+        else {
+            return Ok(()); // the runtime is shutting down
+        };
+        let now = Instant::now();
+        while self.sent_window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
+            self.sent_window.pop_front();
+        }
+        let bytes: usize = self.sent_window.iter().map(|(_, b)| b).sum();
+        if let Some(stats) = msg.stats.as_mut() {
+            stats.bytes_per_s = bytes as u64;
+            stats.sent_fps = self.sent_window.len() as f32;
+            stats.dropped_frames = self.dropped;
+            stats.clients = shared.clients.load(std::sync::atomic::Ordering::Relaxed);
+        }
+        msg.sent_timestamp_us = now_us();
+        let env = Envelope { request_id: 0, body: Some(Body::Frame(msg)) };
+        let len = prost::Message::encoded_len(&env);
+        send_with_timeout(sink, env).await?;
+        self.sent_window.push_back((now, len));
+        self.last_sent = Some(frame.frame_number);
+        Ok(())
+    }
+}
+
+/// A client's frame rate limit as a virtual schedule (GCRA): a frame may go when the schedule
+/// is at most one period ahead, so frames that arrive with jitter at the allowed rate all go,
+/// the long-run rate stays under the limit, and a frame that may not go yet is deferred, not
+/// dropped.
+#[derive(Debug, Default)]
+struct Pacer {
+    /// When the next frame is due on the schedule.
+    due: Option<Instant>,
+    /// Set while a frame waits for its turn: when it may go.
+    waiting: Option<Instant>,
+}
+
+impl Pacer {
+    /// Whether a frame arriving at `now` may go now (and books its slot); if not, it waits.
+    fn admit(&mut self, now: Instant, max_fps: f32) -> bool {
+        if !(max_fps > 0.0 && max_fps.is_finite()) {
+            return true;
+        }
+        if self.waiting.is_some() {
+            return false;
+        }
+        let period = Duration::from_secs_f64(1.0 / f64::from(max_fps));
+        let due = self.due.unwrap_or(now);
+        let allowed = due.checked_sub(period).unwrap_or(now);
+        if now < allowed {
+            self.waiting = Some(allowed);
+            return false;
+        }
+        self.due = Some(due.max(now) + period);
+        true
+    }
+
+    /// When a waiting frame may go, if one waits.
+    fn deferred(&self) -> Option<Instant> {
+        self.waiting
+    }
+
+    /// The waiting frame's turn has come.
+    fn resume(&mut self) {
+        self.waiting = None;
+    }
 }
 
 fn get_config(core: &CoreHandle, key: &str) -> Body {
@@ -455,6 +526,24 @@ async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetP
     }
 }
 
+/// Pauses or resumes; a pause is answered once the frame loop holds its frame, naming it, so a
+/// client can wait until that frame is the one on its screen.
+async fn set_paused(core: &CoreHandle, paused: bool) -> Body {
+    core.paused.store(paused, std::sync::atomic::Ordering::Release);
+    if !paused {
+        return ack(0, 0);
+    }
+    let (reply, held) = tokio::sync::oneshot::channel();
+    if core.commands.send(CoreCommand::Paused { reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), held).await {
+        Ok(Ok(held_frame)) => Body::Ack(pb::Ack { held_frame, ..Default::default() }),
+        Ok(Err(_)) => ack(0, 0), // resumed by another client before the pause took effect
+        Err(_) => internal("the frame loop did not pause within 5 s (is it stuck on the camera?)"),
+    }
+}
+
 fn internal(message: &str) -> Body {
     error_body(pb::ErrorCode::Internal, message.into())
 }
@@ -464,7 +553,7 @@ fn error_body(code: pb::ErrorCode, message: String) -> Body {
 }
 
 fn ack(effective_frame: u64, arrived_after_frame: u64) -> Body {
-    Body::Ack(pb::Ack { effective_frame, arrived_after_frame })
+    Body::Ack(pb::Ack { effective_frame, arrived_after_frame, held_frame: 0 })
 }
 
 async fn send_with_timeout<S>(sink: &mut S, env: Envelope) -> Result<(), ConnectionError>
@@ -474,5 +563,76 @@ where
     match tokio::time::timeout(STALL_TIMEOUT, sink.send(env)).await {
         Err(_) => Err(ConnectionError::Stalled(STALL_TIMEOUT)),
         Ok(r) => Ok(r?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds frames arriving at `arrivals_ms` through a pacer at `max_fps`, sending a deferred
+    /// frame at its turn as the connection does; returns the times frames went out.
+    fn run(arrivals_ms: &[u64], max_fps: f32) -> Vec<(u64, usize)> {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut pacer = Pacer::default();
+        let mut sent = Vec::new();
+        let mut newest = None;
+        let mut last_sent = None;
+        let mut events: Vec<u64> = arrivals_ms.to_vec();
+        let horizon = arrivals_ms.last().copied().unwrap_or(0) + 1000;
+        let mut now = 0;
+        while now <= horizon {
+            if let Some(w) = pacer.deferred()
+                && w <= at(now)
+            {
+                pacer.resume();
+                if let Some(i) = newest
+                    && last_sent != Some(i)
+                    && pacer.admit(at(now), max_fps)
+                {
+                    sent.push((now, i));
+                    last_sent = Some(i);
+                }
+            }
+            if let Some(pos) = events.iter().position(|&e| e == now) {
+                events[pos] = u64::MAX;
+                let i = arrivals_ms.iter().position(|&a| a == now).unwrap_or(0);
+                newest = Some(i);
+                if pacer.admit(at(now), max_fps) {
+                    sent.push((now, i));
+                    last_sent = Some(i);
+                }
+            }
+            now += 1;
+        }
+        sent
+    }
+
+    #[test]
+    fn frames_with_jitter_at_the_allowed_rate_all_go() {
+        // 30 fps with a frame 20 ms late and the next one catching up.
+        let arrivals = [0, 33, 67, 120, 134, 167, 200, 233, 267, 300];
+        let sent = run(&arrivals, 30.0);
+        assert_eq!(sent.iter().map(|s| s.1).collect::<Vec<_>>(), (0..10).collect::<Vec<_>>(), "{sent:?}");
+    }
+
+    #[test]
+    fn a_faster_camera_is_held_to_the_limit_and_the_last_frame_always_goes() {
+        // 100 fps for a second into a 10 fps client, then the camera stops (a pause).
+        let arrivals: Vec<u64> = (0..100).map(|i| i * 10 + 3).collect();
+        let sent = run(&arrivals, 10.0);
+        assert!(sent.len() <= 12, "about 10 a second plus one burst: {}", sent.len());
+        assert!(sent.len() >= 10, "{}", sent.len());
+        for w in sent.windows(3) {
+            assert!(w[2].0 - w[0].0 >= 100, "never three within one period: {sent:?}");
+        }
+        assert_eq!(sent.last().map(|s| s.1), Some(99), "the newest frame reaches the client: {sent:?}");
+    }
+
+    #[test]
+    fn no_limit_sends_everything() {
+        let arrivals: Vec<u64> = (0..50).collect();
+        assert_eq!(run(&arrivals, 0.0).len(), 50);
     }
 }

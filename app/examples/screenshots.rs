@@ -12,8 +12,19 @@ use egui_kittest::kittest::Queryable;
 use omicontrol::OmicontrolApp;
 use omicontrol::app::Tab;
 use omicontrol::recent::RecentRobots;
+use omicontrol::robot::RobotScreen;
 
 type H = Harness<'static, OmicontrolApp>;
+
+/// The app's robot screen; panics, saying so, if the app is on the connect screen.
+pub fn robot_screen(app: &OmicontrolApp) -> &RobotScreen {
+    app.robot().expect("a robot screen (the app is on the connect screen)")
+}
+
+/// The app's robot screen, mutably.
+pub fn robot_screen_mut(app: &mut OmicontrolApp) -> &mut RobotScreen {
+    app.robot_mut().expect("a robot screen (the app is on the connect screen)")
+}
 
 fn wait(h: &mut H, what: &str, done: impl Fn(&OmicontrolApp) -> bool) -> Result<(), String> {
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -30,9 +41,9 @@ fn wait(h: &mut H, what: &str, done: impl Fn(&OmicontrolApp) -> bool) -> Result<
 
 /// The centroid of the named class's best detection, in image pixels.
 fn pixel_of(app: &OmicontrolApp, class: &str) -> Option<[u32; 2]> {
-    let id = app.session.as_ref()?.config().class_id(class)?;
-    let d = app.camera.detections().iter().find(|d| d.class_id == id && d.rank == 0)?;
-    let k = app.camera.scale();
+    let id = robot_screen(app).session.as_ref()?.config().class_id(class)?;
+    let d = robot_screen(app).camera.detections().iter().find(|d| d.class_id == id && d.rank == 0)?;
+    let k = robot_screen(app).camera.scale();
     Some([(d.centroid_x_px * k) as u32, (d.centroid_y_px * k) as u32])
 }
 
@@ -66,8 +77,10 @@ fn calibration(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> 
     app.start_demo_scene(&egui::Context::default(), Some("tape"))?;
     let mut h: H =
         Harness::builder().with_size([1440.0, 1180.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
-    wait(&mut h, "tape frames", |app| app.camera.frames_shown >= 10 && app.session.is_some())?;
-    h.state_mut().tab = Tab::Calibration;
+    wait(&mut h, "tape frames", |app| {
+        robot_screen(app).camera.frames_shown >= 10 && robot_screen(app).session.is_some()
+    })?;
+    robot_screen_mut(h.state_mut()).tab = Tab::Calibration;
     h.run_steps(2);
     // The tape's far end, from the scene's ground truth.
     let scene = omicam::world::Scene::load("tape")?;
@@ -82,17 +95,18 @@ fn calibration(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> 
     let far = [p[0] - f64::from(crop.x), p[1] - f64::from(crop.y)];
     h.get_by_label("Detect along a ray").click();
     h.run_steps(2);
-    let at = h.state().camera.crop_to_screen(far).ok_or("no image")?.0;
+    let at = robot_screen(h.state()).camera.crop_to_screen(far).ok_or("no image")?.0;
     h.event(Event::PointerMoved(at));
     h.step();
     for pressed in [true, false] {
         h.event(Event::PointerButton { pos: at, button: PointerButton::Primary, pressed, modifiers: Modifiers::NONE });
     }
     h.run_steps(2);
-    let n = h.state().calibration.proposals.len();
+    let n = robot_screen(h.state()).calibration.proposals.len();
     h.get_by_label(&format!("Accept {n} marks")).click();
     h.run_steps(2);
-    h.state_mut().calibration.model = omicam::calibrate::ModelChoice::Kind(omicam::calibrate::ModelKind::ExpOffset);
+    robot_screen_mut(h.state_mut()).calibration.model =
+        omicam::calibrate::ModelChoice::Kind(omicam::calibrate::ModelKind::ExpOffset);
     h.get_by_label("Fit").click();
     h.run_steps(4);
     h.event(Event::PointerGone);
@@ -118,12 +132,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     app.start_demo(&egui::Context::default())?;
     let mut h: H =
         Harness::builder().with_size([1440.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
-    wait(&mut h, "45 frames from the demo server", |app| app.camera.frames_shown >= 45 && app.session.is_some())?;
+    wait(&mut h, "45 frames from the demo server", |app| {
+        robot_screen(app).camera.frames_shown >= 45 && robot_screen(app).session.is_some()
+    })?;
     h.render()?.save(out.join("camera.png"))?;
 
     // Pause so the ball stays where the region is drawn.
     h.get_by_label("Pause").click();
-    wait(&mut h, "the robot to pause", |app| app.session.as_ref().is_some_and(|s| s.paused))?;
+    wait(&mut h, "the robot to pause", |app| robot_screen(app).session.as_ref().is_some_and(|s| s.paused))?;
     // The frame in flight when it paused may still arrive.
     for _ in 0..10 {
         h.step();
@@ -132,15 +148,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // Threshold editor: fit a box to a region around the ball, hovering a ball pixel.
     let ball = pixel_of(h.state(), "ball").ok_or("no ball pixel on screen")?;
-    let a = h.state().camera.screen_pos([ball[0].saturating_sub(5), ball[1].saturating_sub(4)]).ok_or("no image")?;
-    let b = h.state().camera.screen_pos([ball[0] + 5, ball[1] + 4]).ok_or("no image")?;
+    let a = robot_screen(h.state())
+        .camera
+        .screen_pos([ball[0].saturating_sub(5), ball[1].saturating_sub(4)])
+        .ok_or("no image")?;
+    let b = robot_screen(h.state()).camera.screen_pos([ball[0] + 5, ball[1] + 4]).ok_or("no image")?;
     drag(&mut h, a, b);
-    h.event(Event::PointerMoved(h.state().camera.screen_pos([ball[0] + 2, ball[1] + 2]).ok_or("no image")?));
+    h.event(Event::PointerMoved(
+        robot_screen(h.state()).camera.screen_pos([ball[0] + 2, ball[1] + 2]).ok_or("no image")?,
+    ));
     h.run_steps(3);
     h.render()?.save(out.join("threshold.png"))?;
 
-    h.state_mut().tab = Tab::Config;
-    h.state_mut().config_view.filter = "vision".into();
+    robot_screen_mut(h.state_mut()).tab = Tab::Config;
+    robot_screen_mut(h.state_mut()).config_view.filter = "vision".into();
     h.run_steps(3);
     h.render()?.save(out.join("config.png"))?;
     calibration(&out)?;

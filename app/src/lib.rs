@@ -2,7 +2,8 @@
 //!
 //! [`connection`] owns the socket on a background task and hands views decoded frames through a
 //! newest-wins slot; [`views`] are structs of UI state with a `ui()` method and never touch the
-//! network; [`app::OmicontrolApp`] switches between them. `--demo` embeds the omicam server
+//! network; [`robot::RobotScreen`] owns one robot's connection, session and views, and
+//! [`app::OmicontrolApp`] switches between it and the connect screen. `--demo` embeds the omicam server
 //! (the server crate as a library) on a loopback port.
 //!
 //! Design decision: everything the UI draws is drawn by [`app::OmicontrolApp::draw`] on a plain
@@ -12,6 +13,7 @@ pub mod app;
 pub mod clock;
 pub mod connection;
 pub mod recent;
+pub mod robot;
 pub mod tuning;
 pub mod views;
 

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{Robot, TOKEN, settle, step_until};
+use common::{Robot, TOKEN, robot_screen, robot_screen_mut, settle, step_until};
 use egui::{Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -60,7 +60,7 @@ fn truth() -> Truth {
 }
 
 fn screen(h: &Harness<'_, OmicontrolApp>, crop: [f64; 2]) -> Pos2 {
-    h.state().camera.crop_to_screen(crop).expect("image on screen").0
+    robot_screen(h.state()).camera.crop_to_screen(crop).expect("image on screen").0
 }
 
 fn choose_model(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
@@ -87,7 +87,7 @@ fn clicking_tape_marks_and_fitting_applies_the_true_mirror_to_the_server() {
         let p = screen(&h, *m);
         click(&mut h, p);
     }
-    let points = h.state().calibration.points.clone();
+    let points = robot_screen(h.state()).calibration.points.clone();
     assert_eq!(points.len(), t.marks_crop.len(), "one point per click");
     let centre = robot.store.get().vision.mirror_centre_px;
     for (i, (p, m)) in points.iter().zip(&t.marks_crop).enumerate() {
@@ -98,7 +98,7 @@ fn clicking_tape_marks_and_fitting_applies_the_true_mirror_to_the_server() {
     choose_model(&mut h, "poly3");
     h.get_by_label("Fit").click();
     h.run_steps(2);
-    let report = h.state().calibration.fit.clone().expect("a fit").expect("fits");
+    let report = robot_screen(h.state()).calibration.fit.clone().expect("a fit").expect("fits");
     assert_eq!(report.model, "poly3");
     assert!(report.r2 > 0.999, "R² {}", report.r2);
     assert!(h.query_by_label_contains("R²").is_some(), "the figures are shown");
@@ -120,14 +120,14 @@ fn detecting_marks_along_a_ray_then_saving_persists_the_model() {
     h.run_steps(2);
     let far = screen(&h, t.far_end_crop);
     click(&mut h, far);
-    let n = h.state().calibration.proposals.len();
-    assert_eq!(n, t.marks_crop.len(), "every strip is proposed: {:?}", h.state().calibration.proposals);
+    let n = robot_screen(h.state()).calibration.proposals.len();
+    assert_eq!(n, t.marks_crop.len(), "every strip is proposed: {:?}", robot_screen(h.state()).calibration.proposals);
     h.get_by_label(&format!("Accept {n} marks")).click();
     h.run_steps(2);
     choose_model(&mut h, "spline");
     h.get_by_label("Fit").click();
     h.run_steps(2);
-    let report = h.state().calibration.fit.clone().expect("a fit").expect("fits");
+    let report = robot_screen(h.state()).calibration.fit.clone().expect("a fit").expect("fits");
     let err = max_error(&report.dewarp, &t.model, report.range_px);
     assert!(err < 1.0, "detected marks fit the true mirror within 1 cm: {err:.3} cm");
     h.get_by_label("Apply").click();
@@ -136,7 +136,7 @@ fn detecting_marks_along_a_ray_then_saving_persists_the_model() {
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
     h.step();
     settle(&mut h);
-    step_until(&mut h, "saved", |app| app.session.as_ref().is_some_and(|s| !s.dirty));
+    step_until(&mut h, "saved", |app| robot_screen(app).session.as_ref().is_some_and(|s| !s.dirty));
     let saved = Config::load(&robot.dir.join("omicam.toml")).expect("saved config loads");
     assert_eq!(saved.vision.dewarp, report.dewarp, "save persists the model");
 }
@@ -147,7 +147,7 @@ fn the_mirror_centre_drags_and_the_circle_fit_finds_the_true_one() {
     let t = truth();
     let mut h = harness(&robot);
     let before = robot.store.get().vision.mirror_centre_px;
-    let (from, k) = h.state().camera.crop_to_screen(before).expect("on screen");
+    let (from, k) = robot_screen(h.state()).camera.crop_to_screen(before).expect("on screen");
     let to = from + egui::vec2(12.0 * k, -8.0 * k);
     common::drag(&mut h, from, to);
     settle(&mut h);
@@ -178,25 +178,25 @@ fn a_bad_csv_is_refused_by_line_and_the_table_kept() {
     let bad = robot.dir.join("bad.csv");
     std::fs::write(&bad, "Pixel dist,Real dist\n100,5\nabc,10\n").expect("csv");
     for (path, ok) in [(&good, true), (&bad, false)] {
-        h.state_mut().calibration.csv_path = path.display().to_string();
+        robot_screen_mut(h.state_mut()).calibration.csv_path = path.display().to_string();
         h.step();
         h.get_by_label("Import").click();
         h.run_steps(2);
-        let (err, msg) = h.state().calibration.message.clone().expect("a message");
+        let (err, msg) = robot_screen(h.state()).calibration.message.clone().expect("a message");
         assert_eq!(err, !ok, "{msg}");
         if !ok {
             assert!(msg.contains("bad.csv:3:") && msg.contains("abc"), "the file, line and cell are named: {msg}");
         }
     }
-    assert_eq!(h.state().calibration.points.len(), 3, "the good table stays");
+    assert_eq!(robot_screen(h.state()).calibration.points.len(), 3, "the good table stays");
     // Export writes the 2020 format back.
     let out = robot.dir.join("out.csv");
-    h.state_mut().calibration.csv_path = out.display().to_string();
+    robot_screen_mut(h.state_mut()).calibration.csv_path = out.display().to_string();
     h.step();
     h.get_by_label("Export").click();
     h.run_steps(2);
     let back = omicam::calibrate::points::load(&out).expect("exported csv loads");
-    assert_eq!(back, h.state().calibration.points);
+    assert_eq!(back, robot_screen(h.state()).calibration.points);
 }
 
 #[test]
@@ -210,11 +210,11 @@ fn calibrating_from_field_lines_recovers_a_wrong_mirror_over_the_stream() {
     let source = Box::new(omicam::source::SyntheticCamera::from_scene(scene, Some(10.0)));
     let robot = Robot::start("lines", omicam::config::DEFAULT_CONFIG_TOML, source);
     let mut h = harness(&robot);
-    h.state_mut().calibration.line_pose = [pose.x_cm, pose.y_cm, pose.heading_deg];
+    robot_screen_mut(h.state_mut()).calibration.line_pose = [pose.x_cm, pose.y_cm, pose.heading_deg];
     h.get_by_label("Calibrate from lines").click();
     h.step();
-    step_until(&mut h, "the line calibration", |app| app.calibration.line_result.is_some());
-    let r = h.state().calibration.line_result.clone().expect("a result").expect("it fits");
+    step_until(&mut h, "the line calibration", |app| robot_screen(app).calibration.line_result.is_some());
+    let r = robot_screen(h.state()).calibration.line_result.clone().expect("a result").expect("it fits");
     h.get_by_label("Apply line calibration").click();
     h.step();
     settle(&mut h);

@@ -4,7 +4,7 @@ mod common;
 
 use std::net::SocketAddr;
 
-use common::step_until;
+use common::{robot_screen, step_until};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use omicam::net::EmbeddedServer;
@@ -62,21 +62,21 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     h.step();
     h.get_by_label("Connect").click();
     h.step();
-    step_until(&mut h, "five frames on screen", |app| app.camera.frames_shown >= 5);
-    assert!(h.state().camera.frame_number() > 0);
+    step_until(&mut h, "five frames on screen", |app| robot_screen(app).camera.frames_shown >= 5);
+    assert!(robot_screen(h.state()).camera.frame_number() > 0);
     assert!(h.query_by_label("Disconnect").is_some(), "camera view is up");
     assert!(h.query_by_label_contains("camera").is_some(), "status bar shows the camera rate");
     step_until(&mut h, "a Ping/Pong round trip", |app| {
         app.connection().is_some_and(|c| c.link_stats().rtt_ms.is_some())
     });
     assert!(h.query_by_label_contains("rtt").is_some(), "status bar shows the round trip");
-    let latency = h.state().camera.latency_ms();
+    let latency = robot_screen(h.state()).camera.latency_ms();
     assert!(latency > 0.0 && latency < 5000.0, "capture-to-decoded latency on one host: {latency} ms");
     h.get_by_label("Overlays").click();
     h.run_steps(2);
     h.get_by_label("Masks").click();
     h.step();
-    assert!(!h.state().camera.show_masks, "mask overlay toggles off");
+    assert!(!robot_screen(h.state()).camera.show_masks, "mask overlay toggles off");
 
     h.get_by_label("Disconnect").click();
     h.step();
@@ -103,7 +103,7 @@ fn a_server_that_goes_away_returns_the_app_to_the_connect_screen() {
     h.step();
     h.get_by_label("Connect").click();
     h.step();
-    step_until(&mut h, "frames", |app| app.camera.frames_shown >= 2);
+    step_until(&mut h, "frames", |app| robot_screen(app).camera.frames_shown >= 2);
     drop(server);
     step_until(&mut h, "the disconnect notice", |app| app.connect.message.is_some());
     let msg = h.state().connect.message.clone().unwrap();
@@ -120,6 +120,6 @@ fn demo_mode_starts_its_own_server_and_streams() {
             assert!(addr.ip().is_loopback(), "demo listens on loopback only");
             app
         });
-    step_until(&mut h, "demo frames", |app| app.camera.frames_shown >= 3);
+    step_until(&mut h, "demo frames", |app| robot_screen(app).camera.frames_shown >= 3);
     assert!(h.state().is_connected());
 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{Robot, TOKEN, click_at, drag, pause, raw_pixel, settle, step_until};
+use common::{Robot, TOKEN, click_at, drag, pause, raw_pixel, robot_screen, settle, step_until};
 use egui::Modifiers;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -27,9 +27,9 @@ fn select_class(h: &mut Harness<'_, OmicontrolApp>, name: &str) {
 
 /// A pixel of the frame on screen whose colour `blue_goal` does not take in, away from the edges.
 fn pixel_outside(app: &OmicontrolApp, class: &str) -> ([u32; 2], [u8; 3]) {
-    let session = app.session.as_ref().expect("a session");
+    let session = robot_screen(app).session.as_ref().expect("a session");
     let def = session.config().vision.classes.iter().find(|c| c.name == class).expect("the class").def();
-    let px = app.camera.pixels();
+    let px = robot_screen(app).camera.pixels();
     for y in (px.height / 3..px.height * 2 / 3).step_by(7) {
         for x in (px.width / 3..px.width * 2 / 3).step_by(7) {
             let c = px.pixel(x, y);
@@ -50,28 +50,28 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
 
     // Select the class.
     select_class(&mut h, "blue_goal");
-    assert_eq!(h.state().threshold.class, "blue_goal");
+    assert_eq!(robot_screen(h.state()).threshold.class, "blue_goal");
 
     // Drag the first box's H max slider to the left: one undo step, whatever it sent.
     let rect = h.get_all_by_label("H max").next().expect("an H max slider").rect();
-    let before_max = h.state().session.as_ref().unwrap().config().vision.classes[2].boxes[0].max[0];
+    let before_max = robot_screen(h.state()).session.as_ref().unwrap().config().vision.classes[2].boxes[0].max[0];
     drag(&mut h, rect.center(), rect.center() - egui::vec2(rect.width() * 0.3, 0.0));
     settle(&mut h);
     let dragged = robot.value(key);
     assert_ne!(dragged, original, "the drag changed the server's boxes");
     let server_max = robot.config().vision.classes[2].boxes[0].max[0];
     assert!(server_max < before_max, "H max went down on the server: {before_max} -> {server_max}");
-    assert_eq!(h.state().session.as_ref().unwrap().history.undo_len(), 1, "a drag is one undo step");
+    assert_eq!(robot_screen(h.state()).session.as_ref().unwrap().history.undo_len(), 1, "a drag is one undo step");
 
     // Pause, so the frame on screen is the one the robot holds; then shift-click a pixel
     // outside the class: the server's class takes in that pixel's raw colour (not the JPEG's).
     let held = pause(&mut h);
     let (px, _) = pixel_outside(h.state(), "blue_goal");
-    let pos = h.state().camera.screen_pos(px).unwrap();
-    let shown = h.state().camera.frame_number();
+    let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
+    let shown = robot_screen(h.state()).camera.frame_number();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
-    let sampled = h.state().threshold.last_colour.expect("a sampled colour");
+    let sampled = robot_screen(h.state()).threshold.last_colour.expect("a sampled colour");
     let colour = sampled.rgb;
     assert!(sampled.source.raw, "sampled from the robot's raw pixels");
     assert_eq!(sampled.source.frame_number, shown, "sampled the frame on screen");
@@ -105,7 +105,7 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
     assert_eq!(robot.value(key), after_click, "and the click");
 
     // The frame-to-edit delay is measured and shown.
-    let delay = h.state().session.as_ref().unwrap().edit_delay.expect("an edit delay");
+    let delay = robot_screen(h.state()).session.as_ref().unwrap().edit_delay.expect("an edit delay");
     assert!(delay.frames <= 2, "at most the frame in flight used the old class: {delay:?}");
     assert!(h.query_by_label_contains("edit -> frame").is_some());
     assert!(h.query_by_label_contains("unsaved").is_some(), "the dirty marker is up");
@@ -114,7 +114,7 @@ fn select_a_class_drag_a_slider_and_shift_click_a_pixel_change_the_servers_confi
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::S);
     h.step();
     settle(&mut h);
-    step_until(&mut h, "clean after save", |app| app.session.as_ref().is_some_and(|s| !s.dirty));
+    step_until(&mut h, "clean after save", |app| robot_screen(app).session.as_ref().is_some_and(|s| !s.dirty));
     let file = std::fs::read_to_string(robot.dir.join("omicam.toml")).unwrap();
     assert!(file.contains("# Colour classes in id order."), "comments kept");
     let saved = ConfigEditor::new(&file, None).unwrap();
@@ -128,11 +128,11 @@ fn a_dragged_region_fits_a_box_that_the_server_takes() {
     select_class(&mut h, "line");
     let boxes_before = robot.config().vision.classes[3].boxes.len();
     let (px, _) = pixel_outside(h.state(), "line");
-    let a = h.state().camera.screen_pos(px).unwrap();
-    let b = h.state().camera.screen_pos([px[0] + 6, px[1] + 6]).unwrap();
+    let a = robot_screen(h.state()).camera.screen_pos(px).unwrap();
+    let b = robot_screen(h.state()).camera.screen_pos([px[0] + 6, px[1] + 6]).unwrap();
     drag(&mut h, a, b);
     settle(&mut h);
-    let region = h.state().threshold.region.clone().expect("a region was selected");
+    let region = robot_screen(h.state()).threshold.region.clone().expect("a region was selected");
     assert!(region.raw, "the region's colours are the robot's raw pixels");
     assert_eq!(region.rect[0], px[0], "{:?}", region.rect);
     assert!(!region.colours.is_empty());
@@ -213,15 +213,15 @@ fn without_the_token_the_editor_is_watch_only_and_the_server_unchanged() {
     assert!(h.query_by_label_contains("Watch only").is_some());
     assert!(h.query_by_label_contains("watch only").is_some(), "the status bar says so");
     let (px, _) = pixel_outside(h.state(), "ball");
-    let pos = h.state().camera.screen_pos(px).unwrap();
+    let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
     click_at(&mut h, pos, Modifiers::SHIFT);
-    step_until(&mut h, "the refusal", |app| app.threshold.problem.is_some());
-    let problem = h.state().threshold.problem.clone().unwrap_or_default();
+    step_until(&mut h, "the refusal", |app| robot_screen(app).threshold.problem.is_some());
+    let problem = robot_screen(h.state()).threshold.problem.clone().unwrap_or_default();
     assert!(problem.contains("token"), "{problem}");
     assert_eq!(robot.value("vision.classes[ball].boxes"), original);
     // Frames still flow.
-    let n = h.state().camera.frames_shown;
-    step_until(&mut h, "more frames", |app| app.camera.frames_shown > n + 2);
+    let n = robot_screen(h.state()).camera.frames_shown;
+    step_until(&mut h, "more frames", |app| robot_screen(app).camera.frames_shown > n + 2);
 }
 
 #[test]
@@ -229,10 +229,10 @@ fn leaving_with_unsaved_changes_asks_first() {
     let robot = shipped("leave");
     let mut h = harness(&robot, TOKEN);
     let (px, _) = pixel_outside(h.state(), "ball");
-    let pos = h.state().camera.screen_pos(px).unwrap();
+    let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
-    step_until(&mut h, "dirty", |app| app.session.as_ref().is_some_and(|s| s.dirty));
+    step_until(&mut h, "dirty", |app| robot_screen(app).session.as_ref().is_some_and(|s| s.dirty));
     h.get_by_label("Disconnect").click();
     h.step();
     h.step();
@@ -255,15 +255,15 @@ fn sampling_on_a_half_scale_stream_reads_the_right_crop_pixel() {
     let source = omicam::source::SyntheticCamera::open("match-like", Some(30.0)).expect("scene");
     let robot = Robot::start("half", &shipped.replacen("scale = 1.0", "scale = 0.5", 1), Box::new(source));
     let mut h = harness(&robot, TOKEN);
-    let scale = f64::from(h.state().camera.scale());
+    let scale = f64::from(robot_screen(h.state()).camera.scale());
     assert!((scale - 0.5).abs() < 0.01, "the stream is half the crop: {scale}");
     pause(&mut h);
     let (px, _) = pixel_outside(h.state(), "ball");
-    let pos = h.state().camera.screen_pos(px).unwrap();
-    let shown = h.state().camera.frame_number();
+    let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
+    let shown = robot_screen(h.state()).camera.frame_number();
     click_at(&mut h, pos, Modifiers::SHIFT);
     settle(&mut h);
-    let sampled = h.state().threshold.last_colour.expect("a sampled colour");
+    let sampled = robot_screen(h.state()).threshold.last_colour.expect("a sampled colour");
     let colour = sampled.rgb;
     assert!(sampled.source.raw);
     assert_eq!(sampled.source.frame_number, shown, "sampled the frame on screen");
@@ -273,4 +273,44 @@ fn sampling_on_a_half_scale_stream_reads_the_right_crop_pixel() {
     assert!(crop_px[0].abs_diff(px[0] * 2) <= 1 && crop_px[1].abs_diff(px[1] * 2) <= 1, "{px:?} -> {crop_px:?}");
     assert_eq!(colour, raw_pixel(&robot, crop_px, shown), "image pixel {px:?} is crop pixel {crop_px:?}");
     assert!(robot.config().vision.classes[0].def().contains(colour));
+}
+
+#[test]
+fn after_a_reconnect_hover_and_shift_click_still_sample_and_change_the_server() {
+    let robot = shipped("reconnect");
+    let mut h = harness(&robot, TOKEN);
+    let addr = robot.server.addr().to_string();
+    for round in 0..2 {
+        select_class(&mut h, "ball");
+        let (px, _) = pixel_outside(h.state(), "ball");
+        let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
+        h.event(egui::Event::PointerMoved(pos));
+        step_until(&mut h, "the hovered pixel's raw colour", |app| {
+            robot_screen(app).hover_raw.is_some_and(|(p, _)| p == px)
+        });
+        click_at(&mut h, pos, Modifiers::SHIFT);
+        settle(&mut h);
+        let sampled = robot_screen(h.state()).threshold.last_colour.expect("a sampled colour");
+        assert!(sampled.source.raw, "round {round}: the robot's raw pixel");
+        let ball = robot.config().vision.classes[0].def();
+        assert!(ball.contains(sampled.rgb), "round {round}: the server's ball takes in {:?}", sampled.rgb);
+        if round == 1 {
+            break;
+        }
+        // Hover another pixel and leave while its request is in flight, then come back.
+        let other = robot_screen(h.state()).camera.screen_pos([px[0] + 9, px[1] + 9]).unwrap();
+        h.event(egui::Event::PointerMoved(other));
+        h.step();
+        h.get_by_label("Disconnect").click();
+        h.step();
+        h.step();
+        h.get_by_label("Leave without saving").click();
+        step_until(&mut h, "back on the connect screen", |app| !app.is_connected());
+        let ctx = h.ctx.clone();
+        h.state_mut().connect_with_token(&ctx, addr.clone(), TOKEN.into(), false);
+        step_until(&mut h, "connected again with frames and a config session", |app| {
+            robot_screen(app).camera.frames_shown >= 3
+                && robot_screen(app).session.as_ref().is_some_and(|s| !s.path.is_empty())
+        });
+    }
 }

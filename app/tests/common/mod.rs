@@ -16,6 +16,7 @@ use omicam::net::EmbeddedServer;
 use omicam::source::FrameSource;
 use omicontrol::OmicontrolApp;
 use omicontrol::recent::RecentRobots;
+use omicontrol::robot::RobotScreen;
 
 /// The token every test robot takes.
 pub const TOKEN: &str = "test-token";
@@ -70,6 +71,16 @@ impl Drop for Robot {
     }
 }
 
+/// The app's robot screen; the test fails, saying so, if the app is on the connect screen.
+pub fn robot_screen(app: &OmicontrolApp) -> &RobotScreen {
+    app.robot().expect("a robot screen (the app is on the connect screen)")
+}
+
+/// The app's robot screen, mutably.
+pub fn robot_screen_mut(app: &mut OmicontrolApp) -> &mut RobotScreen {
+    app.robot_mut().expect("a robot screen (the app is on the connect screen)")
+}
+
 /// An app of `size` connected to `robot` with `token`, once frames and the config session are up.
 pub fn connected(robot: &Robot, token: &str, size: [f32; 2]) -> Harness<'static, OmicontrolApp> {
     let app =
@@ -78,7 +89,8 @@ pub fn connected(robot: &Robot, token: &str, size: [f32; 2]) -> Harness<'static,
     let ctx = h.ctx.clone();
     h.state_mut().connect_with_token(&ctx, robot.server.addr().to_string(), token.into(), false);
     step_until(&mut h, "the camera view and the config session", |app| {
-        app.camera.frames_shown >= 3 && app.session.as_ref().is_some_and(|s| !s.path.is_empty())
+        robot_screen(app).camera.frames_shown >= 3
+            && robot_screen(app).session.as_ref().is_some_and(|s| !s.path.is_empty())
     });
     h
 }
@@ -99,9 +111,13 @@ pub fn step_until(h: &mut Harness<'_, OmicontrolApp>, what: &str, done: impl Fn(
 pub fn pause(h: &mut Harness<'_, OmicontrolApp>) -> u64 {
     h.get_by_label("Pause").click();
     step_until(h, "the robot paused and its held frame on screen", |app| {
-        app.session.as_ref().and_then(|s| s.held_frame).is_some_and(|held| app.camera.frame_number() >= held)
+        robot_screen(app)
+            .session
+            .as_ref()
+            .and_then(|s| s.held_frame)
+            .is_some_and(|held| robot_screen(app).camera.frame_number() >= held)
     });
-    let held = h.state().session.as_ref().and_then(|s| s.held_frame).unwrap_or(0);
+    let held = robot_screen(h.state()).session.as_ref().and_then(|s| s.held_frame).unwrap_or(0);
     assert!(held > 0, "the robot holds a frame");
     held
 }
@@ -129,7 +145,7 @@ pub fn raw_pixel(robot: &Robot, px: [u32; 2], frame: u64) -> [u8; 3] {
 
 /// Steps until every request has been answered and no edit waits to be sent.
 pub fn settle(h: &mut Harness<'_, OmicontrolApp>) {
-    step_until(h, "edits acknowledged", |app| app.session.as_ref().is_some_and(|s| s.settled()));
+    step_until(h, "edits acknowledged", |app| robot_screen(app).session.as_ref().is_some_and(|s| s.settled()));
 }
 
 /// A click at `pos` with `modifiers` held over the whole click, as a hand does.

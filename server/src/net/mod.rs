@@ -3,6 +3,8 @@
 
 mod connection;
 mod encode;
+pub mod handlers;
+mod pacer;
 mod pixels;
 mod server;
 

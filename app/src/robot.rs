@@ -1,0 +1,651 @@
+//! The robot screen: everything about one robot the app is connected (or connecting) to. It owns
+//! the connection, the config session, the views and the sampling state, and is dropped on
+//! disconnect, so nothing from an old connection (a request id, a half-done sample) survives
+//! into the next.
+
+use egui::{Color32, Pos2, RichText};
+use omicam_protocol::pb::{self, envelope::Body};
+
+use crate::connection::{Command, Connection, LinkStats, Status};
+use crate::recent::RecentRobots;
+use crate::tuning::{Notice, Session, problems_text, sampling};
+use crate::views::{CalibrationView, CameraView, ConfigView, PixelSource, Sample, ThresholdEditor};
+
+/// One robot's screen: its connection and every view of it.
+pub struct RobotScreen {
+    connection: Connection,
+    /// The config session, once the robot welcomed us with an editable config.
+    pub session: Option<Session>,
+    /// Camera view state.
+    pub camera: CameraView,
+    /// Threshold editor state.
+    pub threshold: ThresholdEditor,
+    /// Config view state.
+    pub config_view: ConfigView,
+    /// Mirror calibration view state.
+    pub calibration: CalibrationView,
+    /// The side panel's tab.
+    pub tab: Tab,
+    /// The robot's raw colour of a hovered pixel, `(pixel, colour)`.
+    pub hover_raw: Option<([u32; 2], [u8; 3])>,
+    /// The hovered pixel's request in flight.
+    hover_request: Option<(u64, [u32; 2])>,
+    token: String,
+    remember: bool,
+    welcomed: bool,
+    stream: pb::StreamSettings,
+    server_error: Option<String>,
+    leave: Option<Leave>,
+    leave_after_save: Option<Leave>,
+    discard: Option<Discard>,
+}
+
+/// What happened to the connection since the last frame drawn.
+pub enum Poll {
+    /// Still connecting, or connected.
+    Open,
+    /// It ended: `(address, reason, whether it had been connected)`.
+    Closed(String, String, bool),
+}
+
+impl RobotScreen {
+    /// A screen for the robot at `addr` that `connection` is connecting to with `token`;
+    /// `remember` adds the robot (and a token it accepts) to the recent robots once connected.
+    pub fn new(connection: Connection, token: String, remember: bool) -> Self {
+        Self {
+            connection,
+            session: None,
+            camera: CameraView::new(),
+            threshold: ThresholdEditor::default(),
+            config_view: ConfigView::default(),
+            calibration: CalibrationView::default(),
+            tab: Tab::default(),
+            hover_raw: None,
+            hover_request: None,
+            token,
+            remember,
+            welcomed: false,
+            stream: pb::StreamSettings::default(),
+            server_error: None,
+            leave: None,
+            leave_after_save: None,
+            discard: None,
+        }
+    }
+
+    /// The connection.
+    pub fn connection(&self) -> &Connection {
+        &self.connection
+    }
+
+    /// Whether the robot has welcomed us (the camera view is up).
+    pub fn is_connected(&self) -> bool {
+        self.connection.status() == Status::Connected
+    }
+
+    /// Folds connection news into the views: the welcome, the newest frame, replies.
+    pub fn poll(&mut self, ctx: &egui::Context, recent: &mut RecentRobots) -> Poll {
+        match self.connection.status() {
+            Status::Connecting => {}
+            Status::Connected => {
+                if !self.welcomed {
+                    self.welcome(recent);
+                }
+                if let Some(f) = self.connection.take_frame() {
+                    self.camera.set_frame(ctx, f);
+                    if let Some(s) = &mut self.session {
+                        s.frame_shown(self.camera.frame_number());
+                    }
+                }
+                let replies = self.connection.take_replies();
+                let rest = match &mut self.session {
+                    Some(s) => s.handle(&self.connection, replies),
+                    None => replies,
+                };
+                for r in rest {
+                    if let Body::Error(e) = r.body {
+                        self.server_error = Some(omicam::client::describe_error(&e));
+                    }
+                }
+            }
+            Status::Closed(reason) => return Poll::Closed(self.connection.addr().to_string(), reason, self.welcomed),
+        }
+        Poll::Open
+    }
+
+    /// The robot accepted us: remember it, take its stream settings, open the config session.
+    fn welcome(&mut self, recent: &mut RecentRobots) {
+        self.welcomed = true;
+        let conn = &self.connection;
+        let welcome = conn.welcome().unwrap_or_default();
+        if self.remember {
+            recent.remember(conn.addr());
+            // Only a token the robot accepted is worth remembering.
+            if welcome.capabilities.iter().any(|c| c == "control") {
+                recent.remember_token(conn.addr(), &self.token);
+            }
+        }
+        self.stream = welcome.stream.clone().unwrap_or_default();
+        match Session::new(&welcome) {
+            Ok(mut s) => {
+                s.refresh(conn);
+                s.list_profiles(conn);
+                self.session = Some(s);
+            }
+            Err(e) => tracing::warn!("the robot's config cannot be edited here: {e}"),
+        }
+    }
+
+    /// Whether leaving now would lose edits the robot has not saved.
+    pub fn has_unsaved_changes(&self) -> bool {
+        self.session.as_ref().is_some_and(|s| s.dirty || s.busy())
+    }
+
+    /// Asks to leave: returns the leave at once if nothing is unsaved, else asks first.
+    pub fn request_leave(&mut self, leave: Leave) -> Option<Leave> {
+        if self.has_unsaved_changes() {
+            self.leave = Some(leave);
+            None
+        } else {
+            Some(leave)
+        }
+    }
+
+    /// Draws the robot screen; returns a leave the user confirmed.
+    pub fn ui(&mut self, ui: &mut egui::Ui) -> Option<Leave> {
+        let ctx = ui.ctx().clone();
+        self.shortcuts(&ctx);
+        let welcome = self.connection.welcome().unwrap_or_default();
+        let (leave, discard) = self.toolbar(ui, &welcome);
+        self.status_bar(ui, &welcome);
+        self.side_panel(ui);
+        self.image_panel(ui, &welcome);
+        if discard.is_some() {
+            self.discard = discard;
+        }
+        self.discard_dialog(&ctx);
+        let now = if leave { self.request_leave(Leave::Disconnect) } else { None };
+        let confirmed = now.or_else(|| self.leave_dialog(&ctx));
+        if let Some(s) = &mut self.session {
+            s.flush(&self.connection);
+        }
+        confirmed
+    }
+
+    /// Overlays, streamed masks, pause, undo and redo, save, reload, revert, disconnect;
+    /// returns whether Disconnect was clicked and a discard to confirm.
+    fn toolbar(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome) -> (bool, Option<Discard>) {
+        let conn = &self.connection;
+        let mut leave = false;
+        let mut discard = None;
+        let mut stream_changed = false;
+        egui::Panel::top("toolbar").show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.label(RichText::new(&welcome.robot_name).strong());
+                ui.separator();
+                ui.menu_button("Overlays", |ui| {
+                    self.camera.overlays_ui(ui, &welcome.classes);
+                    ui.separator();
+                    ui.label(RichText::new("Streamed masks").strong());
+                    for c in &welcome.classes {
+                        let mut on = self.stream.mask_classes.contains(&c.id);
+                        if ui.checkbox(&mut on, format!("stream {}", c.name)).changed() {
+                            self.stream.mask_classes.retain(|id| *id != c.id);
+                            if on {
+                                self.stream.mask_classes.push(c.id);
+                            }
+                            stream_changed = true;
+                        }
+                    }
+                    ui.separator();
+                    let mut q = self.stream.jpeg_quality;
+                    if ui.add(egui::Slider::new(&mut q, 10..=100).text("JPEG quality")).changed() {
+                        self.stream.jpeg_quality = q;
+                        stream_changed = true;
+                    }
+                });
+                ui.separator();
+                if let Some(s) = &mut self.session {
+                    let paused = s.paused;
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new(if paused { "Resume" } else { "Pause" }))
+                        .clicked()
+                    {
+                        s.set_paused(conn, !paused);
+                    }
+                    ui.separator();
+                    let undo = s.history.undo_label().map(|l| format!("Undo {l}"));
+                    if ui
+                        .add_enabled(undo.is_some() && s.can_control, egui::Button::new("Undo"))
+                        .on_hover_text(undo.unwrap_or_else(|| "Nothing to undo".into()) + " (Ctrl+Z)")
+                        .clicked()
+                    {
+                        s.undo();
+                    }
+                    let redo = s.history.redo_label().map(|l| format!("Redo {l}"));
+                    if ui
+                        .add_enabled(redo.is_some() && s.can_control, egui::Button::new("Redo"))
+                        .on_hover_text(redo.unwrap_or_else(|| "Nothing to redo".into()) + " (Ctrl+Shift+Z)")
+                        .clicked()
+                    {
+                        s.redo();
+                    }
+                    ui.separator();
+                    let save = if s.dirty { "Save*" } else { "Save" };
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new(save))
+                        .on_hover_text("Save on the robot (Ctrl+S)")
+                        .clicked()
+                    {
+                        s.save(conn);
+                    }
+                    if ui
+                        .add_enabled(s.can_control, egui::Button::new("Reload"))
+                        .on_hover_text("Reload the robot's file (Ctrl+R)")
+                        .clicked()
+                    {
+                        discard = Some(Discard::Reload);
+                    }
+                    if ui
+                        .add_enabled(s.can_control && s.dirty, egui::Button::new("Revert"))
+                        .on_hover_text("Drop unsaved changes")
+                        .clicked()
+                    {
+                        discard = Some(Discard::Revert);
+                    }
+                    ui.separator();
+                }
+                if ui.button("Disconnect").clicked() {
+                    leave = true;
+                }
+            });
+        });
+        if stream_changed {
+            conn.send(Command::SetStream(self.stream.clone()));
+        }
+        (leave, discard)
+    }
+
+    /// Robot, link and edit figures along the bottom.
+    fn status_bar(&self, ui: &mut egui::Ui, welcome: &pb::Welcome) {
+        let conn = &self.connection;
+        let link: LinkStats = conn.link_stats();
+        egui::Panel::bottom("status").show(ui, |ui| {
+            let stats = self.camera.server_stats();
+            ui.horizontal(|ui| {
+                ui.label(RichText::new(&welcome.robot_name).strong());
+                let role = if welcome.capabilities.iter().any(|c| c == "control") { "control" } else { "watch only" };
+                ui.label(format!("{} · {role} · omicam {}", conn.addr(), welcome.server_version));
+                ui.separator();
+                ui.label(format!("frame {}", self.camera.frame_number()));
+                if let Some(held) = self.session.as_ref().and_then(|s| s.held_frame) {
+                    ui.label(RichText::new(format!("paused on frame {held}")).strong())
+                        .on_hover_text("The robot holds this frame: edits re-process it and sampling reads its pixels");
+                }
+                ui.separator();
+                ui.label(format!("camera {:.1} fps", stats.fps));
+                ui.label(format!("received {:.1} fps", link.fps));
+                ui.separator();
+                ui.label(format!("{:.0} kB/s", link.bytes_per_s / 1000.0));
+                ui.separator();
+                ui.label(format!("latency {:.1} ms", self.camera.latency_ms())).on_hover_text(
+                    "Capture on the robot to decoded here, with the robot's clock estimated by Ping/Pong",
+                );
+                if let Some(rtt) = link.rtt_ms {
+                    ui.label(format!("rtt {rtt:.1} ms"));
+                }
+                if let Some(d) = self.session.as_ref().and_then(|s| s.edit_delay) {
+                    ui.separator();
+                    let ms = d.ms.map_or(String::new(), |ms| format!(", {ms:.0} ms"));
+                    ui.label(format!("edit -> frame +{}{ms}", d.frames)).on_hover_text(
+                        "Frames between the edit arriving and the first frame using it; time until it was on screen",
+                    );
+                }
+                if stats.cpu_temp_c.is_finite() && stats.cpu_temp_c > 0.0 {
+                    ui.separator();
+                    ui.label(format!("CPU {:.0} °C", stats.cpu_temp_c));
+                }
+                if stats.dropped_frames > 0 {
+                    ui.separator();
+                    ui.label(format!("{} dropped", stats.dropped_frames));
+                }
+                if self.session.as_ref().is_some_and(|s| s.dirty) {
+                    ui.separator();
+                    ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 190, 60)));
+                }
+            });
+        });
+    }
+
+    /// The tuning tabs: thresholds, mirror calibration, config.
+    fn side_panel(&mut self, ui: &mut egui::Ui) {
+        let conn = &self.connection;
+        if let Some(s) = &mut self.session {
+            egui::Panel::right("tuning").default_size(400.0).show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.tab, Tab::Thresholds, "Thresholds");
+                    ui.selectable_value(&mut self.tab, Tab::Calibration, "Mirror");
+                    ui.selectable_value(&mut self.tab, Tab::Config, "Config");
+                });
+                if !s.can_control {
+                    ui.label(
+                        RichText::new("Watch only: reconnect with the robot's token to change it.")
+                            .color(Color32::from_rgb(255, 190, 60)),
+                    );
+                }
+                notice_ui(ui, s.notice.as_ref());
+                if let Some(e) = &self.server_error {
+                    ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+                }
+                ui.separator();
+                egui::ScrollArea::vertical().id_salt("tuning scroll").show(ui, |ui| match self.tab {
+                    Tab::Thresholds => {
+                        self.threshold.ui(ui, s);
+                        ui.separator();
+                        hover_ui(ui, self.camera.hovered, self.hover_raw);
+                        ui.label(
+                            RichText::new(
+                                "Shift-click: add colour · Alt-click: remove colour · drag: fit a box · \
+                                 right-drag: pan · scroll: zoom · double-click: fit",
+                            )
+                            .weak()
+                            .small(),
+                        );
+                    }
+                    Tab::Calibration => {
+                        let pixels = self.camera.pixels();
+                        let scale = f64::from(self.camera.scale().max(1e-3));
+                        self.calibration.ui(ui, s, &pixels, scale, self.camera.frame_number());
+                    }
+                    Tab::Config => self.config_view.ui(ui, s, conn),
+                });
+            });
+        }
+    }
+
+    /// The camera image with its overlays, and what the pointer does on it.
+    fn image_panel(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome) {
+        let robot_mask = self.session.as_ref().map(|s| s.config().vision.robot_mask_radius_px as f32);
+        self.camera.calibrating = self.tab == Tab::Calibration;
+        egui::CentralPanel::default().show(ui, |ui| {
+            let sample = self.camera.ui(ui, &welcome.classes, robot_mask);
+            let scale = f64::from(self.camera.scale().max(1e-3));
+            // Sample the frame on screen, not whatever the robot processed since.
+            let shown = self.camera.frame_number();
+            if let Some(sample) = sample {
+                self.on_sample(sample, scale, shown);
+            }
+            self.sample_hovered_pixel(scale, shown);
+            self.apply_arrived_samples();
+            if self.tab == Tab::Calibration
+                && let Some(s) = &self.session
+            {
+                let painter = ui.painter().clone();
+                let cam = &self.camera;
+                let k = cam.crop_to_screen([0.0, 0.0]).map_or(1.0, |(_, k)| k);
+                let to_screen = |p: [f64; 2]| cam.crop_to_screen(p).map_or(Pos2::ZERO, |(q, _)| q);
+                self.calibration.draw_overlay(&painter, s, &to_screen, k);
+            }
+        });
+    }
+
+    /// Acts on a click or drag on the image: a calibration mark, the mirror centre, or a colour
+    /// sample (the robot's own pixels of frame `shown`, asked for and applied when they arrive).
+    fn on_sample(&mut self, sample: Sample, scale: f64, shown: u64) {
+        let Some(s) = &mut self.session else { return };
+        match sample {
+            Sample::Click(at) => {
+                let pixels = self.camera.pixels();
+                self.calibration.click(s, [at[0] / scale, at[1] / scale], &pixels, scale);
+            }
+            Sample::MoveCentre(at, done) => {
+                let c = [at[0] / scale, at[1] / scale];
+                if done {
+                    self.calibration.dragged_centre = None;
+                    let edit = vec![("vision.mirror_centre_px".to_string(), format!("[{:.1}, {:.1}]", c[0], c[1]))];
+                    if let Err(p) = s.edit("move mirror centre", edit, None) {
+                        self.calibration.message = Some((true, problems_text(&p, "; ")));
+                    }
+                } else {
+                    self.calibration.dragged_centre = Some(c);
+                }
+            }
+            other => {
+                // The robot's own pixels, not the JPEG's: ask, and apply when they arrive.
+                let tag = ThresholdEditor::rect_of(&other, scale)
+                    .and_then(|rect| s.request_pixels(&self.connection, rect, shown));
+                match tag {
+                    Some(tag) => self.threshold.waiting.push((tag, other)),
+                    None => {
+                        let pixels = self.camera.pixels();
+                        self.threshold.apply_sample(s, &other, &pixels, shown);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Asks for the hovered pixel's raw colour, one request at a time.
+    fn sample_hovered_pixel(&mut self, scale: f64, shown: u64) {
+        let Some(s) = &mut self.session else { return };
+        // The hovered pixel's raw colour, one request at a time.
+        if let Some((tag, px)) = self.hover_request
+            && let Some(reply) = s.take_pixels(tag)
+        {
+            self.hover_request = None;
+            if let Ok(p) = reply
+                && p.rgb.len() >= 3
+            {
+                self.hover_raw = Some((px, [p.rgb[0], p.rgb[1], p.rgb[2]]));
+            }
+        }
+        if let Some((px, _)) = self.camera.hovered
+            && self.hover_request.is_none()
+            && self.hover_raw.is_none_or(|(p, _)| p != px)
+            && let Some(rect) = ThresholdEditor::rect_of(&Sample::Add(px), scale)
+        {
+            self.hover_request = s.request_pixels(&self.connection, rect, shown).map(|t| (t, px));
+        }
+    }
+
+    /// Applies sampled colours in click order, each as its pixels arrive.
+    fn apply_arrived_samples(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        // Apply sampled colours in click order, each as its pixels arrive.
+        while let Some((tag, sample)) = self.threshold.waiting.first().cloned() {
+            let Some(reply) = s.take_pixels(tag) else { break };
+            self.threshold.waiting.remove(0);
+            match reply {
+                Ok(p) => {
+                    let colours: Vec<[u8; 3]> = p.rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                    let source = PixelSource { frame_number: p.frame_number, raw: true };
+                    self.threshold.apply_colours(s, &sample, &colours, source);
+                }
+                Err(e) => {
+                    tracing::warn!("no raw pixels from the robot ({e}); sampling the JPEG");
+                    let pixels = self.camera.pixels();
+                    self.threshold.apply_sample(s, &sample, &pixels, self.camera.frame_number());
+                }
+            }
+        }
+    }
+
+    fn shortcuts(&mut self, ctx: &egui::Context) {
+        // In a text field Ctrl+Z belongs to the text.
+        if ctx.memory(|m| m.focused().is_some()) {
+            return;
+        }
+        let (undo, redo, save, reload) = ctx.input_mut(|i| {
+            let redo = i.consume_key(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z)
+                || i.consume_key(egui::Modifiers::COMMAND, egui::Key::Y);
+            (
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::Z),
+                redo,
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::S),
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::R),
+            )
+        });
+        let conn = &self.connection;
+        let Some(s) = &mut self.session else { return };
+        if undo {
+            s.undo();
+        }
+        if redo {
+            s.redo();
+        }
+        if save {
+            s.save(conn);
+        }
+        if reload {
+            self.discard = Some(Discard::Reload);
+        }
+    }
+
+    /// The unsaved-changes question, and leaving once a save asked for by it is done; returns
+    /// the leave to carry out now.
+    fn leave_dialog(&mut self, ctx: &egui::Context) -> Option<Leave> {
+        if let Some(leave) = self.leave_after_save
+            && let Some(s) = &self.session
+            && s.settled()
+        {
+            if s.dirty {
+                self.leave_after_save = None;
+            } else {
+                return Some(leave);
+            }
+        }
+        let leave = self.leave?;
+        let mut choice = None;
+        egui::Modal::new(egui::Id::unique("unsaved")).show(ctx, |ui| {
+            ui.heading("Unsaved changes");
+            ui.label("The robot is running edits that are not saved to its config file.");
+            ui.horizontal(|ui| {
+                if ui.button("Save and leave").clicked() {
+                    choice = Some(0);
+                }
+                if ui.button("Leave without saving").clicked() {
+                    choice = Some(1);
+                }
+                if ui.button("Cancel").clicked() {
+                    choice = Some(2);
+                }
+            });
+        });
+        match choice {
+            Some(0) => {
+                if let Some(s) = &mut self.session {
+                    s.save(&self.connection);
+                }
+                self.leave = None;
+                self.leave_after_save = Some(leave);
+                None
+            }
+            Some(1) => Some(leave),
+            Some(2) => {
+                self.leave = None;
+                None
+            }
+            _ => None,
+        }
+    }
+
+    /// Reload and Revert drop unsaved edits: at once if there are none, else once confirmed.
+    fn discard_dialog(&mut self, ctx: &egui::Context) {
+        let Some(what) = self.discard else { return };
+        let conn = &self.connection;
+        let Some(s) = &mut self.session else { return };
+        let run = |s: &mut Session| match what {
+            Discard::Reload => s.reload(conn),
+            Discard::Revert => s.revert(conn),
+        };
+        if !s.dirty && !s.busy() {
+            run(s);
+            self.discard = None;
+            return;
+        }
+        let (title, verb) = match what {
+            Discard::Reload => ("Reload the robot's file?", "Reload"),
+            Discard::Revert => ("Drop the unsaved changes?", "Revert"),
+        };
+        let mut choice = None;
+        egui::Modal::new(egui::Id::unique("discard")).show(ctx, |ui| {
+            ui.heading(title);
+            ui.label("The robot is running edits that are not saved; they will be lost.");
+            ui.horizontal(|ui| {
+                if ui.button(verb).clicked() {
+                    choice = Some(true);
+                }
+                if ui.button("Cancel").clicked() {
+                    choice = Some(false);
+                }
+            });
+        });
+        match choice {
+            Some(true) => {
+                run(s);
+                self.discard = None;
+            }
+            Some(false) => self.discard = None,
+            None => {}
+        }
+    }
+}
+
+/// An action that drops unsaved edits, waiting for the user to confirm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Discard {
+    Reload,
+    Revert,
+}
+
+/// What the user is leaving by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Leave {
+    /// The Disconnect button.
+    Disconnect,
+    /// Closing the window.
+    CloseWindow,
+}
+
+/// The side panel's tabs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tab {
+    /// The threshold editor.
+    #[default]
+    Thresholds,
+    /// Mirror calibration.
+    Calibration,
+    /// The config view.
+    Config,
+}
+
+fn notice_ui(ui: &mut egui::Ui, notice: Option<&Notice>) {
+    let Some(n) = notice else { return };
+    let colour = if n.error { Color32::from_rgb(255, 110, 90) } else { Color32::from_rgb(140, 210, 140) };
+    ui.label(RichText::new(&n.text).color(colour));
+    for (field, reason) in &n.fields {
+        ui.label(RichText::new(format!("  {field}: {reason}")).color(colour).small());
+    }
+}
+
+fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>, raw: Option<([u32; 2], [u8; 3])>) {
+    ui.label(RichText::new("Pixel under the pointer").strong());
+    match hovered {
+        Some(([x, y], jpeg)) => {
+            // The robot's own colour once it answered for this pixel; the JPEG's until then.
+            let (rgb, from) = match raw {
+                Some((p, c)) if p == [x, y] => (c, "raw"),
+                _ => (jpeg, "JPEG"),
+            };
+            ui.horizontal(|ui| {
+                let (r, _) = ui.allocate_exact_size(egui::vec2(14.0, 14.0), egui::Sense::hover());
+                ui.painter().rect_filled(r, 2.0, Color32::from_rgb(rgb[0], rgb[1], rgb[2]));
+                ui.label(format!("({x}, {y}) {from}"));
+            });
+            ui.label(RichText::new(sampling::describe(rgb)).monospace());
+        }
+        None => {
+            ui.label(RichText::new("hover over the image").weak());
+        }
+    }
+}

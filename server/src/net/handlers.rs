@@ -1,0 +1,361 @@
+//! Every request a client can send, sorted into those that only read the robot and those that
+//! change it. A change runs only with an [`Authorised`], which only the token check makes, and
+//! [`Request::sort`] has no catch-all arm: a new message cannot compile until it is sorted.
+
+use std::time::Duration;
+
+use omicam_protocol::body_name;
+use omicam_protocol::pb::{self, envelope::Body};
+use tokio::sync::watch;
+
+use super::encode::StreamParams;
+use crate::config::FieldProblem;
+use crate::config_edit::EditError;
+use crate::coords::{OdometryDelta, Pose};
+use crate::core::{CoreCommand, CoreHandle, now_us};
+
+/// A request from a client, sorted by whether it changes the robot.
+#[derive(Debug)]
+pub enum Request {
+    /// Reads the robot or sets this client's own stream: anyone may.
+    Read(Read),
+    /// Changes the robot for everyone: needs the token.
+    Change(Change),
+}
+
+/// Requests that leave the robot as it is.
+#[derive(Debug)]
+pub enum Read {
+    /// The running config, or one key of it.
+    GetConfig(pb::GetConfig),
+    /// Raw pixels of a held frame, for colour sampling.
+    GetPixels(pb::GetPixels),
+    /// The venue profiles' names.
+    ListProfiles,
+    /// How two profiles differ.
+    DiffProfiles(pb::DiffProfiles),
+    /// A clock exchange.
+    Ping(pb::Ping),
+    /// This client's own stream settings (masks, quality, rate): the robot is unchanged.
+    SetStreamSettings(pb::SetStreamSettings),
+}
+
+/// Requests that change the robot: its config, its file, its pause state or its pose.
+#[derive(Debug)]
+pub enum Change {
+    /// Edits keys of the running config.
+    SetConfig(pb::SetConfig),
+    /// Writes the running config to its file.
+    SaveConfig,
+    /// Reads the config file again.
+    ReloadConfig,
+    /// Drops unsaved edits.
+    RevertConfig,
+    /// Pauses or resumes processing.
+    SetPaused(pb::SetPaused),
+    /// Saves a venue profile.
+    SaveProfile(pb::SaveProfile),
+    /// Puts a venue profile in force.
+    LoadProfile(pb::LoadProfile),
+    /// Places the robot.
+    SetPose(pb::SetPose),
+    /// Motion the robot measured.
+    Odometry(pb::Odometry),
+}
+
+impl Change {
+    /// The message's name, for refusals and logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Change::SetConfig(_) => "SetConfig",
+            Change::SaveConfig => "SaveConfig",
+            Change::ReloadConfig => "ReloadConfig",
+            Change::RevertConfig => "RevertConfig",
+            Change::SetPaused(_) => "SetPaused",
+            Change::SaveProfile(_) => "SaveProfile",
+            Change::LoadProfile(_) => "LoadProfile",
+            Change::SetPose(_) => "SetPose",
+            Change::Odometry(_) => "Odometry",
+        }
+    }
+}
+
+impl Request {
+    /// Sorts a message from a connected client; one that is not a request (a reply, a frame, a
+    /// second Hello, nothing) is refused with its name.
+    pub fn sort(body: Option<Body>) -> Result<Request, String> {
+        let not_a_request = |b: &Body| format!("{} is not a request this server accepts", body_name(Some(b)));
+        let Some(body) = body else { return Err("an empty message is not a request".into()) };
+        Ok(match body {
+            Body::GetConfig(g) => Request::Read(Read::GetConfig(g)),
+            Body::GetPixels(g) => Request::Read(Read::GetPixels(g)),
+            Body::ListProfiles(_) => Request::Read(Read::ListProfiles),
+            Body::DiffProfiles(d) => Request::Read(Read::DiffProfiles(d)),
+            Body::Ping(p) => Request::Read(Read::Ping(p)),
+            Body::SetStreamSettings(s) => Request::Read(Read::SetStreamSettings(s)),
+            Body::SetConfig(s) => Request::Change(Change::SetConfig(s)),
+            Body::SaveConfig(_) => Request::Change(Change::SaveConfig),
+            Body::ReloadConfig(_) => Request::Change(Change::ReloadConfig),
+            Body::RevertConfig(_) => Request::Change(Change::RevertConfig),
+            Body::SetPaused(p) => Request::Change(Change::SetPaused(p)),
+            Body::SaveProfile(p) => Request::Change(Change::SaveProfile(p)),
+            Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
+            Body::SetPose(p) => Request::Change(Change::SetPose(p)),
+            Body::Odometry(o) => Request::Change(Change::Odometry(o)),
+            b @ (Body::Hello(_)
+            | Body::Welcome(_)
+            | Body::Error(_)
+            | Body::Frame(_)
+            | Body::Ack(_)
+            | Body::Pong(_)
+            | Body::ConfigReply(_)
+            | Body::ProfileList(_)
+            | Body::ProfileDiff(_)
+            | Body::Pixels(_)) => return Err(not_a_request(&b)),
+        })
+    }
+}
+
+/// Proof that a client sent the robot's token; only [`Authorised::check`] makes one.
+#[derive(Debug)]
+pub struct Authorised(());
+
+impl Authorised {
+    /// Checks the token a client sent against the robot's, in constant time.
+    pub fn check(sent: &str, token: &str) -> Option<Authorised> {
+        crate::token::matches(sent, token).then_some(Authorised(()))
+    }
+}
+
+/// What requests act on: the core and this client's stream settings.
+pub struct Context<'a> {
+    /// The running core.
+    pub core: &'a CoreHandle,
+    /// This client's stream settings.
+    pub params: &'a watch::Sender<StreamParams>,
+    /// Number of classes, to check mask selections against.
+    pub class_count: usize,
+}
+
+/// Answers a request that leaves the robot as it is.
+pub async fn read(request: Read, cx: &Context<'_>) -> Body {
+    let core = cx.core;
+    match request {
+        Read::GetConfig(g) => get_config(core, &g.key),
+        Read::GetPixels(g) => get_pixels(core, &g),
+        Read::ListProfiles => match core.config.read(crate::profiles::list) {
+            Ok(names) => Body::ProfileList(pb::ProfileList { names }),
+            Err(e) => edit_error(e),
+        },
+        Read::DiffProfiles(d) => match core.config.read(|e| crate::profiles::diff(e, &d.a, &d.b)) {
+            Ok(lines) => Body::ProfileDiff(pb::ProfileDiff { lines }),
+            Err(e) => edit_error(e),
+        },
+        Read::Ping(p) => Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() }),
+        Read::SetStreamSettings(s) => {
+            let current = cx.params.borrow().clone();
+            match current.merged(&s.settings.unwrap_or_default(), cx.class_count) {
+                Ok(next) => {
+                    cx.params.send_replace(next);
+                    ack(0, 0)
+                }
+                Err(problems) => invalid("stream settings refused; nothing changed", problems),
+            }
+        }
+    }
+}
+
+/// Carries out a change; only a client that sent the token holds the [`Authorised`] it needs.
+pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
+    let core = cx.core;
+    match request {
+        Change::SetConfig(s) => {
+            let edits: Vec<(String, String)> = s.edits.into_iter().map(|e| (e.key, e.value_toml)).collect();
+            edit_config(core, move |e| e.set(&edits).map(Some)).await
+        }
+        Change::SaveConfig => edit_config(core, |e| e.save().map(|_| None)).await,
+        Change::ReloadConfig => edit_config(core, |e| e.reload().map(Some)).await,
+        Change::RevertConfig => edit_config(core, |e| e.revert().map(Some)).await,
+        Change::SaveProfile(p) => edit_config(core, move |e| crate::profiles::save_as(e, &p.name).map(|_| None)).await,
+        Change::LoadProfile(p) => edit_config(core, move |e| crate::profiles::load(e, &p.name).map(Some)).await,
+        Change::SetPaused(p) => set_paused(core, p.paused).await,
+        Change::SetPose(p) => set_pose(&core.commands, p).await,
+        Change::Odometry(o) => odometry(&core.commands, &o),
+    }
+}
+
+/// The refusal of a change from a client without the token.
+pub fn unauthorised(request: &Change) -> Body {
+    error_body(
+        pb::ErrorCode::Unauthorised,
+        format!(
+            "{} changes the robot and needs its token: connect with the token that `omicam serve` printed \
+             at start (stored in omicam.token next to its config)",
+            request.name()
+        ),
+    )
+}
+
+fn get_config(core: &CoreHandle, key: &str) -> Body {
+    let generation = core.config.generation();
+    core.config.read(|e| {
+        let text = if key.is_empty() { Ok(e.text()) } else { e.get(key) };
+        match text {
+            Ok(toml) => Body::ConfigReply(pb::ConfigReply {
+                toml,
+                dirty: e.dirty(),
+                path: e.path().map(|p| p.display().to_string()).unwrap_or_default(),
+                generation,
+                key: key.to_string(),
+            }),
+            Err(p) => invalid("GetConfig refused", vec![p]),
+        }
+    })
+}
+
+fn get_pixels(core: &CoreHandle, g: &pb::GetPixels) -> Body {
+    let frame = if g.frame_number == 0 { core.frames.borrow().clone() } else { core.recent.get(g.frame_number) };
+    if frame.is_none() && core.recent.span().is_none() {
+        return error_body(pb::ErrorCode::BadRequest, "no frame has been processed yet".into());
+    }
+    let Some(frame) = frame else {
+        let held = core.recent.span().map_or("none".to_string(), |(a, b)| format!("{a} to {b}"));
+        let problem = FieldProblem {
+            field: "frame_number".into(),
+            reason: format!("frame {} is not held (held: {held}); pause to sample a moving scene", g.frame_number),
+        };
+        return invalid("GetPixels refused", vec![problem]);
+    };
+    match super::pixels::pixels_of(&frame.vision.view, frame.frame_number, g.rect.as_ref(), g.max_pixels) {
+        Ok(p) => Body::Pixels(p),
+        Err(problems) => invalid("GetPixels refused", problems),
+    }
+}
+
+/// Runs an editor operation; a changed config is acknowledged with the first frame that used it.
+async fn edit_config(
+    core: &CoreHandle,
+    op: impl FnOnce(&mut crate::config_edit::ConfigEditor) -> Result<Option<crate::config::Config>, EditError>
+    + Send
+    + 'static,
+) -> Body {
+    let arrived_after_frame = core.frames.borrow().as_ref().map_or(0, |f| f.frame_number);
+    // Saves fsync and profiles read and write files: off the runtime, so no other client waits.
+    let store = core.config.clone();
+    let Ok(result) = tokio::task::spawn_blocking(move || store.edit(op)).await else {
+        return internal("the config edit did not finish (the server is shutting down)");
+    };
+    match result {
+        Ok(None) => ack(0, arrived_after_frame),
+        Ok(Some(generation)) => {
+            tracing::info!("config generation {generation} in force");
+            let mut frames = core.frames.clone();
+            let wait = frames.wait_for(|f| f.as_ref().is_some_and(|f| f.config_generation >= generation));
+            // Paused or a stalled camera: the change is in force, but no frame has used it yet.
+            let frame = match tokio::time::timeout(Duration::from_secs(5), wait).await {
+                Ok(Ok(f)) => f.as_ref().map_or(0, |f| f.frame_number),
+                _ => 0,
+            };
+            ack(frame, arrived_after_frame)
+        }
+        Err(e) => edit_error(e),
+    }
+}
+
+fn edit_error(e: EditError) -> Body {
+    match e {
+        EditError::Refused(problems) => invalid("config change refused; nothing changed", problems),
+        EditError::Load(_) => error_body(pb::ErrorCode::InvalidValue, e.to_string()),
+        _ => error_body(pb::ErrorCode::Internal, e.to_string()),
+    }
+}
+
+pub(super) fn invalid(message: &str, problems: Vec<FieldProblem>) -> Body {
+    Body::Error(pb::Error {
+        code: pb::ErrorCode::InvalidValue as i32,
+        message: message.into(),
+        fields: problems.into_iter().map(|p| pb::FieldError { field: p.field, reason: p.reason }).collect(),
+    })
+}
+
+fn problem(field: &str, reason: String) -> FieldProblem {
+    FieldProblem { field: field.to_string(), reason }
+}
+
+fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
+    names_values
+        .iter()
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(n, v)| problem(n, format!("expected a finite number, got {v}")))
+        .collect()
+}
+
+fn odometry(commands: &std::sync::mpsc::Sender<CoreCommand>, o: &pb::Odometry) -> Body {
+    let mut bad = non_finite(&[("forward_cm", o.forward_cm), ("left_cm", o.left_cm), ("turn_deg", o.turn_deg)]);
+    if o.has_imu {
+        bad.extend(non_finite(&[("imu_heading_deg", o.imu_heading_deg)]));
+    }
+    if !bad.is_empty() {
+        return invalid("Odometry refused; nothing changed", bad);
+    }
+    let delta = OdometryDelta {
+        forward_cm: f64::from(o.forward_cm),
+        left_cm: f64::from(o.left_cm),
+        heading_deg: f64::from(o.turn_deg),
+    };
+    let imu_heading_deg = o.has_imu.then_some(f64::from(o.imu_heading_deg));
+    if commands.send(CoreCommand::Odometry { delta, imu_heading_deg }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    ack(0, 0)
+}
+
+async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetPose) -> Body {
+    let Some(p) = req.pose else {
+        return invalid("SetPose refused", vec![problem("pose", "expected a pose".into())]);
+    };
+    let bad = non_finite(&[("pose.x_cm", p.x_cm), ("pose.y_cm", p.y_cm), ("pose.heading_deg", p.heading_deg)]);
+    if !bad.is_empty() {
+        return invalid("SetPose refused; nothing changed", bad);
+    }
+    let pose = Pose { x_cm: f64::from(p.x_cm), y_cm: f64::from(p.y_cm), heading_deg: f64::from(p.heading_deg) };
+    let (reply, applied) = tokio::sync::oneshot::channel();
+    if commands.send(CoreCommand::SetPose { pose, reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), applied).await {
+        Ok(Ok(frame)) => ack(frame, 0),
+        Ok(Err(_)) => internal("the localiser is off (localisation.enabled = false): no pose to set"),
+        Err(_) => internal("no frame was processed within 5 s (is the camera delivering?)"),
+    }
+}
+
+/// Pauses or resumes; a pause is answered once the frame loop holds its frame, naming it, so a
+/// client can wait until that frame is the one on its screen.
+async fn set_paused(core: &CoreHandle, paused: bool) -> Body {
+    core.paused.store(paused, std::sync::atomic::Ordering::Release);
+    if !paused {
+        return ack(0, 0);
+    }
+    let (reply, held) = tokio::sync::oneshot::channel();
+    if core.commands.send(CoreCommand::Paused { reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), held).await {
+        Ok(Ok(held_frame)) => Body::Ack(pb::Ack { held_frame, ..Default::default() }),
+        Ok(Err(_)) => ack(0, 0), // resumed by another client before the pause took effect
+        Err(_) => internal("the frame loop did not pause within 5 s (is it stuck on the camera?)"),
+    }
+}
+
+fn internal(message: &str) -> Body {
+    error_body(pb::ErrorCode::Internal, message.into())
+}
+
+pub(super) fn error_body(code: pb::ErrorCode, message: String) -> Body {
+    Body::Error(pb::Error { code: code as i32, message, fields: vec![] })
+}
+
+fn ack(effective_frame: u64, arrived_after_frame: u64) -> Body {
+    Body::Ack(pb::Ack { effective_frame, arrived_after_frame, held_frame: 0 })
+}

@@ -9,26 +9,19 @@
 //! config), and the frame loop never waits for the network: a slow client misses frames, it
 //! never slows capture or another client.
 
-pub mod atomic_file;
 pub mod bench;
-pub mod calibrate;
 pub mod client;
-pub mod config;
 pub mod config_edit;
-pub mod coords;
 pub mod core;
 pub mod debug_images;
-pub mod field;
-pub mod frame;
 pub mod host;
 pub mod ini;
-pub mod jpeg;
-pub mod localise;
 pub mod logging;
 pub mod net;
 pub mod profiles;
 pub mod source;
 pub mod token;
-pub mod vision;
 pub mod watch;
-pub mod world;
+
+pub use omicam_core::{atomic_file, calibrate, config, coords, field, frame, jpeg, localise, rng, vision};
+pub use omicam_world as world;

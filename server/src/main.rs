@@ -279,7 +279,8 @@ fn run(cli: Cli) -> Result<()> {
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
         Command::BenchLocalise { scene, frames, method, json } => {
-            use omicam::localise::{FilterKind, Method};
+            use omicam::localise::FilterKind;
+            use omicam::world::Method;
             let all = [
                 ("lm", Method::Lm { filter: FilterKind::None }),
                 ("lm-kalman", Method::Lm { filter: FilterKind::Kalman }),
@@ -301,7 +302,7 @@ fn run(cli: Cli) -> Result<()> {
             let frames = frames.unwrap_or(scene.len()).min(scene.len());
             let mut out = serde_json::Map::new();
             for (name, m) in methods {
-                let report = omicam::localise::track_scene(&scene, frames, m)?;
+                let report = omicam::world::track_scene(&scene, frames, m)?;
                 out.insert(name.to_string(), serde_json::to_value(report)?);
             }
             let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": out });

@@ -6,8 +6,8 @@
 //! point at height `z` and horizontal distance `s` is seen where `d(r) = s * h / (h - z)`. The
 //! renderer and the ground truth both use this one model.
 
-use crate::coords;
-use crate::vision::DewarpModel;
+use omicam_core::coords;
+use omicam_core::vision::DewarpModel;
 use serde::{Deserialize, Serialize};
 
 /// The camera and mirror of a synthetic robot.
@@ -150,7 +150,7 @@ impl MirrorCamera {
     /// Sets a vision config's mirror centre, radius, dewarp model and viewpoint height to this
     /// camera's exact values (the crop is kept), so frames it renders are measured with the
     /// world's own model.
-    pub fn apply_to(&self, vision: &mut crate::config::VisionConfig) {
+    pub fn apply_to(&self, vision: &mut omicam_core::config::VisionConfig) {
         vision.mirror_centre_px =
             [self.centre_px[0] - f64::from(vision.crop.x), self.centre_px[1] - f64::from(vision.crop.y)];
         vision.mirror_radius_px = self.radius_px;

@@ -10,7 +10,6 @@ mod obstacles;
 mod parity;
 mod search;
 mod solver;
-mod track;
 mod tracker;
 
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
@@ -19,7 +18,6 @@ pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expec
 pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
 pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
-pub use track::{Method, TrackReport, track_scene};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};
 
 use crate::config::{LocalisationConfig, VisionConfig};

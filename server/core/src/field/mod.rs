@@ -15,10 +15,10 @@ pub const PRESET_NAMES: &[&str] = &["international", "australian", "superteam", 
 /// The TOML text of a built-in preset.
 pub fn preset_toml(name: &str) -> Option<&'static str> {
     Some(match name {
-        "international" => include_str!("../../../assets/fields/international.toml"),
-        "australian" => include_str!("../../../assets/fields/australian.toml"),
-        "superteam" => include_str!("../../../assets/fields/superteam.toml"),
-        "msl" => include_str!("../../../assets/fields/msl.toml"),
+        "international" => include_str!("../../../../assets/fields/international.toml"),
+        "australian" => include_str!("../../../../assets/fields/australian.toml"),
+        "superteam" => include_str!("../../../../assets/fields/superteam.toml"),
+        "msl" => include_str!("../../../../assets/fields/msl.toml"),
         _ => return None,
     })
 }

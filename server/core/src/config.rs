@@ -11,7 +11,7 @@ use crate::frame::CropRect;
 use crate::vision::{ColourBox, ColourSpace, DewarpModel};
 
 /// The default config file shipped in `assets/`, with every key commented.
-pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../assets/omicam.toml");
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../assets/omicam.toml");
 
 /// Whole server configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -359,7 +359,7 @@ fn fit_spline(points: &[CalPoint]) -> Result<DewarpModel, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::Rng;
+    use crate::rng::Rng;
 
     fn samples(f: impl Fn(f64) -> f64, n: usize, lo: f64, hi: f64, sigma: f64, seed: u64) -> Vec<CalPoint> {
         let mut rng = Rng::new(seed, 7);

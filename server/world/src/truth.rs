@@ -2,8 +2,8 @@
 
 use super::camera::MirrorCamera;
 use super::scene::OdometryDelta;
-use crate::coords::Pose;
-use crate::field::FieldModel;
+use omicam_core::coords::Pose;
+use omicam_core::field::FieldModel;
 use serde::Serialize;
 
 /// One object as the frame shows it.

@@ -4,9 +4,9 @@
 //! so each pixel's ray picks the mip level matching its footprint (precomputed once): thin far
 //! lines fade as a camera's optics would blur them instead of flickering.
 
-use super::rng::Rng;
 use super::scene::{TapeSpec, Wear};
-use crate::field::{FieldModel, Primitive};
+use crate::Rng;
+use omicam_core::field::{FieldModel, Primitive};
 
 struct Level {
     w: usize,

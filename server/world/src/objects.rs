@@ -1,6 +1,6 @@
 //! Raised things in the scene (ball, goals, robots, hands) and how a viewing ray meets them.
 
-use crate::field::{FieldModel, GoalColour};
+use omicam_core::field::{FieldModel, GoalColour};
 
 /// What an object is, for ground truth.
 #[derive(Debug, Clone, PartialEq)]

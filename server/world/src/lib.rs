@@ -1,22 +1,26 @@
 //! The synthetic world: scenes on field models, seen through a catadioptric camera model, with
 //! ground truth for every frame. Every accuracy figure of the project is measured against it.
+//!
+//! It depends on the vision core ([`omicam_core`]) for the field models, camera profiles and
+//! config it renders for, never the other way: the localiser does not know the renderer.
 
 mod camera;
 mod objects;
 mod render;
-mod rng;
 mod scene;
 mod texture;
+mod track;
 mod truth;
 
 pub use camera::{MirrorCamera, PixelRay};
+pub use omicam_core::rng::Rng;
 pub use render::{BALL_RADIUS_CM, Renderer, Scratch};
-pub use rng::Rng;
 pub use scene::{
     DEFAULT_SCENE, HandSpec, HeadingSpec, ImuNoise, Kidnap, Lighting, Noise, OdometryDelta, OdometryNoise, OtherRobot,
     PathSpec, RobotSpec, SCENE_NAMES, Scene, SceneError, SceneSpec, SceneState, TapeSpec, Wear,
 };
 pub use texture::FloorTexture;
+pub use track::{Method, TrackReport, track_scene};
 pub use truth::{FrameTruth, LinePoint, ObjectTruth, line_points};
 
 /// Threads the renderer uses by default: the machine's cores, at most 4.

@@ -5,9 +5,9 @@
 //! rendered on its own (`omicam render --frame N`) and every run is identical for a seed.
 
 use super::camera::MirrorCamera;
-use super::rng::Rng;
-use crate::coords::Pose;
-use crate::field::{FieldError, FieldModel};
+use crate::Rng;
+use omicam_core::coords::Pose;
+use omicam_core::field::{FieldError, FieldModel};
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in scenes (files in `assets/scenes/`).
@@ -419,7 +419,7 @@ pub struct SceneSpec {
     pub imu: ImuNoise,
 }
 
-pub use crate::coords::OdometryDelta;
+pub use omicam_core::coords::OdometryDelta;
 
 /// Everything true about one frame of a scene.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -2,11 +2,11 @@
 //! the solver, and a global search when the fit says the robot is lost. Used by
 //! `omicam bench-localise` to score the localiser against a scene's ground truth.
 
-use super::{FilterKind, Motion, TrackStatus, Tracker};
-use crate::config::Config;
-use crate::coords::{Pose, heading_diff_deg};
-use crate::vision::Vision;
-use crate::world::{Renderer, Scene, Scratch};
+use crate::{Renderer, Scene, Scratch};
+use omicam_core::config::Config;
+use omicam_core::coords::{Pose, heading_diff_deg};
+use omicam_core::localise::{FilterKind, Motion, TrackStatus, Tracker};
+use omicam_core::vision::Vision;
 
 /// Accuracy and speed of the localiser over a scene.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -54,12 +54,16 @@ pub enum Method {
 }
 
 /// Renders `frames` frames of `scene` and localises each as a robot would.
-pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackReport, crate::vision::ClassifyError> {
-    let renderer = Renderer::new(scene, crate::world::default_render_threads());
+pub fn track_scene(
+    scene: &Scene,
+    frames: u64,
+    method: Method,
+) -> Result<TrackReport, omicam_core::vision::ClassifyError> {
+    let renderer = Renderer::new(scene, crate::default_render_threads());
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
     let mut vision = Vision::new(&cfg)?;
-    let loc = crate::config::LocalisationConfig {
+    let loc = omicam_core::config::LocalisationConfig {
         filter: match method {
             Method::Lm { filter } => filter,
             Method::NelderMead { .. } => FilterKind::None,
@@ -68,7 +72,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
         ..cfg.localisation.clone()
     };
     let mut tracker = Tracker::new(scene.field.clone(), &cfg.vision, &loc);
-    let grid = crate::field::FieldGrid::rasterise(&scene.field, 1);
+    let grid = omicam_core::field::FieldGrid::rasterise(&scene.field, 1);
     let line_class = cfg.class_id("line").map(|i| i as usize);
     let mut scratch = Scratch::default();
     let mut last: Option<Pose> = None;
@@ -97,7 +101,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
                 let start_time = std::time::Instant::now();
                 let Some(mask) = line_class.and_then(|i| out.masks.get(i)) else { continue };
                 let v = &cfg.vision;
-                let observed = super::observed_rays(
+                let observed = omicam_core::localise::observed_rays(
                     mask,
                     v.mirror_centre_px,
                     v.mirror_radius_px,
@@ -109,8 +113,12 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
                     Some(e) => (Pose { heading_deg: state.imu_heading_deg, ..e }, 45.0),
                     None => (Pose { x_cm: 0.0, y_cm: 0.0, heading_deg: state.imu_heading_deg }, 500.0),
                 };
-                let pcfg = super::ParityConfig { fix_zero_cells, bound_cm: bound, ..super::ParityConfig::default() };
-                let sol = super::solve_parity(&grid, &observed, start, &pcfg);
+                let pcfg = omicam_core::localise::ParityConfig {
+                    fix_zero_cells,
+                    bound_cm: bound,
+                    ..omicam_core::localise::ParityConfig::default()
+                };
+                let sol = omicam_core::localise::solve_parity(&grid, &observed, start, &pcfg);
                 times.push(start_time.elapsed().as_secs_f64() * 1e3);
                 Some(sol.pose)
             }

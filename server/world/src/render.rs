@@ -7,10 +7,10 @@ use super::objects::{self, Object, ObjectKind, Ray, Shape};
 use super::scene::{Lighting, Noise, Scene, SceneSpec, SceneState};
 use super::texture::FloorTexture;
 use super::truth::{FrameTruth, ObjectTruth};
-use crate::coords;
-use crate::field::FieldModel;
-use crate::frame::RgbImage;
-use crate::jpeg::JpegCodec;
+use omicam_core::coords;
+use omicam_core::field::FieldModel;
+use omicam_core::frame::RgbImage;
+use omicam_core::jpeg::JpegCodec;
 
 /// RoboCupJunior ball radius (a 74 mm ball).
 pub const BALL_RADIUS_CM: f64 = 3.7;
@@ -187,7 +187,7 @@ impl Renderer {
         let goals = objects::goals(&field);
         let sigma = spec.noise.sensor_sigma;
         let noise_table = if sigma > 0.0 {
-            let mut rng = super::rng::Rng::new(spec.seed, 0x4015E);
+            let mut rng = crate::Rng::new(spec.seed, 0x4015E);
             (0..1 << 16).map(|_| (rng.gauss() * sigma).round().clamp(-127.0, 127.0) as i8).collect()
         } else {
             Vec::new()
@@ -341,7 +341,7 @@ impl Renderer {
             box_blur(&mut img, &self.camera, self.noise.blur_px);
         }
         if self.noise.jpeg_quality > 0 {
-            let codec = crate::jpeg::PureRustJpeg;
+            let codec = omicam_core::jpeg::PureRustJpeg;
             if let Ok(decoded) = codec.encode(&img, self.noise.jpeg_quality).and_then(|b| codec.decode(&b)) {
                 img = decoded;
             }
@@ -599,7 +599,7 @@ impl Renderer {
                 let row = (y as usize - row0) * w * 3;
                 let out = &mut img[row + x0 as usize * 3..row + x1 as usize * 3];
                 let room = table.len().saturating_sub(out.len()).max(1);
-                let seed = super::rng::Rng::new(self.seed, state.frame.wrapping_mul(1 << 20) + u64::from(y)).next_u64();
+                let seed = crate::Rng::new(self.seed, state.frame.wrapping_mul(1 << 20) + u64::from(y)).next_u64();
                 let start = (seed % room as u64) as usize;
                 for (v, &n) in out.iter_mut().zip(&table[start..]) {
                     *v = v.saturating_add_signed(n);
@@ -751,7 +751,7 @@ mod tests {
         assert!(roughness(&blur) * 10 < roughness(&base) * 8);
         let (jpeg, _) = render_with(|s| s.noise.jpeg_quality = 50);
         assert!(jpeg != base);
-        let psnr = crate::jpeg::psnr(&base, &jpeg);
+        let psnr = omicam_core::jpeg::psnr(&base, &jpeg);
         assert!(psnr > 28.0 && psnr < 60.0, "{psnr}");
         let (noisy, _) = render_with(|s| s.noise.sensor_sigma = 4.0);
         assert!(roughness(&noisy) > roughness(&base));
@@ -770,8 +770,8 @@ mod tests {
     fn a_robot_in_front_of_the_ball_hides_it() {
         let (_, open) = render_with(|_| {});
         let (_, hidden) = render_with(|s| {
-            s.robots.push(crate::world::OtherRobot {
-                path: crate::world::PathSpec { waypoints: vec![[22.0, 10.0]], speed_cm_s: 0.0, looped: true },
+            s.robots.push(crate::OtherRobot {
+                path: crate::PathSpec { waypoints: vec![[22.0, 10.0]], speed_cm_s: 0.0, looped: true },
                 radius_cm: 9.0,
                 height_cm: 18.0,
                 rgb: [40, 40, 46],

@@ -7,8 +7,9 @@ use omicam::calibrate::auto::{self, AutoConfig};
 use omicam::calibrate::marks::{self, MarkConfig};
 use omicam::calibrate::{self, CalPoint, ModelKind, circle};
 use omicam::config::Config;
+use omicam::core::{FrameInput, Pipeline};
 use omicam::field::DistanceMap;
-use omicam::vision::{DewarpModel, Vision};
+use omicam::vision::DewarpModel;
 use omicam::world::{Renderer, Scene, Scratch};
 
 fn bench(c: &mut Criterion) {
@@ -47,7 +48,7 @@ fn bench(c: &mut Criterion) {
     let state = scene.state(0);
     let (img, _) = Renderer::new(&scene, 1).render(state, &mut Scratch::default());
     let config = Config::default();
-    let out = Vision::new(&config).expect("vision").process(&img);
+    let out = Pipeline::vision_only(&config).expect("vision").step(&FrameInput::new(img, 1, 0)).vision;
     let line = config.vision.classes.iter().position(|c| c.name == "line").expect("line class");
     let acfg = AutoConfig {
         start_px: config.vision.robot_mask_radius_px + 2.0,

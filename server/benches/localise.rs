@@ -4,8 +4,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use omicam::config::Config;
 use omicam::coords::Pose;
+use omicam::core::{FrameInput, Pipeline};
 use omicam::localise::{self, Localiser};
-use omicam::vision::Vision;
 use omicam::world::{Renderer, Scene, Scratch};
 
 fn bench(c: &mut Criterion) {
@@ -13,10 +13,10 @@ fn bench(c: &mut Criterion) {
     let renderer = Renderer::new(&scene, 1);
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
-    let mut vision = Vision::new(&cfg).expect("vision");
     let truth = Pose { x_cm: 30.0, y_cm: -20.0, heading_deg: 40.0 };
     let (img, _) = renderer.render(&scene.state_at_pose(truth), &mut Scratch::default());
-    let out = vision.process(&img);
+    let input = FrameInput::new(img, 1, 0);
+    let out = Pipeline::vision_only(&cfg).expect("vision").step(&input).vision;
     let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
     let fix = localiser.locate(&out, Some(truth), None);
     let points = fix.points.clone();
@@ -38,6 +38,13 @@ fn bench(c: &mut Criterion) {
     c.bench_function("localise/tracker-step (predict, observe, LM, Kalman, obstacles)", |b| {
         b.iter(|| tracker.step(&out, &still))
     });
+    // The whole step as the frame loop runs it: vision, then the tracker.
+    let mut pipeline =
+        Pipeline::with_field(std::sync::Arc::new(cfg.clone()), 1, scene.field.clone()).expect("pipeline");
+    let placed = FrameInput { placed: Some(truth), ..input.clone() };
+    pipeline.step(&placed);
+    let moving = FrameInput { odometry: Some(Default::default()), ..input };
+    c.bench_function("pipeline/step (vision + tracker)", |b| b.iter(|| pipeline.step(&moving)));
 }
 
 criterion_group!(benches, bench);

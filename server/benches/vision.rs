@@ -3,9 +3,10 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use omicam::config::Config;
+use omicam::core::{FrameInput, Pipeline};
 use omicam::frame::CropRect;
 use omicam::source::{SyntheticCamera, decode_image_file};
-use omicam::vision::{Vision, find_blobs};
+use omicam::vision::find_blobs;
 
 fn cases() -> Vec<(String, Config, omicam::frame::RgbImage)> {
     let mut v = vec![("synthetic-1280x720".to_string(), Config::default(), SyntheticCamera::new(30.0).render(0).0)];
@@ -23,11 +24,12 @@ fn cases() -> Vec<(String, Config, omicam::frame::RgbImage)> {
 
 fn bench(c: &mut Criterion) {
     for (name, cfg, frame) in cases() {
-        let mut vision = Vision::new(&cfg).expect("config compiles");
-        let out = vision.process(&frame);
+        let mut pipeline = Pipeline::vision_only(&cfg).expect("config compiles");
+        let input = FrameInput::new(frame, 1, 0);
+        let out = pipeline.step(&input).vision;
         let mut g = c.benchmark_group(format!("vision/{name}"));
         g.throughput(Throughput::Elements(u64::from(out.view.width * out.view.height)));
-        g.bench_function("pipeline", |b| b.iter(|| vision.process(&frame)));
+        g.bench_function("pipeline", |b| b.iter(|| pipeline.step(&input)));
         let ball = &out.masks[0];
         g.bench_function("blobs/ball-mask", |b| b.iter(|| find_blobs(ball, 1)));
         let line = out.masks.last().expect("line mask");

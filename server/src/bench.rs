@@ -2,8 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::frame::RgbImage;
-use crate::vision::Vision;
+use crate::core::{FrameInput, Pipeline};
 
 /// Per-stage timing of repeated pipeline runs.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -25,18 +24,18 @@ fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() { 0.0 } else { v[v.len() / 2] }
 }
 
-/// Runs the pipeline `frames` times over `images` in turn (after 20 warm-up runs).
-pub fn bench_vision(vision: &mut Vision, images: &[RgbImage], frames: usize) -> BenchReport {
+/// Steps the pipeline `frames` times over `inputs` in turn (after 20 warm-up runs).
+pub fn bench_vision(pipeline: &mut Pipeline, inputs: &[FrameInput], frames: usize) -> BenchReport {
     for i in 0..20 {
-        std::hint::black_box(vision.process(&images[i % images.len()]));
+        std::hint::black_box(pipeline.step(&inputs[i % inputs.len()]));
     }
     let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut totals = Vec::with_capacity(frames);
     for i in 0..frames {
         let t = std::time::Instant::now();
-        let out = std::hint::black_box(vision.process(&images[i % images.len()]));
+        let out = std::hint::black_box(pipeline.step(&inputs[i % inputs.len()]));
         totals.push(t.elapsed().as_secs_f64() * 1e3);
-        for s in &out.timings {
+        for s in &out.vision.timings {
             stages.entry(s.stage.to_string()).or_default().push(f64::from(s.elapsed_us) / 1e3);
         }
     }

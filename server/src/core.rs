@@ -15,10 +15,8 @@ use tokio::sync::watch;
 use crate::config::Config;
 use crate::config_edit::{ConfigEditor, EditError};
 use crate::coords::{OdometryDelta, Pose};
-use crate::frame::RgbImage;
-use crate::localise::{Motion, Step, Tracker};
 use crate::source::FrameSource;
-use crate::vision::{StageTime, Vision, VisionOutput};
+pub use omicam_core::pipeline::{FrameInput, Pipeline, ProcessedFrame};
 
 /// Wall clock in microseconds since the Unix epoch.
 pub fn now_us() -> u64 {
@@ -78,29 +76,23 @@ impl ConfigStore {
     }
 }
 
-/// One frame after the vision ran, shared read-only with every client.
+/// One processed frame as published to every client: the pipeline's output and how the host
+/// was doing. Derefs to the [`ProcessedFrame`].
 #[derive(Debug)]
-pub struct ProcessedFrame {
-    /// Sequential number from 1.
-    pub frame_number: u64,
-    /// Capture wall clock, µs since the epoch.
-    pub capture_us: u64,
-    /// Camera frame size.
-    pub source_size: [u32; 2],
-    /// What the vision produced.
-    pub vision: VisionOutput,
-    /// Mirror centre (crop pixels) and radius in force for this frame.
-    pub mirror: [f64; 3],
+pub struct PublishedFrame {
+    /// What the pipeline produced.
+    pub frame: ProcessedFrame,
     /// Frames processed per second, over the last second.
     pub fps: f32,
-    /// Time for the whole loop body (capture + vision), µs.
-    pub total_us: u32,
-    /// Generation of the config that produced this frame.
-    pub config_generation: u64,
-    /// Self-localisation, when enabled.
-    pub localisation: Option<Step>,
     /// CPU temperature in °C, where the host exposes one.
     pub cpu_temp_c: Option<f32>,
+}
+
+impl std::ops::Deref for PublishedFrame {
+    type Target = ProcessedFrame;
+    fn deref(&self) -> &ProcessedFrame {
+        &self.frame
+    }
 }
 
 /// A request for the frame loop, applied just before the next frame is processed.
@@ -132,7 +124,7 @@ pub enum CoreCommand {
 #[derive(Clone)]
 pub struct CoreHandle {
     /// Newest frame.
-    pub frames: watch::Receiver<Option<Arc<ProcessedFrame>>>,
+    pub frames: watch::Receiver<Option<Arc<PublishedFrame>>>,
     /// Running config.
     pub config: Arc<ConfigStore>,
     /// Requests for the frame loop.
@@ -148,10 +140,10 @@ pub const RECENT_FRAMES: usize = 8;
 
 /// The last [`RECENT_FRAMES`] processed frames, newest last.
 #[derive(Clone, Default)]
-pub struct RecentFrames(Arc<std::sync::Mutex<std::collections::VecDeque<Arc<ProcessedFrame>>>>);
+pub struct RecentFrames(Arc<std::sync::Mutex<std::collections::VecDeque<Arc<PublishedFrame>>>>);
 
 impl RecentFrames {
-    fn push(&self, frame: Arc<ProcessedFrame>) {
+    fn push(&self, frame: Arc<PublishedFrame>) {
         let mut q = self.0.lock().unwrap_or_else(|p| p.into_inner());
         q.push_back(frame);
         while q.len() > RECENT_FRAMES {
@@ -160,7 +152,7 @@ impl RecentFrames {
     }
 
     /// Frame `n` if it is still held.
-    pub fn get(&self, n: u64) -> Option<Arc<ProcessedFrame>> {
+    pub fn get(&self, n: u64) -> Option<Arc<PublishedFrame>> {
         self.0.lock().unwrap_or_else(|p| p.into_inner()).iter().find(|f| f.frame_number == n).cloned()
     }
 
@@ -211,47 +203,6 @@ impl Drop for Core {
     }
 }
 
-/// The parts of a config the tracker is built from: a change elsewhere (a threshold) keeps it.
-#[derive(PartialEq)]
-struct TrackerInputs {
-    localisation: crate::config::LocalisationConfig,
-    crop: crate::frame::CropRect,
-    mirror: [f64; 4],
-    dewarp: crate::vision::DewarpModel,
-    class_names: Vec<String>,
-}
-
-fn tracker_key(cfg: &Config) -> TrackerInputs {
-    let v = &cfg.vision;
-    TrackerInputs {
-        localisation: cfg.localisation.clone(),
-        crop: v.crop,
-        mirror: [v.mirror_centre_px[0], v.mirror_centre_px[1], v.mirror_radius_px, v.robot_mask_radius_px],
-        dewarp: v.dewarp.clone(),
-        class_names: v.classes.iter().map(|c| c.name.clone()).collect(),
-    }
-}
-
-/// Builds the tracker for a config, keeping the pose of the previous one.
-fn build_tracker(cfg: &Config, old: Option<&Tracker>) -> Option<Tracker> {
-    if !cfg.localisation.enabled {
-        return None;
-    }
-    match crate::field::FieldModel::preset_or_file(&cfg.localisation.field) {
-        Ok(field) => {
-            let mut t = Tracker::new(field, &cfg.vision, &cfg.localisation);
-            if let Some(old) = old {
-                t.carry_over(old);
-            }
-            Some(t)
-        }
-        Err(e) => {
-            tracing::error!("localisation.field: {e}; localisation is off");
-            None
-        }
-    }
-}
-
 /// Odometry and placements received since the last frame.
 #[derive(Default)]
 struct Pending {
@@ -283,39 +234,133 @@ impl Pending {
             }
         }
     }
+
+    /// Adds what clients reported to a frame's input: a placement, and their odometry after
+    /// the source's. The held picture again keeps its localisation, so their motion waits for
+    /// the next frame that uses it.
+    fn fold_into(&mut self, input: &mut FrameInput) {
+        if let Some(pose) = self.place.take() {
+            input.placed = Some(pose);
+        }
+        if input.repeat && input.placed.is_none() {
+            return;
+        }
+        input.odometry = match (input.odometry, self.odometry.take()) {
+            (Some(a), Some(b)) => Some(a.then(&b)),
+            (a, b) => a.or(b),
+        };
+        if let Some(h) = self.imu_heading_deg.take() {
+            input.imu_heading_deg = Some(h);
+        }
+    }
+}
+
+/// When frames are due at the source's rate, and how many were published in the last second.
+struct Pacing {
+    period: Duration,
+    next_deadline: Instant,
+    window: std::collections::VecDeque<Instant>,
+}
+
+impl Pacing {
+    fn new(source_fps: f64) -> Self {
+        let fps = if source_fps.is_finite() && source_fps > 0.0 {
+            source_fps.clamp(0.1, 1000.0)
+        } else {
+            tracing::warn!("camera reports {source_fps} fps; pacing at 30");
+            30.0
+        };
+        Self { period: Duration::from_secs_f64(1.0 / fps), next_deadline: Instant::now(), window: Default::default() }
+    }
+
+    /// A short rest while paused or waiting for a config that compiles.
+    fn rest(&mut self) {
+        std::thread::sleep(self.period.min(Duration::from_millis(20)));
+        self.next_deadline = Instant::now();
+    }
+
+    /// Counts a published frame; returns frames per second over the last second.
+    fn published(&mut self) -> f32 {
+        let now = Instant::now();
+        self.window.push_back(now);
+        while self.window.front().is_some_and(|&t| now.duration_since(t) > Duration::from_secs(1)) {
+            self.window.pop_front();
+        }
+        if self.window.len() < 2 {
+            return 0.0;
+        }
+        let span = now.duration_since(self.window[0]).as_secs_f32();
+        if span > 0.0 { (self.window.len() - 1) as f32 / span } else { 0.0 }
+    }
+
+    /// Sleeps until the next frame is due.
+    fn wait(&mut self) {
+        self.next_deadline += self.period;
+        let now = Instant::now();
+        if self.next_deadline > now {
+            std::thread::sleep(self.next_deadline - now);
+        } else if now - self.next_deadline > self.period * 4 {
+            // Fell far behind (slow machine or paused debugger): resynchronise instead of bursting.
+            self.next_deadline = now;
+        }
+    }
+}
+
+/// Puts the store's config in force when its generation changed (building the pipeline the
+/// first time); only validated configs reach the store, so a failure keeps the previous one.
+fn follow_config(store: &ConfigStore, pipeline: &mut Option<Pipeline>, generation: &mut u64) {
+    let g = store.generation();
+    if g == *generation && pipeline.is_some() {
+        return;
+    }
+    let cfg = store.get();
+    let result = match pipeline.as_mut() {
+        Some(p) => p.set_config(cfg, g),
+        None => Pipeline::new(cfg, g).map(|p| *pipeline = Some(p)),
+    };
+    if let Err(e) = result {
+        tracing::error!("config generation {g} not applied: {e}");
+    }
+    *generation = g;
+}
+
+/// Captures the next camera frame; `None` (after a rest) when the camera failed.
+fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pacing: &Pacing) -> Option<FrameInput> {
+    match source.next_input(frame_number) {
+        Ok(input) => {
+            *errors = 0;
+            Some(input)
+        }
+        Err(e) => {
+            *errors += 1;
+            if *errors == 1 || errors.is_multiple_of(100) {
+                tracing::warn!("camera frame failed ({errors} in a row): {e}");
+            }
+            std::thread::sleep(pacing.period);
+            None
+        }
+    }
 }
 
 fn frame_loop(
     store: &ConfigStore,
     source: &mut dyn FrameSource,
-    tx: &watch::Sender<Option<Arc<ProcessedFrame>>>,
+    tx: &watch::Sender<Option<Arc<PublishedFrame>>>,
     recent: &RecentFrames,
     inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
     paused: &AtomicBool,
 ) {
-    let fps = source.fps();
-    let fps = if fps.is_finite() && fps > 0.0 {
-        fps.clamp(0.1, 1000.0)
-    } else {
-        tracing::warn!("camera reports {fps} fps; pacing at 30");
-        30.0
-    };
-    let period = Duration::from_secs_f64(1.0 / fps);
+    let mut pacing = Pacing::new(source.fps());
+    let mut pipeline: Option<Pipeline> = None;
     let mut generation = 0;
-    let mut vision: Option<Vision> = None;
     let mut frame_number = 0u64;
-    let mut next_deadline = Instant::now();
-    let mut window: std::collections::VecDeque<Instant> = std::collections::VecDeque::new();
     let mut cpu_temp = crate::host::CpuTemperature::default();
-    let mut consecutive_errors = 0u32;
-    let mut tracker: Option<Tracker> = None;
-    let mut tracker_built_for = None;
+    let mut camera_errors = 0u32;
     let mut pending = Pending::default();
     // The last camera frame, kept so a paused robot re-processes it when the config changes:
     // a team tunes thresholds on a frozen frame and sees the masks follow.
-    let mut held: Option<(RgbImage, u64)> = None;
-    let mut last_step: Option<Step> = None;
+    let mut held: Option<FrameInput> = None;
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         if is_paused {
@@ -327,122 +372,47 @@ fn frame_loop(
             }
             let placing = !pending.replies.is_empty();
             if held.is_none() || (store.generation() == generation && !placing) {
-                std::thread::sleep(period.min(Duration::from_millis(20)));
-                next_deadline = Instant::now();
+                pacing.rest();
                 continue;
             }
         }
         // Resumed before the pause took effect: there is no held frame to name.
         pending.pause_replies.clear();
         let started = Instant::now();
-        let g = store.generation();
-        if g != generation || vision.is_none() {
-            let cfg = store.get();
-            match Vision::new(&cfg) {
-                Ok(v) => {
-                    vision = Some(v);
-                    let key = tracker_key(&cfg);
-                    if tracker_built_for.as_ref() != Some(&key) {
-                        tracker = build_tracker(&cfg, tracker.as_ref());
-                        tracker_built_for = Some(key);
-                        last_step = None;
-                    }
-                }
-                // Only validated configs reach the store, so this keeps the previous vision.
-                Err(e) => tracing::error!("config generation {g} not applied: {e}"),
-            }
-            generation = g;
-        }
-        if !is_paused {
-            let capture_us = now_us();
-            match source.next_frame() {
-                Ok(img) => {
-                    consecutive_errors = 0;
-                    held = Some((img, capture_us));
-                }
-                Err(e) => {
-                    consecutive_errors += 1;
-                    if consecutive_errors == 1 || consecutive_errors.is_multiple_of(100) {
-                        tracing::warn!("camera frame failed ({consecutive_errors} in a row): {e}");
-                    }
-                    std::thread::sleep(period);
-                    continue;
-                }
-            }
-        }
-        let (Some(v), Some((image, capture_us))) = (vision.as_mut(), held.as_ref()) else {
-            std::thread::sleep(period);
+        follow_config(store, &mut pipeline, &mut generation);
+        let Some(p) = pipeline.as_mut() else {
+            pacing.rest();
             continue;
         };
-        // A re-processed frame keeps the time it was captured.
-        let capture_us = *capture_us;
-        let mut out = v.process(image);
-        frame_number += 1;
-        pending.take(inbox);
-        // The same picture again teaches the filter nothing new: a paused robot keeps its last
-        // localisation unless it was placed or its localiser was rebuilt.
-        let reuse = is_paused && pending.place.is_none() && last_step.is_some();
-        let localisation = if reuse {
-            last_step.clone()
-        } else {
-            tracker.as_mut().map(|t| {
-                if let Some(pose) = pending.place.take() {
-                    t.set_pose(pose);
-                }
-                // A re-processed held frame is the same instant: the robot has not moved.
-                let from_source = if is_paused { Default::default() } else { source.motion().unwrap_or_default() };
-                let odometry = match (from_source.odometry, pending.odometry.take()) {
-                    (Some(a), Some(b)) => Some(a.then(&b)),
-                    (a, b) => a.or(b),
-                };
-                let imu_heading_deg = pending.imu_heading_deg.take().or(from_source.imu_heading_deg);
-                let step = t.step(&out, &Motion { odometry, imu_heading_deg });
-                out.timings.push(StageTime { stage: "localise", elapsed_us: step.time_us as u32 });
-                step
-            })
+        let mut input = match held.as_ref().filter(|_| is_paused) {
+            // The held picture again: the same instant, so the robot has not moved.
+            Some(h) => FrameInput {
+                frame_number: frame_number + 1,
+                repeat: true,
+                odometry: None,
+                imu_heading_deg: None,
+                ..h.clone()
+            },
+            None => match capture(source, frame_number + 1, &mut camera_errors, &pacing) {
+                Some(input) => input,
+                None => continue,
+            },
         };
-        last_step.clone_from(&localisation);
-        // Without a tracker the replies are dropped, which tells the requester the localiser is off.
-        pending.place = None;
+        pending.take(inbox);
+        pending.fold_into(&mut input);
+        frame_number = input.frame_number;
+        let mut frame = p.step(&input);
+        frame.total_us = started.elapsed().as_micros() as u32;
+        held = Some(input);
+        // Without a localiser the replies are dropped, which tells the requester it is off.
         for reply in pending.replies.drain(..) {
-            if tracker.is_some() {
+            if p.localising() {
                 let _ = reply.send(frame_number);
             }
         }
-        let now = Instant::now();
-        window.push_back(now);
-        while window.front().is_some_and(|&t| now.duration_since(t) > Duration::from_secs(1)) {
-            window.pop_front();
-        }
-        let fps = if window.len() >= 2 {
-            let span = now.duration_since(window[0]).as_secs_f32();
-            if span > 0.0 { (window.len() - 1) as f32 / span } else { 0.0 }
-        } else {
-            0.0
-        };
-        let vc = v.config();
-        let frame = ProcessedFrame {
-            frame_number,
-            capture_us,
-            source_size: [image.width, image.height],
-            mirror: [vc.mirror_centre_px[0], vc.mirror_centre_px[1], vc.mirror_radius_px],
-            vision: out,
-            fps,
-            total_us: now.duration_since(started).as_micros() as u32,
-            config_generation: generation,
-            localisation,
-            cpu_temp_c: cpu_temp.get(),
-        };
-        let frame = Arc::new(frame);
+        let frame = Arc::new(PublishedFrame { frame, fps: pacing.published(), cpu_temp_c: cpu_temp.get() });
         recent.push(frame.clone());
         tx.send_replace(Some(frame));
-        next_deadline += period;
-        let now = Instant::now();
-        if next_deadline > now {
-            std::thread::sleep(next_deadline - now);
-        } else if now - next_deadline > period * 4 {
-            // Fell far behind (slow machine or paused debugger): resynchronise instead of bursting.
-            next_deadline = now;
-        }
+        pacing.wait();
     }
 }

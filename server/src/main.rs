@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use omicam::client::Client;
 use omicam::config::Config;
-use omicam::core::{ConfigStore, Core};
+use omicam::core::{ConfigStore, Core, FrameInput, Pipeline};
 use omicam::source::{self, SourceSpec};
 use tokio_util::sync::CancellationToken;
 
@@ -424,12 +424,13 @@ fn detect(
 ) -> Result<()> {
     let cfg = load_config(config)?;
     let frame = source::decode_image_file(image)?;
-    let mut vision = omicam::vision::Vision::new(&cfg)?;
-    let out = vision.process(&frame);
+    let processed = Pipeline::vision_only(&cfg)?.step(&FrameInput::new(frame, 1, 0));
+    let out = &processed.vision;
+    let [width, height] = processed.source_size;
     if out.crop != cfg.vision.crop {
         eprintln!(
-            "note: vision.crop {:?} does not fit the {}x{} image; used {:?} (set the crop to the whole image for pre-cropped frames)",
-            cfg.vision.crop, frame.width, frame.height, out.crop
+            "note: vision.crop {:?} does not fit the {width}x{height} image; used {:?} (set the crop to the whole image for pre-cropped frames)",
+            cfg.vision.crop, out.crop
         );
     }
     let [ox, oy] = [f64::from(out.crop.x), f64::from(out.crop.y)];
@@ -448,16 +449,16 @@ fn detect(
     let timings: serde_json::Map<String, serde_json::Value> =
         out.timings.iter().map(|t| (t.stage.to_string(), t.elapsed_us.into())).collect();
     if let Some(dir) = debug_out {
-        omicam::debug_images::write_debug_images(dir, &cfg, &out)
+        omicam::debug_images::write_debug_images(dir, &cfg, out)
             .with_context(|| format!("writing {}", dir.display()))?;
     }
     if json {
         println!(
             "{}",
-            serde_json::json!({ "image": image.display().to_string(), "width": frame.width, "height": frame.height, "detections": dets, "timings_us": timings })
+            serde_json::json!({ "image": image.display().to_string(), "width": width, "height": height, "detections": dets, "timings_us": timings })
         );
     } else {
-        println!("{} ({}x{}), crop {:?}", image.display(), frame.width, frame.height, out.crop);
+        println!("{} ({width}x{height}), crop {:?}", image.display(), out.crop);
         for d in &out.detections {
             println!(
                 "{:<12} #{} area {:>6} px  centroid ({:>7.2}, {:>7.2})  bearing {:>7.2}°  distance {:>7.1} cm",
@@ -484,9 +485,9 @@ fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads:
     let cfg = load_config(config)?;
     let spec: SourceSpec = source.parse()?;
     let mut src = source::open(&spec, None)?;
-    let images: Vec<_> = (0..8).map(|_| src.next_frame()).collect::<Result<_, _>>()?;
-    let mut vision = omicam::vision::Vision::new(&cfg)?;
-    let report = omicam::bench::bench_vision(&mut vision, &images, frames.max(1));
+    let inputs: Vec<_> = (1..=8).map(|n| src.next_input(n)).collect::<Result<_, _>>()?;
+    let mut pipeline = Pipeline::vision_only(&cfg)?;
+    let report = omicam::bench::bench_vision(&mut pipeline, &inputs, frames.max(1));
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

@@ -640,7 +640,8 @@ pub fn calibrate_from_lines(
     cfg.vision.flip_vertical = false;
     let field = omicam::field::FieldModel::preset_or_file(&cfg.localisation.field)
         .map_err(|e| format!("localisation.field `{}`: {e}", cfg.localisation.field))?;
-    let out = omicam::vision::Vision::new(&cfg).map_err(|e| e.to_string())?.process(pixels);
+    let input = omicam::core::FrameInput::new(pixels.clone(), 1, 0);
+    let out = omicam::core::Pipeline::vision_only(&cfg).map_err(|e| e.to_string())?.step(&input).vision;
     auto::calibrate_frame(&cfg.vision, &out, &field, pose).map_err(|e| e.to_string())
 }
 

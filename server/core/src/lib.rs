@@ -19,5 +19,6 @@ pub mod field;
 pub mod frame;
 pub mod jpeg;
 pub mod localise;
+pub mod pipeline;
 pub mod rng;
 pub mod vision;

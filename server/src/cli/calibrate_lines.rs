@@ -7,8 +7,8 @@ use anyhow::{Context, Result, bail};
 use omicam::calibrate::auto::{self, AutoConfig};
 use omicam::calibrate::snippet;
 use omicam::coords::Pose;
+use omicam::core::{FrameInput, Pipeline};
 use omicam::field::FieldModel;
-use omicam::vision::Vision;
 use omicam::world::{Renderer, Scene, Scratch};
 
 /// Runs the calibration and prints the result.
@@ -30,7 +30,7 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
     } else {
         bail!("--source {source}: expected synthetic:SCENE or image:PATH");
     };
-    let out = Vision::new(&cfg)?.process(&img);
+    let out = Pipeline::vision_only(&cfg)?.step(&FrameInput::new(img, 1, 0)).vision;
     let started = std::time::Instant::now();
     let r = auto::calibrate_frame(&cfg.vision, &out, &field, pose)?;
     let secs = started.elapsed().as_secs_f64();

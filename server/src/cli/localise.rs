@@ -3,10 +3,10 @@
 use anyhow::{Context, Result, bail};
 use omicam::config::Config;
 use omicam::coords::Pose;
+use omicam::core::{FrameInput, Pipeline};
 use omicam::field::FieldModel;
 use omicam::localise::Localiser;
 use omicam::source::decode_image_file;
-use omicam::vision::Vision;
 use omicam::world::Scene;
 use std::path::Path;
 
@@ -46,8 +46,9 @@ pub fn run(
             .with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?,
     };
     let frame = decode_image_file(image)?;
-    let mut vision = Vision::new(&cfg).context("vision config")?;
-    let out = vision.process(&frame);
+    // One fix from the given estimate, not tracking: the pipeline's vision, then the solver.
+    let processed = Pipeline::vision_only(&cfg).context("vision config")?.step(&FrameInput::new(frame, 1, 0));
+    let out = processed.vision;
     let localiser = Localiser::with_config(field, &cfg.vision, &cfg.localisation);
     let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
     let fix = localiser.locate(&out, estimate, heading);

@@ -18,7 +18,7 @@ use super::encode::{EncodeCache, StreamParams, encode_frame};
 use super::handlers::{self, Authorised, Change, Context, Request, error_body, invalid};
 use super::pacer::Pacer;
 use crate::config::parse_hex_colour;
-use crate::core::{CoreHandle, ProcessedFrame, now_us};
+use crate::core::{CoreHandle, PublishedFrame, now_us};
 
 /// Kernel send buffer per client: about four default frames.
 const SEND_BUFFER_BYTES: usize = 128 * 1024;
@@ -294,7 +294,7 @@ impl FrameOut {
     async fn send<S>(
         &mut self,
         sink: &mut S,
-        frame: &Arc<ProcessedFrame>,
+        frame: &Arc<PublishedFrame>,
         params: &StreamParams,
         shared: &Arc<Shared>,
     ) -> Result<(), ConnectionError>

@@ -11,7 +11,7 @@ use omicam_protocol::pb;
 
 use crate::config::{Config, FieldProblem};
 use crate::coords::Pose;
-use crate::core::ProcessedFrame;
+use crate::core::PublishedFrame;
 use crate::jpeg::default_codec;
 use crate::localise::{Step, TrackStatus, Update};
 
@@ -146,7 +146,7 @@ impl EncodeCache {
 }
 
 /// Builds the protocol frame for one client (the caller fills in per-client stats).
-pub fn encode_frame(frame: &ProcessedFrame, params: &StreamParams, cache: &EncodeCache) -> pb::Frame {
+pub fn encode_frame(frame: &PublishedFrame, params: &StreamParams, cache: &EncodeCache) -> pb::Frame {
     let view = &frame.vision.view;
     let (w, h) = params.scaled_size(view.width, view.height);
     let n = frame.frame_number;

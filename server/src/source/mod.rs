@@ -97,6 +97,18 @@ pub trait FrameSource: Send {
     fn motion(&self) -> Option<crate::localise::Motion> {
         None
     }
+    /// The next frame as a pipeline input numbered `frame_number`, stamped with the time it was
+    /// asked for and carrying what the source reported with it.
+    fn next_input(&mut self, frame_number: u64) -> Result<crate::core::FrameInput, SourceError> {
+        let capture_us = crate::core::now_us();
+        let image = self.next_frame()?;
+        let motion = self.motion().unwrap_or_default();
+        Ok(crate::core::FrameInput {
+            odometry: motion.odometry,
+            imu_heading_deg: motion.imu_heading_deg,
+            ..crate::core::FrameInput::new(image, frame_number, capture_us)
+        })
+    }
 }
 
 /// Opens a source; `fps` sets the pace of file sources and, when given, of synthetic scenes

@@ -85,7 +85,6 @@ impl FrameSource for SyntheticCamera {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::vision::Vision;
 
     #[test]
     fn renders_are_byte_identical_for_a_seed() {
@@ -99,8 +98,8 @@ mod tests {
     fn vision_sees_ball_and_goals_in_the_default_scene() {
         let mut cam = SyntheticCamera::new(30.0);
         let cfg = Config::default();
-        let mut vision = Vision::new(&cfg).unwrap();
-        let out = vision.process(&cam.next_frame().unwrap());
+        let input = cam.next_input(1).unwrap();
+        let out = crate::core::Pipeline::new(std::sync::Arc::new(cfg), 1).unwrap().step(&input).vision;
         let truth = cam.last_truth().unwrap();
         for class in ["ball", "yellow_goal", "blue_goal"] {
             if truth.object(class).is_some_and(|t| t.pixels > 100) {

@@ -5,8 +5,8 @@
 use crate::{Renderer, Scene, Scratch};
 use omicam_core::config::Config;
 use omicam_core::coords::{Pose, heading_diff_deg};
-use omicam_core::localise::{FilterKind, Motion, TrackStatus, Tracker};
-use omicam_core::vision::Vision;
+use omicam_core::localise::{FilterKind, TrackStatus};
+use omicam_core::pipeline::{FrameInput, Pipeline, PipelineError};
 
 /// Accuracy and speed of the localiser over a scene.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -54,16 +54,13 @@ pub enum Method {
 }
 
 /// Renders `frames` frames of `scene` and localises each as a robot would.
-pub fn track_scene(
-    scene: &Scene,
-    frames: u64,
-    method: Method,
-) -> Result<TrackReport, omicam_core::vision::ClassifyError> {
+pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackReport, PipelineError> {
     let renderer = Renderer::new(scene, crate::default_render_threads());
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
-    let mut vision = Vision::new(&cfg)?;
-    let loc = omicam_core::config::LocalisationConfig {
+    cfg.localisation = omicam_core::config::LocalisationConfig {
+        // The 2020 method localises here, outside the pipeline, on the pipeline's masks.
+        enabled: matches!(method, Method::Lm { .. }),
         filter: match method {
             Method::Lm { filter } => filter,
             Method::NelderMead { .. } => FilterKind::None,
@@ -71,7 +68,7 @@ pub fn track_scene(
         obstacles: false,
         ..cfg.localisation.clone()
     };
-    let mut tracker = Tracker::new(scene.field.clone(), &cfg.vision, &loc);
+    let mut pipeline = Pipeline::with_field(std::sync::Arc::new(cfg.clone()), 1, scene.field.clone())?;
     let grid = omicam_core::field::FieldGrid::rasterise(&scene.field, 1);
     let line_class = cfg.class_id("line").map(|i| i as usize);
     let mut scratch = Scratch::default();
@@ -84,13 +81,18 @@ pub fn track_scene(
     for n in 0..frames {
         let state = scene.state(n).clone();
         let (img, _) = renderer.render(&state, &mut scratch);
-        let out = vision.process(&img);
         let o = state.odometry;
+        let input = FrameInput {
+            odometry: Some(o),
+            imu_heading_deg: Some(state.imu_heading_deg),
+            ..FrameInput::new(img, n + 1, (state.time_s * 1e6) as u64)
+        };
+        let processed = pipeline.step(&input);
+        let out = &processed.vision;
         let estimate = last.map(|p| o.apply(p));
         let pose = match method {
             Method::Lm { .. } => {
-                let motion = Motion { odometry: Some(o), imu_heading_deg: Some(state.imu_heading_deg) };
-                let step = tracker.step(&out, &motion);
+                let Some(step) = processed.localisation.as_ref() else { continue };
                 if step.fix.method == "search" {
                     searches += 1;
                 }

@@ -1,0 +1,229 @@
+//! One frame's whole step: from the camera image and what else the robot reported since the last
+//! frame to masks, detections and the localisation with all of its evidence.
+//!
+//! This is the one place where the vision meets the tracker. The server's frame loop, `omicam
+//! localise`, `omicam calibrate-lines`, `omicam bench`, the scene tracker behind
+//! `bench-localise`, the benches and the app's calibration call [`Pipeline::step`]; a replay
+//! feeds it recorded [`FrameInput`]s and recorded config changes at the frames where they
+//! happened, and gets the same [`ProcessedFrame`]s back, bit for bit but for the timings.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::config::Config;
+use crate::coords::{OdometryDelta, Pose};
+use crate::field::FieldModel;
+use crate::frame::{CropRect, RgbImage};
+use crate::localise::{Motion, Step, Tracker};
+use crate::vision::{ClassifyError, DewarpModel, StageTime, Vision, VisionOutput};
+
+/// Everything one step takes: the picture and what the robot reported since the last one.
+#[derive(Debug, Clone)]
+pub struct FrameInput {
+    /// The camera frame, decoded.
+    pub image: RgbImage,
+    /// Sequential number from 1.
+    pub frame_number: u64,
+    /// Capture wall clock, µs since the Unix epoch.
+    pub capture_us: u64,
+    /// Odometry since the previous frame (the source's and the robot's, merged).
+    pub odometry: Option<OdometryDelta>,
+    /// Absolute IMU heading, degrees, if reported.
+    pub imu_heading_deg: Option<f64>,
+    /// Where a user placed the robot before this frame, if they did.
+    pub placed: Option<Pose>,
+    /// The same picture as the previous step (a paused robot re-processing its held frame after
+    /// an edit): it teaches the localiser nothing new, so the last localisation is kept unless
+    /// the robot was placed or its localiser rebuilt.
+    pub repeat: bool,
+}
+
+impl FrameInput {
+    /// A fresh camera frame with nothing else reported.
+    pub fn new(image: RgbImage, frame_number: u64, capture_us: u64) -> Self {
+        Self { image, frame_number, capture_us, odometry: None, imu_heading_deg: None, placed: None, repeat: false }
+    }
+}
+
+/// Everything one step produced.
+#[derive(Debug, Clone)]
+pub struct ProcessedFrame {
+    /// The input's frame number.
+    pub frame_number: u64,
+    /// The input's capture time, µs since the epoch.
+    pub capture_us: u64,
+    /// Camera frame size.
+    pub source_size: [u32; 2],
+    /// Mirror centre (crop pixels) and radius in force for this frame.
+    pub mirror: [f64; 3],
+    /// Masks, detections, the cropped view and per-stage timings (localisation included).
+    pub vision: VisionOutput,
+    /// Self-localisation with its evidence, when enabled.
+    pub localisation: Option<Step>,
+    /// Generation of the config that produced this frame.
+    pub config_generation: u64,
+    /// Time for the whole step, µs.
+    pub total_us: u32,
+}
+
+/// Why a config cannot be put in force.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The classes do not compile.
+    #[error("vision: {0}")]
+    Vision(#[from] ClassifyError),
+}
+
+/// The parts of a config the tracker is built from: a change elsewhere (a threshold) keeps it.
+#[derive(Debug, PartialEq)]
+struct TrackerInputs {
+    localisation: crate::config::LocalisationConfig,
+    crop: CropRect,
+    mirror: [f64; 4],
+    dewarp: DewarpModel,
+    class_names: Vec<String>,
+}
+
+impl TrackerInputs {
+    fn of(cfg: &Config) -> Self {
+        let v = &cfg.vision;
+        TrackerInputs {
+            localisation: cfg.localisation.clone(),
+            crop: v.crop,
+            mirror: [v.mirror_centre_px[0], v.mirror_centre_px[1], v.mirror_radius_px, v.robot_mask_radius_px],
+            dewarp: v.dewarp.clone(),
+            class_names: v.classes.iter().map(|c| c.name.clone()).collect(),
+        }
+    }
+}
+
+/// The vision and the tracker compiled for one config, stepped frame by frame.
+pub struct Pipeline {
+    config: Arc<Config>,
+    generation: u64,
+    vision: Vision,
+    tracker: Option<Tracker>,
+    tracker_built_for: TrackerInputs,
+    last_localisation: Option<Step>,
+    field: Option<FieldModel>,
+}
+
+impl Pipeline {
+    /// Compiles a validated config (generation `generation`, as the config store counts).
+    pub fn new(config: Arc<Config>, generation: u64) -> Result<Self, PipelineError> {
+        Self::build(config, generation, None)
+    }
+
+    /// The pipeline with localisation off, for tools that need only masks and detections.
+    pub fn vision_only(config: &Config) -> Result<Self, PipelineError> {
+        let mut config = config.clone();
+        config.localisation.enabled = false;
+        Self::build(Arc::new(config), 1, None)
+    }
+
+    /// As [`Pipeline::new`], localising on `field` instead of the config's `localisation.field`
+    /// (a synthetic scene's own field).
+    pub fn with_field(config: Arc<Config>, generation: u64, field: FieldModel) -> Result<Self, PipelineError> {
+        Self::build(config, generation, Some(field))
+    }
+
+    fn build(config: Arc<Config>, generation: u64, field: Option<FieldModel>) -> Result<Self, PipelineError> {
+        let vision = Vision::new(&config)?;
+        let tracker = build_tracker(&config, field.as_ref(), None);
+        let tracker_built_for = TrackerInputs::of(&config);
+        Ok(Self { config, generation, vision, tracker, tracker_built_for, last_localisation: None, field })
+    }
+
+    /// Puts a config in force from the next step, rebuilding only the stages whose parameters
+    /// changed (a threshold edit keeps the tracker and its pose). On an error the previous
+    /// config stays in force.
+    pub fn set_config(&mut self, config: Arc<Config>, generation: u64) -> Result<(), PipelineError> {
+        let vision = Vision::new(&config)?;
+        self.vision = vision;
+        let inputs = TrackerInputs::of(&config);
+        if inputs != self.tracker_built_for {
+            self.tracker = build_tracker(&config, self.field.as_ref(), self.tracker.as_ref());
+            self.tracker_built_for = inputs;
+            self.last_localisation = None;
+        }
+        self.config = config;
+        self.generation = generation;
+        Ok(())
+    }
+
+    /// The config in force.
+    pub fn config(&self) -> &Arc<Config> {
+        &self.config
+    }
+
+    /// Its generation.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Whether a localiser runs (localisation enabled and its field loaded).
+    pub fn localising(&self) -> bool {
+        self.tracker.is_some()
+    }
+
+    /// The tracker, when localising.
+    pub fn tracker(&self) -> Option<&Tracker> {
+        self.tracker.as_ref()
+    }
+
+    /// Runs every stage on one frame.
+    pub fn step(&mut self, input: &FrameInput) -> ProcessedFrame {
+        let started = Instant::now();
+        let mut vision = self.vision.process(&input.image);
+        let keep = input.repeat && input.placed.is_none() && self.last_localisation.is_some();
+        let localisation = if keep {
+            self.last_localisation.clone()
+        } else {
+            self.tracker.as_mut().map(|t| {
+                if let Some(pose) = input.placed {
+                    t.set_pose(pose);
+                }
+                let motion = Motion { odometry: input.odometry, imu_heading_deg: input.imu_heading_deg };
+                let step = t.step(&vision, &motion);
+                vision.timings.push(StageTime { stage: "localise", elapsed_us: step.time_us as u32 });
+                step
+            })
+        };
+        self.last_localisation.clone_from(&localisation);
+        let v = self.vision.config();
+        ProcessedFrame {
+            frame_number: input.frame_number,
+            capture_us: input.capture_us,
+            source_size: [input.image.width, input.image.height],
+            mirror: [v.mirror_centre_px[0], v.mirror_centre_px[1], v.mirror_radius_px],
+            vision,
+            localisation,
+            config_generation: self.generation,
+            total_us: started.elapsed().as_micros() as u32,
+        }
+    }
+}
+
+/// Builds the tracker for a config (on `field` if given), keeping the pose of the previous one.
+fn build_tracker(cfg: &Config, field: Option<&FieldModel>, old: Option<&Tracker>) -> Option<Tracker> {
+    if !cfg.localisation.enabled {
+        return None;
+    }
+    let field = match field {
+        Some(f) => Ok(f.clone()),
+        None => FieldModel::preset_or_file(&cfg.localisation.field),
+    };
+    match field {
+        Ok(field) => {
+            let mut t = Tracker::new(field, &cfg.vision, &cfg.localisation);
+            if let Some(old) = old {
+                t.carry_over(old);
+            }
+            Some(t)
+        }
+        Err(e) => {
+            tracing::error!("localisation.field: {e}; localisation is off");
+            None
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! The pipeline step is deterministic: the same config and the same inputs give the same
+//! processed frames, whatever the renderer's thread count, including a config change applied
+//! mid-sequence. Replay depends on this.
+
+use std::hash::{Hash, Hasher};
+use std::sync::Arc;
+
+use omicam::config::Config;
+use omicam::core::{FrameInput, Pipeline, ProcessedFrame};
+use omicam::world::{Renderer, Scene, Scratch};
+
+const FRAMES: u64 = 100;
+/// The frame from which a threshold edit is in force.
+const EDIT_AT: u64 = 50;
+
+/// Every output of a step but its timings, in a form that compares bit for bit.
+fn fingerprint(f: &ProcessedFrame) -> String {
+    let mut localisation = serde_json::to_value(&f.localisation).expect("serialises");
+    strip_timings(&mut localisation);
+    // The pixels by a hash of every byte: printing megabytes per frame would be the test's cost.
+    let mut h = std::hash::DefaultHasher::new();
+    for m in &f.vision.masks {
+        (m.width, m.height, &m.data).hash(&mut h);
+    }
+    (f.vision.view.width, f.vision.view.height, &f.vision.view.data).hash(&mut h);
+    format!(
+        "{} {} {:?} {:?} {} {:?} {:?} pixels {:x} {localisation}",
+        f.frame_number,
+        f.capture_us,
+        f.source_size,
+        f.mirror,
+        f.config_generation,
+        f.vision.crop,
+        f.vision.detections,
+        h.finish()
+    )
+}
+
+fn strip_timings(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(map) => {
+            map.retain(|k, _| k != "time_us");
+            map.values_mut().for_each(strip_timings);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip_timings),
+        _ => {}
+    }
+}
+
+/// `match-like` rendered on `threads` threads, as pipeline inputs with the scene's odometry.
+fn inputs(scene: &Scene, threads: usize) -> Vec<FrameInput> {
+    let renderer = Renderer::new(scene, threads);
+    let mut scratch = Scratch::default();
+    (0..FRAMES)
+        .map(|n| {
+            let state = scene.state(n);
+            let (image, _) = renderer.render(state, &mut scratch);
+            FrameInput {
+                odometry: Some(state.odometry),
+                imu_heading_deg: Some(state.imu_heading_deg),
+                ..FrameInput::new(image, n + 1, 1_000_000 + n * 33_333)
+            }
+        })
+        .collect()
+}
+
+/// Steps a fresh pipeline through `inputs`, with the ball's boxes narrowed from frame
+/// [`EDIT_AT`]; returns each frame's fingerprint.
+fn run(cfg: &Config, edited: &Config, inputs: &[FrameInput]) -> Vec<(u64, String)> {
+    let mut p = Pipeline::new(Arc::new(cfg.clone()), 1).expect("pipeline");
+    inputs
+        .iter()
+        .map(|input| {
+            if input.frame_number == EDIT_AT {
+                p.set_config(Arc::new(edited.clone()), 2).expect("the edit compiles");
+            }
+            let f = p.step(input);
+            (f.config_generation, fingerprint(&f))
+        })
+        .collect()
+}
+
+#[test]
+fn the_same_inputs_give_the_same_frames_on_one_or_two_threads_across_a_config_change() {
+    let scene = Scene::load("match-like").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let mut edited = cfg.clone();
+    edited.vision.classes[0].boxes[0].max[0] -= 5.0;
+    let one = inputs(&scene, 1);
+    let two = inputs(&scene, 2);
+    assert!(
+        one.iter().zip(&two).all(|(a, b)| a.image == b.image),
+        "the renderer gives the same bytes on 1 and 2 threads"
+    );
+    let a = run(&cfg, &edited, &one);
+    let b = run(&cfg, &edited, &two);
+    let again = run(&cfg, &edited, &one);
+    for (n, ((a, b), c)) in a.iter().zip(&b).zip(&again).enumerate() {
+        assert_eq!(a, b, "frame {}: 1 vs 2 render threads", n + 1);
+        assert_eq!(a, c, "frame {}: a second run", n + 1);
+    }
+    // The runs localised and the edit took effect: the fingerprints carry real content.
+    assert!(a.iter().filter(|(_, f)| f.contains("\"pose\":{")).count() > 90, "localised in most frames");
+    assert!(a.iter().all(|(g, _)| *g == 1 || *g == 2), "generations 1 and 2 only");
+    assert_eq!(a.iter().position(|(g, _)| *g == 2), Some(EDIT_AT as usize - 1), "the edit from frame {EDIT_AT}");
+}

@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use crate::config::Config;
+use crate::config::{ClassRole, Config};
 use crate::frame::CropRect;
 use crate::vision::{ColourBox, ColourSpace, DewarpModel};
 
@@ -169,10 +169,17 @@ pub fn import_ini(text: &str) -> Result<Config, IniError> {
     // The 2020 robot's viewpoint height is not recorded and its model was fitted to tape on the
     // floor: no raised-object correction until the user measures the height.
     cfg.vision.camera_height_cm = None;
-    for (class, stem) in [("ball", "Ball"), ("yellow_goal", "Yellow"), ("blue_goal", "Blue"), ("line", "Line")] {
+    let roles = [
+        (ClassRole::Ball, "Ball"),
+        (ClassRole::YellowGoal, "Yellow"),
+        (ClassRole::BlueGoal, "Blue"),
+        (ClassRole::Line, "Line"),
+    ];
+    for (role, stem) in roles {
         let min = ini.rgb(&format!("Thresholds.min{stem}"))?;
         let max = ini.rgb(&format!("Thresholds.max{stem}"))?;
-        if let Some(c) = cfg.vision.classes.iter_mut().find(|c| c.name == class) {
+        if let Some(c) = cfg.vision.classes.iter_mut().find(|c| c.role() == role) {
+            c.role = Some(role);
             c.space = ColourSpace::Rgb;
             c.boxes = vec![ColourBox::rgb(min, max)];
             c.exclude.clear();

@@ -105,3 +105,22 @@ fn the_same_inputs_give_the_same_frames_on_one_or_two_threads_across_a_config_ch
     assert!(a.iter().all(|(g, _)| *g == 1 || *g == 2), "generations 1 and 2 only");
     assert_eq!(a.iter().position(|(g, _)| *g == 2), Some(EDIT_AT as usize - 1), "the edit from frame {EDIT_AT}");
 }
+
+#[test]
+fn a_renamed_line_class_with_its_role_still_localises() {
+    let text = omicam::config::DEFAULT_CONFIG_TOML
+        .replacen("name = \"line\"", "name = \"field_lines\"", 1)
+        .replace("\"line\"]", "\"field_lines\"]");
+    let mut cfg = Config::from_toml_str(&text, "renamed.toml").expect("valid with the role written out");
+    assert!(cfg.class_id("line").is_none());
+    let scene = Scene::load("centre-still").expect("scene");
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let (image, _) = Renderer::new(&scene, 1).render(scene.state(0), &mut Scratch::default());
+    let mut p = Pipeline::with_field(Arc::new(cfg), 1, scene.field.clone()).expect("pipeline");
+    let f = p.step(&FrameInput::new(image, 1, 0));
+    let step = f.localisation.expect("the localiser runs");
+    assert!(step.fix.points.len() >= 12, "line points from `field_lines`: {}", step.fix.points.len());
+    let pose = step.pose.expect("a pose");
+    let truth = scene.state(0).pose;
+    assert!((pose.x_cm - truth.x_cm).hypot(pose.y_cm - truth.y_cm) < 2.0, "{pose:?} vs {truth:?}");
+}

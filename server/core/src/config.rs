@@ -153,12 +153,59 @@ pub struct VisionConfig {
     pub classes: Vec<ClassConfig>,
 }
 
+/// What a class is to the stages after the vision: localisation reads the `line` class, the
+/// goals break the field's symmetry, line calibration fits to the `line` class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClassRole {
+    /// The ball.
+    Ball,
+    /// The yellow goal.
+    YellowGoal,
+    /// The blue goal.
+    BlueGoal,
+    /// The field's white lines.
+    Line,
+    /// Anything else (robots, a test class).
+    Other,
+}
+
+impl ClassRole {
+    /// The role's name in the config file.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClassRole::Ball => "ball",
+            ClassRole::YellowGoal => "yellow_goal",
+            ClassRole::BlueGoal => "blue_goal",
+            ClassRole::Line => "line",
+            ClassRole::Other => "other",
+        }
+    }
+
+    /// The role a class named `name` has when its role is not written out.
+    pub fn implied_by(name: &str) -> ClassRole {
+        match name {
+            "ball" => ClassRole::Ball,
+            "yellow_goal" => ClassRole::YellowGoal,
+            "blue_goal" => ClassRole::BlueGoal,
+            "line" => ClassRole::Line,
+            _ => ClassRole::Other,
+        }
+    }
+}
+
 /// One colour class.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClassConfig {
     /// Unique name (`ball`, `yellow_goal`, ...).
     pub name: String,
+    /// What the class is to the rest of the pipeline: `ball`, `yellow_goal`, `blue_goal`,
+    /// `line` (localisation and line calibration read it) or `other`. Optional: without it a
+    /// class named `ball`, `yellow_goal`, `blue_goal` or `line` has that role, any other
+    /// `other`, so renaming a class keeps its role only when the role is written out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub role: Option<ClassRole>,
     /// Height above the floor of the point a blob's centroid shows (the ball's centre: its
     /// radius), cm. Optional, default 0; used when `vision.camera_height_cm` is set.
     #[serde(default, skip_serializing_if = "is_zero")]
@@ -206,7 +253,19 @@ pub struct ClassConfig {
     pub sample_radius: f64,
 }
 
+impl VisionConfig {
+    /// Id of the class with this role (the first, if validation was skipped).
+    pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
+        self.classes.iter().position(|c| c.role() == role)
+    }
+}
+
 impl ClassConfig {
+    /// The class's role: as written, else implied by its name.
+    pub fn role(&self) -> ClassRole {
+        self.role.unwrap_or_else(|| ClassRole::implied_by(&self.name))
+    }
+
     /// The class as the classifier takes it.
     pub fn def(&self) -> crate::vision::ClassDef {
         crate::vision::ClassDef {
@@ -307,6 +366,11 @@ impl Config {
     /// Serialises to TOML (comments are not kept by this path).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Id of the class with this role (the first, if validation was skipped).
+    pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
+        self.vision.class_with_role(role)
     }
 
     /// Id of the class with this name.
@@ -443,7 +507,34 @@ impl Config {
 }
 
 impl Config {
+    fn validate_roles(&self, bad: &mut impl FnMut(String, String)) {
+        for role in [ClassRole::Ball, ClassRole::YellowGoal, ClassRole::BlueGoal, ClassRole::Line] {
+            let with: Vec<&str> =
+                self.vision.classes.iter().filter(|c| c.role() == role).map(|c| c.name.as_str()).collect();
+            if with.len() > 1 {
+                bad(
+                    "vision.classes".into(),
+                    format!(
+                        "at most one class may have role = \"{}\", got {}: {}",
+                        role.name(),
+                        with.len(),
+                        with.join(", ")
+                    ),
+                );
+            }
+        }
+        if self.localisation.enabled && self.class_with_role(ClassRole::Line).is_none() {
+            bad(
+                "localisation.enabled".into(),
+                "localisation reads the class with role = \"line\", and no class has it: set `role = \"line\"` on the \
+                 field-line class, or localisation.enabled = false"
+                    .into(),
+            );
+        }
+    }
+
     fn validate_localisation(&self, bad: &mut impl FnMut(String, String)) {
+        self.validate_roles(bad);
         let l = &self.localisation;
         let key = |k: &str| format!("localisation.{k}");
         if let Err(e) = crate::field::FieldModel::preset_or_file(&l.field) {
@@ -567,6 +658,28 @@ exclude = [{ min = [0, 50, 90], max = [10, 60, 100] }]
         let bad = text.replace("max = [20, 100, 100]", "max = [20, 100, 140]");
         let err = Config::from_toml_str(&bad, "hsv.toml").unwrap_err().to_string();
         assert!(err.contains("vision.classes[4].boxes[0]") && err.contains("value 140 is outside 0 to 100"), "{err}");
+    }
+
+    #[test]
+    fn roles_are_read_written_or_implied_and_localisation_needs_one_line_class() {
+        let cfg = Config::default();
+        assert_eq!(cfg.class_with_role(ClassRole::Line), Some(3));
+        assert_eq!(cfg.class_with_role(ClassRole::BlueGoal), Some(2));
+        // Renamed with its role written out: still the line class.
+        let renamed =
+            DEFAULT_CONFIG_TOML.replacen("name = \"line\"", "name = \"white\"", 1).replace("\"line\"]", "\"white\"]");
+        let cfg = Config::from_toml_str(&renamed, "renamed.toml").expect("valid");
+        assert_eq!(cfg.class_with_role(ClassRole::Line), Some(3));
+        // Renamed without a role: `white` is `other`, and localisation says what it needs.
+        let roleless = renamed.replacen("role = \"line\"\n", "", 1);
+        let err = Config::from_toml_str(&roleless, "roleless.toml").unwrap_err().to_string();
+        assert!(err.contains("localisation.enabled") && err.contains("role = \"line\""), "{err}");
+        let off = roleless.replacen("enabled = true", "enabled = false", 1);
+        assert!(Config::from_toml_str(&off, "off.toml").is_ok(), "without localisation no line class is needed");
+        // Two line classes are refused by name.
+        let two = DEFAULT_CONFIG_TOML.replacen("role = \"blue_goal\"", "role = \"line\"", 1);
+        let err = Config::from_toml_str(&two, "two.toml").unwrap_err().to_string();
+        assert!(err.contains("at most one class") && err.contains("blue_goal, line"), "{err}");
     }
 
     #[test]

@@ -70,7 +70,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
     };
     let mut pipeline = Pipeline::with_field(std::sync::Arc::new(cfg.clone()), 1, scene.field.clone())?;
     let grid = omicam_core::field::FieldGrid::rasterise(&scene.field, 1);
-    let line_class = cfg.class_id("line").map(|i| i as usize);
+    let line_class = cfg.class_with_role(omicam_core::config::ClassRole::Line);
     let mut scratch = Scratch::default();
     let mut last: Option<Pose> = None;
     let (mut errors, mut heading_errors, mut times) = (Vec::new(), Vec::new(), Vec::new());

@@ -107,8 +107,8 @@ pub enum AutoError {
     /// The optimiser failed.
     #[error("the fit did not converge: {0}")]
     NoFit(String),
-    /// The config has no class named `line`.
-    #[error("the config has no `line` class in vision.classes")]
+    /// No class has the `line` role.
+    #[error("no class in vision.classes has role = \"line\" (the field lines to fit to)")]
     NoLineClass,
     /// The line class is classified on a smaller copy, but runs are sampled in crop pixels.
     #[error(
@@ -126,7 +126,7 @@ pub fn calibrate_frame(
     field: &FieldModel,
     pose: Pose,
 ) -> Result<AutoResult, AutoError> {
-    let line = vision.classes.iter().position(|c| c.name == "line").ok_or(AutoError::NoLineClass)?;
+    let line = vision.class_with_role(crate::config::ClassRole::Line).ok_or(AutoError::NoLineClass)?;
     if vision.classes[line].downscale != 1.0 {
         return Err(AutoError::Downscaled(vision.classes[line].downscale));
     }

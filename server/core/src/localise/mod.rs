@@ -20,7 +20,7 @@ pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};
 
-use crate::config::{LocalisationConfig, VisionConfig};
+use crate::config::{ClassRole, LocalisationConfig, VisionConfig};
 use crate::coords::Pose;
 use crate::field::{DistanceMap, FieldModel, GoalColour};
 use crate::vision::VisionOutput;
@@ -84,13 +84,14 @@ impl Localiser {
         Self::with_config(field, vision, &LocalisationConfig::default())
     }
 
-    /// A localiser for `field`, reading the `line`, `yellow_goal` and `blue_goal` classes.
+    /// A localiser for `field`, reading the classes with the `line`, `ball`, `yellow_goal` and
+    /// `blue_goal` roles (whatever they are called).
     pub fn with_config(field: FieldModel, vision: &VisionConfig, loc: &LocalisationConfig) -> Self {
         let map = DistanceMap::build(&field, 1.0, 100.0);
-        let find = |name: &str| vision.classes.iter().position(|c| c.name == name);
-        let goal_classes = [GoalColour::Yellow, GoalColour::Blue]
+        let find = |role: ClassRole| vision.class_with_role(role);
+        let goal_classes = [(GoalColour::Yellow, ClassRole::YellowGoal), (GoalColour::Blue, ClassRole::BlueGoal)]
             .into_iter()
-            .filter_map(|g| find(g.class_name()).map(|i| (i, g)))
+            .filter_map(|(g, role)| find(role).map(|i| (i, g)))
             .collect();
         let observe = ObserveConfig {
             rays: loc.rays as usize,
@@ -110,7 +111,7 @@ impl Localiser {
             min_shortfall_cm: loc.obstacle_min_shortfall_cm,
             ..ObstacleConfig::default()
         };
-        let ball_class = find("ball");
+        let ball_class = find(ClassRole::Ball);
         Localiser {
             field,
             map,
@@ -123,7 +124,7 @@ impl Localiser {
             ball_class,
             solver: SolverConfig::default(),
             search: SearchConfig::default(),
-            line_class: find("line"),
+            line_class: find(ClassRole::Line),
             goal_classes,
             min_inlier_share: loc.min_inlier_share,
             min_points: 12,

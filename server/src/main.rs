@@ -2,16 +2,9 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
-use omicam::client::Client;
-use omicam::config::Config;
-use omicam::core::{ConfigStore, Core, FrameInput, Pipeline};
-use omicam::source::{self, SourceSpec};
-use tokio_util::sync::CancellationToken;
 
 mod cli;
 
@@ -255,17 +248,13 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start the async runtime")
-}
-
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Detect { image, config, json, debug_out } => {
-            detect(&image, config.as_deref(), json, debug_out.as_deref())
+            cli::detect::run(&image, config.as_deref(), json, debug_out.as_deref())
         }
         Command::Bench { source, config, frames, threads, json } => {
-            bench(&source, config.as_deref(), frames, threads, json)
+            cli::bench::vision(&source, config.as_deref(), frames, threads, json)
         }
         Command::Render { scene, frame, pose, out, truth, rays } => {
             let placement = match pose {
@@ -278,59 +267,15 @@ fn run(cli: Cli) -> Result<()> {
             let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
-        Command::BenchLocalise { scene, frames, method, json } => {
-            use omicam::localise::FilterKind;
-            use omicam::world::Method;
-            let all = [
-                ("lm", Method::Lm { filter: FilterKind::None }),
-                ("lm-kalman", Method::Lm { filter: FilterKind::Kalman }),
-                ("lm-average", Method::Lm { filter: FilterKind::Average }),
-                ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
-                ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
-            ];
-            let methods: Vec<(&str, Method)> = match method.as_str() {
-                "all" => all.to_vec(),
-                name => match all.iter().find(|(n, _)| *n == name) {
-                    Some(m) => vec![*m],
-                    None => anyhow::bail!(
-                        "--method {name}: expected all, lm, lm-kalman, lm-average, nelder-mead (the 2020 method) \
-                         or nelder-mead-fixed"
-                    ),
-                },
-            };
-            let scene = omicam::world::Scene::load(&scene)?;
-            let frames = frames.unwrap_or(scene.len()).min(scene.len());
-            let mut out = serde_json::Map::new();
-            for (name, m) in methods {
-                let report = omicam::world::track_scene(&scene, frames, m)?;
-                out.insert(name.to_string(), serde_json::to_value(report)?);
-            }
-            let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": out });
-            if json {
-                println!("{v}");
-            } else {
-                println!("{}", serde_json::to_string_pretty(&v)?);
-            }
-            Ok(())
-        }
+        Command::BenchLocalise { scene, frames, method, json } => cli::bench::localise(&scene, frames, &method, json),
         Command::Field { field, ff_out, compare, json } => {
             cli::field::run(&field, ff_out.as_deref(), compare.as_deref(), json)
         }
-        Command::ImportIni { ini } => {
-            let text = std::fs::read_to_string(&ini).with_context(|| format!("cannot read {}", ini.display()))?;
-            let cfg = omicam::ini::import_ini(&text).with_context(|| format!("{}", ini.display()))?;
-            let problems = cfg.validate();
-            if !problems.is_empty() {
-                let list: Vec<String> = problems.iter().map(|p| format!("{}: {}", p.field, p.reason)).collect();
-                anyhow::bail!("{}: imported values are invalid: {}", ini.display(), list.join("; "));
-            }
-            print!("# Imported from {} by omicam import-ini.\n{}", ini.display(), cfg.to_toml());
-            Ok(())
-        }
+        Command::ImportIni { ini } => cli::import_ini::run(&ini),
         Command::FitDewarp { points, model, mirror_radius, config, json, all, apply, token, save } => {
             let mirror_radius_px = match mirror_radius {
                 Some(r) => r,
-                None => load_config(config.as_deref())?.vision.mirror_radius_px,
+                None => cli::load_config(config.as_deref())?.vision.mirror_radius_px,
             };
             let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
             cli::fit_dewarp::run(&cli::fit_dewarp::Options {
@@ -348,223 +293,14 @@ fn run(cli: Cli) -> Result<()> {
             let pose = cli::render::parse_pose(&pose)?;
             cli::calibrate_lines::run(config.as_deref(), &source, pose, json)
         }
-        Command::Serve { config, source, listen, fps, token } => serve(config, &source, listen, fps, token),
+        Command::Serve { config, source, listen, fps, token } => cli::serve::run(config, &source, listen, fps, token),
         Command::Config { addr, command, token, json } => {
             let action = cli::config::parse_action(&command)?;
             let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
-            runtime()?.block_on(cli::config::run(&addr, action, &token, json))
+            cli::runtime()?.block_on(cli::config::run(&addr, action, &token, json))
         }
         Command::Watch { addr, frames, json, quality, scale, max_fps, timeout } => {
-            let settings = omicam_protocol::pb::StreamSettings {
-                jpeg_quality: quality.unwrap_or(0),
-                scale: scale.unwrap_or(0.0),
-                max_fps: max_fps.unwrap_or(0.0),
-                ..Default::default()
-            };
-            runtime()?.block_on(async move {
-                let mut client = Client::connect(&addr, "omicam watch", Some(settings), Duration::from_secs_f64(timeout))
-                    .await
-                    .with_context(|| format!("watching {addr}"))?;
-                let w = client.welcome();
-                if !json {
-                    println!(
-                        "connected to `{}` (omicam {}, protocol {})",
-                        w.robot_name, w.server_version, w.protocol_version
-                    );
-                }
-                let summary = omicam::watch::watch(&mut client, frames, |f, latency_ms| {
-                    if !json {
-                        let stats = f.stats.clone().unwrap_or_default();
-                        println!(
-                            "frame {:>6}  {}x{}  jpeg {:>6} B  masks {}  detections {:>2}  server {:>5.1} fps  latency {:>5.1} ms",
-                            f.frame_number,
-                            f.width,
-                            f.height,
-                            f.jpeg.len(),
-                            f.masks.len(),
-                            f.detections.len(),
-                            stats.fps,
-                            latency_ms
-                        );
-                    }
-                })
-                .await?;
-                if json {
-                    println!("{}", serde_json::to_string(&summary)?);
-                } else {
-                    println!(
-                        "{} frames, {:.1} fps, {:.0} kB/s, {}x{}, median latency {:.1} ms, {} dropped",
-                        summary.frames,
-                        summary.fps,
-                        summary.bytes_per_s / 1000.0,
-                        summary.width,
-                        summary.height,
-                        summary.latency_ms_median,
-                        summary.dropped_frames
-                    );
-                }
-                Ok(())
-            })
+            cli::watch::run(&addr, frames, json, quality, scale, max_fps, timeout)
         }
     }
-}
-
-fn load_config(path: Option<&std::path::Path>) -> Result<Config> {
-    Ok(match path {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    })
-}
-
-fn detect(
-    image: &std::path::Path,
-    config: Option<&std::path::Path>,
-    json: bool,
-    debug_out: Option<&std::path::Path>,
-) -> Result<()> {
-    let cfg = load_config(config)?;
-    let frame = source::decode_image_file(image)?;
-    let processed = Pipeline::vision_only(&cfg)?.step(&FrameInput::new(frame, 1, 0));
-    let out = &processed.vision;
-    let [width, height] = processed.source_size;
-    if out.crop != cfg.vision.crop {
-        eprintln!(
-            "note: vision.crop {:?} does not fit the {width}x{height} image; used {:?} (set the crop to the whole image for pre-cropped frames)",
-            cfg.vision.crop, out.crop
-        );
-    }
-    let [ox, oy] = [f64::from(out.crop.x), f64::from(out.crop.y)];
-    let dets: Vec<serde_json::Value> = out
-        .detections
-        .iter()
-        .map(|d| {
-            serde_json::json!({
-                "class": d.class, "rank": d.rank, "visible": true, "area_px": d.area_px,
-                "bbox": [d.bbox[0] + out.crop.x, d.bbox[1] + out.crop.y, d.bbox[2], d.bbox[3]],
-                "centroid_px": [d.centroid_px[0] + ox, d.centroid_px[1] + oy],
-                "bearing_deg": d.bearing_deg, "distance_cm": d.distance_cm, "robot_xy_cm": d.robot_xy_cm,
-            })
-        })
-        .collect();
-    let timings: serde_json::Map<String, serde_json::Value> =
-        out.timings.iter().map(|t| (t.stage.to_string(), t.elapsed_us.into())).collect();
-    if let Some(dir) = debug_out {
-        omicam::debug_images::write_debug_images(dir, &cfg, out)
-            .with_context(|| format!("writing {}", dir.display()))?;
-    }
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({ "image": image.display().to_string(), "width": width, "height": height, "detections": dets, "timings_us": timings })
-        );
-    } else {
-        println!("{} ({width}x{height}), crop {:?}", image.display(), out.crop);
-        for d in &out.detections {
-            println!(
-                "{:<12} #{} area {:>6} px  centroid ({:>7.2}, {:>7.2})  bearing {:>7.2}°  distance {:>7.1} cm",
-                d.class,
-                d.rank,
-                d.area_px,
-                d.centroid_px[0] + ox,
-                d.centroid_px[1] + oy,
-                d.bearing_deg,
-                d.distance_cm
-            );
-        }
-        if out.detections.is_empty() {
-            println!("no objects found");
-        }
-    }
-    Ok(())
-}
-
-fn bench(source: &str, config: Option<&std::path::Path>, frames: usize, threads: usize, json: bool) -> Result<()> {
-    if threads != 1 {
-        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
-    }
-    let cfg = load_config(config)?;
-    let spec: SourceSpec = source.parse()?;
-    let mut src = source::open(&spec, None)?;
-    let inputs: Vec<_> = (1..=8).map(|n| src.next_input(n)).collect::<Result<_, _>>()?;
-    let mut pipeline = Pipeline::vision_only(&cfg)?;
-    let report = omicam::bench::bench_vision(&mut pipeline, &inputs, frames.max(1));
-    if json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        println!("{} frames from {}, {} thread", report.frames, src.describe(), report.threads);
-        for (stage, ms) in &report.stages_ms_median {
-            println!("  {stage:<10} {ms:>8.3} ms median");
-        }
-        println!("  total      {:>8.3} ms median, {:.3} ms min", report.total_ms_median, report.total_ms_min);
-    }
-    Ok(())
-}
-
-fn serve(
-    config: Option<PathBuf>,
-    source: &str,
-    listen: Option<SocketAddr>,
-    fps: Option<f64>,
-    token: Option<String>,
-) -> Result<()> {
-    let (cfg, editor) = match &config {
-        Some(p) => {
-            let cfg = Config::load(p)?;
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.clone()))?)
-        }
-        None => {
-            let cfg = Config::default();
-            let editor = omicam::config_edit::ConfigEditor::detached(&cfg);
-            (cfg, editor)
-        }
-    };
-    let control_token = match token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).filter(|t| !t.is_empty()) {
-        Some(t) => t,
-        None => match &config {
-            Some(p) => {
-                let (t, created) = omicam::token::load_or_create(p)
-                    .with_context(|| format!("cannot read or create {}", omicam::token::path_for(p).display()))?;
-                let where_ = omicam::token::path_for(p);
-                if created {
-                    tracing::info!("made a new control token {t}, stored in {} (mode 0600)", where_.display());
-                } else {
-                    tracing::info!("control token {t} (from {})", where_.display());
-                }
-                t
-            }
-            None => {
-                let t = omicam::token::generate().context("cannot make a token")?;
-                tracing::info!("control token for this run: {t} (pass --config to keep one in a file)");
-                t
-            }
-        },
-    };
-    let spec: SourceSpec = source.parse()?;
-    let listen: SocketAddr = match listen {
-        Some(a) => a,
-        None => cfg
-            .server
-            .listen
-            .parse()
-            .with_context(|| format!("server.listen `{}` is not an address", cfg.server.listen))?,
-    };
-    let src = source::open(&spec, fps)?;
-    let core =
-        Core::start(Arc::new(ConfigStore::with_editor(cfg, editor)), src).context("cannot start the frame loop")?;
-    runtime()?.block_on(async move {
-        let listener =
-            tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
-        tracing::info!("omicam {} listening on {}", env!("CARGO_PKG_VERSION"), listener.local_addr()?);
-        let shutdown = CancellationToken::new();
-        let token = shutdown.clone();
-        tokio::spawn(async move {
-            let _ = tokio::signal::ctrl_c().await;
-            tracing::info!("shutting down");
-            token.cancel();
-        });
-        omicam::net::run(listener, core.handle(), shutdown, control_token).await?;
-        drop(core);
-        Ok(())
-    })
 }

@@ -58,7 +58,7 @@ fn finds_the_pose_with_no_estimate_and_the_goals_break_the_symmetry() {
         let s = fix.solution.expect("a solution");
         let err = (s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm);
         assert!(err < 3.0 && heading_err(s.pose.heading_deg, truth.heading_deg) < 2.0, "{truth:?}: {s:?}");
-        assert_eq!(fix.method, "search");
+        assert_eq!(fix.method, omicam::localise::FixMethod::Search);
     }
 }
 

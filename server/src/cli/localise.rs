@@ -66,7 +66,7 @@ pub fn run(
             Some(s) => println!(
                 "{:?} by {}: ({:.1}, {:.1}) cm heading {:.1}° ± ({:.1}, {:.1}) cm {:.1}°; {} of {} points on lines, {} iterations, {:.2} ms",
                 fix.status,
-                fix.method,
+                fix.method.name(),
                 s.pose.x_cm,
                 s.pose.y_cm,
                 s.pose.heading_deg,

@@ -262,7 +262,7 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
         sigma_y_cm: finite(step.sigma[1]),
         sigma_heading_deg: finite(step.sigma[2]),
         status: status as i32,
-        method: step.fix.method.to_string(),
+        method: step.fix.method.name().to_string(),
         iterations: sol.map_or(0, |s| s.iterations as u32),
         cost: sol.map_or(0.0, |s| s.cost as f32),
         inliers: sol.map_or(0, |s| s.inliers as u32),
@@ -298,7 +298,7 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
                 rays: o.rays as u32,
             })
             .collect(),
-        filter: step.filter.to_string(),
+        filter: step.filter.name().to_string(),
     }
 }
 

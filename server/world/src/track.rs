@@ -93,7 +93,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
         let pose = match method {
             Method::Lm { .. } => {
                 let Some(step) = processed.localisation.as_ref() else { continue };
-                if step.fix.method == "search" {
+                if step.fix.method == omicam_core::localise::FixMethod::Search {
                     searches += 1;
                 }
                 times.push(step.fix.time_us as f64 / 1e3);

@@ -35,6 +35,29 @@ pub enum Status {
     Lost,
 }
 
+/// How a fix was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FixMethod {
+    /// Refined from an estimate by Levenberg-Marquardt.
+    Lm,
+    /// Global search over the field, then refined.
+    Search,
+    /// Not attempted (too few line points, or waiting between searches).
+    None,
+}
+
+impl FixMethod {
+    /// The name in output and on the wire (`lm`, `search`, `none`).
+    pub fn name(self) -> &'static str {
+        match self {
+            FixMethod::Lm => "lm",
+            FixMethod::Search => "search",
+            FixMethod::None => "none",
+        }
+    }
+}
+
 /// The localiser's answer for one frame.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Fix {
@@ -42,8 +65,8 @@ pub struct Fix {
     pub solution: Option<Solution>,
     /// Tracking or lost.
     pub status: Status,
-    /// `lm` (refined from an estimate) or `search` (global search, then refined).
-    pub method: &'static str,
+    /// How the pose was found.
+    pub method: FixMethod,
     /// Line points observed, robot-relative.
     #[serde(skip)]
     pub points: Vec<LinePoint>,
@@ -173,7 +196,7 @@ impl Localiser {
             })
             .collect();
         let (solution, method) = if points.len() < self.min_points {
-            (None, "none")
+            (None, FixMethod::None)
         } else {
             match estimate {
                 Some(mut e) => {
@@ -181,11 +204,11 @@ impl Localiser {
                     if let Some(h) = heading_deg {
                         e.heading_deg = h;
                     }
-                    (Some(solve(&self.map, &points, e, &cfg)), "lm")
+                    (Some(solve(&self.map, &points, e, &cfg)), FixMethod::Lm)
                 }
                 None => {
                     let cfg = SearchConfig { heading_deg, ..self.search.clone() };
-                    (search(&self.map, &self.field, &points, &goals, &cfg, &self.solver), "search")
+                    (search(&self.map, &self.field, &points, &goals, &cfg, &self.solver), FixMethod::Search)
                 }
             }
         };

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use super::{FilterConfig, Fix, FreeRay, Localiser, Obstacle, PoseFilter, Status, Update};
+use super::{FilterConfig, FilterKind, Fix, FixMethod, FreeRay, Localiser, Obstacle, PoseFilter, Status, Update};
 use crate::config::{LocalisationConfig, VisionConfig};
 use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
@@ -65,8 +65,8 @@ pub struct Step {
     pub obstacles: Vec<Obstacle>,
     /// Time for the whole step, microseconds.
     pub time_us: u64,
-    /// The filter in use (`kalman`, `average`, `none`).
-    pub filter: &'static str,
+    /// The filter in use.
+    pub filter: FilterKind,
 }
 
 /// Frames skipped between global searches while lost (each costs tens of milliseconds).
@@ -143,12 +143,12 @@ impl Tracker {
         let mut searched = estimate.is_none();
         let mut fix = if estimate.is_none() && self.search_wait > 0 {
             self.search_wait -= 1;
-            Fix { solution: None, status: Status::Lost, method: "none", points: Vec::new(), time_us: 0 }
+            Fix { solution: None, status: Status::Lost, method: FixMethod::None, points: Vec::new(), time_us: 0 }
         } else {
             self.localiser.locate(out, estimate, heading)
         };
         // A bad fit from the prediction: the robot may have been moved; look everywhere.
-        if fix.status == Status::Lost && fix.method == "lm" && self.search_wait == 0 {
+        if fix.status == Status::Lost && fix.method == FixMethod::Lm && self.search_wait == 0 {
             let t = fix.time_us;
             let again = self.localiser.locate(out, None, heading);
             searched = true;
@@ -175,7 +175,7 @@ impl Tracker {
                 self.search_wait = 0;
             }
             _ => {
-                if searched && fix.method == "search" {
+                if searched && fix.method == FixMethod::Search {
                     self.search_wait = SEARCH_INTERVAL;
                 }
             }
@@ -209,7 +209,7 @@ impl Tracker {
             rays,
             obstacles,
             time_us: started.elapsed().as_micros() as u64,
-            filter: self.filter.config().kind.name(),
+            filter: self.filter.config().kind,
         }
     }
 }

@@ -1,0 +1,66 @@
+//! `omicam bench` (the vision timed per stage on a source's frames) and `omicam bench-localise`
+//! (the localiser tracked over a rendered scene, scored against its ground truth).
+
+use anyhow::Result;
+use omicam::core::Pipeline;
+use omicam::source::{self, SourceSpec};
+
+/// `omicam bench`: the vision pipeline stepped over eight frames of `source`, per stage.
+pub fn vision(source: &str, config: Option<&std::path::Path>, frames: usize, threads: usize, json: bool) -> Result<()> {
+    if threads != 1 {
+        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
+    }
+    let cfg = super::load_config(config)?;
+    let spec: SourceSpec = source.parse()?;
+    let mut src = source::open(&spec, None)?;
+    let inputs: Vec<_> = (1..=8).map(|n| src.next_input(n)).collect::<Result<_, _>>()?;
+    let mut pipeline = Pipeline::vision_only(&cfg)?;
+    let report = omicam::bench::bench_vision(&mut pipeline, &inputs, frames.max(1));
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{} frames from {}, {} thread", report.frames, src.describe(), report.threads);
+        for (stage, ms) in &report.stages_ms_median {
+            println!("  {stage:<10} {ms:>8.3} ms median");
+        }
+        println!("  total      {:>8.3} ms median, {:.3} ms min", report.total_ms_median, report.total_ms_min);
+    }
+    Ok(())
+}
+
+/// `omicam bench-localise`: each method tracked over `scene`, as JSON.
+pub fn localise(scene: &str, frames: Option<u64>, method: &str, json: bool) -> Result<()> {
+    use omicam::localise::FilterKind;
+    use omicam::world::Method;
+    let all = [
+        ("lm", Method::Lm { filter: FilterKind::None }),
+        ("lm-kalman", Method::Lm { filter: FilterKind::Kalman }),
+        ("lm-average", Method::Lm { filter: FilterKind::Average }),
+        ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
+        ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
+    ];
+    let methods: Vec<(&str, Method)> = match method {
+        "all" => all.to_vec(),
+        name => match all.iter().find(|(n, _)| *n == name) {
+            Some(m) => vec![*m],
+            None => anyhow::bail!(
+                "--method {name}: expected all, lm, lm-kalman, lm-average, nelder-mead (the 2020 method) \
+                 or nelder-mead-fixed"
+            ),
+        },
+    };
+    let scene = omicam::world::Scene::load(scene)?;
+    let frames = frames.unwrap_or(scene.len()).min(scene.len());
+    let mut out = serde_json::Map::new();
+    for (name, m) in methods {
+        let report = omicam::world::track_scene(&scene, frames, m)?;
+        out.insert(name.to_string(), serde_json::to_value(report)?);
+    }
+    let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": out });
+    if json {
+        println!("{v}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    Ok(())
+}

@@ -1,0 +1,68 @@
+//! `omicam watch`: a headless client that prints each frame, or a JSON summary.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use omicam::client::Client;
+
+/// Watches `addr` for `frames` frames with the given stream settings (0 = the server's).
+pub fn run(
+    addr: &str,
+    frames: u64,
+    json: bool,
+    quality: Option<u32>,
+    scale: Option<f32>,
+    max_fps: Option<f32>,
+    timeout: f64,
+) -> Result<()> {
+    let settings = omicam_protocol::pb::StreamSettings {
+        jpeg_quality: quality.unwrap_or(0),
+        scale: scale.unwrap_or(0.0),
+        max_fps: max_fps.unwrap_or(0.0),
+        ..Default::default()
+    };
+    super::runtime()?.block_on(async move {
+        let mut client = Client::connect(addr, "omicam watch", Some(settings), Duration::from_secs_f64(timeout))
+            .await
+            .with_context(|| format!("watching {addr}"))?;
+        let w = client.welcome();
+        if !json {
+            println!(
+                "connected to `{}` (omicam {}, protocol {})",
+                w.robot_name, w.server_version, w.protocol_version
+            );
+        }
+        let summary = omicam::watch::watch(&mut client, frames, |f, latency_ms| {
+            if !json {
+                let stats = f.stats.clone().unwrap_or_default();
+                println!(
+                    "frame {:>6}  {}x{}  jpeg {:>6} B  masks {}  detections {:>2}  server {:>5.1} fps  latency {:>5.1} ms",
+                    f.frame_number,
+                    f.width,
+                    f.height,
+                    f.jpeg.len(),
+                    f.masks.len(),
+                    f.detections.len(),
+                    stats.fps,
+                    latency_ms
+                );
+            }
+        })
+        .await?;
+        if json {
+            println!("{}", serde_json::to_string(&summary)?);
+        } else {
+            println!(
+                "{} frames, {:.1} fps, {:.0} kB/s, {}x{}, median latency {:.1} ms, {} dropped",
+                summary.frames,
+                summary.fps,
+                summary.bytes_per_s / 1000.0,
+                summary.width,
+                summary.height,
+                summary.latency_ms_median,
+                summary.dropped_frames
+            );
+        }
+        Ok(())
+    })
+}

@@ -314,3 +314,33 @@ fn after_a_reconnect_hover_and_shift_click_still_sample_and_change_the_server() 
         });
     }
 }
+
+#[test]
+fn a_robot_whose_field_file_the_app_does_not_have_still_tunes() {
+    // The robot's config names a field file next to it, by a relative path; the app has no
+    // such file (nor the robot's directory as its working directory).
+    let text =
+        omicam::config::DEFAULT_CONFIG_TOML.replacen("field = \"international\"", "field = \"venue-field.toml\"", 1);
+    assert_ne!(text, omicam::config::DEFAULT_CONFIG_TOML, "the shipped config names its field");
+    let source = omicam::source::SyntheticCamera::open("match-like", Some(30.0)).expect("scene");
+    let robot = Robot::start_with_files(
+        "fieldfile",
+        &text,
+        &[("venue-field.toml", omicam::field::preset_toml("international").expect("preset"))],
+        Box::new(source),
+    );
+    assert!(!std::path::Path::new("venue-field.toml").exists(), "not in the app's working directory");
+    let frame = common::server_frame(&robot);
+    assert!(frame.localisation.and_then(|l| l.pose).is_some(), "the robot localises on its own field file");
+    let mut h = harness(&robot, TOKEN);
+    assert!(robot_screen(h.state()).session.is_some(), "the tuning session is up");
+    assert!(h.query_by_role_and_label(egui::accesskit::Role::ComboBox, "Class").is_some(), "the tuning panel is shown");
+    // And an edit goes through.
+    select_class(&mut h, "ball");
+    let (px, _) = pixel_outside(h.state(), "ball");
+    let pos = robot_screen(h.state()).camera.screen_pos(px).unwrap();
+    click_at(&mut h, pos, Modifiers::SHIFT);
+    settle(&mut h);
+    let sampled = robot_screen(h.state()).threshold.last_colour.expect("a sampled colour");
+    assert!(robot.config().vision.classes[0].def().contains(sampled.rgb), "the server's ball takes the colour in");
+}

@@ -37,6 +37,7 @@ pub enum EditError {
 #[derive(Debug, Clone)]
 pub struct ConfigEditor {
     path: Option<PathBuf>,
+    files: Option<Files>,
     saved: DocumentMut,
     current: DocumentMut,
 }
@@ -162,11 +163,28 @@ fn parse_value(text: &str) -> Result<Value, String> {
     }
 }
 
-fn parse_config(doc: &DocumentMut, origin: &str) -> Result<Config, Vec<FieldProblem>> {
-    Config::from_toml_str(&doc.to_string(), origin).map_err(|e| match e {
+/// Parses and validates a document; with `files`, relative paths resolve against the file's
+/// directory and the files the config names must load.
+fn parse_config(doc: &DocumentMut, origin: &str, files: Option<&Files>) -> Result<Config, Vec<FieldProblem>> {
+    let mut cfg = Config::from_toml_str(&doc.to_string(), origin).map_err(|e| match e {
         ConfigError::Invalid { problems, .. } => problems,
         other => vec![FieldProblem { field: "config".into(), reason: other.to_string() }],
-    })
+    })?;
+    if let Some(files) = files {
+        cfg.dir = files.dir.clone();
+        let problems = cfg.check_files();
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+    }
+    Ok(cfg)
+}
+
+/// How a robot's own editor treats the files its config names: resolved against `dir` (the
+/// config file's, or the working directory) and checked to load on every change.
+#[derive(Debug, Clone)]
+struct Files {
+    dir: Option<PathBuf>,
 }
 
 impl ConfigEditor {
@@ -175,14 +193,18 @@ impl ConfigEditor {
         let doc: DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
             EditError::Load(ConfigError::Parse { origin: origin(path.as_deref()), message: e.to_string() })
         })?;
-        parse_config(&doc, &origin(path.as_deref())).map_err(EditError::Refused)?;
-        Ok(ConfigEditor { path, saved: doc.clone(), current: doc })
+        // A robot's file: its files are checked. Without one, a client's copy of a robot's
+        // config: files named in it are the robot's, not ours to read.
+        let files = path.as_ref().map(|p| Files { dir: Some(p.parent().map_or_else(PathBuf::new, Path::to_path_buf)) });
+        parse_config(&doc, &origin(path.as_deref()), files.as_ref()).map_err(EditError::Refused)?;
+        Ok(ConfigEditor { path, saved: doc.clone(), current: doc, files })
     }
 
-    /// An editor for a config with no file behind it.
+    /// An editor for a robot's config with no file behind it (files it names are read from the
+    /// working directory).
     pub fn detached(cfg: &Config) -> Self {
         let doc: DocumentMut = cfg.to_toml().parse().unwrap_or_default();
-        ConfigEditor { path: None, saved: doc.clone(), current: doc }
+        ConfigEditor { path: None, saved: doc.clone(), current: doc, files: Some(Files { dir: cfg.dir.clone() }) }
     }
 
     /// The config file, if any.
@@ -244,7 +266,7 @@ impl ConfigEditor {
             return Err(EditError::Refused(problems));
         }
         let keys: Vec<&str> = edits.iter().map(|(k, _)| k.as_str()).collect();
-        let cfg = parse_config(&doc, "edit").map_err(|mut problems| {
+        let cfg = parse_config(&doc, "edit", self.files.as_ref()).map_err(|mut problems| {
             // A type error or unknown key comes back as one parse message; name the edits.
             for p in problems.iter_mut().filter(|p| p.field == "config") {
                 p.field = keys.join(", ");
@@ -304,14 +326,15 @@ impl ConfigEditor {
         for (name, item) in incoming.iter() {
             doc.insert(name, item.clone());
         }
-        let cfg = parse_config(&doc, origin).map_err(EditError::Refused)?;
+        let cfg = parse_config(&doc, origin, self.files.as_ref()).map_err(EditError::Refused)?;
         self.current = doc;
         Ok(cfg)
     }
 
     /// Drops unsaved edits: back to the file as last loaded or saved.
     pub fn revert(&mut self) -> Result<Config, EditError> {
-        let cfg = parse_config(&self.saved, &origin(self.path.as_deref())).map_err(EditError::Refused)?;
+        let cfg = parse_config(&self.saved, &origin(self.path.as_deref()), self.files.as_ref())
+            .map_err(EditError::Refused)?;
         self.current = self.saved.clone();
         Ok(cfg)
     }

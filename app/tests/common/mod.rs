@@ -34,9 +34,17 @@ pub struct Robot {
 impl Robot {
     /// A robot whose config file holds `text`, playing `source`.
     pub fn start(tag: &str, text: &str, source: Box<dyn FrameSource>) -> Robot {
+        Robot::start_with_files(tag, text, &[], source)
+    }
+
+    /// As [`Robot::start`], with `files` (name, contents) written next to the config first.
+    pub fn start_with_files(tag: &str, text: &str, files: &[(&str, &str)], source: Box<dyn FrameSource>) -> Robot {
         let dir = std::env::temp_dir().join(format!("omicontrol-test-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
+        for (name, contents) in files {
+            std::fs::write(dir.join(name), contents).expect("file written");
+        }
         let path = dir.join("omicam.toml");
         std::fs::write(&path, text).expect("config written");
         let cfg = Config::load(&path).expect("a valid config");
@@ -120,6 +128,18 @@ pub fn pause(h: &mut Harness<'_, OmicontrolApp>) -> u64 {
     let held = robot_screen(h.state()).session.as_ref().and_then(|s| s.held_frame).unwrap_or(0);
     assert!(held > 0, "the robot holds a frame");
     held
+}
+
+/// The newest frame the robot streams, over a socket of our own.
+pub fn server_frame(robot: &Robot) -> omicam_protocol::pb::Frame {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let mut c =
+            omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(5))
+                .await
+                .expect("connects");
+        c.next_frame().await.expect("a frame")
+    })
 }
 
 /// The robot's raw pixel at crop pixel `px` of frame `frame`, asked for over a socket of our own.

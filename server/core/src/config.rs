@@ -26,6 +26,10 @@ pub struct Config {
     /// Self-localisation, fusion and obstacles. Optional section; every key has a default.
     #[serde(default)]
     pub localisation: LocalisationConfig,
+    /// The directory of the file this config was read from: relative paths in it (a
+    /// `localisation.field` file) are resolved against it, not the working directory.
+    #[serde(skip)]
+    pub dir: Option<PathBuf>,
 }
 
 /// Self-localisation settings.
@@ -356,11 +360,48 @@ impl Config {
         if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Invalid { origin: origin.to_string(), problems }) }
     }
 
-    /// Reads, parses and validates a file.
+    /// Reads, parses and validates a file; its relative paths resolve against its directory.
+    /// Then checks that the files it names load ([`Config::check_files`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text =
             std::fs::read_to_string(path).map_err(|error| ConfigError::Read { path: path.to_path_buf(), error })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let origin = path.display().to_string();
+        let mut cfg = Self::from_toml_str(&text, &origin)?;
+        cfg.dir = Some(path.parent().map_or_else(PathBuf::new, Path::to_path_buf));
+        let problems = cfg.check_files();
+        if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Invalid { origin, problems }) }
+    }
+
+    /// Where `localisation.field` is: a preset's name as is, a file resolved against [`Config::dir`].
+    pub fn field_source(&self) -> String {
+        let f = &self.localisation.field;
+        match &self.dir {
+            Some(dir) if crate::field::preset_toml(f).is_none() && Path::new(f).is_relative() => {
+                dir.join(f).display().to_string()
+            }
+            _ => f.clone(),
+        }
+    }
+
+    /// The field model `localisation.field` names (reads the file, if it names one).
+    pub fn load_field(&self) -> Result<crate::field::FieldModel, crate::field::FieldError> {
+        crate::field::FieldModel::preset_or_file(&self.field_source())
+    }
+
+    /// Problems with the files the config names, by key: what [`Config::validate`] cannot see,
+    /// since it reads no files (so a client validating a robot's config without its files
+    /// still can). The server checks these on every load and edit.
+    pub fn check_files(&self) -> Vec<FieldProblem> {
+        let mut p = Vec::new();
+        if self.localisation.enabled
+            && let Err(e) = self.load_field()
+        {
+            p.push(FieldProblem {
+                field: "localisation.field".into(),
+                reason: format!("expected a field preset or a readable field TOML file: {e}"),
+            });
+        }
+        p
     }
 
     /// Serialises to TOML (comments are not kept by this path).
@@ -537,8 +578,16 @@ impl Config {
         self.validate_roles(bad);
         let l = &self.localisation;
         let key = |k: &str| format!("localisation.{k}");
-        if let Err(e) = crate::field::FieldModel::preset_or_file(&l.field) {
-            bad(key("field"), format!("expected a field preset or field TOML file: {e}"));
+        // The form only: whether a named file loads is the server's to check (check_files).
+        if crate::field::preset_toml(&l.field).is_none() && !l.field.ends_with(".toml") {
+            bad(
+                key("field"),
+                format!(
+                    "expected a field preset ({}) or a path to a field TOML file, got `{}`",
+                    crate::field::PRESET_NAMES.join(", "),
+                    l.field
+                ),
+            );
         }
         if !(4..=1024).contains(&l.rays) {
             bad(key("rays"), format!("expected 4 to 1024, got {}", l.rays));
@@ -680,6 +729,34 @@ exclude = [{ min = [0, 50, 90], max = [10, 60, 100] }]
         let two = DEFAULT_CONFIG_TOML.replacen("role = \"blue_goal\"", "role = \"line\"", 1);
         let err = Config::from_toml_str(&two, "two.toml").unwrap_err().to_string();
         assert!(err.contains("at most one class") && err.contains("blue_goal, line"), "{err}");
+    }
+
+    #[test]
+    fn validation_reads_no_files_and_a_field_file_resolves_next_to_its_config() {
+        let text = DEFAULT_CONFIG_TOML.replacen("field = \"international\"", "field = \"venue.toml\"", 1);
+        // A client validating a robot's config does not have the robot's files.
+        let cfg = Config::from_toml_str(&text, "robot").expect("the form is valid");
+        assert!(cfg.dir.is_none());
+        assert!(!cfg.check_files().is_empty(), "the file is not here");
+        let bad = DEFAULT_CONFIG_TOML.replacen("field = \"international\"", "field = \"nowhere\"", 1);
+        let err = Config::from_toml_str(&bad, "robot").unwrap_err().to_string();
+        assert!(err.contains("localisation.field") && err.contains("international"), "{err}");
+        // Loaded from its file, the field is read next to it, whatever the working directory.
+        let dir = std::env::temp_dir().join(format!("omicam-core-fieldfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("robot.toml");
+        std::fs::write(&path, &text).expect("config");
+        let err = Config::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("robot.toml") && err.contains("localisation.field") && err.contains("venue.toml"),
+            "{err}"
+        );
+        std::fs::write(dir.join("venue.toml"), crate::field::preset_toml("australian").expect("preset"))
+            .expect("field");
+        let cfg = Config::load(&path).expect("loads with its field file");
+        assert_eq!(cfg.field_source(), dir.join("venue.toml").display().to_string());
+        assert!(cfg.load_field().is_ok());
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

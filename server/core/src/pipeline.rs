@@ -211,7 +211,7 @@ fn build_tracker(cfg: &Config, field: Option<&FieldModel>, old: Option<&Tracker>
     }
     let field = match field {
         Some(f) => Ok(f.clone()),
-        None => FieldModel::preset_or_file(&cfg.localisation.field),
+        None => cfg.load_field(),
     };
     match field {
         Ok(field) => {

@@ -8,7 +8,6 @@ use omicam::calibrate::auto::{self, AutoConfig};
 use omicam::calibrate::snippet;
 use omicam::coords::Pose;
 use omicam::core::{FrameInput, Pipeline};
-use omicam::field::FieldModel;
 use omicam::world::{Renderer, Scene, Scratch};
 
 /// Runs the calibration and prints the result.
@@ -24,8 +23,7 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
         (img, scene.field.clone(), Some(truth))
     } else if let Some(path) = source.strip_prefix("image:") {
         let img = omicam::source::decode_image_file(Path::new(path))?;
-        let field = FieldModel::preset_or_file(&cfg.localisation.field)
-            .with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?;
+        let field = cfg.load_field().with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?;
         (img, field, None)
     } else {
         bail!("--source {source}: expected synthetic:SCENE or image:PATH");

@@ -4,7 +4,6 @@ use anyhow::{Context, Result, bail};
 use omicam::config::Config;
 use omicam::coords::Pose;
 use omicam::core::{FrameInput, Pipeline};
-use omicam::field::FieldModel;
 use omicam::localise::Localiser;
 use omicam::source::decode_image_file;
 use omicam::world::Scene;
@@ -42,8 +41,7 @@ pub fn run(
             scene.spec.camera.apply_to(&mut cfg.vision);
             scene.field
         }
-        None => FieldModel::preset_or_file(&cfg.localisation.field)
-            .with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?,
+        None => cfg.load_field().with_context(|| format!("localisation.field `{}`", cfg.localisation.field))?,
     };
     let frame = decode_image_file(image)?;
     // One fix from the given estimate, not tracking: the pipeline's vision, then the solver.

@@ -100,7 +100,6 @@ pub struct Connection {
     shared: Arc<Mutex<Shared>>,
     commands: mpsc::Sender<Command>,
     task: tokio::task::JoinHandle<()>,
-    next_tag: std::sync::atomic::AtomicU64,
 }
 
 impl Drop for Connection {
@@ -140,7 +139,7 @@ impl Connection {
             lock(&task_shared).status = Status::Closed(reason);
             repaint();
         });
-        Self { addr, shared, commands: tx, task, next_tag: std::sync::atomic::AtomicU64::new(1) }
+        Self { addr, shared, commands: tx, task }
     }
 
     /// The address this connection was made to.
@@ -171,13 +170,6 @@ impl Connection {
     /// Queues a request; false if the connection is gone or its queue is full.
     pub fn send(&self, cmd: Command) -> bool {
         self.commands.try_send(cmd).is_ok()
-    }
-
-    /// Sends `body` as a request; its reply will come from [`Connection::take_replies`] with the
-    /// returned tag. `None` if the connection is gone or its queue is full.
-    pub fn request(&self, body: Body) -> Option<u64> {
-        let tag = self.next_tag.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        self.send(Command::Request(tag, Box::new(body))).then_some(tag)
     }
 
     /// Replies that arrived since the last call, in arrival order.

@@ -99,7 +99,7 @@ impl RobotScreen {
                 }
                 let replies = self.connection.take_replies();
                 let rest = match &mut self.session {
-                    Some(s) => s.handle(&self.connection, replies),
+                    Some(s) => s.handle(replies),
                     None => replies,
                 };
                 for r in rest {
@@ -110,7 +110,18 @@ impl RobotScreen {
             }
             Status::Closed(reason) => return Poll::Closed(self.connection.addr().to_string(), reason, self.welcomed),
         }
+        self.send_outbox();
         Poll::Open
+    }
+
+    /// Sends what the session queued; a request the link cannot take goes back to it.
+    fn send_outbox(&mut self) {
+        let Some(s) = &mut self.session else { return };
+        for (tag, body) in s.take_outbox() {
+            if !self.connection.send(Command::Request(tag, Box::new(body))) {
+                s.not_sent(tag);
+            }
+        }
     }
 
     /// The robot accepted us: remember it, take its stream settings, open the config session.
@@ -128,8 +139,8 @@ impl RobotScreen {
         self.stream = welcome.stream.clone().unwrap_or_default();
         match Session::new(&welcome) {
             Ok(mut s) => {
-                s.refresh(conn);
-                s.list_profiles(conn);
+                s.refresh();
+                s.list_profiles();
                 self.session = Some(s);
             }
             Err(e) => tracing::warn!("the robot's config cannot be edited here: {e}"),
@@ -167,8 +178,9 @@ impl RobotScreen {
         let now = if leave { self.request_leave(Leave::Disconnect) } else { None };
         let confirmed = now.or_else(|| self.leave_dialog(&ctx));
         if let Some(s) = &mut self.session {
-            s.flush(&self.connection);
+            s.flush();
         }
+        self.send_outbox();
         confirmed
     }
 
@@ -211,7 +223,7 @@ impl RobotScreen {
                         .add_enabled(s.can_control, egui::Button::new(if paused { "Resume" } else { "Pause" }))
                         .clicked()
                     {
-                        s.set_paused(conn, !paused);
+                        s.set_paused(!paused);
                     }
                     ui.separator();
                     let undo = s.history.undo_label().map(|l| format!("Undo {l}"));
@@ -237,7 +249,7 @@ impl RobotScreen {
                         .on_hover_text("Save on the robot (Ctrl+S)")
                         .clicked()
                     {
-                        s.save(conn);
+                        s.save();
                     }
                     if ui
                         .add_enabled(s.can_control, egui::Button::new("Reload"))
@@ -319,7 +331,6 @@ impl RobotScreen {
 
     /// The tuning tabs: thresholds, mirror calibration, config.
     fn side_panel(&mut self, ui: &mut egui::Ui) {
-        let conn = &self.connection;
         if let Some(s) = &mut self.session {
             egui::Panel::right("tuning").default_size(400.0).show(ui, |ui| {
                 ui.horizontal(|ui| {
@@ -357,7 +368,7 @@ impl RobotScreen {
                         let scale = f64::from(self.camera.scale().max(1e-3));
                         self.calibration.ui(ui, s, &pixels, scale, self.camera.frame_number());
                     }
-                    Tab::Config => self.config_view.ui(ui, s, conn),
+                    Tab::Config => self.config_view.ui(ui, s),
                 });
             });
         }
@@ -412,8 +423,7 @@ impl RobotScreen {
             }
             other => {
                 // The robot's own pixels, not the JPEG's: ask, and apply when they arrive.
-                let tag = ThresholdEditor::rect_of(&other, scale)
-                    .and_then(|rect| s.request_pixels(&self.connection, rect, shown));
+                let tag = ThresholdEditor::rect_of(&other, scale).map(|rect| s.request_pixels(rect, shown));
                 match tag {
                     Some(tag) => self.threshold.waiting.push((tag, other)),
                     None => {
@@ -444,7 +454,7 @@ impl RobotScreen {
             && self.hover_raw.is_none_or(|(p, _)| p != px)
             && let Some(rect) = ThresholdEditor::rect_of(&Sample::Add(px), scale)
         {
-            self.hover_request = s.request_pixels(&self.connection, rect, shown).map(|t| (t, px));
+            self.hover_request = Some((s.request_pixels(rect, shown), px));
         }
     }
 
@@ -485,7 +495,6 @@ impl RobotScreen {
                 i.consume_key(egui::Modifiers::COMMAND, egui::Key::R),
             )
         });
-        let conn = &self.connection;
         let Some(s) = &mut self.session else { return };
         if undo {
             s.undo();
@@ -494,7 +503,7 @@ impl RobotScreen {
             s.redo();
         }
         if save {
-            s.save(conn);
+            s.save();
         }
         if reload {
             self.discard = Some(Discard::Reload);
@@ -534,7 +543,7 @@ impl RobotScreen {
         match choice {
             Some(0) => {
                 if let Some(s) = &mut self.session {
-                    s.save(&self.connection);
+                    s.save();
                 }
                 self.leave = None;
                 self.leave_after_save = Some(leave);
@@ -552,11 +561,10 @@ impl RobotScreen {
     /// Reload and Revert drop unsaved edits: at once if there are none, else once confirmed.
     fn discard_dialog(&mut self, ctx: &egui::Context) {
         let Some(what) = self.discard else { return };
-        let conn = &self.connection;
         let Some(s) = &mut self.session else { return };
         let run = |s: &mut Session| match what {
-            Discard::Reload => s.reload(conn),
-            Discard::Revert => s.revert(conn),
+            Discard::Reload => s.reload(),
+            Discard::Revert => s.revert(),
         };
         if !s.dirty && !s.busy() {
             run(s);

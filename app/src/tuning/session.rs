@@ -14,7 +14,7 @@ use omicam::config_edit::{ConfigEditor, EditError};
 use omicam_protocol::pb::{self, envelope::Body};
 
 use super::history::{History, KeyChange};
-use crate::connection::{Connection, Reply};
+use crate::connection::Reply;
 
 /// A message for the user about the last request.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,7 +48,7 @@ pub struct EditDelay {
 
 #[derive(Debug, Clone)]
 enum Pending {
-    Set(Instant),
+    Set(Instant, Vec<(String, String)>),
     Get,
     Save,
     Reload,
@@ -92,6 +92,8 @@ pub struct Session {
     awaiting_frame: Option<(u64, Instant)>,
     pending: HashMap<u64, Pending>,
     pixels: HashMap<u64, Result<pb::Pixels, String>>,
+    outbox: Vec<(u64, Body)>,
+    next_tag: u64,
 }
 
 /// Values of optional keys the config may omit, so undoing their first edit restores them.
@@ -136,6 +138,8 @@ impl Session {
             awaiting_frame: None,
             pending: HashMap::new(),
             pixels: HashMap::new(),
+            outbox: Vec::new(),
+            next_tag: 1,
         })
     }
 
@@ -249,74 +253,89 @@ impl Session {
         true
     }
 
-    fn send(&mut self, conn: &Connection, body: Body, what: Pending) {
-        match conn.request(body) {
-            Some(tag) => {
-                self.pending.insert(tag, what);
+    /// Queues a request for the app to send; its reply comes back to [`Session::handle`] with
+    /// the same tag.
+    fn send(&mut self, body: Body, what: Pending) -> u64 {
+        let tag = self.next_tag;
+        self.next_tag += 1;
+        self.outbox.push((tag, body));
+        self.pending.insert(tag, what);
+        tag
+    }
+
+    /// The requests to send, in order, with the tags their replies must carry. The session
+    /// touches no socket: the app sends these and hands the replies to [`Session::handle`].
+    pub fn take_outbox(&mut self) -> Vec<(u64, Body)> {
+        std::mem::take(&mut self.outbox)
+    }
+
+    /// A request from the outbox could not be sent (the link is busy or gone): edits go back
+    /// to the queue for the next try, anything else is dropped with a notice.
+    pub fn not_sent(&mut self, tag: u64) {
+        match self.pending.remove(&tag) {
+            Some(Pending::Set(_, mut edits)) => {
+                self.set_in_flight = false;
+                edits.append(&mut self.queued);
+                self.queued = edits;
             }
-            None => self.notice = Some(Notice::refused("The connection is busy or gone; try again", Vec::new())),
+            Some(_) => self.notice = Some(Notice::refused("The connection is busy or gone; try again", Vec::new())),
+            None => {}
         }
     }
 
     /// Asks for the running config (text, dirty flag, file).
-    pub fn refresh(&mut self, conn: &Connection) {
-        self.send(conn, Body::GetConfig(pb::GetConfig { key: String::new() }), Pending::Get);
+    pub fn refresh(&mut self) {
+        self.send(Body::GetConfig(pb::GetConfig { key: String::new() }), Pending::Get);
     }
 
     /// Saves the running config on the robot, after every edit made so far has reached it.
-    pub fn save(&mut self, conn: &Connection) {
+    pub fn save(&mut self) {
         self.save_after_edits = true;
-        self.flush(conn);
-        self.save_if_due(conn);
+        self.flush();
+        self.save_if_due();
     }
 
     /// Reloads the robot's config file (refused, keeping the running config, if it is invalid).
-    pub fn reload(&mut self, conn: &Connection) {
-        self.send(conn, Body::ReloadConfig(pb::ReloadConfig {}), Pending::Reload);
+    pub fn reload(&mut self) {
+        self.send(Body::ReloadConfig(pb::ReloadConfig {}), Pending::Reload);
     }
 
     /// Drops unsaved changes on the robot.
-    pub fn revert(&mut self, conn: &Connection) {
-        self.send(conn, Body::RevertConfig(pb::RevertConfig {}), Pending::Revert);
+    pub fn revert(&mut self) {
+        self.send(Body::RevertConfig(pb::RevertConfig {}), Pending::Revert);
     }
 
     /// Pauses or resumes processing.
-    pub fn set_paused(&mut self, conn: &Connection, paused: bool) {
-        self.send(conn, Body::SetPaused(pb::SetPaused { paused }), Pending::Pause(paused));
+    pub fn set_paused(&mut self, paused: bool) {
+        self.send(Body::SetPaused(pb::SetPaused { paused }), Pending::Pause(paused));
     }
 
     /// Asks for the robot's venue profiles.
-    pub fn list_profiles(&mut self, conn: &Connection) {
-        self.send(conn, Body::ListProfiles(pb::ListProfiles {}), Pending::ListProfiles);
+    pub fn list_profiles(&mut self) {
+        self.send(Body::ListProfiles(pb::ListProfiles {}), Pending::ListProfiles);
     }
 
     /// Saves the running calibration as profile `name`.
-    pub fn save_profile(&mut self, conn: &Connection, name: &str) {
-        self.flush(conn);
-        self.send(conn, Body::SaveProfile(pb::SaveProfile { name: name.into() }), Pending::SaveProfile(name.into()));
+    pub fn save_profile(&mut self, name: &str) {
+        self.flush();
+        self.send(Body::SaveProfile(pb::SaveProfile { name: name.into() }), Pending::SaveProfile(name.into()));
     }
 
     /// Puts profile `name` in force as an unsaved edit.
-    pub fn load_profile(&mut self, conn: &Connection, name: &str) {
-        self.send(conn, Body::LoadProfile(pb::LoadProfile { name: name.into() }), Pending::LoadProfile(name.into()));
+    pub fn load_profile(&mut self, name: &str) {
+        self.send(Body::LoadProfile(pb::LoadProfile { name: name.into() }), Pending::LoadProfile(name.into()));
     }
 
     /// Asks how two profiles differ (`running` is the running config).
-    pub fn diff_profiles(&mut self, conn: &Connection, a: &str, b: &str) {
-        self.send(
-            conn,
-            Body::DiffProfiles(pb::DiffProfiles { a: a.into(), b: b.into() }),
-            Pending::Diff(a.into(), b.into()),
-        );
+    pub fn diff_profiles(&mut self, a: &str, b: &str) {
+        self.send(Body::DiffProfiles(pb::DiffProfiles { a: a.into(), b: b.into() }), Pending::Diff(a.into(), b.into()));
     }
 
     /// Asks for the raw pixels of `rect` (crop pixels) of frame `frame_number` (the one on
     /// screen; 0 = the newest); the reply
     /// comes from [`Session::take_pixels`] with the returned tag.
-    pub fn request_pixels(&mut self, conn: &Connection, rect: pb::Rect, frame_number: u64) -> Option<u64> {
-        let tag = conn.request(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number }))?;
-        self.pending.insert(tag, Pending::Pixels);
-        Some(tag)
+    pub fn request_pixels(&mut self, rect: pb::Rect, frame_number: u64) -> u64 {
+        self.send(Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number }), Pending::Pixels)
     }
 
     /// The raw pixels asked for with `tag`, once they arrived (or why they did not).
@@ -325,28 +344,25 @@ impl Session {
     }
 
     /// Sends queued edits if none are in flight.
-    pub fn flush(&mut self, conn: &Connection) {
+    pub fn flush(&mut self) {
         if self.set_in_flight || self.queued.is_empty() {
             return;
         }
-        let edits = self
-            .queued
+        let queued = std::mem::take(&mut self.queued);
+        let edits = queued
             .iter()
             .map(|(key, value_toml)| pb::ConfigEdit { key: key.clone(), value_toml: value_toml.clone() })
             .collect();
-        // Only a request that went out leaves the queue: a full command queue (a slow link)
-        // keeps the edits for the next frame instead of losing them.
-        if let Some(tag) = conn.request(Body::SetConfig(pb::SetConfig { edits })) {
-            self.queued.clear();
-            self.pending.insert(tag, Pending::Set(Instant::now()));
-            self.set_in_flight = true;
-        }
+        // The edits ride with the request: one that cannot be sent (a full command queue on a
+        // slow link) puts them back for the next frame instead of losing them.
+        self.send(Body::SetConfig(pb::SetConfig { edits }), Pending::Set(Instant::now(), queued));
+        self.set_in_flight = true;
     }
 
-    fn save_if_due(&mut self, conn: &Connection) {
+    fn save_if_due(&mut self) {
         if self.save_after_edits && !self.busy() {
             self.save_after_edits = false;
-            self.send(conn, Body::SaveConfig(pb::SaveConfig {}), Pending::Save);
+            self.send(Body::SaveConfig(pb::SaveConfig {}), Pending::Save);
         }
     }
 
@@ -363,20 +379,20 @@ impl Session {
     }
 
     /// Folds in the replies meant for this session; returns the ones that are not.
-    pub fn handle(&mut self, conn: &Connection, replies: Vec<Reply>) -> Vec<Reply> {
+    pub fn handle(&mut self, replies: Vec<Reply>) -> Vec<Reply> {
         let mut rest = Vec::new();
         for r in replies {
             match self.pending.remove(&r.tag) {
-                Some(p) => self.handle_one(conn, r.tag, p, r.body),
+                Some(p) => self.handle_one(r.tag, p, r.body),
                 None => rest.push(r),
             }
         }
-        self.flush(conn);
-        self.save_if_due(conn);
+        self.flush();
+        self.save_if_due();
         rest
     }
 
-    fn handle_one(&mut self, conn: &Connection, tag: u64, what: Pending, body: Body) {
+    fn handle_one(&mut self, tag: u64, what: Pending, body: Body) {
         if matches!(what, Pending::Pixels) {
             let result = match body {
                 Body::Pixels(p) => Ok(p),
@@ -389,7 +405,7 @@ impl Session {
         if let Body::Error(e) = &body {
             let fields = e.fields.iter().map(|f| (f.field.clone(), f.reason.clone())).collect();
             let what_failed = match &what {
-                Pending::Set(_) => "Edit refused",
+                Pending::Set(..) => "Edit refused",
                 Pending::Get => "Cannot read the config",
                 Pending::Save => "Save failed",
                 Pending::Reload => "Reload refused",
@@ -401,23 +417,23 @@ impl Session {
                 Pending::Pixels => "Pixels",
             };
             self.notice = Some(Notice::refused(format!("{what_failed}: {}", e.message), fields));
-            if matches!(what, Pending::Set(_)) {
+            if matches!(what, Pending::Set(..)) {
                 // The local copy took an edit the robot refused: take the robot's again.
                 self.set_in_flight = false;
                 self.queued.clear();
-                self.refresh(conn);
+                self.refresh();
             }
             return;
         }
         match (what, body) {
-            (Pending::Set(sent), Body::Ack(a)) => {
+            (Pending::Set(sent, _), Body::Ack(a)) => {
                 self.set_in_flight = false;
                 self.dirty = true;
                 self.edit_delay =
                     Some(EditDelay { frames: a.effective_frame.saturating_sub(a.arrived_after_frame), ms: None });
                 self.awaiting_frame = Some((a.effective_frame, sent));
                 if self.queued.is_empty() {
-                    self.refresh(conn);
+                    self.refresh();
                 }
             }
             (Pending::Get, Body::ConfigReply(c)) => {
@@ -442,16 +458,16 @@ impl Session {
             (Pending::Save, Body::Ack(_)) => {
                 self.dirty = false;
                 self.notice = Some(Notice::info(format!("Saved {}", self.path)));
-                self.refresh(conn);
+                self.refresh();
             }
             (Pending::Reload, Body::Ack(a)) => {
                 self.notice =
                     Some(Notice::info(format!("Reloaded from the file; frame {} uses it", a.effective_frame)));
-                self.refresh(conn);
+                self.refresh();
             }
             (Pending::Revert, Body::Ack(_)) => {
                 self.notice = Some(Notice::info("Unsaved changes dropped"));
-                self.refresh(conn);
+                self.refresh();
             }
             (Pending::Pause(p), Body::Ack(a)) => {
                 self.paused = p;
@@ -460,12 +476,12 @@ impl Session {
             (Pending::ListProfiles, Body::ProfileList(l)) => self.profiles = l.names,
             (Pending::SaveProfile(name), Body::Ack(_)) => {
                 self.notice = Some(Notice::info(format!("Saved profile {name}")));
-                self.list_profiles(conn);
+                self.list_profiles();
             }
             (Pending::LoadProfile(name), Body::Ack(a)) => {
                 self.notice =
                     Some(Notice::info(format!("Profile {name} in force from frame {} (unsaved)", a.effective_frame)));
-                self.refresh(conn);
+                self.refresh();
             }
             (Pending::Diff(a, b), Body::ProfileDiff(d)) => self.diff = Some((a, b, d.lines)),
             (_, other) => tracing::warn!("unexpected reply: {other:?}"),
@@ -481,4 +497,118 @@ impl Session {
 
 fn pairs(p: Vec<FieldProblem>) -> Vec<(String, String)> {
     p.into_iter().map(|p| (p.field, p.reason)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session() -> Session {
+        let welcome = pb::Welcome {
+            config_toml: omicam::config::DEFAULT_CONFIG_TOML.into(),
+            capabilities: vec!["control".into()],
+            ..Default::default()
+        };
+        Session::new(&welcome).expect("the shipped config")
+    }
+
+    fn reply(tag: u64, body: Body) -> Vec<Reply> {
+        vec![Reply { tag, body }]
+    }
+
+    fn ack(effective_frame: u64) -> Body {
+        Body::Ack(pb::Ack { effective_frame, arrived_after_frame: effective_frame - 1, held_frame: 0 })
+    }
+
+    /// The one SetConfig in `outbox`, as (tag, edits).
+    fn set_config(outbox: &[(u64, Body)]) -> (u64, Vec<(String, String)>) {
+        let sets: Vec<_> = outbox
+            .iter()
+            .filter_map(|(t, b)| match b {
+                Body::SetConfig(s) => {
+                    Some((*t, s.edits.iter().map(|e| (e.key.clone(), e.value_toml.clone())).collect()))
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(sets.len(), 1, "one SetConfig in {outbox:?}");
+        sets.into_iter().next().unwrap_or_default()
+    }
+
+    #[test]
+    fn edits_go_out_one_request_at_a_time_and_newer_values_replace_queued_ones() {
+        let mut s = session();
+        s.edit("fps", vec![("stream.max_fps".into(), "20.0".into())], None).expect("valid");
+        s.flush();
+        let (tag, edits) = set_config(&s.take_outbox());
+        assert_eq!(edits, [("stream.max_fps".to_string(), "20.0".to_string())]);
+        // While it is in flight, two more values of the key: only the newest will go.
+        s.edit("fps", vec![("stream.max_fps".into(), "21.0".into())], Some(1)).expect("valid");
+        s.edit("fps", vec![("stream.max_fps".into(), "22.0".into())], Some(1)).expect("valid");
+        s.flush();
+        assert!(s.take_outbox().is_empty(), "nothing more until the robot answers");
+        assert!(!s.settled());
+        s.handle(reply(tag, ack(7)));
+        assert!(s.dirty, "the robot runs an unsaved edit");
+        assert_eq!(s.edit_delay.map(|d| d.frames), Some(1));
+        let (tag2, edits) = set_config(&s.take_outbox());
+        assert_eq!(edits, [("stream.max_fps".to_string(), "22.0".to_string())]);
+        s.handle(reply(tag2, ack(9)));
+        assert_eq!(s.config().stream.max_fps, 22.0);
+        assert_eq!(s.history.undo_len(), 2, "a gesture is one step");
+    }
+
+    #[test]
+    fn an_edit_the_link_could_not_take_is_kept_and_sent_again() {
+        let mut s = session();
+        s.edit("q", vec![("stream.jpeg_quality".into(), "55".into())], None).expect("valid");
+        s.flush();
+        let (tag, _) = set_config(&s.take_outbox());
+        s.not_sent(tag);
+        s.edit("fps", vec![("stream.max_fps".into(), "12.0".into())], None).expect("valid");
+        s.flush();
+        let (_, edits) = set_config(&s.take_outbox());
+        assert_eq!(
+            edits,
+            [("stream.jpeg_quality".to_string(), "55".to_string()), ("stream.max_fps".to_string(), "12.0".to_string())],
+            "the unsent edit first, then the newer one"
+        );
+    }
+
+    #[test]
+    fn a_refusal_names_each_key_and_save_waits_for_the_edits_in_flight() {
+        let mut s = session();
+        s.edit("q", vec![("stream.jpeg_quality".into(), "55".into())], None).expect("valid");
+        s.save();
+        let out = s.take_outbox();
+        let (tag, _) = set_config(&out);
+        assert!(!out.iter().any(|(_, b)| matches!(b, Body::SaveConfig(_))), "no save before the edit is in force");
+        let refusal = pb::Error {
+            code: pb::ErrorCode::InvalidValue as i32,
+            message: "config change refused; nothing changed".into(),
+            fields: vec![pb::FieldError { field: "stream.jpeg_quality".into(), reason: "expected 1 to 100".into() }],
+        };
+        s.handle(reply(tag, Body::Error(refusal)));
+        let notice = s.notice.clone().expect("a notice");
+        assert!(notice.error && notice.fields.iter().any(|(k, _)| k == "stream.jpeg_quality"), "{notice:?}");
+        // A local edit that is invalid never leaves the app.
+        let bad = s.edit("q", vec![("stream.jpeg_quality".into(), "600".into())], None).unwrap_err();
+        assert_eq!(bad[0].field, "stream.jpeg_quality");
+    }
+
+    #[test]
+    fn pixels_come_back_by_tag_and_a_watcher_sends_no_change() {
+        let mut s = session();
+        let tag = s.request_pixels(pb::Rect { x: 1, y: 2, width: 1, height: 1 }, 42);
+        let out = s.take_outbox();
+        assert!(matches!(&out[..], [(t, Body::GetPixels(g))] if *t == tag && g.frame_number == 42), "{out:?}");
+        let pixels = pb::Pixels { frame_number: 42, rgb: vec![1, 2, 3], ..Default::default() };
+        assert!(s.handle(reply(tag, Body::Pixels(pixels))).is_empty(), "the reply is the session's");
+        assert_eq!(s.take_pixels(tag).and_then(Result::ok).map(|p| p.rgb), Some(vec![1, 2, 3]));
+        assert!(s.handle(reply(999, ack(1))).len() == 1, "a reply it did not ask for is handed back");
+        s.can_control = false;
+        assert!(s.edit("q", vec![("stream.jpeg_quality".into(), "55".into())], None).is_err());
+        s.flush();
+        assert!(s.take_outbox().is_empty());
+    }
 }

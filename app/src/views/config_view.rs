@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use egui::{Color32, RichText};
 use toml_edit::{DocumentMut, Item, Table};
 
-use crate::connection::Connection;
 use crate::tuning::{Session, problems_text};
 
 /// One editable key.
@@ -121,13 +120,13 @@ pub struct ConfigView {
 }
 
 impl ConfigView {
-    /// Draws the view; requests go out through `conn`.
-    pub fn ui(&mut self, ui: &mut egui::Ui, session: &mut Session, conn: &Connection) {
+    /// Draws the view; requests go out through the session's outbox.
+    pub fn ui(&mut self, ui: &mut egui::Ui, session: &mut Session) {
         ui.horizontal(|ui| {
             let l = ui.label("Filter");
             ui.add(egui::TextEdit::singleline(&mut self.filter).desired_width(140.0)).labelled_by(l.id);
             if ui.button("Refresh").clicked() {
-                session.refresh(conn);
+                session.refresh();
             }
         });
         let text = session.text();
@@ -180,7 +179,7 @@ impl ConfigView {
             }
         }
         ui.separator();
-        self.profiles_ui(ui, session, conn);
+        self.profiles_ui(ui, session);
     }
 
     fn row_ui(&mut self, ui: &mut egui::Ui, session: &Session, r: &KeyRow) -> Option<(String, String)> {
@@ -229,11 +228,11 @@ impl ConfigView {
         out
     }
 
-    fn profiles_ui(&mut self, ui: &mut egui::Ui, session: &mut Session, conn: &Connection) {
+    fn profiles_ui(&mut self, ui: &mut egui::Ui, session: &mut Session) {
         ui.horizontal(|ui| {
             ui.label(RichText::new("Venue profiles").strong());
             if ui.button("List").clicked() {
-                session.list_profiles(conn);
+                session.list_profiles();
             }
         });
         ui.horizontal(|ui| {
@@ -241,7 +240,7 @@ impl ConfigView {
             ui.add(egui::TextEdit::singleline(&mut self.profile_name).desired_width(120.0)).labelled_by(l.id);
             if ui.add_enabled(!self.profile_name.trim().is_empty(), egui::Button::new("Save profile")).clicked() {
                 let name = self.profile_name.trim().to_string();
-                session.save_profile(conn, &name);
+                session.save_profile(&name);
             }
         });
         let names = session.profiles.clone();
@@ -252,11 +251,11 @@ impl ConfigView {
                     if session.dirty {
                         self.confirm_load = Some(name.clone());
                     } else {
-                        session.load_profile(conn, name);
+                        session.load_profile(name);
                     }
                 }
                 if ui.small_button("Diff with running").clicked() {
-                    session.diff_profiles(conn, name, "running");
+                    session.diff_profiles(name, "running");
                 }
             });
         }
@@ -267,7 +266,7 @@ impl ConfigView {
                         .color(Color32::from_rgb(255, 190, 60)),
                 );
                 if ui.button("Load anyway").clicked() {
-                    session.load_profile(conn, &name);
+                    session.load_profile(&name);
                     self.confirm_load = None;
                 }
                 if ui.button("Keep editing").clicked() {

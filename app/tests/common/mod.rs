@@ -130,37 +130,35 @@ pub fn pause(h: &mut Harness<'_, OmicontrolApp>) -> u64 {
     held
 }
 
-/// The newest frame the robot streams, over a socket of our own.
-pub fn server_frame(robot: &Robot) -> omicam_protocol::pb::Frame {
+/// Runs `f` with a client of our own connected to `robot` (no token: it only reads).
+fn with_client<T>(robot: &Robot, f: impl AsyncFnOnce(&mut omicam::client::Client) -> T) -> T {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
     rt.block_on(async {
         let mut c =
             omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(5))
                 .await
                 .expect("connects");
-        c.next_frame().await.expect("a frame")
+        f(&mut c).await
     })
+}
+
+/// The newest frame the robot streams, over a socket of our own.
+pub fn server_frame(robot: &Robot) -> omicam_protocol::pb::Frame {
+    with_client(robot, async |c| c.next_frame().await.expect("a frame"))
 }
 
 /// The robot's raw pixel at crop pixel `px` of frame `frame`, asked for over a socket of our own.
 pub fn raw_pixel(robot: &Robot, px: [u32; 2], frame: u64) -> [u8; 3] {
     use omicam_protocol::pb::{self, envelope::Body};
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
-    rt.block_on(async {
-        let mut c =
-            omicam::client::Client::connect(&robot.server.addr().to_string(), "test", None, Duration::from_secs(5))
-                .await
-                .expect("connects");
-        let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
-        let ask = Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number: frame });
-        match c.request(ask).await.expect("reply") {
-            Body::Pixels(p) => {
-                assert_eq!(p.frame_number, frame, "the robot answered for the frame asked for");
-                [p.rgb[0], p.rgb[1], p.rgb[2]]
-            }
-            other => panic!("expected Pixels of frame {frame}, got {other:?}"),
+    let rect = pb::Rect { x: px[0], y: px[1], width: 1, height: 1 };
+    let ask = Body::GetPixels(pb::GetPixels { rect: Some(rect), max_pixels: 0, frame_number: frame });
+    match with_client(robot, async |c| c.request(ask).await.expect("reply")) {
+        Body::Pixels(p) => {
+            assert_eq!(p.frame_number, frame, "the robot answered for the frame asked for");
+            [p.rgb[0], p.rgb[1], p.rgb[2]]
         }
-    })
+        other => panic!("expected Pixels of frame {frame}, got {other:?}"),
+    }
 }
 
 /// Steps until every request has been answered and no edit waits to be sent.

@@ -90,8 +90,9 @@ mod tests {
 
     #[test]
     fn frames_with_jitter_at_the_allowed_rate_all_go() {
-        // 30 fps with a frame 20 ms late and the next one catching up.
-        let arrivals = [0, 33, 67, 120, 134, 167, 200, 233, 267, 300];
+        // 30 fps with a frame 40 ms late (more than a period) and the next one catching up 10 ms
+        // after it: a limiter that counts from the late frame would drop the catching-up one.
+        let arrivals = [0, 33, 67, 140, 150, 167, 200, 233, 267, 300];
         let sent = run(&arrivals, 30.0);
         assert_eq!(sent.iter().map(|s| s.1).collect::<Vec<_>>(), (0..10).collect::<Vec<_>>(), "{sent:?}");
     }

@@ -46,7 +46,7 @@ pub struct DecodedFrame {
 /// A server reply to a request the UI made, matched by the tag [`Connection::request`] gave.
 #[derive(Debug, Clone)]
 pub struct Reply {
-    /// The tag returned by [`Connection::request`]; 0 for an unsolicited error.
+    /// The tag the request was sent with ([`Command::Request`]); 0 for an unsolicited error.
     pub tag: u64,
     /// The reply.
     pub body: Body,

@@ -96,17 +96,6 @@ pub struct Session {
     next_tag: u64,
 }
 
-/// Values of optional keys the config may omit, so undoing their first edit restores them.
-fn default_of(key: &str) -> Option<&'static str> {
-    let leaf = key.rsplit('.').next().unwrap_or(key);
-    match leaf {
-        "exclude" | "samples" => Some("[]"),
-        "space" => Some("\"rgb\""),
-        "sample_radius" | "min_roundness" | "merge_within_px" | "height_cm" => Some("0"),
-        _ => None,
-    }
-}
-
 fn problems_of(e: EditError) -> Vec<FieldProblem> {
     match e {
         EditError::Refused(p) => p,
@@ -192,10 +181,11 @@ impl Session {
         if !self.can_control {
             return Err(Self::watch_only());
         }
-        let before: Vec<String> = edits
-            .iter()
-            .map(|(k, _)| self.editor.get(k).ok().or_else(|| default_of(k).map(String::from)).unwrap_or_default())
-            .collect();
+        // A key the document omits has its default: the core's, as the parsed config holds it,
+        // so undoing its first edit writes that value back.
+        let effective = ConfigEditor::detached(&self.config);
+        let before: Vec<String> =
+            edits.iter().map(|(k, _)| self.editor.get(k).or_else(|_| effective.get(k)).unwrap_or_default()).collect();
         self.apply(&edits)?;
         let changes = edits
             .iter()
@@ -610,5 +600,21 @@ mod tests {
         assert!(s.edit("q", vec![("stream.jpeg_quality".into(), "55".into())], None).is_err());
         s.flush();
         assert!(s.take_outbox().is_empty());
+    }
+
+    #[test]
+    fn undoing_the_first_edit_of_an_omitted_key_writes_the_cores_default_back() {
+        let mut s = session();
+        for (key, value, default) in [
+            ("vision.classes[ball].min_roundness", "0.5", "0.0"),
+            ("vision.classes[ball].downscale", "0.5", "1.0"),
+            ("vision.classes[ball].robot_mask", "false", "true"),
+            ("vision.classes[line].exclude", "[{ min = [0, 0, 0], max = [1, 1, 1] }]", "[]"),
+        ] {
+            assert!(s.value(key).is_err(), "{key} is omitted from the shipped config");
+            s.edit(key, vec![(key.into(), value.into())], None).expect("valid");
+            assert!(s.undo(), "{key} can be undone");
+            assert_eq!(s.value(key).ok().as_deref(), Some(default), "{key} is back at the core's default");
+        }
     }
 }

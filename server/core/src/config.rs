@@ -134,10 +134,10 @@ pub struct VisionConfig {
     pub crop: CropRect,
     /// Mirror the cropped view left-right (a camera mounted mirrored). Optional, default false;
     /// the mirror centre and everything downstream are in the flipped view's pixels.
-    #[serde(default, skip_serializing_if = "is_false")]
+    #[serde(default)]
     pub flip_horizontal: bool,
     /// Mirror the cropped view top-bottom. Optional, default false.
-    #[serde(default, skip_serializing_if = "is_false")]
+    #[serde(default)]
     pub flip_vertical: bool,
     /// Mirror centre in crop pixels (need not be the crop centre).
     pub mirror_centre_px: [f64; 2],
@@ -212,7 +212,7 @@ pub struct ClassConfig {
     pub role: Option<ClassRole>,
     /// Height above the floor of the point a blob's centroid shows (the ball's centre: its
     /// radius), cm. Optional, default 0; used when `vision.camera_height_cm` is set.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default)]
     pub height_cm: f64,
     /// Display colour `#rrggbb` for overlays.
     pub colour: String,
@@ -246,14 +246,14 @@ pub struct ClassConfig {
     /// Union of inclusive boxes in `space` (HSV hue may wrap: min 340, max 20).
     pub boxes: Vec<ColourBox>,
     /// Boxes removed from the class (tight regions instead of one loose box). Optional.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub exclude: Vec<ColourBox>,
     /// Painted colour samples `[r, g, b]`: colours within `sample_radius` of one, in the class's
     /// space, are in the class too. Optional.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub samples: Vec<[u8; 3]>,
     /// Radius around each sample in the class space's units (hue in degrees). Optional, default 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default)]
     pub sample_radius: f64,
 }
 
@@ -288,14 +288,6 @@ fn default_downscale() -> f64 {
 }
 fn default_true() -> bool {
     true
-}
-
-fn is_false(v: &bool) -> bool {
-    !*v
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 fn default_min_area() -> u32 {

@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
     let (img, _) = renderer.render(&scene.state_at_pose(truth), &mut Scratch::default());
     let input = FrameInput::new(img, 1, 0);
     let out = Pipeline::vision_only(&cfg).expect("vision").step(&input).vision;
-    let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
+    let localiser = Localiser::new(scene.field.clone(), &(&cfg.vision).into());
     let fix = localiser.locate(&out, Some(truth), None);
     let points = fix.points.clone();
     let estimate = Pose { x_cm: 38.0, y_cm: -14.0, heading_deg: 45.0 };
@@ -32,7 +32,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| localiser.obstacles(&out, truth))
     });
     // One frame of the server's tracker: odometry prediction, observe + LM, Kalman, obstacles.
-    let mut tracker = localise::Tracker::new(scene.field.clone(), &cfg.vision, &cfg.localisation);
+    let mut tracker = localise::Tracker::new(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
     tracker.set_pose(truth);
     let still = localise::Motion { odometry: Some(Default::default()), imu_heading_deg: None };
     c.bench_function("localise/tracker-step (predict, observe, LM, Kalman, obstacles)", |b| {

@@ -275,7 +275,7 @@ fn field_lines_at_a_known_pose_recover_the_mirror_and_its_centre() {
     let state = scene.state(0);
     let (img, truth) = Renderer::new(&scene, 2).render(state, &mut Scratch::default());
     let cfg = Config::default();
-    let out = Vision::new(&cfg).expect("vision").process(&img);
+    let out = Vision::new(&(&cfg.vision).into()).expect("vision").process(&img);
     let line = cfg.vision.classes.iter().position(|c| c.name == "line").expect("line class");
     let mask = &out.masks[line];
     let acfg = AutoConfig {

@@ -18,8 +18,8 @@ fn rig(scene: &str) -> Rig {
     let renderer = Renderer::new(&scene, 2);
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
-    let vision = Vision::new(&cfg).expect("vision");
-    let localiser = Localiser::new(scene.field.clone(), &cfg.vision);
+    let vision = Vision::new(&(&cfg.vision).into()).expect("vision");
+    let localiser = Localiser::new(scene.field.clone(), &(&cfg.vision).into());
     Rig { scene, renderer, vision, localiser }
 }
 
@@ -161,8 +161,8 @@ fn the_tracker_recovers_from_a_kidnap_and_reports_lost_when_blind() {
     let renderer = Renderer::new(&scene, 2);
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
-    let mut vision = Vision::new(&cfg).expect("vision");
-    let mut tracker = Tracker::new(scene.field.clone(), &cfg.vision, &cfg.localisation);
+    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
+    let mut tracker = Tracker::new(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
     let kidnap = scene.spec.kidnap[0].frame;
     tracker.set_pose(scene.state(kidnap - 10).pose);
     let mut recovered = None;

@@ -44,7 +44,7 @@ fn frame8_matches_opencv_within_a_pixel_for_the_ball_and_two_for_goals() {
     let cfg = config_2020(&data);
     let frame = omicam::source::decode_image_file(&data.join("real/frame8.jpg")).unwrap();
     assert_eq!((frame.width, frame.height), (791, 711));
-    let out = Vision::new(&cfg).unwrap().process(&frame);
+    let out = Vision::new(&(&cfg.vision).into()).unwrap().process(&frame);
     let ball = best(&out.detections, "ball");
     let dist = |d: &Detection, x: f64, y: f64| (d.centroid_px[0] - x).hypot(d.centroid_px[1] - y);
     // OpenCV 5.1 reference: area 3670, centroid (591.71, 354.52).
@@ -61,7 +61,7 @@ fn frame5_cable_is_what_the_2020_thresholds_call_the_ball_and_checks_report_it()
     let Some(data) = shared() else { return };
     let frame = omicam::source::decode_image_file(&data.join("real/frame5.jpg")).unwrap();
     let mut cfg = config_2020(&data);
-    let raw = Vision::new(&cfg).unwrap().process(&frame);
+    let raw = Vision::new(&(&cfg.vision).into()).unwrap().process(&frame);
     let balls: Vec<_> = raw.detections.iter().filter(|d| d.class == "ball").collect();
     eprintln!(
         "frame5 ball candidates with no checks: {:?}",
@@ -71,7 +71,7 @@ fn frame5_cable_is_what_the_2020_thresholds_call_the_ball_and_checks_report_it()
     let ball_class = cfg.vision.classes.iter_mut().find(|c| c.name == "ball").unwrap();
     ball_class.min_area_px = 12;
     ball_class.min_roundness = 0.5;
-    let checked = Vision::new(&cfg).unwrap().process(&frame);
+    let checked = Vision::new(&(&cfg.vision).into()).unwrap().process(&frame);
     let kept: Vec<_> = checked.detections.iter().filter(|d| d.class == "ball").collect();
     eprintln!(
         "frame5 ball candidates with min area 12 px and roundness 0.5: {:?}",

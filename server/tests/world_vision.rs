@@ -20,7 +20,7 @@ fn rig(scene: &str) -> (Scene, Renderer, Config, Vision) {
     let scene = Scene::load(scene).expect("scene");
     let renderer = Renderer::new(&scene, 2);
     let cfg = Config::default();
-    let vision = Vision::new(&cfg).expect("vision");
+    let vision = Vision::new(&(&cfg.vision).into()).expect("vision");
     (scene, renderer, cfg, vision)
 }
 
@@ -151,11 +151,11 @@ fn flipped_cameras_and_sampled_classes_find_the_same_ball() {
     let renderer = Renderer::new(&scene, 2);
     let (img, _) = renderer.render(scene.state(0), &mut Scratch::default());
     let mut cfg = Config::default();
-    let view = Vision::new(&cfg).expect("vision").process(&img).view;
+    let view = Vision::new(&(&cfg.vision).into()).expect("vision").process(&img).view;
     // Work on the crop itself from here on.
     cfg.vision.crop = omicam::frame::CropRect { x: 0, y: 0, width: view.width, height: view.height };
     let ball = |cfg: &Config, image: &omicam::frame::RgbImage| {
-        let out = Vision::new(cfg).expect("vision").process(image);
+        let out = Vision::new(&(&cfg.vision).into()).expect("vision").process(image);
         out.detections.into_iter().find(|d| d.class == "ball" && d.rank == 0).expect("ball")
     };
     let plain = ball(&cfg, &view);

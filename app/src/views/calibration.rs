@@ -642,7 +642,7 @@ pub fn calibrate_from_lines(
         .map_err(|e| format!("localisation.field `{}`: {e}", cfg.localisation.field))?;
     let input = omicam::core::FrameInput::new(pixels.clone(), 1, 0);
     let out = omicam::core::Pipeline::vision_only(&cfg).map_err(|e| e.to_string())?.step(&input).vision;
-    auto::calibrate_frame(&cfg.vision, &out, &field, pose).map_err(|e| e.to_string())
+    auto::calibrate_frame(&(&cfg.vision).into(), &out, &field, pose).map_err(|e| e.to_string())
 }
 
 /// The floor around the robot as `model` maps it: [`PREVIEW_CM`] cm square at 1 cm per pixel,

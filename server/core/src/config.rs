@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::frame::CropRect;
-use crate::vision::{ColourBox, ColourSpace, DewarpModel};
+pub use crate::vision::ClassRole;
+use crate::vision::{ClassParams, ColourBox, ColourSpace, DewarpModel, VisionParams};
 
 /// The default config file shipped in `assets/`, with every key commented.
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../assets/omicam.toml");
@@ -155,47 +156,6 @@ pub struct VisionConfig {
     pub camera_height_cm: Option<f64>,
     /// Colour classes, in id order.
     pub classes: Vec<ClassConfig>,
-}
-
-/// What a class is to the stages after the vision: localisation reads the `line` class, the
-/// goals break the field's symmetry, line calibration fits to the `line` class.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ClassRole {
-    /// The ball.
-    Ball,
-    /// The yellow goal.
-    YellowGoal,
-    /// The blue goal.
-    BlueGoal,
-    /// The field's white lines.
-    Line,
-    /// Anything else (robots, a test class).
-    Other,
-}
-
-impl ClassRole {
-    /// The role's name in the config file.
-    pub fn name(self) -> &'static str {
-        match self {
-            ClassRole::Ball => "ball",
-            ClassRole::YellowGoal => "yellow_goal",
-            ClassRole::BlueGoal => "blue_goal",
-            ClassRole::Line => "line",
-            ClassRole::Other => "other",
-        }
-    }
-
-    /// The role a class named `name` has when its role is not written out.
-    pub fn implied_by(name: &str) -> ClassRole {
-        match name {
-            "ball" => ClassRole::Ball,
-            "yellow_goal" => ClassRole::YellowGoal,
-            "blue_goal" => ClassRole::BlueGoal,
-            "line" => ClassRole::Line,
-            _ => ClassRole::Other,
-        }
-    }
 }
 
 /// One colour class.
@@ -627,6 +587,70 @@ impl Config {
 pub fn parse_hex_colour(s: &str) -> Option<u32> {
     let hex = s.strip_prefix('#')?;
     (hex.len() == 6).then(|| u32::from_str_radix(hex, 16).ok()).flatten()
+}
+
+impl From<&LocalisationConfig> for crate::localise::TrackerParams {
+    fn from(l: &LocalisationConfig) -> Self {
+        crate::localise::TrackerParams {
+            rays: l.rays,
+            max_distance_cm: l.max_distance_cm,
+            max_run_cm: l.max_run_cm,
+            green_white_green: l.green_white_green,
+            floor_hsv_min: l.floor_hsv_min,
+            floor_hsv_max: l.floor_hsv_max,
+            use_imu_heading: l.use_imu_heading,
+            filter: l.filter,
+            average_window: l.average_window,
+            odometry_noise: l.odometry_noise,
+            persistence_frames: l.persistence_frames,
+            min_inlier_share: l.min_inlier_share,
+            coast_frames: l.coast_frames,
+            obstacles: l.obstacles,
+            obstacle_rays: l.obstacle_rays,
+            obstacle_min_shortfall_cm: l.obstacle_min_shortfall_cm,
+        }
+    }
+}
+
+/// The tracker's parameters of the default `[localisation]`.
+impl Default for crate::localise::TrackerParams {
+    fn default() -> Self {
+        (&LocalisationConfig::default()).into()
+    }
+}
+
+impl From<&ClassConfig> for ClassParams {
+    fn from(c: &ClassConfig) -> Self {
+        ClassParams {
+            name: c.name.clone(),
+            role: c.role(),
+            def: c.def(),
+            blobs: c.blobs,
+            min_area_px: c.min_area_px,
+            min_roundness: c.min_roundness,
+            merge_within_px: c.merge_within_px,
+            max_candidates: c.max_candidates,
+            downscale: c.downscale,
+            robot_mask: c.robot_mask,
+            height_cm: c.height_cm,
+        }
+    }
+}
+
+impl From<&VisionConfig> for VisionParams {
+    fn from(v: &VisionConfig) -> Self {
+        VisionParams {
+            crop: v.crop,
+            flip_horizontal: v.flip_horizontal,
+            flip_vertical: v.flip_vertical,
+            mirror_centre_px: v.mirror_centre_px,
+            mirror_radius_px: v.mirror_radius_px,
+            robot_mask_radius_px: v.robot_mask_radius_px,
+            dewarp: v.dewarp.clone(),
+            camera_height_cm: v.camera_height_cm,
+            classes: v.classes.iter().map(ClassParams::from).collect(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -14,8 +14,8 @@ use crate::config::Config;
 use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
 use crate::frame::{CropRect, RgbImage};
-use crate::localise::{Motion, Step, Tracker};
-use crate::vision::{ClassifyError, DewarpModel, StageTime, Vision, VisionOutput};
+use crate::localise::{Motion, Step, Tracker, TrackerParams};
+use crate::vision::{ClassifyError, DewarpModel, StageTime, Vision, VisionOutput, VisionParams};
 
 /// Everything one step takes: the picture and what the robot reported since the last one.
 #[derive(Debug, Clone)]
@@ -128,7 +128,7 @@ impl Pipeline {
     }
 
     fn build(config: Arc<Config>, generation: u64, field: Option<FieldModel>) -> Result<Self, PipelineError> {
-        let vision = Vision::new(&config)?;
+        let vision = Vision::new(&VisionParams::from(&config.vision))?;
         let tracker = build_tracker(&config, field.as_ref(), None);
         let tracker_built_for = TrackerInputs::of(&config);
         Ok(Self { config, generation, vision, tracker, tracker_built_for, last_localisation: None, field })
@@ -138,7 +138,7 @@ impl Pipeline {
     /// changed (a threshold edit keeps the tracker and its pose). On an error the previous
     /// config stays in force.
     pub fn set_config(&mut self, config: Arc<Config>, generation: u64) -> Result<(), PipelineError> {
-        let vision = Vision::new(&config)?;
+        let vision = Vision::new(&VisionParams::from(&config.vision))?;
         self.vision = vision;
         let inputs = TrackerInputs::of(&config);
         if inputs != self.tracker_built_for {
@@ -190,7 +190,7 @@ impl Pipeline {
             })
         };
         self.last_localisation.clone_from(&localisation);
-        let v = self.vision.config();
+        let v = self.vision.params();
         ProcessedFrame {
             frame_number: input.frame_number,
             capture_us: input.capture_us,
@@ -215,7 +215,7 @@ fn build_tracker(cfg: &Config, field: Option<&FieldModel>, old: Option<&Tracker>
     };
     match field {
         Ok(field) => {
-            let mut t = Tracker::new(field, &cfg.vision, &cfg.localisation);
+            let mut t = Tracker::new(field, &VisionParams::from(&cfg.vision), &TrackerParams::from(&cfg.localisation));
             if let Some(old) = old {
                 t.carry_over(old);
             }

@@ -30,7 +30,7 @@ pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Resul
     };
     let out = Pipeline::vision_only(&cfg)?.step(&FrameInput::new(img, 1, 0)).vision;
     let started = std::time::Instant::now();
-    let r = auto::calibrate_frame(&cfg.vision, &out, &field, pose)?;
+    let r = auto::calibrate_frame(&(&cfg.vision).into(), &out, &field, pose)?;
     let secs = started.elapsed().as_secs_f64();
     // On a rendered scene the true mirror is known: say how far off the result is.
     let truth_err = truth.map(|t| {

@@ -47,7 +47,7 @@ pub fn run(
     // One fix from the given estimate, not tracking: the pipeline's vision, then the solver.
     let processed = Pipeline::vision_only(&cfg).context("vision config")?.step(&FrameInput::new(frame, 1, 0));
     let out = processed.vision;
-    let localiser = Localiser::with_config(field, &cfg.vision, &cfg.localisation);
+    let localiser = Localiser::with_config(field, &(&cfg.vision).into(), &(&cfg.localisation).into());
     let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
     let fix = localiser.locate(&out, estimate, heading);
     let s = fix.solution.as_ref();

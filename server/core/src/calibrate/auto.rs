@@ -9,10 +9,10 @@
 
 use super::fit::scaled_to_raw;
 use super::linalg::{least_squares, levenberg_marquardt};
-use crate::config::VisionConfig;
 use crate::coords::{self, Pose};
 use crate::field::{DistanceMap, FieldModel};
 use crate::frame::Mask;
+use crate::vision::{ClassRole, VisionParams};
 use crate::vision::{DewarpModel, VisionOutput};
 
 /// How lines are observed and the fit is run.
@@ -121,12 +121,12 @@ pub enum AutoError {
 /// the robot mask and the mirror's edge, starting from the config's centre and model, against
 /// `field` seen from `pose`.
 pub fn calibrate_frame(
-    vision: &VisionConfig,
+    vision: &VisionParams,
     out: &VisionOutput,
     field: &FieldModel,
     pose: Pose,
 ) -> Result<AutoResult, AutoError> {
-    let line = vision.class_with_role(crate::config::ClassRole::Line).ok_or(AutoError::NoLineClass)?;
+    let line = vision.class_with_role(ClassRole::Line).ok_or(AutoError::NoLineClass)?;
     if vision.classes[line].downscale != 1.0 {
         return Err(AutoError::Downscaled(vision.classes[line].downscale));
     }

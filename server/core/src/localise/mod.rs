@@ -20,10 +20,10 @@ pub use search::{GoalSighting, SearchConfig, search};
 pub use solver::{Loss, Solution, SolverConfig, solve};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};
 
-use crate::config::{ClassRole, LocalisationConfig, VisionConfig};
 use crate::coords::Pose;
 use crate::field::{DistanceMap, FieldModel, GoalColour};
 use crate::vision::VisionOutput;
+use crate::vision::{ClassRole, VisionParams};
 
 /// Whether the localiser knows where it is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -101,15 +101,53 @@ pub struct Localiser {
     pub max_goal_error_deg: f64,
 }
 
+/// What the localiser and the tracker need beyond the vision's geometry (made from the
+/// config's `[localisation]` by `config.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerParams {
+    /// Rays cast from the robot for line points.
+    pub rays: u32,
+    /// Line points further than this are dropped, cm.
+    pub max_distance_cm: f64,
+    /// A white run longer than this along a ray is not a line, cm.
+    pub max_run_cm: f64,
+    /// Keep a line point only with carpet on both sides.
+    pub green_white_green: bool,
+    /// The carpet's HSV box, low corner.
+    pub floor_hsv_min: [f64; 3],
+    /// The carpet's HSV box, high corner.
+    pub floor_hsv_max: [f64; 3],
+    /// Solve x and y only, with the IMU's heading.
+    pub use_imu_heading: bool,
+    /// How fixes are fused with odometry.
+    pub filter: FilterKind,
+    /// Fixes in the moving average.
+    pub average_window: u32,
+    /// Odometry noise, as a share of the motion.
+    pub odometry_noise: f64,
+    /// Disagreeing fixes in a row that reset the filter.
+    pub persistence_frames: u32,
+    /// Share of line points on lines for a fix to be trusted.
+    pub min_inlier_share: f64,
+    /// Frames dead-reckoned without a trusted fix before the robot is lost.
+    pub coast_frames: u32,
+    /// Look for obstacles.
+    pub obstacles: bool,
+    /// Rays cast for obstacles.
+    pub obstacle_rays: u32,
+    /// How much shorter than expected a ray must end to be suspicious, cm.
+    pub obstacle_min_shortfall_cm: f64,
+}
+
 impl Localiser {
     /// A localiser for `field` with default localisation settings.
-    pub fn new(field: FieldModel, vision: &VisionConfig) -> Self {
-        Self::with_config(field, vision, &LocalisationConfig::default())
+    pub fn new(field: FieldModel, vision: &VisionParams) -> Self {
+        Self::with_config(field, vision, &TrackerParams::default())
     }
 
     /// A localiser for `field`, reading the classes with the `line`, `ball`, `yellow_goal` and
     /// `blue_goal` roles (whatever they are called).
-    pub fn with_config(field: FieldModel, vision: &VisionConfig, loc: &LocalisationConfig) -> Self {
+    pub fn with_config(field: FieldModel, vision: &VisionParams, loc: &TrackerParams) -> Self {
         let map = DistanceMap::build(&field, 1.0, 100.0);
         let find = |role: ClassRole| vision.class_with_role(role);
         let goal_classes = [(GoalColour::Yellow, ClassRole::YellowGoal), (GoalColour::Blue, ClassRole::BlueGoal)]

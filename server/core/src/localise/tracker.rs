@@ -4,11 +4,12 @@
 
 use std::time::Instant;
 
+use super::TrackerParams;
 use super::{FilterConfig, FilterKind, Fix, FixMethod, FreeRay, Localiser, Obstacle, PoseFilter, Status, Update};
-use crate::config::{LocalisationConfig, VisionConfig};
 use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
 use crate::vision::VisionOutput;
+use crate::vision::VisionParams;
 
 /// What the robot's body reports between two frames.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -86,7 +87,7 @@ pub struct Tracker {
 
 impl Tracker {
     /// A tracker for `field` with the config's vision and localisation settings.
-    pub fn new(field: FieldModel, vision: &VisionConfig, loc: &LocalisationConfig) -> Self {
+    pub fn new(field: FieldModel, vision: &VisionParams, loc: &TrackerParams) -> Self {
         let filter = PoseFilter::new(FilterConfig {
             kind: loc.filter,
             odometry_noise: loc.odometry_noise,

@@ -1,7 +1,7 @@
 //! The per-frame vision pipeline: crop -> mirror/robot mask -> colour classes -> blobs ->
 //! robot-relative positions. No I/O and no shared state: [`Vision`] is compiled from a
-//! [`Config`](crate::config::Config) and [`Vision::process`] is a function of (frame, compiled
-//! config), so it runs the same in the server, tests, benches and replays.
+//! [`VisionParams`] (which `config.rs` makes from the validated TOML) and [`Vision::process`] is a function of (frame, compiled
+//! parameters), so it runs the same in the server, tests, benches and replays.
 //!
 //! Classes that share a resolution and a robot-mask setting form a group that is classified in
 //! one pass with one table.
@@ -20,7 +20,6 @@ pub use colour::ColourSpace;
 pub use dewarp::DewarpModel;
 pub use preprocess::RowSpans;
 
-use crate::config::{Config, VisionConfig};
 use crate::coords;
 use crate::frame::{CropRect, Mask, RgbImage, scaled_dims, source_index};
 
@@ -81,17 +80,115 @@ struct Group {
     spans: Option<([u32; 2], RowSpans, Option<RowSpans>)>,
 }
 
+/// What a class is to the stages after the vision: localisation reads the `line` class, the
+/// goals break the field's symmetry, line calibration fits to the `line` class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClassRole {
+    /// The ball.
+    Ball,
+    /// The yellow goal.
+    YellowGoal,
+    /// The blue goal.
+    BlueGoal,
+    /// The field's white lines.
+    Line,
+    /// Anything else (robots, a test class).
+    Other,
+}
+
+impl ClassRole {
+    /// The role's name in the config file.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClassRole::Ball => "ball",
+            ClassRole::YellowGoal => "yellow_goal",
+            ClassRole::BlueGoal => "blue_goal",
+            ClassRole::Line => "line",
+            ClassRole::Other => "other",
+        }
+    }
+
+    /// The role a class named `name` has when its role is not written out.
+    pub fn implied_by(name: &str) -> ClassRole {
+        match name {
+            "ball" => ClassRole::Ball,
+            "yellow_goal" => ClassRole::YellowGoal,
+            "blue_goal" => ClassRole::BlueGoal,
+            "line" => ClassRole::Line,
+            _ => ClassRole::Other,
+        }
+    }
+}
+
+/// What the vision needs of one class (made from the config by `config.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassParams {
+    /// Unique name, as detections report it.
+    pub name: String,
+    /// What the class is to the stages after the vision.
+    pub role: ClassRole,
+    /// Its colours.
+    pub def: ClassDef,
+    /// Whether to find blobs (objects) of this class.
+    pub blobs: bool,
+    /// Smallest component that counts as an object, crop pixels.
+    pub min_area_px: u32,
+    /// Smallest moment-ellipse axis ratio (0 = off).
+    pub min_roundness: f64,
+    /// Merge components whose boxes are within this many crop pixels (0 = off).
+    pub merge_within_px: f64,
+    /// Ranked candidates to report.
+    pub max_candidates: u32,
+    /// Classify on the crop downscaled by this factor.
+    pub downscale: f64,
+    /// Ignore the robot's own body for this class.
+    pub robot_mask: bool,
+    /// Height above the floor of the point a blob's centroid shows, cm.
+    pub height_cm: f64,
+}
+
+/// What the vision needs: the crop, the mirror and its model, the classes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisionParams {
+    /// Region of the camera frame processed.
+    pub crop: CropRect,
+    /// Mirror the cropped view left-right.
+    pub flip_horizontal: bool,
+    /// Mirror the cropped view top-bottom.
+    pub flip_vertical: bool,
+    /// Mirror centre in crop pixels.
+    pub mirror_centre_px: [f64; 2],
+    /// Mirror radius in pixels.
+    pub mirror_radius_px: f64,
+    /// Radius of the robot's own body around the mirror centre.
+    pub robot_mask_radius_px: f64,
+    /// Pixel radius to ground distance.
+    pub dewarp: DewarpModel,
+    /// Height of the mirror's viewpoint above the floor, cm, for raised objects.
+    pub camera_height_cm: Option<f64>,
+    /// Classes in id order.
+    pub classes: Vec<ClassParams>,
+}
+
+impl VisionParams {
+    /// Id of the class with this role (the first, if the config's validation was skipped).
+    pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
+        self.classes.iter().position(|c| c.role == role)
+    }
+}
+
 /// A config compiled for fast per-frame use.
 #[derive(Debug, Clone)]
 pub struct Vision {
-    cfg: VisionConfig,
+    cfg: VisionParams,
     groups: Vec<Group>,
 }
 
 impl Vision {
-    /// Compiles the vision part of a validated config.
-    pub fn new(config: &Config) -> Result<Self, ClassifyError> {
-        let cfg = config.vision.clone();
+    /// Compiles the vision's parameters (from a validated config).
+    pub fn new(params: &VisionParams) -> Result<Self, ClassifyError> {
+        let cfg = params.clone();
         let mut groups: Vec<Group> = Vec::new();
         for (id, c) in cfg.classes.iter().enumerate() {
             match groups.iter_mut().find(|g| g.scale == c.downscale) {
@@ -105,14 +202,14 @@ impl Vision {
             }
         }
         for g in &mut groups {
-            let defs: Vec<ClassDef> = g.class_ids.iter().map(|&i| cfg.classes[i].def()).collect();
+            let defs: Vec<ClassDef> = g.class_ids.iter().map(|&i| cfg.classes[i].def.clone()).collect();
             g.table = ClassTable::compile(&defs)?;
         }
         Ok(Self { cfg, groups })
     }
 
-    /// The compiled config.
-    pub fn config(&self) -> &VisionConfig {
+    /// The parameters it was compiled from.
+    pub fn params(&self) -> &VisionParams {
         &self.cfg
     }
 
@@ -244,7 +341,7 @@ fn radial_extent(mask: &Mask, b: &Blob, scale: f64, centre: [f64; 2]) -> [f64; 2
 /// Builds a group's spans: the pixels it classifies (inside the mirror; outside the robot if
 /// every class of the group masks it) and, if only some do, the robot disc to clear.
 /// Rebuilt when the crop size changes; a config change builds a new `Vision`.
-fn ensure_spans(g: &mut Group, cfg: &VisionConfig, view_size: [u32; 2]) {
+fn ensure_spans(g: &mut Group, cfg: &VisionParams, view_size: [u32; 2]) {
     if g.spans.as_ref().is_none_or(|(size, _, _)| *size != view_size) {
         let masked: Vec<bool> = g.class_ids.iter().map(|&i| cfg.classes[i].robot_mask).collect();
         let (outer, robot) = (cfg.mirror_radius_px, cfg.robot_mask_radius_px);

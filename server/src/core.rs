@@ -70,9 +70,34 @@ impl ConfigStore {
 
     /// Replaces the config (the caller has validated it); returns the new generation.
     pub fn set(&self, config: Config) -> u64 {
+        self.set_noting(config, || 0).0
+    }
+
+    /// As [`ConfigStore::edit`], also returning `newest()` (the newest published frame) read as
+    /// the change takes effect: any frame that started before it is at most that frame's
+    /// successor, so the change is in force from two frames after it at the latest.
+    pub fn edit_noting(
+        &self,
+        op: impl FnOnce(&mut ConfigEditor) -> Result<Option<Config>, EditError>,
+        newest: impl FnOnce() -> u64,
+    ) -> Result<(Option<u64>, u64), EditError> {
+        let mut editor = self.editor.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(match op(&mut editor)? {
+            Some(cfg) => {
+                let (generation, frame) = self.set_noting(cfg, newest);
+                (Some(generation), frame)
+            }
+            None => (None, newest()),
+        })
+    }
+
+    /// Replaces the config and reads `newest()` with the new generation in force, before any
+    /// frame can read the config again.
+    fn set_noting(&self, config: Config, newest: impl FnOnce() -> u64) -> (u64, u64) {
         let mut g = self.current.write().unwrap_or_else(|p| p.into_inner());
         *g = Arc::new(config);
-        self.generation.fetch_add(1, Ordering::AcqRel) + 1
+        let generation = self.generation.fetch_add(1, Ordering::AcqRel) + 1;
+        (generation, newest())
     }
 }
 

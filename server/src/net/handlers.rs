@@ -239,15 +239,16 @@ async fn edit_config(
     + Send
     + 'static,
 ) -> Body {
-    let arrived_after_frame = core.frames.borrow().as_ref().map_or(0, |f| f.frame_number);
     // Saves fsync and profiles read and write files: off the runtime, so no other client waits.
     let store = core.config.clone();
-    let Ok(result) = tokio::task::spawn_blocking(move || store.edit(op)).await else {
+    let published = core.frames.clone();
+    let newest = move || published.borrow().as_ref().map_or(0, |f| f.frame_number);
+    let Ok(result) = tokio::task::spawn_blocking(move || store.edit_noting(op, newest)).await else {
         return internal("the config edit did not finish (the server is shutting down)");
     };
     match result {
-        Ok(None) => ack(0, arrived_after_frame),
-        Ok(Some(generation)) => {
+        Ok((None, arrived_after_frame)) => ack(0, arrived_after_frame),
+        Ok((Some(generation), arrived_after_frame)) => {
             tracing::info!("config generation {generation} in force");
             let mut frames = core.frames.clone();
             let wait = frames.wait_for(|f| f.as_ref().is_some_and(|f| f.config_generation >= generation));

@@ -409,19 +409,19 @@ fn frame_loop(
             pacing.rest();
             continue;
         };
-        let mut input = match held.as_ref().filter(|_| is_paused) {
-            // The held picture again: the same instant, so the robot has not moved.
-            Some(h) => FrameInput {
-                frame_number: frame_number + 1,
-                repeat: true,
-                odometry: None,
-                imu_heading_deg: None,
-                ..h.clone()
-            },
-            None => match capture(source, frame_number + 1, &mut camera_errors, &pacing) {
-                Some(input) => input,
-                None => continue,
-            },
+        let mut input = match held.take() {
+            // The held picture again (moved, not copied): the same instant, so the robot has not
+            // moved. It is held again once stepped.
+            Some(h) if is_paused => {
+                FrameInput { frame_number: frame_number + 1, repeat: true, odometry: None, imu_heading_deg: None, ..h }
+            }
+            kept => {
+                held = kept;
+                match capture(source, frame_number + 1, &mut camera_errors, &pacing) {
+                    Some(input) => input,
+                    None => continue,
+                }
+            }
         };
         pending.take(inbox);
         pending.fold_into(&mut input);

@@ -124,3 +124,23 @@ fn a_renamed_line_class_with_its_role_still_localises() {
     let truth = scene.state(0).pose;
     assert!((pose.x_cm - truth.x_cm).hypot(pose.y_cm - truth.y_cm) < 2.0, "{pose:?} vs {truth:?}");
 }
+
+#[test]
+fn moving_the_line_role_to_another_class_rebuilds_the_localiser() {
+    let scene = Scene::load("centre-still").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let (image, _) = Renderer::new(&scene, 1).render(scene.state(0), &mut Scratch::default());
+    let input = FrameInput::new(image, 1, 0);
+    let mut p = Pipeline::with_field(Arc::new(cfg.clone()), 1, scene.field.clone()).expect("pipeline");
+    let points = |f: &ProcessedFrame| f.localisation.as_ref().map_or(0, |l| l.fix.points.len());
+    let on_lines = points(&p.step(&input));
+    assert!(on_lines >= 12, "{on_lines} line points");
+    // Same names, the roles swapped: the localiser now reads the blue goal's mask.
+    use omicam::config::ClassRole;
+    cfg.vision.classes[3].role = Some(ClassRole::Other);
+    cfg.vision.classes[2].role = Some(ClassRole::Line);
+    p.set_config(Arc::new(cfg), 2).expect("compiles");
+    let on_goal = points(&p.step(&FrameInput { frame_number: 2, ..input }));
+    assert!(on_goal < on_lines / 2, "line points now come from the blue goal's mask: {on_goal} vs {on_lines}");
+}

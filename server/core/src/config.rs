@@ -217,13 +217,6 @@ pub struct ClassConfig {
     pub sample_radius: f64,
 }
 
-impl VisionConfig {
-    /// Id of the class with this role (the first, if validation was skipped).
-    pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
-        self.classes.iter().position(|c| c.role() == role)
-    }
-}
-
 impl ClassConfig {
     /// The class's role: as written, else implied by its name.
     pub fn role(&self) -> ClassRole {
@@ -363,7 +356,7 @@ impl Config {
 
     /// Id of the class with this role (the first, if validation was skipped).
     pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
-        self.vision.class_with_role(role)
+        self.vision.classes.iter().position(|c| c.role() == role)
     }
 
     /// Id of the class with this name.

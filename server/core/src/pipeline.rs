@@ -15,7 +15,7 @@ use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
 use crate::frame::{CropRect, RgbImage};
 use crate::localise::{Motion, Step, Tracker, TrackerParams};
-use crate::vision::{ClassifyError, DewarpModel, StageTime, Vision, VisionOutput, VisionParams};
+use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, VisionOutput, VisionParams};
 
 /// Everything one step takes: the picture and what the robot reported since the last one.
 #[derive(Debug, Clone)]
@@ -75,24 +75,29 @@ pub enum PipelineError {
 }
 
 /// The parts of a config the tracker is built from: a change elsewhere (a threshold) keeps it.
+/// Classes count by role, since that is how the localiser finds them.
 #[derive(Debug, PartialEq)]
 struct TrackerInputs {
-    localisation: crate::config::LocalisationConfig,
+    enabled: bool,
+    field: String,
+    tracker: TrackerParams,
     crop: CropRect,
     mirror: [f64; 4],
     dewarp: DewarpModel,
-    class_names: Vec<String>,
+    roles: Vec<ClassRole>,
 }
 
 impl TrackerInputs {
-    fn of(cfg: &Config) -> Self {
-        let v = &cfg.vision;
+    fn of(cfg: &Config, vision: &VisionParams, tracker: TrackerParams) -> Self {
+        let v = vision;
         TrackerInputs {
-            localisation: cfg.localisation.clone(),
+            enabled: cfg.localisation.enabled,
+            field: cfg.field_source(),
+            tracker,
             crop: v.crop,
             mirror: [v.mirror_centre_px[0], v.mirror_centre_px[1], v.mirror_radius_px, v.robot_mask_radius_px],
             dewarp: v.dewarp.clone(),
-            class_names: v.classes.iter().map(|c| c.name.clone()).collect(),
+            roles: v.classes.iter().map(|c| c.role).collect(),
         }
     }
 }
@@ -128,21 +133,22 @@ impl Pipeline {
     }
 
     fn build(config: Arc<Config>, generation: u64, field: Option<FieldModel>) -> Result<Self, PipelineError> {
-        let vision = Vision::new(&VisionParams::from(&config.vision))?;
-        let tracker = build_tracker(&config, field.as_ref(), None);
-        let tracker_built_for = TrackerInputs::of(&config);
-        Ok(Self { config, generation, vision, tracker, tracker_built_for, last_localisation: None, field })
+        let params = VisionParams::from(&config.vision);
+        let vision = Vision::new(&params)?;
+        let inputs = TrackerInputs::of(&config, &params, TrackerParams::from(&config.localisation));
+        let tracker = build_tracker(&config, &params, &inputs.tracker, field.as_ref(), None);
+        Ok(Self { config, generation, vision, tracker, tracker_built_for: inputs, last_localisation: None, field })
     }
 
     /// Puts a config in force from the next step, rebuilding only the stages whose parameters
     /// changed (a threshold edit keeps the tracker and its pose). On an error the previous
     /// config stays in force.
     pub fn set_config(&mut self, config: Arc<Config>, generation: u64) -> Result<(), PipelineError> {
-        let vision = Vision::new(&VisionParams::from(&config.vision))?;
-        self.vision = vision;
-        let inputs = TrackerInputs::of(&config);
+        let params = VisionParams::from(&config.vision);
+        self.vision = Vision::new(&params)?;
+        let inputs = TrackerInputs::of(&config, &params, TrackerParams::from(&config.localisation));
         if inputs != self.tracker_built_for {
-            self.tracker = build_tracker(&config, self.field.as_ref(), self.tracker.as_ref());
+            self.tracker = build_tracker(&config, &params, &inputs.tracker, self.field.as_ref(), self.tracker.as_ref());
             self.tracker_built_for = inputs;
             self.last_localisation = None;
         }
@@ -205,7 +211,13 @@ impl Pipeline {
 }
 
 /// Builds the tracker for a config (on `field` if given), keeping the pose of the previous one.
-fn build_tracker(cfg: &Config, field: Option<&FieldModel>, old: Option<&Tracker>) -> Option<Tracker> {
+fn build_tracker(
+    cfg: &Config,
+    vision: &VisionParams,
+    tracker: &TrackerParams,
+    field: Option<&FieldModel>,
+    old: Option<&Tracker>,
+) -> Option<Tracker> {
     if !cfg.localisation.enabled {
         return None;
     }
@@ -215,7 +227,7 @@ fn build_tracker(cfg: &Config, field: Option<&FieldModel>, old: Option<&Tracker>
     };
     match field {
         Ok(field) => {
-            let mut t = Tracker::new(field, &VisionParams::from(&cfg.vision), &TrackerParams::from(&cfg.localisation));
+            let mut t = Tracker::new(field, vision, tracker);
             if let Some(old) = old {
                 t.carry_over(old);
             }

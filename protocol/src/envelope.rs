@@ -31,5 +31,10 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::Pixels(_)) => "Pixels",
         Some(Body::Odometry(_)) => "Odometry",
         Some(Body::SetPose(_)) => "SetPose",
+        Some(Body::StartRecording(_)) => "StartRecording",
+        Some(Body::StopRecording(_)) => "StopRecording",
+        Some(Body::RecordingReply(_)) => "RecordingReply",
+        Some(Body::ReplayControl(_)) => "ReplayControl",
+        Some(Body::ReplayReply(_)) => "ReplayReply",
     }
 }

@@ -3,8 +3,8 @@
 //! The `.proto` files under `proto/` are the single source of truth; [`pb`] holds the types
 //! prost generates from them. Every message on the wire is one [`pb::Envelope`] with a `oneof`
 //! body, framed as a varint length prefix plus its protobuf bytes ([`codec`]). Requests carry a
-//! `request_id` that their reply echoes. A recording is the same framed stream written to a
-//! file, read back with [`codec::EnvelopeReader`].
+//! `request_id` that their reply echoes. Recordings are MCAP files whose messages are protobuf,
+//! with [`DESCRIPTORS`] embedded as their schemas.
 //!
 //! Design decision: the codec refuses any message longer than a configured maximum *before*
 //! allocating for it, so a corrupt or hostile length prefix costs nothing.
@@ -21,6 +21,16 @@ pub use envelope::body_name;
 pub mod pb {
     include!(concat!(env!("OUT_DIR"), "/omicam.v1.rs"));
 }
+
+/// Generated Foxglove schema types (package `foxglove`), for the image topic of recordings.
+#[allow(clippy::all, missing_docs)]
+pub mod foxglove {
+    include!(concat!(env!("OUT_DIR"), "/foxglove.rs"));
+}
+
+/// The `FileDescriptorSet` of every `.proto` here (and their imports), without comments: the
+/// schema that recordings embed so any protobuf tool decodes their messages.
+pub const DESCRIPTORS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/descriptors.bin"));
 
 /// Protocol version spoken by this build; a server refuses a `Hello` with another one.
 pub const PROTOCOL_VERSION: u32 = 1;

@@ -10,11 +10,13 @@ use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use omicam_protocol::pb;
 use tokio::sync::watch;
 
 use crate::config::Config;
 use crate::config_edit::{ConfigEditor, EditError};
 use crate::coords::{OdometryDelta, Pose};
+use crate::record::{Recorder, kind};
 use crate::source::FrameSource;
 pub use omicam_core::pipeline::{FrameInput, Pipeline, ProcessedFrame};
 
@@ -111,6 +113,10 @@ pub struct PublishedFrame {
     pub fps: f32,
     /// CPU temperature in °C, where the host exposes one.
     pub cpu_temp_c: Option<f32>,
+    /// The recording in progress (or the last one, if an error stopped it).
+    pub recording: Option<pb::RecordingState>,
+    /// Where a replay source is.
+    pub replay: Option<pb::ReplayState>,
 }
 
 impl std::ops::Deref for PublishedFrame {
@@ -136,6 +142,14 @@ pub enum CoreCommand {
         /// Receives the held frame number.
         reply: tokio::sync::oneshot::Sender<u64>,
     },
+    /// Moves a replay source; answered once the frame it lands on is processed (even while
+    /// paused), with that frame's stream number and the replay's state.
+    Replay {
+        /// What to do.
+        op: pb::replay_control::Op,
+        /// Receives the outcome.
+        reply: tokio::sync::oneshot::Sender<Result<(u64, pb::ReplayState), String>>,
+    },
     /// Motion reported by the robot since its previous report.
     Odometry {
         /// Robot-relative motion.
@@ -158,6 +172,94 @@ pub struct CoreHandle {
     pub paused: Arc<AtomicBool>,
     /// The last few frames, so a client can sample the one it shows.
     pub recent: RecentFrames,
+    /// The recording in progress, fed by the frame loop.
+    pub recording: RecordingSlot,
+}
+
+/// Where the frame loop finds the recording in progress; started and stopped from outside it.
+#[derive(Clone, Default)]
+pub struct RecordingSlot {
+    inner: Arc<Mutex<SlotInner>>,
+}
+
+#[derive(Default)]
+struct SlotInner {
+    recorder: Option<Recorder>,
+    /// The state of the last recording, shown after it stopped (with its error, if any).
+    last: Option<pb::RecordingState>,
+    /// Where recordings started over the protocol go.
+    dir: Option<std::path::PathBuf>,
+}
+
+impl RecordingSlot {
+    fn lock(&self) -> std::sync::MutexGuard<'_, SlotInner> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Sets the directory recordings started over the protocol are written to.
+    pub fn set_dir(&self, dir: std::path::PathBuf) {
+        self.lock().dir = Some(dir);
+    }
+
+    /// The directory recordings started over the protocol are written to.
+    pub fn dir(&self) -> Option<std::path::PathBuf> {
+        self.lock().dir.clone()
+    }
+
+    /// Whether a recording is running.
+    pub fn is_recording(&self) -> bool {
+        self.lock().recorder.as_ref().is_some_and(Recorder::is_active)
+    }
+
+    /// Puts a started recorder in force from the next frame; refused while one is running.
+    pub fn start(&self, recorder: Recorder) -> Result<(), Box<Recorder>> {
+        let mut g = self.lock();
+        if g.recorder.as_ref().is_some_and(Recorder::is_active) {
+            return Err(Box::new(recorder));
+        }
+        g.last = Some(recorder.state());
+        g.recorder = Some(recorder);
+        Ok(())
+    }
+
+    /// Ends the recording in progress (writing its summary); its final state, if there was one.
+    pub fn stop(&self) -> Option<pb::RecordingState> {
+        let recorder = self.lock().recorder.take();
+        let state = recorder.map(Recorder::stop);
+        let mut g = self.lock();
+        if state.is_some() {
+            g.last.clone_from(&state);
+        }
+        state.or_else(|| g.last.clone())
+    }
+
+    /// The recording's state now.
+    pub fn state(&self) -> Option<pb::RecordingState> {
+        let g = self.lock();
+        g.recorder.as_ref().map(Recorder::state).or_else(|| g.last.clone())
+    }
+
+    /// Records an event (a config save) in the recording in progress.
+    pub fn event(&self, kind: &str, frame_number: u64, message: String) {
+        if let Some(r) = self.lock().recorder.as_mut() {
+            r.event(kind, frame_number, now_us(), message);
+        }
+    }
+
+    /// Records a step; returns the recording's state for the frame's stats.
+    fn record(&self, input: &FrameInput, frame: &PublishedFrame, config: &Arc<Config>) -> Option<pb::RecordingState> {
+        let mut g = self.lock();
+        let inner = &mut *g;
+        let Some(r) = inner.recorder.as_mut() else { return inner.last.clone() };
+        r.record(input, frame, config);
+        let state = r.state();
+        if !state.active {
+            // Stopped by an error: keep its state on show and let it go.
+            inner.last = Some(state.clone());
+            inner.recorder = None;
+        }
+        Some(state)
+    }
 }
 
 /// Frames kept for sampling: at 30 fps, 267 ms, more than a client's display latency.
@@ -197,7 +299,16 @@ pub struct Core {
 
 impl Core {
     /// Starts the loop on its own thread.
-    pub fn start(config: Arc<ConfigStore>, mut source: Box<dyn FrameSource>) -> std::io::Result<Self> {
+    pub fn start(config: Arc<ConfigStore>, source: Box<dyn FrameSource>) -> std::io::Result<Self> {
+        Self::start_recording(config, source, None)
+    }
+
+    /// Starts the loop recording from its first frame with `recorder`, if given.
+    pub fn start_recording(
+        config: Arc<ConfigStore>,
+        mut source: Box<dyn FrameSource>,
+        recorder: Option<Recorder>,
+    ) -> std::io::Result<Self> {
         let (tx, rx) = watch::channel(None);
         let (commands, inbox) = std::sync::mpsc::channel();
         let stop = Arc::new(AtomicBool::new(false));
@@ -205,12 +316,22 @@ impl Core {
         let store = config.clone();
         let (stop_flag, pause_flag) = (stop.clone(), paused.clone());
         let recent = RecentFrames::default();
-        let kept = recent.clone();
+        let recording = RecordingSlot::default();
+        if let Some(r) = recorder {
+            let _ = recording.start(r);
+        }
+        let out = Outputs { tx, recent: recent.clone(), recording: recording.clone() };
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
-            frame_loop(&store, source.as_mut(), &tx, &kept, &inbox, &stop_flag, &pause_flag);
+            frame_loop(&store, source.as_mut(), &out, &inbox, &stop_flag, &pause_flag);
+            // The file's summary is written as the loop ends, not when the last handle goes.
+            out.recording.stop();
         })?;
-        Ok(Self { handle: CoreHandle { frames: rx, config, commands, paused, recent }, stop, thread: Some(thread) })
+        Ok(Self {
+            handle: CoreHandle { frames: rx, config, commands, paused, recent, recording },
+            stop,
+            thread: Some(thread),
+        })
     }
 
     /// A handle for handlers.
@@ -236,7 +357,10 @@ struct Pending {
     place: Option<Pose>,
     replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     pause_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
+    replay: Vec<(pb::replay_control::Op, ReplayReply)>,
 }
+
+type ReplayReply = tokio::sync::oneshot::Sender<Result<(u64, pb::ReplayState), String>>;
 
 impl Pending {
     fn take(&mut self, inbox: &std::sync::mpsc::Receiver<CoreCommand>) {
@@ -250,6 +374,7 @@ impl Pending {
                     self.replies.push(reply);
                 }
                 CoreCommand::Paused { reply } => self.pause_replies.push(reply),
+                CoreCommand::Replay { op, reply } => self.replay.push((op, reply)),
                 CoreCommand::Odometry { delta, imu_heading_deg } => {
                     self.odometry = Some(self.odometry.map_or(delta, |d| d.then(&delta)));
                     if imu_heading_deg.is_some() {
@@ -318,8 +443,12 @@ impl Pacing {
         if span > 0.0 { (self.window.len() - 1) as f32 / span } else { 0.0 }
     }
 
-    /// Sleeps until the next frame is due.
-    fn wait(&mut self) {
+    /// Sleeps until the next frame is due, `period` after the last (the source's own pace when
+    /// it has one: a replay plays at the recorded pace).
+    fn wait(&mut self, period: Option<Duration>) {
+        if let Some(p) = period {
+            self.period = p.clamp(Duration::from_micros(100), Duration::from_secs(1));
+        }
         self.next_deadline += self.period;
         let now = Instant::now();
         if self.next_deadline > now {
@@ -356,6 +485,10 @@ fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pa
             *errors = 0;
             Some(input)
         }
+        Err(crate::source::SourceError::Ended) => {
+            std::thread::sleep(pacing.period.min(Duration::from_millis(20)));
+            None
+        }
         Err(e) => {
             *errors += 1;
             if *errors == 1 || errors.is_multiple_of(100) {
@@ -367,11 +500,17 @@ fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pa
     }
 }
 
+/// Where the loop's frames go.
+struct Outputs {
+    tx: watch::Sender<Option<Arc<PublishedFrame>>>,
+    recent: RecentFrames,
+    recording: RecordingSlot,
+}
+
 fn frame_loop(
     store: &ConfigStore,
     source: &mut dyn FrameSource,
-    tx: &watch::Sender<Option<Arc<PublishedFrame>>>,
-    recent: &RecentFrames,
+    out: &Outputs,
     inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
     paused: &AtomicBool,
@@ -383,26 +522,43 @@ fn frame_loop(
     let mut cpu_temp = crate::host::CpuTemperature::default();
     let mut camera_errors = 0u32;
     let mut pending = Pending::default();
+    let mut replay_replies: Vec<ReplayReply> = Vec::new();
     // The last camera frame, kept so a paused robot re-processes it when the config changes:
     // a team tunes thresholds on a frozen frame and sees the masks follow.
     let mut held: Option<FrameInput> = None;
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
-        if is_paused {
-            // A placement while paused is answered by re-processing the held frame too.
-            pending.take(inbox);
+        pending.take(inbox);
+        // A replay moved (seek, step) shows the frame it lands on, paused or not.
+        for (op, reply) in pending.replay.drain(..) {
+            match source.control(&op) {
+                // Speed and looping change what comes next, not the frame on show.
+                Ok(()) if matches!(op, pb::replay_control::Op::Speed(_) | pb::replay_control::Op::Looping(_)) => {
+                    let _ = reply.send(Ok((frame_number, source.replay_state().unwrap_or_default())));
+                }
+                Ok(()) => replay_replies.push(reply),
+                Err(e) => {
+                    let _ = reply.send(Err(e));
+                }
+            }
+        }
+        let moved = !replay_replies.is_empty();
+        if is_paused && !moved {
             // Every frame processed before the pause is published by now: the last is held.
             for reply in pending.pause_replies.drain(..) {
                 let _ = reply.send(if held.is_some() { frame_number } else { 0 });
             }
+            // A placement while paused is answered by re-processing the held frame too.
             let placing = !pending.replies.is_empty();
             if held.is_none() || (store.generation() == generation && !placing) {
                 pacing.rest();
                 continue;
             }
         }
-        // Resumed before the pause took effect: there is no held frame to name.
-        pending.pause_replies.clear();
+        if !is_paused {
+            // Resumed before the pause took effect: there is no held frame to name.
+            pending.pause_replies.clear();
+        }
         let started = Instant::now();
         follow_config(store, &mut pipeline, &mut generation);
         let Some(p) = pipeline.as_mut() else {
@@ -412,14 +568,28 @@ fn frame_loop(
         let mut input = match held.take() {
             // The held picture again (moved, not copied): the same instant, so the robot has not
             // moved. It is held again once stepped.
-            Some(h) if is_paused => {
+            Some(h) if is_paused && !moved => {
                 FrameInput { frame_number: frame_number + 1, repeat: true, odometry: None, imu_heading_deg: None, ..h }
             }
             kept => {
                 held = kept;
+                let was_failing = camera_errors > 0;
                 match capture(source, frame_number + 1, &mut camera_errors, &pacing) {
-                    Some(input) => input,
-                    None => continue,
+                    Some(input) => {
+                        if was_failing {
+                            out.recording.event(kind::CAMERA_BACK, frame_number + 1, source.describe());
+                        }
+                        input
+                    }
+                    None => {
+                        if camera_errors == 1 {
+                            out.recording.event(kind::CAMERA_LOST, frame_number, "the camera failed".into());
+                        }
+                        for reply in replay_replies.drain(..) {
+                            let _ = reply.send(Err("the recording could not be read there".into()));
+                        }
+                        continue;
+                    }
                 }
             }
         };
@@ -428,16 +598,27 @@ fn frame_loop(
         frame_number = input.frame_number;
         let mut frame = p.step(&input);
         frame.total_us = started.elapsed().as_micros() as u32;
-        held = Some(input);
         // Without a localiser the replies are dropped, which tells the requester it is off.
         for reply in pending.replies.drain(..) {
             if p.localising() {
                 let _ = reply.send(frame_number);
             }
         }
-        let frame = Arc::new(PublishedFrame { frame, fps: pacing.published(), cpu_temp_c: cpu_temp.get() });
-        recent.push(frame.clone());
-        tx.send_replace(Some(frame));
-        pacing.wait();
+        let mut published = PublishedFrame {
+            frame,
+            fps: pacing.published(),
+            cpu_temp_c: cpu_temp.get(),
+            recording: None,
+            replay: source.replay_state(),
+        };
+        published.recording = out.recording.record(&input, &published, p.config());
+        held = Some(input);
+        let frame = Arc::new(published);
+        out.recent.push(frame.clone());
+        out.tx.send_replace(Some(frame.clone()));
+        for reply in replay_replies.drain(..) {
+            let _ = reply.send(Ok((frame_number, frame.replay.unwrap_or_default())));
+        }
+        pacing.wait(source.period());
     }
 }

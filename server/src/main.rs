@@ -28,7 +28,8 @@ enum Command {
         config: Option<PathBuf>,
         /// Camera: `synthetic` (the `match-like` scene, looped), `synthetic:SCENE` (a built-in
         /// scene name or a scene TOML), `image:PATH` (one image, looped), `dir:PATH` (sorted
-        /// images, looped) or `mjpeg:PATH` (concatenated JPEGs, looped).
+        /// images, looped), `mjpeg:PATH` (concatenated JPEGs, looped) or `replay:FILE.mcap` (a
+        /// recording at its recorded pace; without --config it runs with the recorded config).
         #[arg(long, default_value = "synthetic")]
         source: String,
         /// Address to listen on; overrides `server.listen` in the config (default 0.0.0.0:42708).
@@ -41,6 +42,29 @@ enum Command {
         /// omicam.token next to --config, made on first start; without --config a new one per run).
         #[arg(long)]
         token: Option<String>,
+        #[command(flatten)]
+        record: cli::serve::RecordArgs,
+    },
+    /// Inspect recordings: `info FILE` (duration, frames, topics, events, config changes).
+    Recording {
+        #[command(subcommand)]
+        command: cli::recording::RecordingCommand,
+    },
+    /// Re-run a recording through the pipeline as fast as the machine allows (with its recorded
+    /// configs, or --config), and count the frames whose detections or pose came out different.
+    Replay {
+        /// The recording (.mcap).
+        input: PathBuf,
+        /// A config to re-run with instead of the recorded ones.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the re-run as a new recording (same pictures, new results).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the summary as JSON: frames, fps, frames_differing, differing_by_class,
+        /// pose_difference_cm {median, max}.
+        #[arg(long)]
+        json: bool,
     },
     /// Live tuning from a terminal: `get [KEY]`, `set KEY=VALUE...`, `save`, `reload`, `revert`,
     /// `pause`, `resume`, `profile list | save NAME | load NAME | diff A B` (`running` = the running config). Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
@@ -293,7 +317,15 @@ fn run(cli: Cli) -> Result<()> {
             let pose = cli::render::parse_pose(&pose)?;
             cli::calibrate_lines::run(config.as_deref(), &source, pose, json)
         }
-        Command::Serve { config, source, listen, fps, token } => cli::serve::run(config, &source, listen, fps, token),
+        Command::Serve { config, source, listen, fps, token, record } => {
+            cli::serve::run(config, &source, listen, fps, token, &record)
+        }
+        Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
+            cli::recording::info(&file, json)
+        }
+        Command::Replay { input, config, out, json } => {
+            cli::recording::replay(&input, config.as_deref(), out.as_deref(), json)
+        }
         Command::Config { addr, command, token, json } => {
             let action = cli::config::parse_action(&command)?;
             let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();

@@ -73,7 +73,7 @@ async fn every_change_without_the_token_is_refused_and_changes_nothing() {
         })
         .collect();
     let known = ["SetConfig", "SaveConfig", "ReloadConfig", "RevertConfig", "SetPaused", "SaveProfile", "LoadProfile"];
-    for expected in known.iter().chain(&["SetPose", "Odometry"]) {
+    for expected in known.iter().chain(&["SetPose", "Odometry", "StartRecording", "StopRecording", "ReplayControl"]) {
         assert!(names.contains(expected), "{expected} is walked: {names:?}");
     }
 
@@ -130,6 +130,8 @@ fn replies_frames_and_handshakes_are_not_requests() {
                 | Body::ProfileList(_)
                 | Body::ProfileDiff(_)
                 | Body::Pixels(_)
+                | Body::RecordingReply(_)
+                | Body::ReplayReply(_)
         );
         match Request::sort(Some(body)) {
             Err(message) => {

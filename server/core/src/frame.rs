@@ -1,5 +1,58 @@
 //! Owned RGB images and their crop views: the data every stage passes along.
 
+/// A camera frame as the camera delivered it, still compressed: kept so a recording stores the
+/// camera's own bytes and a replay decodes exactly what the robot decoded.
+#[derive(Clone, PartialEq, Eq)]
+pub struct EncodedImage {
+    /// How the bytes are compressed.
+    pub format: ImageFormat,
+    /// The compressed picture.
+    pub bytes: std::sync::Arc<[u8]>,
+}
+
+impl std::fmt::Debug for EncodedImage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "EncodedImage({}, {} bytes)", self.format.name(), self.bytes.len())
+    }
+}
+
+impl EncodedImage {
+    /// Wraps bytes whose format their magic number tells; `None` for anything else.
+    pub fn sniff(bytes: std::sync::Arc<[u8]>) -> Option<Self> {
+        Some(Self { format: ImageFormat::sniff(&bytes)?, bytes })
+    }
+}
+
+/// The compressions a camera frame arrives in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// JPEG (a still, or one frame of an MJPEG stream).
+    Jpeg,
+    /// PNG (lossless).
+    Png,
+}
+
+impl ImageFormat {
+    /// The name Foxglove's `CompressedImage.format` uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageFormat::Jpeg => "jpeg",
+            ImageFormat::Png => "png",
+        }
+    }
+
+    /// The format of `bytes` by its magic number.
+    pub fn sniff(bytes: &[u8]) -> Option<Self> {
+        if bytes.starts_with(&[0xFF, 0xD8]) {
+            Some(ImageFormat::Jpeg)
+        } else if bytes.starts_with(b"\x89PNG") {
+            Some(ImageFormat::Png)
+        } else {
+            None
+        }
+    }
+}
+
 /// An 8-bit RGB image, row-major, tightly packed (`width * 3` bytes per row).
 #[derive(Clone, PartialEq, Eq)]
 pub struct RgbImage {

@@ -13,7 +13,7 @@ use std::time::Instant;
 use crate::config::Config;
 use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
-use crate::frame::{CropRect, RgbImage};
+use crate::frame::{CropRect, EncodedImage, RgbImage};
 use crate::localise::{Motion, Step, Tracker, TrackerParams};
 use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, VisionOutput, VisionParams};
 
@@ -22,6 +22,9 @@ use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, Vi
 pub struct FrameInput {
     /// The camera frame, decoded.
     pub image: RgbImage,
+    /// The camera's own compressed bytes of `image`, when it delivered compressed ones: not
+    /// used by the step, carried for recordings (which keep them instead of re-encoding).
+    pub encoded: Option<EncodedImage>,
     /// Sequential number from 1.
     pub frame_number: u64,
     /// Capture wall clock, µs since the Unix epoch.
@@ -41,7 +44,16 @@ pub struct FrameInput {
 impl FrameInput {
     /// A fresh camera frame with nothing else reported.
     pub fn new(image: RgbImage, frame_number: u64, capture_us: u64) -> Self {
-        Self { image, frame_number, capture_us, odometry: None, imu_heading_deg: None, placed: None, repeat: false }
+        Self {
+            image,
+            encoded: None,
+            frame_number,
+            capture_us,
+            odometry: None,
+            imu_heading_deg: None,
+            placed: None,
+            repeat: false,
+        }
     }
 }
 

@@ -12,6 +12,7 @@ pub mod field;
 pub mod fit_dewarp;
 pub mod import_ini;
 pub mod localise;
+pub mod recording;
 pub mod render;
 pub mod serve;
 pub mod watch;

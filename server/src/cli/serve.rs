@@ -7,25 +7,73 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use omicam::config::Config;
 use omicam::core::{ConfigStore, Core};
+use omicam::record::{Rate, RecordOptions, Recorder};
 use omicam::source::{self, SourceSpec};
 use tokio_util::sync::CancellationToken;
 
-/// Serves `source` with the config at `config` (or the shipped one) on `listen`.
+/// Recording and replay flags of `omicam serve`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecordArgs {
+    /// Record every frame from the start to this MCAP file (it must not exist yet).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Pictures to keep: `every` frame, a rate in Hz such as `10`, or `off`.
+    #[arg(long, default_value = "every")]
+    pub record_images: Rate,
+    /// The localiser's evidence (line points, rays) to keep: `every`, Hz, or `off`.
+    #[arg(long, default_value = "every")]
+    pub record_evidence: Rate,
+    /// Where recordings started over the protocol go (default: `recordings/` beside --config,
+    /// else in the working directory).
+    #[arg(long)]
+    pub record_dir: Option<PathBuf>,
+    /// Replay speed, 0.25 to 8 (with a `replay:` source).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f32,
+    /// Replay in a loop (with a `replay:` source).
+    #[arg(long = "loop")]
+    pub looping: bool,
+}
+
+/// Serves `source` with the config at `config` (or the shipped one, or a replay's recorded
+/// one) on `listen`.
 pub fn run(
     config: Option<PathBuf>,
     source: &str,
     listen: Option<SocketAddr>,
     fps: Option<f64>,
     token: Option<String>,
+    record: &RecordArgs,
 ) -> Result<()> {
-    let (cfg, editor) = match &config {
-        Some(p) => {
+    let spec: SourceSpec = source.parse()?;
+    let (src, recorded): (Box<dyn source::FrameSource>, _) = match &spec {
+        SourceSpec::Replay(path) => {
+            use omicam_protocol::pb::replay_control::Op;
+            use source::FrameSource;
+            let mut replay = source::ReplaySource::open(path)?;
+            replay.control(&Op::Speed(record.speed)).map_err(anyhow::Error::msg).context("--speed")?;
+            replay.control(&Op::Looping(record.looping)).map_err(anyhow::Error::msg)?;
+            let recorded = match &config {
+                Some(_) => None,
+                None => {
+                    let first = replay.recording().configs.first();
+                    let first = first.with_context(|| format!("{} holds no /omicam/config message", path.display()))?;
+                    tracing::info!("running with the config recorded in {}", path.display());
+                    Some(omicam::record::config_from_record(first).map_err(anyhow::Error::msg)?)
+                }
+            };
+            (Box::new(replay), recorded)
+        }
+        _ => (source::open(&spec, fps)?, None),
+    };
+    let (cfg, editor) = match (&config, recorded) {
+        (Some(p), _) => {
             let cfg = Config::load(p)?;
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.clone()))?)
         }
-        None => {
-            let cfg = Config::default();
+        (None, recorded) => {
+            let cfg = recorded.unwrap_or_default();
             let editor = omicam::config_edit::ConfigEditor::detached(&cfg);
             (cfg, editor)
         }
@@ -51,7 +99,6 @@ pub fn run(
             }
         },
     };
-    let spec: SourceSpec = source.parse()?;
     let listen: SocketAddr = match listen {
         Some(a) => a,
         None => cfg
@@ -60,9 +107,20 @@ pub fn run(
             .parse()
             .with_context(|| format!("server.listen `{}` is not an address", cfg.server.listen))?,
     };
-    let src = source::open(&spec, fps)?;
-    let core =
-        Core::start(Arc::new(ConfigStore::with_editor(cfg, editor)), src).context("cannot start the frame loop")?;
+    let recorder = match &record.record {
+        Some(path) => {
+            let options = RecordOptions { images: record.record_images, evidence: record.record_evidence };
+            Some(Recorder::start(path, options)?)
+        }
+        None => None,
+    };
+    let record_dir = record.record_dir.clone().unwrap_or_else(|| match &config {
+        Some(p) => p.parent().unwrap_or(std::path::Path::new(".")).join("recordings"),
+        None => PathBuf::from("recordings"),
+    });
+    let core = Core::start_recording(Arc::new(ConfigStore::with_editor(cfg, editor)), src, recorder)
+        .context("cannot start the frame loop")?;
+    core.handle().recording.set_dir(record_dir);
     super::runtime()?.block_on(async move {
         let listener =
             tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;

@@ -13,6 +13,7 @@ use crate::config::FieldProblem;
 use crate::config_edit::EditError;
 use crate::coords::{OdometryDelta, Pose};
 use crate::core::{CoreCommand, CoreHandle, now_us};
+use crate::record::{Rate, RecordOptions, Recorder};
 
 /// A request from a client, sorted by whether it changes the robot.
 #[derive(Debug)]
@@ -61,6 +62,12 @@ pub enum Change {
     SetPose(pb::SetPose),
     /// Motion the robot measured.
     Odometry(pb::Odometry),
+    /// Starts a recording in the server's recording directory.
+    StartRecording(pb::StartRecording),
+    /// Stops the recording.
+    StopRecording,
+    /// Moves a replay (seek, step, speed): what every client sees.
+    ReplayControl(pb::ReplayControl),
 }
 
 impl Change {
@@ -76,6 +83,9 @@ impl Change {
             Change::LoadProfile(_) => "LoadProfile",
             Change::SetPose(_) => "SetPose",
             Change::Odometry(_) => "Odometry",
+            Change::StartRecording(_) => "StartRecording",
+            Change::StopRecording => "StopRecording",
+            Change::ReplayControl(_) => "ReplayControl",
         }
     }
 }
@@ -102,6 +112,9 @@ impl Request {
             Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
+            Body::StartRecording(r) => Request::Change(Change::StartRecording(r)),
+            Body::StopRecording(_) => Request::Change(Change::StopRecording),
+            Body::ReplayControl(r) => Request::Change(Change::ReplayControl(r)),
             b @ (Body::Hello(_)
             | Body::Welcome(_)
             | Body::Error(_)
@@ -111,7 +124,9 @@ impl Request {
             | Body::ConfigReply(_)
             | Body::ProfileList(_)
             | Body::ProfileDiff(_)
-            | Body::Pixels(_)) => return Err(not_a_request(&b)),
+            | Body::Pixels(_)
+            | Body::RecordingReply(_)
+            | Body::ReplayReply(_)) => return Err(not_a_request(&b)),
         })
     }
 }
@@ -173,7 +188,14 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
             let edits: Vec<(String, String)> = s.edits.into_iter().map(|e| (e.key, e.value_toml)).collect();
             edit_config(core, move |e| e.set(&edits).map(Some)).await
         }
-        Change::SaveConfig => edit_config(core, |e| e.save().map(|_| None)).await,
+        Change::SaveConfig => {
+            let reply = edit_config(core, |e| e.save().map(|_| None)).await;
+            if let Body::Ack(a) = &reply {
+                let path = core.config.read(|e| e.path().map(|p| p.display().to_string()).unwrap_or_default());
+                core.recording.event(crate::record::kind::CONFIG_SAVED, a.arrived_after_frame, path);
+            }
+            reply
+        }
         Change::ReloadConfig => edit_config(core, |e| e.reload().map(Some)).await,
         Change::RevertConfig => edit_config(core, |e| e.revert().map(Some)).await,
         Change::SaveProfile(p) => edit_config(core, move |e| crate::profiles::save_as(e, &p.name).map(|_| None)).await,
@@ -181,6 +203,82 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::SetPaused(p) => set_paused(core, p.paused).await,
         Change::SetPose(p) => set_pose(&core.commands, p).await,
         Change::Odometry(o) => odometry(&core.commands, &o),
+        Change::StartRecording(r) => start_recording(core, r).await,
+        Change::StopRecording => stop_recording(core).await,
+        Change::ReplayControl(r) => replay_control(core, r).await,
+    }
+}
+
+/// Starts a recording named by the server in its recording directory.
+async fn start_recording(core: &CoreHandle, r: pb::StartRecording) -> Body {
+    let rates = (Rate::from_protocol(r.images_hz), Rate::from_protocol(r.evidence_hz));
+    let (images, evidence) = match rates {
+        (Ok(i), Ok(e)) => (i, e),
+        (i, e) => {
+            let mut bad = Vec::new();
+            if let Err(reason) = i {
+                bad.push(problem("images_hz", reason));
+            }
+            if let Err(reason) = e {
+                bad.push(problem("evidence_hz", reason));
+            }
+            return invalid("StartRecording refused", bad);
+        }
+    };
+    let Some(dir) = core.recording.dir() else {
+        return error_body(
+            pb::ErrorCode::BadRequest,
+            "this server keeps no recordings: start it with --record-dir DIR".into(),
+        );
+    };
+    if core.recording.is_recording() {
+        return error_body(pb::ErrorCode::BadRequest, "a recording is already running: stop it first".into());
+    }
+    let robot = core.config.get().server.robot_name.clone();
+    let path = dir.join(crate::record::file_name(&robot, &r.label, now_us()));
+    let options = RecordOptions { images, evidence };
+    let slot = core.recording.clone();
+    let started = tokio::task::spawn_blocking(move || {
+        let recorder = Recorder::start(&path, options).map_err(|e| e.to_string())?;
+        slot.start(recorder).map_err(|_| "a recording is already running: stop it first".to_string())?;
+        Ok::<_, String>(slot.state())
+    })
+    .await;
+    match started {
+        Ok(Ok(state)) => Body::RecordingReply(pb::RecordingReply { state }),
+        Ok(Err(e)) => error_body(pb::ErrorCode::Internal, e),
+        Err(_) => internal("the recording did not start (the server is shutting down)"),
+    }
+}
+
+/// Stops the recording, once its summary is written.
+async fn stop_recording(core: &CoreHandle) -> Body {
+    let slot = core.recording.clone();
+    match tokio::task::spawn_blocking(move || slot.stop()).await {
+        Ok(state) => Body::RecordingReply(pb::RecordingReply { state }),
+        Err(_) => internal("the recording did not stop cleanly (the server is shutting down)"),
+    }
+}
+
+/// Moves the replay; answered once the frame it lands on is published.
+async fn replay_control(core: &CoreHandle, r: pb::ReplayControl) -> Body {
+    let Some(op) = r.op else {
+        return invalid(
+            "ReplayControl refused",
+            vec![problem("op", "expected seek_frame, seek_time_us, step, speed or looping".into())],
+        );
+    };
+    let (reply, done) = tokio::sync::oneshot::channel();
+    if core.commands.send(CoreCommand::Replay { op, reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), done).await {
+        Ok(Ok(Ok((effective_frame, state)))) => {
+            Body::ReplayReply(pb::ReplayReply { state: Some(state), effective_frame })
+        }
+        Ok(Ok(Err(reason))) => invalid("ReplayControl refused", vec![problem("op", reason)]),
+        Ok(Err(_)) => internal("the frame loop dropped the request"),
+        Err(_) => internal("no frame was processed within 5 s"),
     }
 }
 

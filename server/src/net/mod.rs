@@ -27,7 +27,7 @@ pub struct EmbeddedServer {
     token: String,
     shutdown: CancellationToken,
     thread: Option<std::thread::JoinHandle<()>>,
-    _core: Core,
+    core: Core,
 }
 
 impl EmbeddedServer {
@@ -65,12 +65,17 @@ impl EmbeddedServer {
                 }
             });
         })?;
-        Ok(Self { addr, token, shutdown, thread: Some(thread), _core: core })
+        Ok(Self { addr, token, shutdown, thread: Some(thread), core })
     }
 
     /// The bound address.
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// The running core (its config, frames and recording slot).
+    pub fn core(&self) -> crate::core::CoreHandle {
+        self.core.handle()
     }
 
     /// The token that lets a client change this server.

@@ -12,6 +12,7 @@ pub struct MjpegFileSource {
     data: Vec<u8>,
     frames: Vec<(usize, usize)>,
     next: usize,
+    last: Option<crate::frame::EncodedImage>,
     fps: f64,
 }
 
@@ -48,7 +49,7 @@ impl MjpegFileSource {
         if frames.is_empty() {
             return Err(SourceError::Empty(path.to_path_buf()));
         }
-        Ok(Self { path: path.to_path_buf(), data, frames, next: 0, fps })
+        Ok(Self { path: path.to_path_buf(), data, frames, next: 0, last: None, fps })
     }
 
     /// Number of complete JPEG frames found.
@@ -61,7 +62,13 @@ impl FrameSource for MjpegFileSource {
     fn next_frame(&mut self) -> Result<RgbImage, SourceError> {
         let (a, b) = self.frames[self.next];
         self.next = (self.next + 1) % self.frames.len();
-        decode_image_bytes(&self.data[a..b], &self.path)
+        let bytes = &self.data[a..b];
+        let image = decode_image_bytes(bytes, &self.path)?;
+        self.last = crate::frame::EncodedImage::sniff(bytes.into());
+        Ok(image)
+    }
+    fn encoded(&self) -> Option<crate::frame::EncodedImage> {
+        self.last.clone()
     }
     fn fps(&self) -> f64 {
         self.fps

@@ -1,6 +1,7 @@
 //! Frame sources: where camera frames come from (synthetic camera, still images, MJPEG files).
 
 mod mjpeg;
+mod replay;
 mod still;
 mod synthetic;
 
@@ -8,6 +9,7 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 pub use mjpeg::MjpegFileSource;
+pub use replay::{ReplaySource, SPEEDS, decode as decode_recorded};
 pub use still::{DirSource, ImageSource, decode_image_file};
 pub use synthetic::SyntheticCamera;
 
@@ -17,7 +19,9 @@ use crate::frame::RgbImage;
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     /// The `--source` text is not one of the known forms.
-    #[error("unknown source `{0}`: expected synthetic, synthetic:SCENE, image:PATH, dir:PATH or mjpeg:PATH")]
+    #[error(
+        "unknown source `{0}`: expected synthetic, synthetic:SCENE, image:PATH, dir:PATH, mjpeg:PATH or replay:FILE.mcap"
+    )]
     BadSpec(String),
     /// A file could not be read.
     #[error("cannot read {path}: {error}")]
@@ -41,6 +45,9 @@ pub enum SourceError {
     /// A directory or stream holds no frames.
     #[error("{0} holds no frames")]
     Empty(PathBuf),
+    /// A source that does not loop has played its last frame.
+    #[error("the source has played its last frame")]
+    Ended,
 }
 
 /// A parsed `--source` argument.
@@ -54,6 +61,8 @@ pub enum SourceSpec {
     Dir(PathBuf),
     /// Concatenated JPEGs (a USB camera's MJPEG stream), looped.
     Mjpeg(PathBuf),
+    /// A recording played back at its recorded pace.
+    Replay(PathBuf),
 }
 
 impl FromStr for SourceSpec {
@@ -67,6 +76,7 @@ impl FromStr for SourceSpec {
             ("image", p) if !p.is_empty() => Ok(SourceSpec::Image(p.into())),
             ("dir", p) if !p.is_empty() => Ok(SourceSpec::Dir(p.into())),
             ("mjpeg", p) if !p.is_empty() => Ok(SourceSpec::Mjpeg(p.into())),
+            ("replay", p) if !p.is_empty() => Ok(SourceSpec::Replay(p.into())),
             _ => Err(SourceError::BadSpec(s.to_string())),
         }
     }
@@ -80,6 +90,7 @@ impl std::fmt::Display for SourceSpec {
             SourceSpec::Image(p) => write!(f, "image:{}", p.display()),
             SourceSpec::Dir(p) => write!(f, "dir:{}", p.display()),
             SourceSpec::Mjpeg(p) => write!(f, "mjpeg:{}", p.display()),
+            SourceSpec::Replay(p) => write!(f, "replay:{}", p.display()),
         }
     }
 }
@@ -97,6 +108,24 @@ pub trait FrameSource: Send {
     fn motion(&self) -> Option<crate::localise::Motion> {
         None
     }
+    /// How long after the frame last returned the next is due, when the source keeps its own
+    /// pace (a replay plays at the recorded pace); `None` paces at [`FrameSource::fps`].
+    fn period(&self) -> Option<std::time::Duration> {
+        None
+    }
+    /// Where a replay is; `None` for a live source.
+    fn replay_state(&self) -> Option<omicam_protocol::pb::ReplayState> {
+        None
+    }
+    /// Moves a replay (seek, step, speed); a live source refuses.
+    fn control(&mut self, op: &omicam_protocol::pb::replay_control::Op) -> Result<(), String> {
+        let _ = op;
+        Err(format!("the source is {}, not a replay: only a `replay:FILE.mcap` source can seek", self.describe()))
+    }
+    /// The camera's own compressed bytes of the frame last returned, when it delivers them.
+    fn encoded(&self) -> Option<crate::frame::EncodedImage> {
+        None
+    }
     /// The next frame as a pipeline input numbered `frame_number`, stamped with the time it was
     /// asked for and carrying what the source reported with it.
     fn next_input(&mut self, frame_number: u64) -> Result<crate::core::FrameInput, SourceError> {
@@ -104,6 +133,7 @@ pub trait FrameSource: Send {
         let image = self.next_frame()?;
         let motion = self.motion().unwrap_or_default();
         Ok(crate::core::FrameInput {
+            encoded: self.encoded(),
             odometry: motion.odometry,
             imu_heading_deg: motion.imu_heading_deg,
             ..crate::core::FrameInput::new(image, frame_number, capture_us)
@@ -122,6 +152,7 @@ pub fn open(spec: &SourceSpec, fps: Option<f64>) -> Result<Box<dyn FrameSource>,
         SourceSpec::Image(p) => Box::new(ImageSource::open(p, file_fps)?),
         SourceSpec::Dir(p) => Box::new(DirSource::open(p, file_fps)?),
         SourceSpec::Mjpeg(p) => Box::new(MjpegFileSource::open(p, file_fps)?),
+        SourceSpec::Replay(p) => Box::new(ReplaySource::open(p)?),
     })
 }
 
@@ -136,6 +167,7 @@ mod tests {
         assert_eq!("image:a.jpg".parse::<SourceSpec>().unwrap(), SourceSpec::Image("a.jpg".into()));
         assert_eq!("dir:/x".parse::<SourceSpec>().unwrap(), SourceSpec::Dir("/x".into()));
         assert_eq!("mjpeg:c.mjpg".parse::<SourceSpec>().unwrap(), SourceSpec::Mjpeg("c.mjpg".into()));
+        assert_eq!("replay:g.mcap".parse::<SourceSpec>().unwrap(), SourceSpec::Replay("g.mcap".into()));
         let err = "webcam".parse::<SourceSpec>().unwrap_err().to_string();
         assert!(err.contains("webcam") && err.contains("image:PATH"), "{err}");
         assert!("image:".parse::<SourceSpec>().is_err());

@@ -3,13 +3,19 @@
 use std::path::{Path, PathBuf};
 
 use super::{FrameSource, SourceError};
-use crate::frame::RgbImage;
+use crate::frame::{EncodedImage, RgbImage};
 use crate::jpeg::default_codec;
 
 /// Decodes a JPEG (with the project's JPEG backend) or any PNG/other image the `image` crate reads.
 pub fn decode_image_file(path: &Path) -> Result<RgbImage, SourceError> {
+    Ok(read_image_file(path)?.0)
+}
+
+/// Reads and decodes an image file, keeping its bytes when they are JPEG or PNG.
+fn read_image_file(path: &Path) -> Result<(RgbImage, Option<EncodedImage>), SourceError> {
     let bytes = std::fs::read(path).map_err(|error| SourceError::Read { path: path.to_path_buf(), error })?;
-    decode_image_bytes(&bytes, path)
+    let image = decode_image_bytes(&bytes, path)?;
+    Ok((image, EncodedImage::sniff(bytes.into())))
 }
 
 pub(super) fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<RgbImage, SourceError> {
@@ -30,19 +36,24 @@ pub(super) fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<RgbImage, 
 pub struct ImageSource {
     path: PathBuf,
     image: RgbImage,
+    encoded: Option<EncodedImage>,
     fps: f64,
 }
 
 impl ImageSource {
     /// Reads and decodes the image once.
     pub fn open(path: &Path, fps: f64) -> Result<Self, SourceError> {
-        Ok(Self { path: path.to_path_buf(), image: decode_image_file(path)?, fps })
+        let (image, encoded) = read_image_file(path)?;
+        Ok(Self { path: path.to_path_buf(), image, encoded, fps })
     }
 }
 
 impl FrameSource for ImageSource {
     fn next_frame(&mut self) -> Result<RgbImage, SourceError> {
         Ok(self.image.clone())
+    }
+    fn encoded(&self) -> Option<EncodedImage> {
+        self.encoded.clone()
     }
     fn fps(&self) -> f64 {
         self.fps
@@ -58,6 +69,7 @@ pub struct DirSource {
     dir: PathBuf,
     files: Vec<PathBuf>,
     next: usize,
+    last: Option<EncodedImage>,
     fps: f64,
 }
 
@@ -78,7 +90,7 @@ impl DirSource {
         if files.is_empty() {
             return Err(SourceError::Empty(dir.to_path_buf()));
         }
-        Ok(Self { dir: dir.to_path_buf(), files, next: 0, fps })
+        Ok(Self { dir: dir.to_path_buf(), files, next: 0, last: None, fps })
     }
 }
 
@@ -88,8 +100,11 @@ impl FrameSource for DirSource {
         for _ in 0..self.files.len() {
             let path = &self.files[self.next];
             self.next = (self.next + 1) % self.files.len();
-            match decode_image_file(path) {
-                Ok(img) => return Ok(img),
+            match read_image_file(path) {
+                Ok((img, encoded)) => {
+                    self.last = encoded;
+                    return Ok(img);
+                }
                 Err(e) => {
                     tracing::warn!("skipping frame: {e}");
                     last_err = Some(e);
@@ -100,6 +115,9 @@ impl FrameSource for DirSource {
     }
     fn fps(&self) -> f64 {
         self.fps
+    }
+    fn encoded(&self) -> Option<EncodedImage> {
+        self.last.clone()
     }
     fn describe(&self) -> String {
         format!("{} images in {} at {} fps", self.files.len(), self.dir.display(), self.fps)

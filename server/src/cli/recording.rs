@@ -1,0 +1,153 @@
+//! `omicam recording info` and `omicam replay`: what a recording holds, and re-running it.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use omicam::config::Config;
+use omicam::record::{Recording, rerun};
+
+/// Subcommands of `omicam recording`.
+#[derive(Debug, clap::Subcommand)]
+pub enum RecordingCommand {
+    /// Duration, frames, topics with message counts and sizes, events, config changes, and
+    /// whether the file was closed properly (its summary intact).
+    Info {
+        /// The recording (.mcap).
+        file: std::path::PathBuf,
+        /// Print as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Prints what a recording holds.
+pub fn info(file: &Path, json: bool) -> Result<()> {
+    let started = std::time::Instant::now();
+    let rec = Recording::open(file)?;
+    let open_ms = started.elapsed().as_secs_f64() * 1e3;
+    let images = rec.frames.iter().filter(|f| f.image.is_some()).count();
+    let (first, last) = (rec.frames.first().map(|f| f.frame_number), rec.frames.last().map(|f| f.frame_number));
+    if json {
+        let topics: serde_json::Map<String, serde_json::Value> = rec
+            .topics
+            .iter()
+            .map(|(t, s)| (t.clone(), serde_json::json!({ "messages": s.messages, "bytes": s.bytes })))
+            .collect();
+        let v = serde_json::json!({
+            "file": file.display().to_string(),
+            "file_bytes": rec.file_bytes,
+            "duration_s": rec.duration_us() as f64 / 1e6,
+            "frames": rec.frames.len(),
+            "frames_with_images": images,
+            "first_frame": first,
+            "last_frame": last,
+            "topics": topics,
+            "events": rec.events.iter().map(|e| serde_json::json!({
+                "kind": e.kind, "frame": e.frame_number, "time_us": e.time_us, "message": e.message,
+            })).collect::<Vec<_>>(),
+            "config_changes": rec.configs.iter().map(|c| serde_json::json!({
+                "generation": c.generation, "effective_frame": c.effective_frame,
+            })).collect::<Vec<_>>(),
+            "summary_intact": rec.summary_intact,
+            "tail_cut": rec.tail.as_ref().map(|t| serde_json::json!({ "bytes_dropped": t.bytes_dropped, "reason": t.reason })),
+            "open_ms": open_ms,
+            "per_45_min": per_45_min(&rec),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("{}: {} bytes", file.display(), rec.file_bytes);
+    println!(
+        "  {:.1} s, {} frames ({} to {}), {} with pictures",
+        rec.duration_us() as f64 / 1e6,
+        rec.frames.len(),
+        first.unwrap_or(0),
+        last.unwrap_or(0),
+        images
+    );
+    if rec.summary_intact {
+        println!("  closed properly (summary intact); indexed in {open_ms:.0} ms");
+    } else if let Some(t) = &rec.tail {
+        println!(
+            "  NOT closed properly: {}; {} bytes after the last complete chunk dropped",
+            t.reason, t.bytes_dropped
+        );
+    }
+    let p = per_45_min(&rec);
+    println!(
+        "  45 minutes like this: {:.1} MB at the recorded rate, {:.1} MB at 60 fps",
+        p["bytes_at_recorded_rate"].as_f64().unwrap_or(0.0) / 1e6,
+        p["bytes_at_60_fps"].as_f64().unwrap_or(0.0) / 1e6
+    );
+    println!("  topics:");
+    for (t, s) in &rec.topics {
+        println!("    {t:<16} {:>8} messages {:>12} bytes", s.messages, s.bytes);
+    }
+    println!("  config changes: {}", rec.configs.len().saturating_sub(1));
+    for c in &rec.configs {
+        println!("    generation {} from frame {}", c.generation, c.effective_frame);
+    }
+    println!("  events: {}", rec.events.len());
+    for e in &rec.events {
+        println!("    frame {:>7} {:<18} {}", e.frame_number, e.kind, e.message);
+    }
+    Ok(())
+}
+
+/// Re-runs a recording and prints how it compares.
+pub fn replay(input: &Path, config: Option<&Path>, out: Option<&Path>, json: bool) -> Result<()> {
+    let rec = Recording::open(input)?;
+    if let Some(t) = &rec.tail {
+        eprintln!("{}: {} ({} bytes dropped); re-running what is there", input.display(), t.reason, t.bytes_dropped);
+    }
+    let config = config.map(Config::load).transpose()?;
+    let mut last_shown = std::time::Instant::now();
+    let show = !json && std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let cmp = rerun(&rec, config, out, |done, total| {
+        if show && (last_shown.elapsed().as_millis() > 100 || done == total) {
+            last_shown = std::time::Instant::now();
+            let width = 40;
+            let filled = (done * width).checked_div(total).unwrap_or(width) as usize;
+            eprint!("\r[{}{}] {done}/{total}", "#".repeat(filled), " ".repeat(width as usize - filled));
+            let _ = std::io::stderr().flush();
+        }
+    })
+    .with_context(|| format!("cannot re-run {}", input.display()))?;
+    if show {
+        eprintln!();
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&cmp)?);
+        return Ok(());
+    }
+    println!("{} frames re-run at {:.0} fps", cmp.frames, cmp.fps);
+    println!("{} frames differ from the recording", cmp.frames_differing);
+    for (class, n) in &cmp.differing_by_class {
+        println!("  {class}: {n} frames' detections differ");
+    }
+    println!(
+        "  pose: {} frames differ; moved median {:.2} cm, max {:.2} cm",
+        cmp.pose_differing, cmp.pose_difference_cm.median, cmp.pose_difference_cm.max
+    );
+    if cmp.skipped_without_image > 0 {
+        println!("  {} recorded frames had no picture and were not re-run", cmp.skipped_without_image);
+    }
+    if let Some(o) = &cmp.out {
+        println!("wrote {}", o.display());
+    }
+    Ok(())
+}
+
+/// The file's size extrapolated to a 45-minute game: at its own frame rate, and at 60 fps with
+/// the same bytes per frame.
+fn per_45_min(rec: &Recording) -> serde_json::Value {
+    let secs = rec.duration_us() as f64 / 1e6;
+    let frames = rec.frames.len().max(1) as f64;
+    let rate = if secs > 0.0 { rec.file_bytes as f64 / secs * 2700.0 } else { 0.0 };
+    serde_json::json!({
+        "bytes_at_recorded_rate": rate,
+        "bytes_at_60_fps": rec.file_bytes as f64 / frames * 60.0 * 2700.0,
+        "bytes_per_frame": rec.file_bytes as f64 / frames,
+    })
+}

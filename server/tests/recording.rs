@@ -1,0 +1,361 @@
+//! Recording and replay end to end: `omicam serve --record` killed with SIGKILL mid-write, the
+//! `mcap` Python package reading what is left, re-runs that reproduce the recording bit for bit,
+//! seek and step over the protocol, and a full disk that stops the recording but not the stream.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use omicam::config::Config;
+use omicam::core::{ConfigStore, Core, now_us};
+use omicam::record::{RecordOptions, Recorder, Recording, kind, rerun, topic};
+use omicam::source::{FrameSource, MjpegFileSource, ReplaySource, SyntheticCamera};
+use omicam_protocol::pb::{self, envelope::Body, replay_control::Op};
+
+const BIN: &str = env!("CARGO_BIN_EXE_omicam");
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("omicam-rec-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+/// `frames` rendered frames of the moving `match-like` scene as an MJPEG file (q85 JPEGs).
+fn mjpeg_file(dir: &Path, frames: u64) -> PathBuf {
+    use omicam::world::{Renderer, Scene, Scratch};
+    let scene = Scene::load("match-like").expect("scene");
+    let renderer = Renderer::new(&scene, 2);
+    let mut scratch = Scratch::default();
+    let mut data = Vec::new();
+    for i in 0..frames {
+        let (img, _) = renderer.render(scene.state(i), &mut scratch);
+        data.extend(omicam::jpeg::default_codec().encode(&img, 85).expect("encodes"));
+    }
+    let path = dir.join("camera.mjpg");
+    std::fs::write(&path, data).expect("written");
+    path
+}
+
+/// Runs `source` through the frame loop recording everything until `frames` frames are
+/// published, then stops (closing the file properly).
+fn record(source: Box<dyn FrameSource>, config: Config, path: &Path, frames: u64) {
+    let recorder = Recorder::start(path, RecordOptions::default()).expect("recording starts");
+    let core = Core::start_recording(Arc::new(ConfigStore::new(config)), source, Some(recorder)).expect("core");
+    let rx = core.handle().frames;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while rx.borrow().as_ref().is_none_or(|f| f.frame_number < frames) {
+        assert!(Instant::now() < deadline, "{frames} frames were not processed within 60 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(core);
+}
+
+struct Server(Child, String);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `omicam serve` on 127.0.0.1:0 through `bash -c PREFIX exec ...`, collecting its log.
+fn serve(prefix: &str, args: &[&str], log: Arc<std::sync::Mutex<String>>) -> Server {
+    let mut cmd = format!("{prefix} exec '{BIN}' serve --listen 127.0.0.1:0");
+    for a in args {
+        cmd.push_str(&format!(" '{a}'"));
+    }
+    let mut child = Command::new("bash")
+        .args(["-c", &cmd])
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("omicam starts");
+    let stderr = child.stderr.take().expect("stderr is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(addr) = line.split("listening on ").nth(1) {
+                let _ = tx.send(addr.trim().to_string());
+            }
+            let mut l = log.lock().unwrap_or_else(|p| p.into_inner());
+            l.push_str(&line);
+            l.push('\n');
+        }
+    });
+    let addr = rx.recv_timeout(Duration::from_secs(30)).expect("server logs its address");
+    Server(child, addr)
+}
+
+/// What the `mcap` Python package reads from a file (server/tests/py/read_mcap.py).
+fn python_reads(path: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/read_mcap.py");
+    let out = Command::new("python3").arg(&script).arg(path).output().expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "the mcap Python package could not read {}: {}\n(needs `pip install mcap mcap-protobuf-support`, which .ci/run does)",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
+}
+
+/// Records ~10 s with `omicam serve --record`, kills it with SIGKILL and checks that everything
+/// but the last second is there, for our reader and for the `mcap` Python package.
+fn killed_mid_write(tag: &str, source: &str, fps: &str, with_input: bool) {
+    let dir = temp_dir(tag);
+    let source = source.replace("DIR", &dir.display().to_string());
+    let file = dir.join("game.mcap");
+    let out = file.display().to_string();
+    let mut server = serve("", &["--source", &source, "--fps", fps, "--record", &out], Arc::default());
+    std::thread::sleep(Duration::from_secs(10));
+    let killed_at = now_us();
+    server.0.kill().expect("SIGKILL");
+    let _ = server.0.wait();
+
+    let rec = Recording::open(&file).expect("a recording cut by SIGKILL opens");
+    assert!(!rec.summary_intact && rec.tail.is_some(), "{tag}: the writer died, so there is no summary");
+    let last = rec.frames.last().expect("frames were recovered");
+    let lost_ms = (killed_at - last.capture_us) / 1000;
+    assert!(lost_ms <= 1_600, "{tag}: the last {lost_ms} ms before the kill are missing (at most 1 s + a frame)");
+    let numbers: Vec<u64> = rec.frames.iter().map(|f| f.frame_number).collect();
+    assert_eq!(numbers, (1..=numbers.len() as u64).collect::<Vec<_>>(), "{tag}: every frame up to the cut");
+    assert!(rec.frames.iter().all(|f| f.frame.is_some() && f.image.is_some()), "{tag}: each with result and picture");
+    assert!(rec.duration_us() > 7_000_000, "{tag}: {} µs recorded of 10 s", rec.duration_us());
+    assert_eq!(rec.events.first().map(|e| e.kind.as_str()), Some(kind::RECORDING_STARTED));
+    assert_eq!(rec.configs.len(), 1, "{tag}: the config at the start");
+
+    let py = python_reads(&file);
+    let channels: Vec<&str> = py["channels"].as_array().expect("channels").iter().filter_map(|c| c.as_str()).collect();
+    for t in [topic::IMAGE, topic::FRAME, topic::INPUT, topic::CONFIG, topic::EVENT] {
+        assert!(channels.contains(&t), "{tag}: Python sees channel {t}: {py}");
+    }
+    let count = |t: &str| py["topics"][t].as_u64().unwrap_or(0);
+    assert!(count(topic::FRAME) + 1 >= rec.frames.len() as u64, "{tag}: Python reads the frames we do: {py}");
+    assert_eq!(count(topic::INPUT) > 0, with_input, "{tag}: odometry is recorded only when the source has it");
+    assert_eq!(py["schemas"][topic::FRAME], "omicam.v1.Frame");
+    assert_eq!(py["schemas"][topic::IMAGE], "foxglove.CompressedImage");
+    assert_eq!(py["frame"]["frame_number"], 1, "{tag}: decoded with the embedded schema: {py}");
+    assert!(py["frame"]["has_localisation"].as_bool().unwrap_or(false), "{tag}: {py}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_scene_recording_keeps_all_but_the_last_second() {
+    // 10 fps: the synthetic camera's pictures are kept losslessly (PNG), the costliest case.
+    killed_mid_write("scene", "synthetic:match-like", "10", true);
+}
+
+#[test]
+fn a_killed_mjpeg_recording_keeps_all_but_the_last_second() {
+    let dir = temp_dir("mjpeg-src");
+    let file = mjpeg_file(&dir, 60);
+    killed_mid_write("mjpeg", &format!("mjpeg:{}", file.display()), "30", false);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_replay_reproduces_the_recording_and_a_new_ball_threshold_changes_only_ball() {
+    let dir = temp_dir("rerun");
+    let cam = mjpeg_file(&dir, 30);
+    let file = dir.join("game.mcap");
+    record(Box::new(MjpegFileSource::open(&cam, 200.0).expect("mjpeg")), Config::default(), &file, 40);
+    let rec = Recording::open(&file).expect("opens");
+    assert!(rec.summary_intact, "closed properly");
+    assert!(rec.frames.len() >= 40);
+    let same = rerun(&rec, None, None, |_, _| {}).expect("re-runs");
+    assert_eq!(same.frames, rec.frames.len() as u64);
+    assert_eq!(same.frames_differing, 0, "the recorded config reproduces every detection and pose: {same:?}");
+
+    let mut cfg = Config::default();
+    let ball = cfg.vision.classes.iter_mut().find(|c| c.name == "ball").expect("a ball class");
+    ball.boxes[0].min[2] = 75.0; // only bright orange: the shaded underside drops out
+    let changed = rerun(&rec, Some(cfg), Some(&dir.join("b.mcap")), |_, _| {}).expect("re-runs");
+    let classes: Vec<&str> = changed.differing_by_class.keys().map(String::as_str).collect();
+    assert_eq!(classes, ["ball"], "a ball threshold changes ball detections only: {changed:?}");
+    assert!(changed.differing_by_class["ball"] > 20, "{changed:?}");
+    assert_eq!(changed.pose_differing, 0, "the localiser does not look at the ball: {changed:?}");
+    let out = Recording::open(&dir.join("b.mcap")).expect("the re-run is a recording too");
+    assert_eq!(out.frames.len(), rec.frames.len());
+    assert!(out.frames.iter().all(|f| f.image.is_some()), "with the same pictures");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_replay_of_the_synthetic_camera_reproduces_it_from_lossless_pictures_and_odometry() {
+    let dir = temp_dir("rerun-synthetic");
+    let file = dir.join("game.mcap");
+    let cam = SyntheticCamera::open("match-like", Some(60.0)).expect("scene");
+    record(Box::new(cam), Config::default(), &file, 20);
+    let rec = Recording::open(&file).expect("opens");
+    assert!(rec.frames.iter().all(|f| f.input.as_ref().is_some_and(|i| i.odometry.is_some())), "odometry kept");
+    let same = rerun(&rec, None, None, |_, _| {}).expect("re-runs");
+    assert_eq!(same.frames_differing, 0, "{same:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime")
+}
+
+/// Reads frames until the one numbered `n` (or later) arrives.
+async fn frame_numbered(client: &mut omicam::client::Client, n: u64) -> pb::Frame {
+    loop {
+        let f =
+            tokio::time::timeout(Duration::from_secs(10), client.next_frame()).await.expect("a frame").expect("frame");
+        if f.frame_number >= n {
+            return f;
+        }
+    }
+}
+
+async fn replay_op(client: &mut omicam::client::Client, op: Op) -> Result<pb::ReplayReply, pb::Error> {
+    match client.request(Body::ReplayControl(pb::ReplayControl { op: Some(op) })).await.expect("a reply") {
+        Body::ReplayReply(r) => Ok(r),
+        Body::Error(e) => Err(e),
+        other => panic!("unexpected reply {other:?}"),
+    }
+}
+
+#[test]
+fn seek_and_step_over_the_protocol_land_on_the_asked_frame() {
+    let dir = temp_dir("seek");
+    let cam = mjpeg_file(&dir, 40);
+    let file = dir.join("game.mcap");
+    record(Box::new(MjpegFileSource::open(&cam, 200.0).expect("mjpeg")), Config::default(), &file, 40);
+    let replay = ReplaySource::open(&file).expect("replay opens");
+    let time_of_30 = replay.recording().frames.iter().find(|f| f.frame_number == 30).expect("frame 30").capture_us;
+    let server = omicam::net::EmbeddedServer::start(
+        Config::default(),
+        Box::new(replay),
+        std::net::SocketAddr::from(([127, 0, 0, 1], 0)),
+    )
+    .expect("server");
+    runtime().block_on(async {
+        let addr = server.addr().to_string();
+        let mut watcher =
+            omicam::client::Client::connect(&addr, "watcher", None, Duration::from_secs(5)).await.expect("connects");
+        let refused = replay_op(&mut watcher, Op::SeekFrame(5)).await.expect_err("needs the token");
+        assert_eq!(refused.code, pb::ErrorCode::Unauthorised as i32);
+
+        let mut c =
+            omicam::client::Client::connect_with_token(&addr, "e2e", server.token(), None, Duration::from_secs(5))
+                .await
+                .expect("connects");
+        let paused = c.request(Body::SetPaused(pb::SetPaused { paused: true })).await.expect("reply");
+        assert!(matches!(paused, Body::Ack(_)), "{paused:?}");
+        for (op, want) in
+            [(Op::SeekFrame(20), 20), (Op::Step(-1), 19), (Op::Step(3), 22), (Op::SeekTimeUs(time_of_30), 30)]
+        {
+            let r = replay_op(&mut c, op).await.unwrap_or_else(|e| panic!("{op:?} refused: {e:?}"));
+            let state = r.state.expect("state");
+            assert_eq!(state.recorded_frame, want, "{op:?}");
+            let shown = frame_numbered(&mut c, r.effective_frame).await;
+            assert_eq!(shown.frame_number, r.effective_frame, "{op:?}: the frame named is streamed");
+            let replay = shown.stats.and_then(|s| s.replay).expect("replay state in the stats");
+            assert_eq!(replay.recorded_frame, want, "{op:?}: the stream shows the asked frame");
+        }
+        let bad = replay_op(&mut c, Op::SeekFrame(10_000)).await.expect_err("outside the recording");
+        assert!(bad.fields.iter().any(|f| f.field == "op" && f.reason.contains("1 to")), "{bad:?}");
+        let slow = replay_op(&mut c, Op::Speed(0.5)).await.expect("speed");
+        assert_eq!(slow.state.expect("state").speed, 0.5);
+        let bad = replay_op(&mut c, Op::Speed(100.0)).await.expect_err("too fast");
+        assert!(bad.fields[0].reason.contains("0.25 to 8"), "{bad:?}");
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn recordings_started_over_the_protocol_stay_in_the_recording_directory() {
+    let dir = temp_dir("protocol");
+    let cam = mjpeg_file(&dir, 5);
+    let source = MjpegFileSource::open(&cam, 30.0).expect("mjpeg");
+    let server = omicam::net::EmbeddedServer::start(
+        Config::default(),
+        Box::new(source),
+        std::net::SocketAddr::from(([127, 0, 0, 1], 0)),
+    )
+    .expect("server");
+    let recordings = dir.join("recordings");
+    server.core().recording.set_dir(recordings.clone());
+    runtime().block_on(async {
+        let addr = server.addr().to_string();
+        let mut watcher =
+            omicam::client::Client::connect(&addr, "watcher", None, Duration::from_secs(5)).await.expect("connects");
+        let start = || Body::StartRecording(pb::StartRecording { label: "../../etc/x".into(), ..Default::default() });
+        let refused = watcher.request(start()).await.expect("reply");
+        assert!(matches!(refused, Body::Error(ref e) if e.code == pb::ErrorCode::Unauthorised as i32), "{refused:?}");
+
+        let mut c =
+            omicam::client::Client::connect_with_token(&addr, "e2e", server.token(), None, Duration::from_secs(5))
+                .await
+                .expect("connects");
+        let Body::RecordingReply(started) = c.request(start()).await.expect("reply") else { panic!("not started") };
+        let path = PathBuf::from(started.state.expect("state").path);
+        assert_eq!(path.parent(), Some(recordings.as_path()), "named by the server, inside its directory");
+        assert!(path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with("-etcx.mcap")), "{path:?}");
+        let again = c.request(start()).await.expect("reply");
+        assert!(matches!(again, Body::Error(ref e) if e.message.contains("already running")), "{again:?}");
+        let mut active = false;
+        for _ in 0..30 {
+            let f = c.next_frame().await.expect("frame");
+            active |= f.stats.and_then(|s| s.recording).is_some_and(|r| r.active && r.frames > 0);
+        }
+        assert!(active, "each frame's stats show the recording");
+        let Body::RecordingReply(stopped) = c.request(Body::StopRecording(pb::StopRecording {})).await.expect("reply")
+        else {
+            panic!("not stopped")
+        };
+        let state = stopped.state.expect("state");
+        assert!(!state.active && state.frames > 0 && state.error.is_empty(), "{state:?}");
+        let rec = Recording::open(&path).expect("opens");
+        assert!(rec.summary_intact && !rec.frames.is_empty());
+        let kinds: Vec<&str> = rec.events.iter().map(|e| e.kind.as_str()).collect();
+        assert_eq!(kinds.first(), Some(&kind::RECORDING_STARTED));
+        assert_eq!(kinds.last(), Some(&kind::RECORDING_STOPPED));
+    });
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_full_disk_stops_the_recording_and_the_stream_goes_on() {
+    let dir = temp_dir("full");
+    let cam = mjpeg_file(&dir, 20);
+    let file = dir.join("game.mcap");
+    let log = Arc::new(std::sync::Mutex::new(String::new()));
+    // A 2 MiB file size limit: writes past it fail with EFBIG, as on a full disk (SIGXFSZ,
+    // which would kill the process instead, is ignored as a robot's service would).
+    let (src, out) = (format!("mjpeg:{}", cam.display()), file.display().to_string());
+    let server =
+        serve("trap '' XFSZ; ulimit -f 2048;", &["--source", &src, "--fps", "30", "--record", &out], log.clone());
+    runtime().block_on(async {
+        let mut c =
+            omicam::client::Client::connect(&server.1, "e2e", None, Duration::from_secs(5)).await.expect("connects");
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let failed = loop {
+            assert!(Instant::now() < deadline, "the recording never hit the limit");
+            let f = c.next_frame().await.expect("frames keep coming");
+            if let Some(r) = f.stats.and_then(|s| s.recording).filter(|r| !r.error.is_empty()) {
+                break r;
+            }
+        };
+        assert!(!failed.active, "{failed:?}");
+        assert!(failed.error.contains("game.mcap"), "the error names the file: {}", failed.error);
+        let before = c.next_frame().await.expect("frame").frame_number;
+        for _ in 0..20 {
+            c.next_frame().await.expect("the stream goes on");
+        }
+        let after = c.next_frame().await.expect("frame").frame_number;
+        assert!(after > before + 20, "frames keep being processed");
+    });
+    let log = log.lock().unwrap_or_else(|p| p.into_inner()).clone();
+    assert!(log.contains("recording stopped"), "the log says why: {log}");
+    drop(server);
+    let rec = Recording::open(&file).expect("what was written before the limit opens");
+    assert!(!rec.frames.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

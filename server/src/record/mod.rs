@@ -340,16 +340,27 @@ fn input_record(input: &FrameInput, has_image: bool) -> pb::FrameInputRecord {
     pb::FrameInputRecord {
         frame_number: input.frame_number,
         capture_timestamp_us: input.capture_us,
-        odometry: input.odometry.map(|o| pb::MotionRecord {
-            forward_cm: o.forward_cm,
-            left_cm: o.left_cm,
-            turn_deg: o.heading_deg,
-        }),
+        odometry: input.odometry.map(|o| motion_record(&o)),
         imu_heading_deg: input.imu_heading_deg,
         placed: input.placed.map(|p| pb::PoseRecord { x_cm: p.x_cm, y_cm: p.y_cm, heading_deg: p.heading_deg }),
         repeat: input.repeat,
         has_image,
     }
+}
+
+/// Odometry as a recording keeps it.
+pub fn motion_record(o: &crate::coords::OdometryDelta) -> pb::MotionRecord {
+    pb::MotionRecord { forward_cm: o.forward_cm, left_cm: o.left_cm, turn_deg: o.heading_deg }
+}
+
+/// Recorded odometry as the pipeline takes it.
+pub fn motion_of(m: &pb::MotionRecord) -> crate::coords::OdometryDelta {
+    crate::coords::OdometryDelta { forward_cm: m.forward_cm, left_cm: m.left_cm, heading_deg: m.turn_deg }
+}
+
+/// A recorded placement as the pipeline takes it.
+pub fn pose_of(p: &pb::PoseRecord) -> crate::coords::Pose {
+    crate::coords::Pose { x_cm: p.x_cm, y_cm: p.y_cm, heading_deg: p.heading_deg }
 }
 
 /// Whether an input record says more than its frame number and time.

@@ -14,7 +14,7 @@ use omicam_protocol::pb;
 
 use super::{EventDetector, McapSink, RecordError, Recording, config_record};
 use crate::config::Config;
-use crate::coords::{OdometryDelta, Pose};
+use crate::coords::OdometryDelta;
 use crate::core::{FrameInput, Pipeline, PublishedFrame};
 use crate::frame::RgbImage;
 
@@ -64,10 +64,6 @@ pub struct Spread {
     pub median: f64,
     /// Largest.
     pub max: f64,
-}
-
-fn motion(m: &pb::MotionRecord) -> OdometryDelta {
-    OdometryDelta { forward_cm: m.forward_cm, left_cm: m.left_cm, heading_deg: m.turn_deg }
 }
 
 /// Re-runs `recording` with `config` (or, when `None`, the recorded configs at the frames where
@@ -120,7 +116,7 @@ pub fn rerun(
             pipeline.set_config(Arc::new(cfg), generation).map_err(|e| format(e.to_string()))?;
             next_config += 1;
         }
-        let m = rec.odometry.as_ref().map(motion);
+        let m = rec.odometry.as_ref().map(super::motion_of);
         let merged = match (pending_motion.take(), m) {
             (Some(a), Some(b)) => Some(a.then(&b)),
             (a, b) => a.or(b),
@@ -147,7 +143,7 @@ pub fn rerun(
             encoded: encoded.clone(),
             odometry: merged,
             imu_heading_deg: rec.imu_heading_deg,
-            placed: rec.placed.as_ref().map(|p| Pose { x_cm: p.x_cm, y_cm: p.y_cm, heading_deg: p.heading_deg }),
+            placed: rec.placed.as_ref().map(super::pose_of),
             repeat: rec.repeat,
             ..FrameInput::new(image, rf.frame_number, rf.capture_us)
         };
@@ -183,11 +179,7 @@ pub fn rerun(
             }
             let mut rec = *rec;
             rec.has_image = encoded.is_some();
-            rec.odometry = merged.map(|o| pb::MotionRecord {
-                forward_cm: o.forward_cm,
-                left_cm: o.left_cm,
-                turn_deg: o.heading_deg,
-            });
+            rec.odometry = merged.as_ref().map(super::motion_record);
             if super::carries_more(&rec) {
                 s.input(&rec)?;
             }

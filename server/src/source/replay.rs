@@ -12,10 +12,10 @@ use std::time::Duration;
 use omicam_protocol::pb::{self, replay_control::Op};
 
 use super::{FrameSource, SourceError};
-use crate::coords::{OdometryDelta, Pose};
+use crate::coords::Pose;
 use crate::core::FrameInput;
 use crate::frame::{EncodedImage, ImageFormat, RgbImage};
-use crate::record::{RecordedFrame, Recording};
+use crate::record::{RecordedFrame, Recording, motion_of, pose_of};
 
 /// Playback speeds a client may ask for.
 pub const SPEEDS: std::ops::RangeInclusive<f64> = 0.25..=8.0;
@@ -35,14 +35,6 @@ pub struct ReplaySource {
     looping: bool,
     last_image: Option<EncodedImage>,
     ended_logged: bool,
-}
-
-fn pose_of(r: &pb::PoseRecord) -> Pose {
-    Pose { x_cm: r.x_cm, y_cm: r.y_cm, heading_deg: r.heading_deg }
-}
-
-fn motion_of(m: &pb::MotionRecord) -> OdometryDelta {
-    OdometryDelta { forward_cm: m.forward_cm, left_cm: m.left_cm, heading_deg: m.turn_deg }
 }
 
 /// Decodes a recorded picture.

@@ -36,5 +36,10 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::RecordingReply(_)) => "RecordingReply",
         Some(Body::ReplayControl(_)) => "ReplayControl",
         Some(Body::ReplayReply(_)) => "ReplayReply",
+        Some(Body::GetCostmap(_)) => "GetCostmap",
+        Some(Body::Costmap(_)) => "Costmap",
+        Some(Body::GetField(_)) => "GetField",
+        Some(Body::FieldReply(_)) => "FieldReply",
+        Some(Body::Relocalise(_)) => "Relocalise",
     }
 }

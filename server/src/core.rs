@@ -117,6 +117,8 @@ pub struct PublishedFrame {
     pub recording: Option<pb::RecordingState>,
     /// Where a replay source is.
     pub replay: Option<pb::ReplayState>,
+    /// What this frame was localised against (for cost maps and the field), when localising.
+    pub model: Option<crate::localise::CostModel>,
 }
 
 impl std::ops::Deref for PublishedFrame {
@@ -133,6 +135,11 @@ pub enum CoreCommand {
     SetPose {
         /// Where the robot stands.
         pose: Pose,
+        /// Receives the effective frame number.
+        reply: tokio::sync::oneshot::Sender<u64>,
+    },
+    /// Drop the pose and search for it on the next frame; the reply is that frame's number.
+    Relocalise {
         /// Receives the effective frame number.
         reply: tokio::sync::oneshot::Sender<u64>,
     },
@@ -174,6 +181,9 @@ pub struct CoreHandle {
     pub recent: RecentFrames,
     /// The recording in progress, fed by the frame loop.
     pub recording: RecordingSlot,
+    /// One cost map at a time for all clients: each takes up to tens of milliseconds of a core
+    /// the frame loop needs.
+    pub costmaps: Arc<tokio::sync::Semaphore>,
 }
 
 /// Where the frame loop finds the recording in progress; started and stopped from outside it.
@@ -328,7 +338,15 @@ impl Core {
             out.recording.stop();
         })?;
         Ok(Self {
-            handle: CoreHandle { frames: rx, config, commands, paused, recent, recording },
+            handle: CoreHandle {
+                frames: rx,
+                config,
+                commands,
+                paused,
+                recent,
+                recording,
+                costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
+            },
             stop,
             thread: Some(thread),
         })
@@ -355,6 +373,7 @@ struct Pending {
     odometry: Option<OdometryDelta>,
     imu_heading_deg: Option<f64>,
     place: Option<Pose>,
+    relocalise: bool,
     replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     pause_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     replay: Vec<(pb::replay_control::Op, ReplayReply)>,
@@ -371,6 +390,12 @@ impl Pending {
                     self.place = Some(pose);
                     self.odometry = None;
                     self.imu_heading_deg = None;
+                    self.replies.push(reply);
+                }
+                CoreCommand::Relocalise { reply } => {
+                    // A placement asked for earlier is what is being thrown away.
+                    self.place = None;
+                    self.relocalise = true;
                     self.replies.push(reply);
                 }
                 CoreCommand::Paused { reply } => self.pause_replies.push(reply),
@@ -392,7 +417,8 @@ impl Pending {
         if let Some(pose) = self.place.take() {
             input.placed = Some(pose);
         }
-        if input.repeat && input.placed.is_none() {
+        input.relocalise |= std::mem::take(&mut self.relocalise);
+        if input.repeat && input.placed.is_none() && !input.relocalise {
             return;
         }
         input.odometry = match (input.odometry, self.odometry.take()) {
@@ -610,6 +636,7 @@ fn frame_loop(
             cpu_temp_c: cpu_temp.get(),
             recording: None,
             replay: source.replay_state(),
+            model: p.cost_model(),
         };
         published.recording = out.recording.record(&input, &published, p.config());
         held = Some(input);

@@ -100,6 +100,8 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
         solve_us: step.fix.time_us as u32,
         step_us: step.time_us as u32,
         fix: sol.map(|s| pose_pb(s.pose)),
+        path: sol.map_or_else(Vec::new, |s| s.path.iter().map(|p| pose_pb(*p)).collect()),
+        cov_xy_cm2: if step.cov_xy_cm2.is_finite() { step.cov_xy_cm2 as f32 } else { 0.0 },
         update: step.update.map_or("", Update::name).to_string(),
         estimate: step.estimate.map(pose_pb),
         bound_cm: step.bound_cm as f32,

@@ -82,6 +82,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Ask a running server for the localiser's cost over a window around its pose (the field
+    /// view's heatmap): where the minimum is, or with --json the grid (`costs`, rows from the
+    /// lowest y), `min_x_cm`, `min_y_cm` and the server's `time_ms`.
+    Costmap {
+        /// Server address, HOST or HOST:PORT (default port 42708).
+        addr: String,
+        /// Half the window's side, cm.
+        #[arg(long, default_value_t = omicam::net::DEFAULT_WINDOW_CM)]
+        window: f32,
+        /// Cell spacing, cm (at most 201 x 201 cells).
+        #[arg(long, default_value_t = omicam::net::DEFAULT_STEP_CM)]
+        step: f32,
+        /// Heading to evaluate at, degrees (default: the robot's).
+        #[arg(long, allow_negative_numbers = true)]
+        heading: Option<f32>,
+        /// Print the grid as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Connect to a server, receive and decode frames, print per-frame lines or a JSON summary.
     Watch {
         /// Server address, HOST or HOST:PORT (default port 42708).
@@ -330,6 +349,10 @@ fn run(cli: Cli) -> Result<()> {
             let action = cli::config::parse_action(&command)?;
             let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
             cli::runtime()?.block_on(cli::config::run(&addr, action, &token, json))
+        }
+        Command::Costmap { addr, window, step, heading, json } => {
+            let req = cli::costmap::Request { window_cm: window, step_cm: step, heading_deg: heading };
+            cli::runtime()?.block_on(cli::costmap::run(&addr, req, json))
         }
         Command::Watch { addr, frames, json, quality, scale, max_fps, timeout } => {
             cli::watch::run(&addr, frames, json, quality, scale, max_fps, timeout)

@@ -132,6 +132,8 @@ fn replies_frames_and_handshakes_are_not_requests() {
                 | Body::Pixels(_)
                 | Body::RecordingReply(_)
                 | Body::ReplayReply(_)
+                | Body::Costmap(_)
+                | Body::FieldReply(_)
         );
         match Request::sort(Some(body)) {
             Err(message) => {

@@ -83,3 +83,81 @@ async fn odometry_is_accepted_and_a_bad_value_is_refused_by_name() {
     let f = client.next_frame().await.unwrap();
     assert!(f.localisation.and_then(|l| l.pose).is_some());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_cost_map_field_and_evidence_the_field_view_draws_from() {
+    let _serial = serial().await;
+    let server = start_scene("centre-still", 15.0);
+    // Watch only: reading the cost and the field needs no token.
+    let mut watcher = omicron_e2e::connect(server.addr()).await;
+    let mut f = watcher.next_frame().await.unwrap();
+    // A tracked frame: refined from the prediction (the first is found by search).
+    while f.localisation.as_ref().is_none_or(|l| l.pose.is_none() || l.estimate.is_none()) {
+        f = watcher.next_frame().await.unwrap();
+    }
+    let l = f.localisation.clone().expect("localisation");
+    // The optimiser's path starts at the estimate and ends at the fix; the ellipse's terms are set.
+    let (first, last, fix) = (l.path.first().copied(), l.path.last().copied(), l.fix.expect("fix"));
+    assert!(!l.path.is_empty() && l.path.len() <= 31, "{} iterates", l.path.len());
+    let e = l.estimate.expect("estimate");
+    assert!(first.is_some_and(|p| p == e), "path starts at the estimate: {first:?} vs {e:?}");
+    let last = last.expect("last");
+    assert!((last.x_cm - fix.x_cm).hypot(last.y_cm - fix.y_cm) < 0.01, "path ends at the fix");
+    assert!(l.sigma_x_cm > 0.0 && l.cov_xy_cm2.is_finite() && l.cov_xy_cm2.abs() <= l.sigma_x_cm * l.sigma_y_cm);
+
+    let get = pb::GetCostmap { frame_number: f.frame_number, ..Default::default() };
+    let map = match watcher.request(Body::GetCostmap(get)).await.unwrap() {
+        Body::Costmap(m) => m,
+        other => panic!("expected a Costmap, got {other:?}"),
+    };
+    assert_eq!((map.frame_number, map.side, map.costs.len()), (f.frame_number, 101, 101 * 101));
+    let pose = l.pose.expect("pose");
+    assert!((map.centre_x_cm - pose.x_cm).abs() < 1e-3 && (map.heading_deg - pose.heading_deg).abs() < 1e-3);
+    // The robot stands on the centre spot: the cost's minimum is within 1 cm of it and the pose.
+    assert!(map.min_x_cm.hypot(map.min_y_cm) <= 1.0, "minimum at ({}, {})", map.min_x_cm, map.min_y_cm);
+    assert!((map.min_x_cm - pose.x_cm).hypot(map.min_y_cm - pose.y_cm) <= 1.0);
+    let lowest = map.costs.iter().copied().fold(f32::INFINITY, f32::min);
+    assert_eq!(lowest, map.min_cost);
+
+    let bad = pb::GetCostmap { window_cm: 200.0, step_cm: 0.1, ..Default::default() };
+    match watcher.request(Body::GetCostmap(bad)).await.unwrap() {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field == "step_cm"), "{e:?}"),
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    let unheld = pb::GetCostmap { frame_number: f.frame_number + 1_000_000, ..Default::default() };
+    match watcher.request(Body::GetCostmap(unheld)).await.unwrap() {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field == "frame_number"), "{e:?}"),
+        other => panic!("expected a refusal, got {}", omicam_protocol::body_name(Some(&other))),
+    }
+
+    // The field the scene's localiser runs on, as a field file the app parses.
+    let field = match watcher.request(Body::GetField(pb::GetField {})).await.unwrap() {
+        Body::FieldReply(r) => omicam::field::FieldModel::from_toml(&r.toml, "FieldReply").expect("a field file"),
+        other => panic!("expected a FieldReply, got {other:?}"),
+    };
+    assert!(field.goals.len() == 2 && !field.lines.is_empty(), "{}", field.name);
+
+    // Relocalise needs the token; with it, the next frame searches the whole field.
+    match watcher.request(Body::Relocalise(pb::Relocalise {})).await.unwrap() {
+        Body::Error(e) => assert_eq!(e.code, pb::ErrorCode::Unauthorised as i32, "{e:?}"),
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    let mut owner = connect_with_token(server.addr(), server.token()).await;
+    let effective = match owner.request(Body::Relocalise(pb::Relocalise {})).await.unwrap() {
+        Body::Ack(a) => a.effective_frame,
+        other => panic!("expected Ack, got {other:?}"),
+    };
+    loop {
+        let f = owner.next_frame().await.unwrap();
+        if f.frame_number < effective {
+            continue;
+        }
+        assert_eq!(f.frame_number, effective);
+        let l = f.localisation.expect("localisation");
+        assert_eq!(l.method, "search", "the relocalised frame ran the global search");
+        assert!(l.estimate.is_none(), "with no estimate");
+        let p = l.pose.expect("and found the robot again");
+        assert!(p.x_cm.hypot(p.y_cm) < 2.0, "{p:?}");
+        break;
+    }
+}

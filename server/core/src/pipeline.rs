@@ -35,6 +35,9 @@ pub struct FrameInput {
     pub imu_heading_deg: Option<f64>,
     /// Where a user placed the robot before this frame, if they did.
     pub placed: Option<Pose>,
+    /// A user asked for the pose to be dropped and found again by the global search (applied
+    /// before `placed`).
+    pub relocalise: bool,
     /// The same picture as the previous step (a paused robot re-processing its held frame after
     /// an edit): it teaches the localiser nothing new, so the last localisation is kept unless
     /// the robot was placed or its localiser rebuilt.
@@ -52,6 +55,7 @@ impl FrameInput {
             odometry: None,
             imu_heading_deg: None,
             placed: None,
+            relocalise: false,
             repeat: false,
         }
     }
@@ -184,6 +188,11 @@ impl Pipeline {
         self.tracker.is_some()
     }
 
+    /// What the localiser matches against, when localising.
+    pub fn cost_model(&self) -> Option<crate::localise::CostModel> {
+        self.tracker.as_ref().map(|t| t.localiser().cost_model())
+    }
+
     /// The tracker, when localising.
     pub fn tracker(&self) -> Option<&Tracker> {
         self.tracker.as_ref()
@@ -193,11 +202,14 @@ impl Pipeline {
     pub fn step(&mut self, input: &FrameInput) -> ProcessedFrame {
         let started = Instant::now();
         let mut vision = self.vision.process(&input.image);
-        let keep = input.repeat && input.placed.is_none() && self.last_localisation.is_some();
+        let keep = input.repeat && input.placed.is_none() && !input.relocalise && self.last_localisation.is_some();
         let localisation = if keep {
             self.last_localisation.clone()
         } else {
             self.tracker.as_mut().map(|t| {
+                if input.relocalise {
+                    t.relocalise();
+                }
                 if let Some(pose) = input.placed {
                     t.set_pose(pose);
                 }

@@ -7,6 +7,7 @@ use omicam::config::Config;
 pub mod bench;
 pub mod calibrate_lines;
 pub mod config;
+pub mod costmap;
 pub mod detect;
 pub mod field;
 pub mod fit_dewarp;

@@ -37,6 +37,10 @@ pub enum Read {
     DiffProfiles(pb::DiffProfiles),
     /// A clock exchange.
     Ping(pb::Ping),
+    /// The localiser's cost around a held frame's pose.
+    GetCostmap(pb::GetCostmap),
+    /// The field the localiser runs on.
+    GetField,
     /// This client's own stream settings (masks, quality, rate): the robot is unchanged.
     SetStreamSettings(pb::SetStreamSettings),
 }
@@ -60,6 +64,8 @@ pub enum Change {
     LoadProfile(pb::LoadProfile),
     /// Places the robot.
     SetPose(pb::SetPose),
+    /// Drops the pose so the next frame searches the whole field.
+    Relocalise,
     /// Motion the robot measured.
     Odometry(pb::Odometry),
     /// Starts a recording in the server's recording directory.
@@ -82,6 +88,7 @@ impl Change {
             Change::SaveProfile(_) => "SaveProfile",
             Change::LoadProfile(_) => "LoadProfile",
             Change::SetPose(_) => "SetPose",
+            Change::Relocalise => "Relocalise",
             Change::Odometry(_) => "Odometry",
             Change::StartRecording(_) => "StartRecording",
             Change::StopRecording => "StopRecording",
@@ -102,6 +109,8 @@ impl Request {
             Body::ListProfiles(_) => Request::Read(Read::ListProfiles),
             Body::DiffProfiles(d) => Request::Read(Read::DiffProfiles(d)),
             Body::Ping(p) => Request::Read(Read::Ping(p)),
+            Body::GetCostmap(g) => Request::Read(Read::GetCostmap(g)),
+            Body::GetField(_) => Request::Read(Read::GetField),
             Body::SetStreamSettings(s) => Request::Read(Read::SetStreamSettings(s)),
             Body::SetConfig(s) => Request::Change(Change::SetConfig(s)),
             Body::SaveConfig(_) => Request::Change(Change::SaveConfig),
@@ -111,6 +120,7 @@ impl Request {
             Body::SaveProfile(p) => Request::Change(Change::SaveProfile(p)),
             Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
+            Body::Relocalise(_) => Request::Change(Change::Relocalise),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
             Body::StartRecording(r) => Request::Change(Change::StartRecording(r)),
             Body::StopRecording(_) => Request::Change(Change::StopRecording),
@@ -126,7 +136,9 @@ impl Request {
             | Body::ProfileDiff(_)
             | Body::Pixels(_)
             | Body::RecordingReply(_)
-            | Body::ReplayReply(_)) => return Err(not_a_request(&b)),
+            | Body::ReplayReply(_)
+            | Body::Costmap(_)
+            | Body::FieldReply(_)) => return Err(not_a_request(&b)),
         })
     }
 }
@@ -167,6 +179,8 @@ pub async fn read(request: Read, cx: &Context<'_>) -> Body {
             Err(e) => edit_error(e),
         },
         Read::Ping(p) => Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() }),
+        Read::GetCostmap(g) => super::costmap::costmap(core, g).await,
+        Read::GetField => super::costmap::field(core),
         Read::SetStreamSettings(s) => {
             let current = cx.params.borrow().clone();
             match current.merged(&s.settings.unwrap_or_default(), cx.class_count) {
@@ -202,6 +216,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::LoadProfile(p) => edit_config(core, move |e| crate::profiles::load(e, &p.name).map(Some)).await,
         Change::SetPaused(p) => set_paused(core, p.paused).await,
         Change::SetPose(p) => set_pose(&core.commands, p).await,
+        Change::Relocalise => relocalise(&core.commands).await,
         Change::Odometry(o) => odometry(&core.commands, &o),
         Change::StartRecording(r) => start_recording(core, r).await,
         Change::StopRecording => stop_recording(core).await,
@@ -377,7 +392,7 @@ pub(super) fn invalid(message: &str, problems: Vec<FieldProblem>) -> Body {
     })
 }
 
-fn problem(field: &str, reason: String) -> FieldProblem {
+pub(super) fn problem(field: &str, reason: String) -> FieldProblem {
     FieldProblem { field: field.to_string(), reason }
 }
 
@@ -429,6 +444,18 @@ async fn set_pose(commands: &std::sync::mpsc::Sender<CoreCommand>, req: pb::SetP
     }
 }
 
+async fn relocalise(commands: &std::sync::mpsc::Sender<CoreCommand>) -> Body {
+    let (reply, applied) = tokio::sync::oneshot::channel();
+    if commands.send(CoreCommand::Relocalise { reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), applied).await {
+        Ok(Ok(frame)) => ack(frame, 0),
+        Ok(Err(_)) => internal("the localiser is off (localisation.enabled = false): nothing to relocalise"),
+        Err(_) => internal("no frame was processed within 5 s (is the camera delivering?)"),
+    }
+}
+
 /// Pauses or resumes; a pause is answered once the frame loop holds its frame, naming it, so a
 /// client can wait until that frame is the one on its screen.
 async fn set_paused(core: &CoreHandle, paused: bool) -> Body {
@@ -447,7 +474,7 @@ async fn set_paused(core: &CoreHandle, paused: bool) -> Body {
     }
 }
 
-fn internal(message: &str) -> Body {
+pub(super) fn internal(message: &str) -> Body {
     error_body(pb::ErrorCode::Internal, message.into())
 }
 

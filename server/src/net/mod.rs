@@ -2,6 +2,7 @@
 //! server for the app's demo mode and tests.
 
 mod connection;
+mod costmap;
 mod encode;
 pub mod handlers;
 mod pacer;
@@ -9,6 +10,7 @@ mod pixels;
 mod server;
 
 pub use connection::ConnectionError;
+pub use costmap::{DEFAULT_STEP_CM, DEFAULT_WINDOW_CM};
 pub use encode::{EncodeCache, StreamParams, encode_frame};
 pub use server::run;
 

@@ -264,6 +264,7 @@ impl Recorder {
         {
             l.line_points_cm.clear();
             l.rays.clear();
+            l.path.clear();
         }
         for e in self.events.frame(&msg) {
             self.send(Item::Event(e));
@@ -345,6 +346,7 @@ fn input_record(input: &FrameInput, has_image: bool) -> pb::FrameInputRecord {
         placed: input.placed.map(|p| pb::PoseRecord { x_cm: p.x_cm, y_cm: p.y_cm, heading_deg: p.heading_deg }),
         repeat: input.repeat,
         has_image,
+        relocalise: input.relocalise,
     }
 }
 

@@ -145,12 +145,14 @@ pub fn rerun(
             imu_heading_deg: rec.imu_heading_deg,
             placed: rec.placed.as_ref().map(super::pose_of),
             repeat: rec.repeat,
+            relocalise: rec.relocalise,
             ..FrameInput::new(image, rf.frame_number, rf.capture_us)
         };
         let t0 = Instant::now();
         let mut frame = pipeline.step(&input);
         frame.total_us = t0.elapsed().as_micros() as u32;
-        let published = PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None };
+        let published =
+            PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None, model: None };
         let msg = crate::frame_message::frame_message(&published);
         cmp.frames += 1;
         if let Some(old) = &rf.frame {

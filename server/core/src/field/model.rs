@@ -43,7 +43,7 @@ pub enum FieldError {
 }
 
 /// One painted line, described by its centre line; the field's `line_width_cm` gives its width.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LineShape {
     /// A straight segment.
@@ -243,7 +243,7 @@ impl GoalColour {
 }
 
 /// A goal: an open box behind the goal line, coloured inside.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Goal {
     /// Which goal this is.
@@ -282,7 +282,7 @@ impl Goal {
 }
 
 /// The walls around the board.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Walls {
     /// Height above the floor.
@@ -292,7 +292,7 @@ pub struct Walls {
 }
 
 /// Surface colours of the field.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldColours {
     /// The carpet.
@@ -304,7 +304,7 @@ pub struct FieldColours {
 }
 
 /// A whole field: geometry from TOML under `assets/fields/`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldModel {
     /// Short name (the preset name).
@@ -332,6 +332,12 @@ impl FieldModel {
             .map_err(|e| FieldError::Parse { source_name: source_name.to_string(), message: e.to_string() })?;
         field.validate(source_name)?;
         Ok(field)
+    }
+
+    /// The field as TOML that [`FieldModel::from_toml`] reads back (what a server sends a client).
+    pub fn to_toml(&self) -> String {
+        // Every field is a plain number, string, array or table: serialising cannot fail.
+        toml::to_string(self).unwrap_or_default()
     }
 
     /// Reads a field TOML file.

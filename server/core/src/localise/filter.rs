@@ -130,6 +130,11 @@ impl PoseFilter {
         [c[0][0].max(0.0).sqrt(), c[1][1].max(0.0).sqrt(), c[2][2].max(0.0).sqrt().to_degrees()]
     }
 
+    /// Covariance of x and y, cm²: with the two sigmas it gives the uncertainty ellipse.
+    pub fn cov_xy(&self) -> f64 {
+        self.cov[0][1]
+    }
+
     /// Forgets everything (no pose).
     pub fn clear(&mut self) {
         self.mean = None;

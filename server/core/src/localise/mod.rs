@@ -4,6 +4,7 @@
 //! Each stage is a pure function: [`observe`] turns a line mask into robot-relative points,
 //! [`solve`] refines a pose from an estimate, [`search`] finds one from nothing.
 
+mod costmap;
 mod filter;
 mod observe;
 mod obstacles;
@@ -12,13 +13,16 @@ mod search;
 mod solver;
 mod tracker;
 
+pub use costmap::{CostGrid, CostMapError, CostModel, MAX_CELLS};
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
 pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
 pub use search::{GoalSighting, SearchConfig, search};
-pub use solver::{Loss, Solution, SolverConfig, solve};
+pub use solver::{Loss, Solution, SolverConfig, cost, solve};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};
+
+use std::sync::Arc;
 
 use crate::coords::Pose;
 use crate::field::{DistanceMap, FieldModel, GoalColour};
@@ -76,8 +80,8 @@ pub struct Fix {
 
 /// Localises frames on one field with one vision config.
 pub struct Localiser {
-    field: FieldModel,
-    map: DistanceMap,
+    field: Arc<FieldModel>,
+    map: Arc<DistanceMap>,
     observe: ObserveConfig,
     rays: RayTable,
     obstacle_rays: RayTable,
@@ -174,8 +178,8 @@ impl Localiser {
         };
         let ball_class = find(ClassRole::Ball);
         Localiser {
-            field,
-            map,
+            field: Arc::new(field),
+            map: Arc::new(map),
             observe,
             rays,
             obstacle_rays,
@@ -201,6 +205,11 @@ impl Localiser {
     /// The field.
     pub fn field(&self) -> &FieldModel {
         &self.field
+    }
+
+    /// The field, distance map and loss, shared (for cost maps of published frames).
+    pub fn cost_model(&self) -> CostModel {
+        CostModel { field: self.field.clone(), map: self.map.clone(), loss: self.solver.loss }
     }
 
     /// Free floor per obstacle ray against the empty field at `pose`, and the obstacles found.

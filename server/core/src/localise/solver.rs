@@ -21,7 +21,8 @@ pub enum Loss {
 }
 
 impl Loss {
-    fn value(self, d: f64) -> f64 {
+    /// The loss of one point at distance `d` from a line.
+    pub fn value(self, d: f64) -> f64 {
         match self {
             Loss::Cauchy { c } => 0.5 * c * c * (1.0 + d * d / (c * c)).ln(),
             Loss::Lauer { c } => 1.0 - c * c / (c * c + d * d),
@@ -85,9 +86,15 @@ pub struct Solution {
     pub inliers: usize,
     /// Points used.
     pub points: usize,
+    /// The estimate and every accepted iterate, in order (at most `max_iterations + 1`): the
+    /// optimiser's path, drawn on the field view.
+    #[serde(skip)]
+    pub path: Vec<Pose>,
 }
 
-fn cost(map: &DistanceMap, loss: Loss, points: &[LinePoint], pose: &Pose) -> f64 {
+/// The robust cost of `points` placed at `pose` (summed over the points; the solution reports
+/// it per point).
+pub fn cost(map: &DistanceMap, loss: Loss, points: &[LinePoint], pose: &Pose) -> f64 {
     points.iter().map(|p| loss.value(map.sample(pose.field_from_robot(p.xy_cm)).distance_cm)).sum()
 }
 
@@ -100,6 +107,7 @@ pub fn solve(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &Solv
     let mut lambda = 1e-3;
     let mut iterations = 0;
     let mut normal = [[0.0f64; 3]; 3];
+    let mut path = vec![estimate];
     if n >= dims {
         while iterations < cfg.max_iterations {
             iterations += 1;
@@ -143,6 +151,7 @@ pub fn solve(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &Solv
                     let moved = (trial.x_cm - pose.x_cm).hypot(trial.y_cm - pose.y_cm)
                         + (trial.heading_deg - pose.heading_deg).to_radians().abs() * 100.0;
                     pose = trial;
+                    path.push(pose);
                     current = c_new;
                     lambda = (lambda * 0.3).max(1e-9);
                     accepted = true;
@@ -179,6 +188,7 @@ pub fn solve(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &Solv
         cost: if n > 0 { current / n as f64 } else { f64::INFINITY },
         inliers,
         points: n,
+        path,
     }
 }
 

@@ -50,6 +50,8 @@ pub struct Step {
     pub pose: Option<Pose>,
     /// Its standard deviations: x, y (cm), heading (deg).
     pub sigma: [f64; 3],
+    /// Covariance of x and y, cm² (0 without a pose).
+    pub cov_xy_cm2: f64,
     /// Tracking, lost or relocalised.
     pub status: TrackStatus,
     /// The solver's own answer this frame, before fusion.
@@ -133,6 +135,14 @@ impl Tracker {
         self.placed = true;
     }
 
+    /// Drops the pose: the next frame runs the global search (a user who sees the robot is
+    /// wrong, or a robot carried across the field).
+    pub fn relocalise(&mut self) {
+        self.filter.clear();
+        self.since_fix = u32::MAX;
+        self.search_wait = 0;
+    }
+
     /// Localises one frame.
     pub fn step(&mut self, out: &VisionOutput, motion: &Motion) -> Step {
         let started = Instant::now();
@@ -202,6 +212,7 @@ impl Tracker {
         Step {
             pose,
             sigma: if pose.is_some() { self.filter.sigma() } else { [f64::INFINITY; 3] },
+            cov_xy_cm2: if pose.is_some() { self.filter.cov_xy() } else { 0.0 },
             status,
             fix,
             update,

@@ -115,6 +115,33 @@ fn calibration(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> 
     Ok(())
 }
 
+/// The field view with two demo robots: the match-like robot selected with its line points by
+/// residual, the optimiser's path, the prediction and bound, and the cost heatmap.
+fn field(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+    let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new()))?;
+    let ctx = egui::Context::default();
+    app.start_demo_scene(&ctx, Some("centre-still"))?;
+    app.start_demo_scene(&ctx, Some("match-like"))?;
+    let mut h: H =
+        Harness::builder().with_size([1440.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    wait(&mut h, "both demo robots connected", |app| {
+        app.robots().len() == 2 && app.robots().iter().all(|e| e.is_connected())
+    })?;
+    h.state_mut().main = omicontrol::app::MainView::Field;
+    h.state_mut().field_view.show.path = true;
+    h.state_mut().field_view.show.rays = true;
+    wait(&mut h, "both robots on the field with a few seconds of trail", |app| {
+        app.field_view.drawn.len() == 2 && app.robots().iter().all(|e| e.screen.track.figures().len() >= 60)
+    })?;
+    h.get_by_label("Cost heatmap").click();
+    wait(&mut h, "the heatmap", |app| app.field_view.heatmap().is_some())?;
+    let at = h.state().field_view.transform().ok_or("no transform")?.to_screen([60.0, -40.0]);
+    h.event(Event::PointerMoved(at));
+    h.run_steps(3);
+    h.render()?.save(out.join("field.png"))?;
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../screenshots");
     std::fs::create_dir_all(&out)?;
@@ -165,6 +192,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     h.run_steps(3);
     h.render()?.save(out.join("config.png"))?;
     calibration(&out)?;
-    println!("wrote {}/connect.png, camera.png, threshold.png, config.png and calibration.png", out.display());
+    field(&out)?;
+    println!(
+        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png and field.png",
+        out.display()
+    );
     Ok(())
 }

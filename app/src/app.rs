@@ -1,25 +1,49 @@
-//! The application: the connect screen or one robot's screen, and the optional embedded server.
+//! The application: a list of robots (each its own connection and screen), the selected robot's
+//! camera and tuning views or the field view of all of them, the connect screen to add one, and
+//! the optional embedded server.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
 
+use egui::{Color32, RichText};
 use omicam::config_edit::ConfigEditor;
 use omicam::core::ConfigStore;
 use omicam::net::EmbeddedServer;
+use omicam_protocol::pb;
 
 use crate::connection::Connection;
 use crate::recent::RecentRobots;
 use crate::robot::{Poll, RobotScreen};
-use crate::views::{ConnectAction, ConnectView};
+use crate::views::{ConnectAction, ConnectView, FieldAction, FieldView, RobotOnField};
 
-pub use crate::robot::{Leave, Tab};
+pub use crate::robot::{Leave, MainView, Tab};
 
-/// Which screen is up.
-pub enum Screen {
-    /// Choosing a robot.
-    Connect,
-    /// Connecting to or connected to one robot; dropped on disconnect.
-    Robot(Box<RobotScreen>),
+/// Colours robots take in the order they are added.
+const PALETTE: [Color32; 6] = [
+    Color32::from_rgb(90, 200, 255),
+    Color32::from_rgb(255, 150, 80),
+    Color32::from_rgb(200, 120, 255),
+    Color32::from_rgb(120, 230, 120),
+    Color32::from_rgb(255, 110, 160),
+    Color32::from_rgb(240, 220, 90),
+];
+
+/// One robot in the list.
+pub struct RobotEntry {
+    /// Its connection and views.
+    pub screen: Box<RobotScreen>,
+    /// Its colour in the list and on the field.
+    pub colour: Color32,
+    /// Why its connection ended, once it has (the entry stays, greyed, until removed).
+    pub closed: Option<String>,
+    remember: bool,
+}
+
+impl RobotEntry {
+    /// Whether it is connected and welcomed.
+    pub fn is_connected(&self) -> bool {
+        self.closed.is_none() && self.screen.is_connected()
+    }
 }
 
 /// Top-level app state, drawn by [`OmicontrolApp::draw`] (also used by tests without eframe).
@@ -27,12 +51,19 @@ pub struct OmicontrolApp {
     runtime: Arc<tokio::runtime::Runtime>,
     /// Connect screen state (kept across connections: the address typed, the last message).
     pub connect: ConnectView,
-    /// The screen that is up.
-    pub screen: Screen,
+    robots: Vec<RobotEntry>,
+    selected: usize,
+    /// The connect screen is up to add a robot while others stay connected.
+    pub adding: bool,
+    /// What the middle of the window shows.
+    pub main: MainView,
+    /// The field view's state.
+    pub field_view: FieldView,
     recent: RecentRobots,
     allow_close: bool,
-    embedded: Option<EmbeddedServer>,
-    demo_dir: Option<DemoDir>,
+    /// Demo servers with their config directories (dropped in order: server, then its files).
+    embedded: Vec<(EmbeddedServer, DemoDir)>,
+    colours_used: usize,
 }
 
 /// The demo server's config directory, removed when the app ends.
@@ -65,11 +96,15 @@ impl OmicontrolApp {
         Ok(Self {
             runtime: Arc::new(runtime),
             connect: ConnectView::default(),
-            screen: Screen::Connect,
+            robots: Vec::new(),
+            selected: 0,
+            adding: false,
+            main: MainView::Camera,
+            field_view: FieldView::default(),
             recent,
             allow_close: false,
-            embedded: None,
-            demo_dir: None,
+            embedded: Vec::new(),
+            colours_used: 0,
         })
     }
 
@@ -81,7 +116,8 @@ impl OmicontrolApp {
     }
 
     /// As [`OmicontrolApp::start_demo`], playing a built-in scene (e.g. `tape` to practise
-    /// mirror calibration) or a scene file; `None` is `match-like`.
+    /// mirror calibration) or a scene file; `None` is `match-like`. Called again, it adds another
+    /// demo robot (the field view shows them all).
     pub fn start_demo_scene(&mut self, ctx: &egui::Context, scene: Option<&str>) -> std::io::Result<SocketAddr> {
         let spec = omicam::source::SourceSpec::Synthetic(scene.map(String::from));
         let source = omicam::source::open(&spec, None).map_err(std::io::Error::other)?;
@@ -89,17 +125,18 @@ impl OmicontrolApp {
         let path = dir.0.join("omicam.toml");
         let mut editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path.clone()))
             .map_err(std::io::Error::other)?;
-        let cfg = editor
-            .set(&[("server.robot_name".into(), "\"demo (synthetic camera)\"".into())])
-            .map_err(std::io::Error::other)?;
+        let name = match self.embedded.len() {
+            0 => "demo (synthetic camera)".to_string(),
+            n => format!("demo {} ({})", n + 1, scene.unwrap_or("match-like")),
+        };
+        let cfg = editor.set(&[("server.robot_name".into(), format!("{name:?}"))]).map_err(std::io::Error::other)?;
         editor.save().map_err(std::io::Error::other)?;
         let store = Arc::new(ConfigStore::with_editor(cfg, editor));
         let token = omicam::token::generate()?;
         let server = EmbeddedServer::start_with(store, source, SocketAddr::from(([127, 0, 0, 1], 0)), token.clone())?;
         let addr = server.addr();
         tracing::info!("demo server on {addr}, config {}", path.display());
-        self.embedded = Some(server);
-        self.demo_dir = Some(dir);
+        self.embedded.push((server, dir));
         self.connect.set_address(&addr.to_string());
         self.connect_with_token(ctx, addr.to_string(), token, false);
         Ok(addr)
@@ -120,87 +157,349 @@ impl OmicontrolApp {
         self.connect_with_token(ctx, addr, token, remember);
     }
 
-    /// Begins connecting with the robot's token (empty: watch only); whatever screen was up
-    /// (and every request of its connection) is dropped.
+    /// Begins connecting with the robot's token (empty: watch only) and selects the new robot;
+    /// the robots already connected stay connected.
     pub fn connect_with_token(&mut self, ctx: &egui::Context, addr: String, token: String, remember: bool) {
-        let repaint_ctx = ctx.clone();
         self.connect.connecting = true;
         self.connect.message = None;
+        let screen = self.start_screen(ctx, addr, token, remember);
+        let colour = PALETTE[self.colours_used % PALETTE.len()];
+        self.colours_used += 1;
+        self.robots.push(RobotEntry { screen, colour, closed: None, remember });
+        self.selected = self.robots.len() - 1;
+        self.adding = false;
+    }
+
+    fn start_screen(&self, ctx: &egui::Context, addr: String, token: String, remember: bool) -> Box<RobotScreen> {
+        let repaint_ctx = ctx.clone();
         let conn = Connection::start(self.runtime.handle(), addr, "omicontrol".into(), token.clone(), move || {
             repaint_ctx.request_repaint()
         });
-        self.screen = Screen::Robot(Box::new(RobotScreen::new(conn, token, remember)));
+        Box::new(RobotScreen::new(conn, token, remember))
     }
 
-    /// The robot screen, while connecting or connected.
+    /// Connects a robot whose connection ended again, in its place in the list.
+    pub fn reconnect(&mut self, ctx: &egui::Context, index: usize) {
+        let Some(e) = self.robots.get(index) else { return };
+        let (addr, token, remember) =
+            (e.screen.connection().addr().to_string(), e.screen.token().to_string(), e.remember);
+        let screen = self.start_screen(ctx, addr, token, remember);
+        if let Some(e) = self.robots.get_mut(index) {
+            e.screen = screen;
+            e.closed = None;
+        }
+    }
+
+    /// Every robot in the list, in the order added.
+    pub fn robots(&self) -> &[RobotEntry] {
+        &self.robots
+    }
+
+    /// The selected robot's index.
+    pub fn selected(&self) -> usize {
+        self.selected
+    }
+
+    /// Selects a robot (its camera, tuning and evidence are shown).
+    pub fn select(&mut self, index: usize) {
+        if index < self.robots.len() && index != self.selected {
+            self.selected = index;
+            self.field_view.inspect = None;
+        }
+    }
+
+    /// The selected robot's screen, while connecting or connected.
     pub fn robot(&self) -> Option<&RobotScreen> {
-        match &self.screen {
-            Screen::Robot(r) => Some(r),
-            Screen::Connect => None,
-        }
+        self.robots.get(self.selected).filter(|e| e.closed.is_none()).map(|e| &*e.screen)
     }
 
-    /// The robot screen, mutably.
+    /// The selected robot's screen, mutably.
     pub fn robot_mut(&mut self) -> Option<&mut RobotScreen> {
-        match &mut self.screen {
-            Screen::Robot(r) => Some(r),
-            Screen::Connect => None,
-        }
+        self.robots.get_mut(self.selected).filter(|e| e.closed.is_none()).map(|e| &mut *e.screen)
     }
 
-    /// The connection, if any.
+    /// The selected robot's connection, if any.
     pub fn connection(&self) -> Option<&Connection> {
         self.robot().map(RobotScreen::connection)
     }
 
-    /// Whether the camera view is up (connected).
+    /// Whether the selected robot is connected (its screen is up).
     pub fn is_connected(&self) -> bool {
-        self.robot().is_some_and(RobotScreen::is_connected)
+        self.robots.get(self.selected).is_some_and(RobotEntry::is_connected)
+    }
+
+    /// Folds every robot's news in; handles connections that ended.
+    fn poll(&mut self, ctx: &egui::Context) {
+        let mut ended = Vec::new();
+        for (i, e) in self.robots.iter_mut().enumerate() {
+            if e.closed.is_some() {
+                continue;
+            }
+            // The selected robot's pictures stay current on the field view too (its status bar).
+            let shown = i == self.selected;
+            if let Poll::Closed(addr, reason, was_connected) = e.screen.poll(ctx, &mut self.recent, shown) {
+                ended.push((i, addr, reason, was_connected));
+            }
+            if let Some(map) = e.screen.take_heatmap() {
+                self.field_view.set_heatmap(ctx, i, map);
+            }
+        }
+        for (i, addr, reason, was_connected) in ended.into_iter().rev() {
+            if was_connected {
+                // Greyed in the list, at its last pose on the field, until removed or reconnected.
+                self.robots[i].closed = Some(reason);
+                if !self.is_connected() {
+                    self.connect.message = Some(format!(
+                        "Disconnected from {addr}: {}",
+                        self.robots[i].closed.clone().unwrap_or_default()
+                    ));
+                }
+            } else {
+                self.remove(i);
+                self.connect.message = Some(format!("Could not connect: {reason}"));
+                self.connect.connecting = false;
+                self.adding = true;
+            }
+        }
+        if self.robots.iter().all(|e| e.closed.is_some()) && !self.robots.is_empty() {
+            // Nothing left connected: back to the connect screen, as with one robot.
+            self.robots.clear();
+            self.connect.connecting = false;
+            self.field_view.clear_heatmap();
+        } else if self.robots.get(self.selected).is_some_and(|e| e.closed.is_some())
+            && let Some(open) = self.robots.iter().position(|e| e.closed.is_none())
+        {
+            self.select(open);
+        }
+    }
+
+    fn remove(&mut self, index: usize) {
+        if index >= self.robots.len() {
+            return;
+        }
+        self.robots.remove(index);
+        // Indices shifted: the heatmap may now name another robot.
+        self.field_view.clear_heatmap();
+        self.field_view.inspect = None;
+        if self.selected >= index && self.selected > 0 {
+            self.selected -= 1;
+        }
+        if let Some(open) = self.robots.iter().position(|e| e.closed.is_none())
+            && self.robots.get(self.selected).is_none_or(|e| e.closed.is_some())
+        {
+            self.selected = open;
+        }
     }
 
     /// Draws the whole app into `ui`.
     pub fn draw(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
-        if let Screen::Robot(robot) = &mut self.screen
-            && let Poll::Closed(addr, reason, was_connected) = robot.poll(&ctx, &mut self.recent)
-        {
-            self.screen = Screen::Connect;
-            self.connect.connecting = false;
-            self.connect.message = Some(if was_connected {
-                format!("Disconnected from {addr}: {reason}")
-            } else {
-                format!("Could not connect: {reason}")
+        self.poll(&ctx);
+        if !ctx.memory(|m| m.focused().is_some()) {
+            let (f1, f2) = ctx.input_mut(|i| {
+                (
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::F1),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::F2),
+                )
             });
-        }
-        match &mut self.screen {
-            Screen::Robot(robot) if robot.is_connected() => {
-                self.connect.connecting = false;
-                if let Some(leave) = robot.ui(ui) {
-                    self.do_leave(&ctx, leave);
-                }
+            if f1 {
+                self.main = MainView::Camera;
             }
-            _ => {
-                let recent = self.recent.addresses.clone();
-                let tokens = self.recent.clone();
-                egui::CentralPanel::default().show(ui, |ui| {
-                    if let Some(ConnectAction::Connect(addr)) =
-                        self.connect.ui(ui, &recent, &|a| tokens.token_for(a).map(String::from))
-                    {
-                        self.connect_to(&ctx, addr, true);
+            if f2 {
+                self.main = MainView::Field;
+            }
+        }
+        let connecting = self.robots.get(self.selected).is_some_and(|e| e.closed.is_none() && !e.screen.is_connected());
+        if !self.robots.is_empty() {
+            self.robots_panel(ui);
+        }
+        if self.robots.is_empty() || self.adding || connecting {
+            let recent = self.recent.addresses.clone();
+            let tokens = self.recent.clone();
+            egui::CentralPanel::default().show(ui, |ui| {
+                if self.adding
+                    && self.robots.iter().any(RobotEntry::is_connected)
+                    && ui.button("Back to the robots").clicked()
+                {
+                    self.adding = false;
+                }
+                if let Some(ConnectAction::Connect(addr)) =
+                    self.connect.ui(ui, &recent, &|a| tokens.token_for(a).map(String::from))
+                {
+                    self.connect_to(&ctx, addr, true);
+                }
+            });
+            return;
+        }
+        self.connect.connecting = false;
+        let mut main = self.main;
+        let leave = self.robots.get_mut(self.selected).and_then(|e| e.screen.ui(ui, &mut main));
+        self.main = main;
+        if self.main == MainView::Field {
+            self.field_ui(ui);
+        }
+        if let Some(leave) = leave {
+            self.do_leave(&ctx, leave);
+        }
+    }
+
+    /// The robot list: colour, name, status, frame rate and latency; select, add, remove.
+    fn robots_panel(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        let mut select = None;
+        let mut remove = None;
+        let mut reconnect = None;
+        egui::Panel::left("robots").default_size(190.0).show(ui, |ui| {
+            ui.label(RichText::new("Robots").strong());
+            for (i, e) in self.robots.iter().enumerate() {
+                ui.separator();
+                let latest = e.screen.track.latest();
+                let (status, status_colour) = match (&e.closed, latest.map(|l| l.status())) {
+                    (Some(_), _) => ("disconnected", Color32::GRAY),
+                    (None, _) if !e.screen.is_connected() => ("connecting", Color32::GRAY),
+                    (None, Some(pb::LocaliserStatus::Tracking)) => ("tracking", Color32::from_rgb(90, 220, 120)),
+                    (None, Some(pb::LocaliserStatus::Relocalised)) => ("relocalised", Color32::from_rgb(255, 190, 60)),
+                    (None, Some(pb::LocaliserStatus::Lost)) => ("lost", Color32::from_rgb(255, 90, 80)),
+                    (None, _) => ("no localisation", Color32::GRAY),
+                };
+                ui.horizontal(|ui| {
+                    let colour = if e.closed.is_some() { Color32::from_gray(90) } else { e.colour };
+                    let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
+                    ui.painter().circle_filled(r.center(), 6.0, colour);
+                    let name = RichText::new(e.screen.name());
+                    let name = if e.closed.is_some() { name.color(Color32::GRAY) } else { name };
+                    if ui.selectable_label(i == self.selected, name).clicked() && e.closed.is_none() {
+                        select = Some(i);
                     }
                 });
+                ui.label(RichText::new(status).color(status_colour).small());
+                match &e.closed {
+                    Some(reason) => {
+                        ui.label(RichText::new(reason).color(Color32::GRAY).small());
+                        ui.horizontal(|ui| {
+                            if ui.small_button("Reconnect").clicked() {
+                                reconnect = Some(i);
+                            }
+                            if ui.small_button("Remove").clicked() {
+                                remove = Some(i);
+                            }
+                        });
+                    }
+                    None if e.screen.is_connected() => {
+                        let link = e.screen.connection().link_stats();
+                        ui.label(
+                            RichText::new(format!("{:.0} fps · {:.0} ms", link.fps, e.screen.camera.latency_ms()))
+                                .small(),
+                        )
+                        .on_hover_text("Frames received per second · capture on the robot to decoded here");
+                    }
+                    None => {}
+                }
             }
+            ui.separator();
+            if ui.button("Add robot…").clicked() {
+                self.adding = true;
+                self.connect.message = None;
+            }
+        });
+        if let Some(i) = select {
+            self.select(i);
+        }
+        if let Some(i) = reconnect {
+            self.reconnect(&ctx, i);
+        }
+        if let Some(i) = remove {
+            self.remove(i);
         }
     }
 
-    /// Whether leaving now would lose edits the robot has not saved.
-    pub fn has_unsaved_changes(&self) -> bool {
-        self.robot().is_some_and(RobotScreen::has_unsaved_changes)
+    /// The field view: controls and plots for the selected robot beside, every robot on it.
+    fn field_ui(&mut self, ui: &mut egui::Ui) {
+        let names: Vec<String> = self.robots.iter().map(|e| e.screen.name()).collect();
+        let can: Vec<bool> = self.robots.iter().map(|e| e.screen.can_control()).collect();
+        let on_field: Vec<RobotOnField<'_>> = self
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, e)| RobotOnField {
+                index: i,
+                name: &names[i],
+                colour: e.colour,
+                connected: e.is_connected(),
+                can_control: can[i],
+                track: &e.screen.track,
+            })
+            .collect();
+        let field = self
+            .robots
+            .get(self.selected)
+            .and_then(|e| e.screen.field.as_ref())
+            .or_else(|| self.robots.iter().find_map(|e| e.screen.field.as_ref()));
+        let mut actions = Vec::new();
+        let message = self.robots.get(self.selected).and_then(|e| e.screen.field_message.clone());
+        let pending = self.robots.get(self.selected).is_some_and(|e| e.screen.heatmap_pending());
+        egui::Panel::right("field controls").default_size(380.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().id_salt("field scroll").show(ui, |ui| {
+                if let Some(a) = self.field_view.controls_ui(ui, on_field.get(self.selected)) {
+                    actions.push(a);
+                }
+                if pending {
+                    ui.label(RichText::new("asking the robot for its cost heatmap…").weak());
+                }
+                if let Some((error, text)) = &message {
+                    let colour =
+                        if *error { Color32::from_rgb(255, 110, 90) } else { Color32::from_rgb(140, 210, 140) };
+                    ui.label(RichText::new(text).color(colour));
+                }
+            });
+        });
+        egui::CentralPanel::default().show(ui, |ui| {
+            if let Some(a) = self.field_view.ui(ui, field, &on_field, self.selected) {
+                actions.push(a);
+            }
+        });
+        drop(on_field);
+        for a in actions {
+            self.field_action(a);
+        }
     }
 
-    /// Asks to leave (disconnect, or close the window): at once if nothing is unsaved, else
-    /// after the user confirms. Returns true if leaving now.
+    fn field_action(&mut self, action: FieldAction) {
+        match action {
+            FieldAction::Place { robot, pose } => {
+                if let Some(e) = self.robots.get_mut(robot) {
+                    e.screen.place(pose);
+                }
+            }
+            FieldAction::Relocalise => {
+                if let Some(r) = self.robot_mut() {
+                    r.relocalise();
+                }
+            }
+            FieldAction::Heatmap => {
+                if let Some(r) = self.robot_mut() {
+                    r.request_heatmap();
+                }
+            }
+            FieldAction::Select(i) => self.select(i),
+        }
+    }
+
+    /// Whether leaving now would lose edits a robot has not saved.
+    pub fn has_unsaved_changes(&self) -> bool {
+        self.robots.iter().any(|e| e.closed.is_none() && e.screen.has_unsaved_changes())
+    }
+
+    /// Asks to leave (disconnect the selected robot, or close the window): at once if nothing
+    /// is unsaved, else after the user confirms (on the robot with the unsaved edits). Returns
+    /// true if leaving now.
     pub fn request_leave(&mut self, ctx: &egui::Context, leave: Leave) -> bool {
+        if leave == Leave::CloseWindow
+            && let Some(i) = self.robots.iter().position(|e| e.closed.is_none() && e.screen.has_unsaved_changes())
+        {
+            self.select(i);
+            self.main = MainView::Camera;
+        }
         let now = match self.robot_mut() {
             Some(robot) => robot.request_leave(leave),
             None => Some(leave),
@@ -217,9 +516,12 @@ impl OmicontrolApp {
     fn do_leave(&mut self, ctx: &egui::Context, leave: Leave) {
         match leave {
             Leave::Disconnect => {
-                self.screen = Screen::Connect;
-                self.connect.connecting = false;
-                self.connect.message = Some("Disconnected.".into());
+                self.remove(self.selected);
+                if !self.robots.iter().any(|e| e.closed.is_none()) {
+                    self.robots.clear();
+                    self.connect.connecting = false;
+                    self.connect.message = Some("Disconnected.".into());
+                }
             }
             Leave::CloseWindow => {
                 self.allow_close = true;

@@ -41,6 +41,10 @@ pub struct DecodedFrame {
     pub localisation: Option<pb::Localisation>,
     /// The crop rectangle in source pixels and the source's size.
     pub crop: (pb::Rect, [u32; 2]),
+    /// Capture time on the robot's clock, µs since the Unix epoch.
+    pub capture_us: u64,
+    /// Generation of the config the robot processed this frame with.
+    pub config_generation: u64,
 }
 
 /// A server reply to a request the UI made, matched by the tag [`Connection::request`] gave.
@@ -334,5 +338,7 @@ pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)], clock: &ClockSync)
         rgb: Arc::new(rgb),
         localisation: f.localisation,
         crop: (f.crop.unwrap_or_default(), [f.source_width, f.source_height]),
+        capture_us: f.capture_timestamp_us,
+        config_generation: f.config_generation,
     })
 }

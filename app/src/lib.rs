@@ -12,6 +12,7 @@
 pub mod app;
 pub mod clock;
 pub mod connection;
+pub mod field_track;
 pub mod recent;
 pub mod robot;
 pub mod tuning;

@@ -16,9 +16,13 @@ struct Cli {
     /// calibration, `centre-still`, `lap`, `kidnap`, or a scene TOML file).
     #[arg(long, requires = "demo")]
     scene: Option<String>,
-    /// Connect to this robot at start (HOST or HOST:PORT).
+    /// With --demo: this many demo robots (2 to 4 adds robots playing `lap`, `centre-still` and
+    /// `kidnap`), to try the field view with several robots.
+    #[arg(long, requires = "demo", default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=4))]
+    robots: u8,
+    /// Connect to this robot at start (HOST or HOST:PORT); repeat for several robots.
     #[arg(long, conflicts_with = "demo")]
-    connect: Option<String>,
+    connect: Vec<String>,
     /// Log filter (also read from RUST_LOG).
     #[arg(long, default_value = "info")]
     log: String,
@@ -49,7 +53,15 @@ fn run(cli: Cli) -> Result<()> {
         Box::new(move |cc| {
             if cli.demo {
                 app.start_demo_scene(&cc.egui_ctx, cli.scene.as_deref())?;
-            } else if let Some(addr) = cli.connect {
+                for scene in ["lap", "centre-still", "kidnap"].into_iter().take(usize::from(cli.robots) - 1) {
+                    app.start_demo_scene(&cc.egui_ctx, Some(scene))?;
+                }
+                if cli.robots > 1 {
+                    app.main = omicontrol::app::MainView::Field;
+                    app.select(0);
+                }
+            }
+            for addr in cli.connect {
                 app.connect.set_address(&addr);
                 let addr = app.connect.address();
                 app.connect_to(&cc.egui_ctx, addr, true);

@@ -7,6 +7,7 @@ use egui::{Color32, Pos2, RichText};
 use omicam_protocol::pb::{self, envelope::Body};
 
 use crate::connection::{Command, Connection, LinkStats, Status};
+use crate::field_track::{FieldPose, FieldTrack, Roles};
 use crate::recent::RecentRobots;
 use crate::tuning::{Notice, Session, problems_text, sampling};
 use crate::views::{CalibrationView, CameraView, ConfigView, PixelSource, Sample, ThresholdEditor};
@@ -38,6 +39,38 @@ pub struct RobotScreen {
     leave: Option<Leave>,
     leave_after_save: Option<Leave>,
     discard: Option<Discard>,
+    /// Its localisation over time, for the field view.
+    pub track: FieldTrack,
+    /// The field its localiser runs on, once it said.
+    pub field: Option<omicam::field::FieldModel>,
+    /// The last answer about the field view's requests (placing, relocalising, the field).
+    pub field_message: Option<(bool, String)>,
+    /// The first frame localised from the last placement or relocalisation the robot took.
+    pub placed_at: Option<u64>,
+    roles: Roles,
+    field_requests: FieldRequests,
+    heatmap_arrived: Option<pb::Costmap>,
+    generation_seen: Option<u64>,
+}
+
+/// The field view's requests in flight, by tag. Their tags live apart from the session's (which
+/// count up from 1), so a reply is never taken for the other's.
+#[derive(Default)]
+struct FieldRequests {
+    next: u64,
+    field: Option<u64>,
+    heatmap: Option<u64>,
+    place: Option<u64>,
+    relocalise: Option<u64>,
+}
+
+impl FieldRequests {
+    const BASE: u64 = 1 << 48;
+
+    fn tag(&mut self) -> u64 {
+        self.next += 1;
+        Self::BASE + self.next
+    }
 }
 
 /// What happened to the connection since the last frame drawn.
@@ -70,7 +103,126 @@ impl RobotScreen {
             leave: None,
             leave_after_save: None,
             discard: None,
+            track: FieldTrack::default(),
+            field: None,
+            field_message: None,
+            placed_at: None,
+            roles: Roles::default(),
+            field_requests: FieldRequests::default(),
+            heatmap_arrived: None,
+            generation_seen: None,
         }
+    }
+
+    /// The token this robot was connected with (empty: watch only).
+    pub fn token(&self) -> &str {
+        &self.token
+    }
+
+    /// The robot's name, as it introduced itself (its address until then).
+    pub fn name(&self) -> String {
+        match self.connection.welcome() {
+            Some(w) if !w.robot_name.is_empty() => w.robot_name,
+            _ => self.connection.addr().to_string(),
+        }
+    }
+
+    /// Whether the robot accepted our token (changes are allowed).
+    pub fn can_control(&self) -> bool {
+        self.connection.welcome().is_some_and(|w| w.capabilities.iter().any(|c| c == "control"))
+    }
+
+    /// Sends a field-view request under a fresh tag; `None` if the link cannot take it.
+    fn field_request(&mut self, body: Body) -> Option<u64> {
+        let tag = self.field_requests.tag();
+        self.connection.send(Command::Request(tag, Box::new(body))).then_some(tag)
+    }
+
+    /// Places the robot at `pose` (needs the token).
+    pub fn place(&mut self, pose: FieldPose) {
+        let pose = pb::Pose { x_cm: pose.x as f32, y_cm: pose.y as f32, heading_deg: pose.heading_deg as f32 };
+        self.field_requests.place = self.field_request(Body::SetPose(pb::SetPose { pose: Some(pose) }));
+    }
+
+    /// Drops the pose; the next frame searches the whole field (needs the token).
+    pub fn relocalise(&mut self) {
+        self.field_requests.relocalise = self.field_request(Body::Relocalise(pb::Relocalise {}));
+    }
+
+    /// Asks for the cost heatmap around the newest frame's pose (default window and step).
+    pub fn request_heatmap(&mut self) {
+        if self.field_requests.heatmap.is_none() {
+            self.field_requests.heatmap = self.field_request(Body::GetCostmap(pb::GetCostmap::default()));
+        }
+    }
+
+    /// Whether a heatmap was asked for and has not arrived.
+    pub fn heatmap_pending(&self) -> bool {
+        self.field_requests.heatmap.is_some()
+    }
+
+    /// A heatmap that arrived since the last call.
+    pub fn take_heatmap(&mut self) -> Option<pb::Costmap> {
+        self.heatmap_arrived.take()
+    }
+
+    /// Folds a frame into the field track, and asks for the field again when the config changed.
+    fn track_frame(&mut self, f: &crate::connection::DecodedFrame) {
+        if let Some(l) = &f.localisation {
+            self.track.push(f.frame_number, f.capture_us, &f.detections, l, &self.roles);
+        }
+        if self.generation_seen != Some(f.config_generation) && self.field_requests.field.is_none() {
+            self.generation_seen = Some(f.config_generation);
+            self.field_requests.field = self.field_request(Body::GetField(pb::GetField {}));
+            if let Some(s) = &self.session {
+                self.roles = roles_of(s.config());
+            }
+        }
+    }
+
+    /// Takes the replies to the field view's requests; returns the rest.
+    fn field_replies(&mut self, replies: Vec<crate::connection::Reply>) -> Vec<crate::connection::Reply> {
+        let mut rest = Vec::new();
+        for r in replies {
+            let req = &mut self.field_requests;
+            let refused = |e: &pb::Error| omicam::client::describe_error(e);
+            if req.field == Some(r.tag) {
+                req.field = None;
+                match r.body {
+                    Body::FieldReply(f) => match omicam::field::FieldModel::from_toml(&f.toml, "the robot's field") {
+                        Ok(model) => self.field = Some(model),
+                        Err(e) => self.field_message = Some((true, e.to_string())),
+                    },
+                    Body::Error(e) => {
+                        self.field = None;
+                        self.field_message = Some((true, refused(&e)));
+                    }
+                    _ => {}
+                }
+            } else if req.heatmap == Some(r.tag) {
+                req.heatmap = None;
+                match r.body {
+                    Body::Costmap(m) => self.heatmap_arrived = Some(m),
+                    Body::Error(e) => self.field_message = Some((true, format!("heatmap: {}", refused(&e)))),
+                    _ => {}
+                }
+            } else if req.place == Some(r.tag) || req.relocalise == Some(r.tag) {
+                let what = if req.place == Some(r.tag) { "placed" } else { "relocalising" };
+                req.place = req.place.filter(|t| *t != r.tag);
+                req.relocalise = req.relocalise.filter(|t| *t != r.tag);
+                self.field_message = Some(match r.body {
+                    Body::Ack(a) => {
+                        self.placed_at = Some(a.effective_frame);
+                        (false, format!("{what} from frame {}", a.effective_frame))
+                    }
+                    Body::Error(e) => (true, refused(&e)),
+                    _ => continue,
+                });
+            } else {
+                rest.push(r);
+            }
+        }
+        rest
     }
 
     /// The connection.
@@ -83,8 +235,9 @@ impl RobotScreen {
         self.connection.status() == Status::Connected
     }
 
-    /// Folds connection news into the views: the welcome, the newest frame, replies.
-    pub fn poll(&mut self, ctx: &egui::Context, recent: &mut RecentRobots) -> Poll {
+    /// Folds connection news into the views: the welcome, the newest frame, replies. Only the
+    /// `shown` robot's camera view takes its pictures; every robot's frames feed its field track.
+    pub fn poll(&mut self, ctx: &egui::Context, recent: &mut RecentRobots, shown: bool) -> Poll {
         match self.connection.status() {
             Status::Connecting => {}
             Status::Connected => {
@@ -92,12 +245,15 @@ impl RobotScreen {
                     self.welcome(recent);
                 }
                 if let Some(f) = self.connection.take_frame() {
-                    self.camera.set_frame(ctx, f);
-                    if let Some(s) = &mut self.session {
-                        s.frame_shown(self.camera.frame_number());
+                    self.track_frame(&f);
+                    if shown || self.camera.frame_number() == 0 {
+                        self.camera.set_frame(ctx, f);
+                        if let Some(s) = &mut self.session {
+                            s.frame_shown(self.camera.frame_number());
+                        }
                     }
                 }
-                let replies = self.connection.take_replies();
+                let replies = self.field_replies(self.connection.take_replies());
                 let rest = match &mut self.session {
                     Some(s) => s.handle(replies),
                     None => replies,
@@ -162,15 +318,18 @@ impl RobotScreen {
         }
     }
 
-    /// Draws the robot screen; returns a leave the user confirmed.
-    pub fn ui(&mut self, ui: &mut egui::Ui) -> Option<Leave> {
+    /// Draws the robot screen; returns a leave the user confirmed. With `main` on the field, the
+    /// toolbar and status bar are drawn and the app draws the field view (all robots) beside.
+    pub fn ui(&mut self, ui: &mut egui::Ui, main: &mut MainView) -> Option<Leave> {
         let ctx = ui.ctx().clone();
         self.shortcuts(&ctx);
         let welcome = self.connection.welcome().unwrap_or_default();
-        let (leave, discard) = self.toolbar(ui, &welcome);
+        let (leave, discard) = self.toolbar(ui, &welcome, main);
         self.status_bar(ui, &welcome);
-        self.side_panel(ui);
-        self.image_panel(ui, &welcome);
+        if *main == MainView::Camera {
+            self.side_panel(ui);
+            self.image_panel(ui, &welcome);
+        }
         if discard.is_some() {
             self.discard = discard;
         }
@@ -186,7 +345,7 @@ impl RobotScreen {
 
     /// Overlays, streamed masks, pause, undo and redo, save, reload, revert, disconnect;
     /// returns whether Disconnect was clicked and a discard to confirm.
-    fn toolbar(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome) -> (bool, Option<Discard>) {
+    fn toolbar(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome, main: &mut MainView) -> (bool, Option<Discard>) {
         let conn = &self.connection;
         let mut leave = false;
         let mut discard = None;
@@ -194,6 +353,9 @@ impl RobotScreen {
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(&welcome.robot_name).strong());
+                ui.separator();
+                ui.selectable_value(main, MainView::Camera, "Camera").on_hover_text("This robot's camera (F1)");
+                ui.selectable_value(main, MainView::Field, "Field").on_hover_text("Every robot on the field (F2)");
                 ui.separator();
                 ui.menu_button("Overlays", |ui| {
                     self.camera.overlays_ui(ui, &welcome.classes);
@@ -599,6 +761,20 @@ impl RobotScreen {
     }
 }
 
+/// The classes the field view reads: the ball and the goals, by role.
+fn roles_of(cfg: &omicam::config::Config) -> Roles {
+    use omicam::field::GoalColour;
+    use omicam::vision::ClassRole;
+    let id = |role| cfg.class_with_role(role).map(|i| i as u32);
+    Roles {
+        ball: id(ClassRole::Ball),
+        goals: [(ClassRole::YellowGoal, GoalColour::Yellow), (ClassRole::BlueGoal, GoalColour::Blue)]
+            .into_iter()
+            .filter_map(|(role, colour)| id(role).map(|i| (i, colour)))
+            .collect(),
+    }
+}
+
 /// An action that drops unsaved edits, waiting for the user to confirm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Discard {
@@ -613,6 +789,16 @@ pub enum Leave {
     Disconnect,
     /// Closing the window.
     CloseWindow,
+}
+
+/// What the middle of the window shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MainView {
+    /// The selected robot's camera with the tuning tabs.
+    #[default]
+    Camera,
+    /// The field with every robot.
+    Field,
 }
 
 /// The side panel's tabs.

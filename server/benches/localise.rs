@@ -1,5 +1,6 @@
 //! The localiser on a rendered frame: observing line points, one LM solve from a 10 cm / 5°
-//! estimate, a global search with no estimate, obstacles, and one whole tracker step.
+//! estimate, a global search with no estimate, the field view's cost heatmap, obstacles, and one
+//! whole tracker step.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use omicam::config::Config;
@@ -28,6 +29,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| localiser.locate(&out, Some(estimate), None))
     });
     c.bench_function("localise/global-search", |b| b.iter(|| localiser.locate(&out, None, None)));
+    // The field view's heatmap as `GetCostmap` computes it by default: ±50 cm at 1 cm.
+    let model = localiser.cost_model();
+    c.bench_function(&format!("localise/costmap-101x101-{}-points", points.len()), |b| {
+        b.iter(|| model.grid(&points, [truth.x_cm, truth.y_cm], truth.heading_deg, 50.0, 1.0))
+    });
     c.bench_function("localise/obstacles (96 rays, free floor + clustering)", |b| {
         b.iter(|| localiser.obstacles(&out, truth))
     });

@@ -179,6 +179,8 @@ pub struct CoreHandle {
     pub paused: Arc<AtomicBool>,
     /// The last few frames, so a client can sample the one it shows.
     pub recent: RecentFrames,
+    /// The last 10 s of localisation evidence.
+    pub evidence: RecentEvidence,
     /// The recording in progress, fed by the frame loop.
     pub recording: RecordingSlot,
     /// One cost map at a time for all clients: each takes up to tens of milliseconds of a core
@@ -272,6 +274,65 @@ impl RecordingSlot {
     }
 }
 
+/// Seconds of localisation evidence kept for questions about past frames (a cost map of the
+/// frame a user clicked on a plot).
+pub const EVIDENCE_SECONDS: u64 = 10;
+/// At most this many frames of evidence (10 s at 120 fps).
+const EVIDENCE_FRAMES: usize = 1200;
+
+/// One frame's localisation, held after its pictures are gone.
+#[derive(Clone)]
+pub struct HeldEvidence {
+    /// The frame's number.
+    pub frame_number: u64,
+    /// Its capture time, µs since the epoch.
+    pub capture_us: u64,
+    /// What the tracker did.
+    pub step: Arc<crate::localise::Step>,
+    /// What it matched against.
+    pub model: Option<crate::localise::CostModel>,
+}
+
+/// The last [`EVIDENCE_SECONDS`] of localisation (line points, rays, poses: kilobytes a frame,
+/// where a held picture is megabytes).
+#[derive(Clone, Default)]
+pub struct RecentEvidence(Arc<std::sync::Mutex<std::collections::VecDeque<HeldEvidence>>>);
+
+impl RecentEvidence {
+    fn push(&self, frame: &PublishedFrame) {
+        let Some(step) = &frame.localisation else { return };
+        let mut q = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        // A replay sought backwards restarts time: what is held belongs to another stretch.
+        if q.back().is_some_and(|e| e.capture_us > frame.capture_us) {
+            q.clear();
+        }
+        q.push_back(HeldEvidence {
+            frame_number: frame.frame_number,
+            capture_us: frame.capture_us,
+            step: Arc::new(step.clone()),
+            model: frame.model.clone(),
+        });
+        let newest = frame.capture_us;
+        while q.len() > EVIDENCE_FRAMES
+            || q.front().is_some_and(|e| newest.saturating_sub(e.capture_us) > EVIDENCE_SECONDS * 1_000_000)
+        {
+            q.pop_front();
+        }
+    }
+
+    /// Frame `n`'s evidence if it is still held.
+    pub fn get(&self, n: u64) -> Option<HeldEvidence> {
+        let q = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        q.iter().rev().find(|e| e.frame_number == n).cloned()
+    }
+
+    /// The oldest and newest frame numbers held.
+    pub fn span(&self) -> Option<(u64, u64)> {
+        let q = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        Some((q.front()?.frame_number, q.back()?.frame_number))
+    }
+}
+
 /// Frames kept for sampling: at 30 fps, 267 ms, more than a client's display latency.
 pub const RECENT_FRAMES: usize = 8;
 
@@ -326,11 +387,12 @@ impl Core {
         let store = config.clone();
         let (stop_flag, pause_flag) = (stop.clone(), paused.clone());
         let recent = RecentFrames::default();
+        let evidence = RecentEvidence::default();
         let recording = RecordingSlot::default();
         if let Some(r) = recorder {
             let _ = recording.start(r);
         }
-        let out = Outputs { tx, recent: recent.clone(), recording: recording.clone() };
+        let out = Outputs { tx, recent: recent.clone(), evidence: evidence.clone(), recording: recording.clone() };
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
             frame_loop(&store, source.as_mut(), &out, &inbox, &stop_flag, &pause_flag);
@@ -344,6 +406,7 @@ impl Core {
                 commands,
                 paused,
                 recent,
+                evidence,
                 recording,
                 costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
             },
@@ -530,6 +593,7 @@ fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pa
 struct Outputs {
     tx: watch::Sender<Option<Arc<PublishedFrame>>>,
     recent: RecentFrames,
+    evidence: RecentEvidence,
     recording: RecordingSlot,
 }
 
@@ -642,6 +706,7 @@ fn frame_loop(
         held = Some(input);
         let frame = Arc::new(published);
         out.recent.push(frame.clone());
+        out.evidence.push(&frame);
         out.tx.send_replace(Some(frame.clone()));
         for reply in replay_replies.drain(..) {
             let _ = reply.send(Ok((frame_number, frame.replay.unwrap_or_default())));

@@ -5,12 +5,14 @@ mod calibration;
 mod camera;
 mod config_view;
 mod connect;
+mod field;
 mod threshold;
 
 pub use calibration::{CalibrationView, PREVIEW_CM, Tool, dewarped_preview};
 pub use camera::{CameraView, MaskStyle, Sample};
 pub use config_view::{ConfigView, Group, KeyRow, groups};
 pub use connect::{ConnectAction, ConnectView};
+pub use field::{DrawnRobot, FieldAction, FieldTransform, FieldView, ROBOT_RADIUS_CM, RobotOnField, Toggles};
 pub use threshold::{
     BoxList, PixelSource, RegionFit, SampledColour, ThresholdEditor, boxes_toml, convert_box, region_colours,
 };

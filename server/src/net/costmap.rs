@@ -17,15 +17,28 @@ pub const DEFAULT_STEP_CM: f32 = 1.0;
 
 /// Computes a cost map off the runtime, one at a time across all clients.
 pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
-    let frame = if g.frame_number == 0 { core.frames.borrow().clone() } else { core.recent.get(g.frame_number) };
-    let Some(frame) = frame else {
-        let held = core.recent.span().map_or("none".to_string(), |(a, b)| format!("{a} to {b}"));
+    let held = if g.frame_number == 0 {
+        core.frames.borrow().as_ref().and_then(|f| {
+            let step = f.localisation.clone()?;
+            Some((f.frame_number, std::sync::Arc::new(step), f.model.clone()))
+        })
+    } else {
+        core.evidence.get(g.frame_number).map(|e| (e.frame_number, e.step, e.model))
+    };
+    let Some((frame_number, step, model)) = held else {
+        if g.frame_number == 0 {
+            return error_body(
+                pb::ErrorCode::BadRequest,
+                "no localised frame yet (localisation.enabled = false, or no frame processed)".into(),
+            );
+        }
+        let span = core.evidence.span().map_or("none".to_string(), |(a, b)| format!("{a} to {b}"));
         return invalid(
             "GetCostmap refused",
-            vec![problem("frame_number", format!("frame {} is not held (held: {held})", g.frame_number))],
+            vec![problem("frame_number", format!("frame {} is not held (the last 10 s: {span})", g.frame_number))],
         );
     };
-    let (Some(model), Some(step)) = (frame.model.clone(), frame.localisation.as_ref()) else {
+    let Some(model) = model else {
         return error_body(
             pb::ErrorCode::BadRequest,
             "the localiser is off (localisation.enabled = false or no field): no cost to map".into(),
@@ -40,7 +53,7 @@ pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
         (None, None) => {
             return invalid(
                 "GetCostmap refused",
-                vec![problem("centre", format!("frame {} has no pose: give a centre", frame.frame_number))],
+                vec![problem("centre", format!("frame {frame_number} has no pose: give a centre"))],
             );
         }
     };
@@ -51,7 +64,6 @@ pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
         return error_body(pb::ErrorCode::BadRequest, "another cost map is being computed: try again".into());
     };
     let points = step.fix.points.clone();
-    let frame_number = frame.frame_number;
     let job = move || {
         let t = Instant::now();
         let grid = model.grid(&points, [centre.x_cm, centre.y_cm], heading, f64::from(window), f64::from(step_cm));

@@ -140,3 +140,104 @@ fn a_robot_that_goes_away_greys_out_and_its_entry_says_why() {
     assert!(!h.state().robots()[1].is_connected());
     assert!(h.state().field_view.drawn.iter().any(|d| d.index == 1));
 }
+
+/// A robot's evidence made by hand on the international field: a pose, line points on the lines
+/// seen from it (and three off them), rays with two suspicious, an obstacle, the optimiser's path.
+fn hand_made_track(field: &omicam::field::FieldModel) -> omicontrol::field_track::FieldTrack {
+    use omicam_protocol::pb;
+    let mut track = omicontrol::field_track::FieldTrack::default();
+    let roles = omicontrol::field_track::Roles { ball: Some(0), goals: Vec::new() };
+    for k in 0..=20u64 {
+        let pose = omicam::coords::Pose { x_cm: 10.0 + k as f64, y_cm: -20.0, heading_deg: 40.0 };
+        let mut points = Vec::new();
+        for i in 0..180 {
+            let a = f64::from(i) * 2.0f64.to_radians();
+            if let Some(r) = (10..120).find(|r| {
+                let p = pose.field_from_robot([f64::from(*r) * a.cos(), f64::from(*r) * a.sin()]);
+                field.nearest_line(p).0 < 1.0
+            }) {
+                points.extend([(f64::from(r) * a.cos()) as f32, (f64::from(r) * a.sin()) as f32]);
+            }
+        }
+        points.extend([20.0, 20.0, -30.0, 15.0, 5.0, -40.0]);
+        let p = |x: f64, y: f64| pb::Pose { x_cm: x as f32, y_cm: y as f32, heading_deg: 40.0 };
+        let rays = (0..24)
+            .map(|i| pb::RayObservation {
+                bearing_deg: i as f32 * 15.0,
+                observed_cm: if (4..6).contains(&i) { 30.0 } else { 70.0 },
+                expected_cm: 75.0,
+                suspicious: (4..6).contains(&i),
+            })
+            .collect();
+        let loc = pb::Localisation {
+            pose: Some(p(pose.x_cm, pose.y_cm)),
+            sigma_x_cm: 3.0,
+            sigma_y_cm: 1.5,
+            cov_xy_cm2: 2.0,
+            status: pb::LocaliserStatus::Tracking as i32,
+            fix: Some(p(pose.x_cm, pose.y_cm)),
+            estimate: Some(p(pose.x_cm + 6.0, pose.y_cm + 5.0)),
+            bound_cm: 50.0,
+            path: vec![
+                p(pose.x_cm + 6.0, pose.y_cm + 5.0),
+                p(pose.x_cm + 2.0, pose.y_cm + 1.0),
+                p(pose.x_cm, pose.y_cm),
+            ],
+            line_points_cm: points,
+            rays,
+            obstacles: vec![pb::Obstacle {
+                bearing_deg: 67.5,
+                distance_cm: 30.0,
+                width_cm: 12.0,
+                field_x_cm: (pose.x_cm + 41.0 * (107.5f64).to_radians().cos()) as f32,
+                field_y_cm: (pose.y_cm + 41.0 * (107.5f64).to_radians().sin()) as f32,
+                rays: 2,
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let ball = pb::Detection {
+            class_id: 0,
+            visible: true,
+            has_field_position: true,
+            field_x_cm: 60.0,
+            field_y_cm: 10.0,
+            distance_cm: 50.0,
+            ..Default::default()
+        };
+        track.push(k + 1, 1_000_000 + k * 50_000, &[ball], &loc, &roles);
+    }
+    track
+}
+
+#[test]
+fn the_field_view_draws_the_evidence_it_is_given() {
+    use omicontrol::views::{FieldView, RobotOnField};
+    let field = omicam::field::FieldModel::preset("international").expect("preset");
+    let track = hand_made_track(&field);
+    let mut view = FieldView::default();
+    view.show.path = true;
+    view.show.rays = true;
+    let state = (view, track, field);
+    let mut h = Harness::builder().with_size([720.0, 560.0]).build_ui_state(
+        |ui, (view, track, field): &mut (FieldView, omicontrol::field_track::FieldTrack, omicam::field::FieldModel)| {
+            let robot = RobotOnField {
+                index: 0,
+                name: "hand-made",
+                colour: egui::Color32::from_rgb(90, 200, 255),
+                connected: true,
+                can_control: true,
+                track,
+            };
+            view.ui(ui, Some(field), &[robot], 0);
+        },
+        state,
+    );
+    h.run();
+    let (view, _, _) = h.state();
+    let drawn = view.drawn.first().expect("the robot is drawn");
+    assert_eq!((drawn.frame_number, drawn.pose.x, drawn.pose.y), (21, 30.0, -20.0));
+    let (ball, who) = view.fused_ball.clone().expect("the ball is drawn");
+    assert_eq!((ball, who), ([60.0, 10.0], vec![0]));
+    h.snapshot("field_view_evidence");
+}

@@ -9,6 +9,7 @@
 mod events;
 mod offline;
 mod reader;
+mod scene;
 mod sink;
 
 use std::path::{Path, PathBuf};
@@ -23,6 +24,7 @@ use omicam_protocol::pb;
 pub use events::{EventDetector, JUMP_CM, kind};
 pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
+pub use scene::record_scene;
 pub use sink::McapSink;
 
 use crate::config::Config;
@@ -291,6 +293,14 @@ impl Recorder {
     /// Records an event at a frame.
     pub fn event(&mut self, kind: &str, frame_number: u64, time_us: u64, message: String) {
         self.send(Item::Event(pb::EventRecord { kind: kind.into(), frame_number, time_us, message }));
+    }
+
+    /// Waits until the writer has caught up to half the image queue (an offline recorder, which
+    /// can produce frames faster than the disk takes them, keeps every picture this way).
+    pub fn wait_for_room(&self) {
+        while self.is_active() && self.shared.queued_bytes.load(Ordering::Acquire) > QUEUE_LIMIT_BYTES / 2 {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
     }
 
     /// Whether it is still writing (false once stopped or failed).

@@ -37,6 +37,8 @@ pub struct RobotEntry {
     /// Why its connection ended, once it has (the entry stays, greyed, until removed).
     pub closed: Option<String>,
     remember: bool,
+    /// The server the app runs for it (a demo or a replay), stopped when the entry goes.
+    embedded: Option<(EmbeddedServer, DemoDir)>,
 }
 
 impl RobotEntry {
@@ -57,13 +59,18 @@ pub struct OmicontrolApp {
     pub adding: bool,
     /// What the middle of the window shows.
     pub main: MainView,
+    /// The path typed to open a recording, and why the last one did not open.
+    pub open_path: String,
+    /// Why the last recording did not open.
+    pub open_error: Option<String>,
+    /// The open-a-recording window is up.
+    pub opening: bool,
     /// The field view's state.
     pub field_view: FieldView,
     recent: RecentRobots,
     allow_close: bool,
-    /// Demo servers with their config directories (dropped in order: server, then its files).
-    embedded: Vec<(EmbeddedServer, DemoDir)>,
     colours_used: usize,
+    demos: usize,
 }
 
 /// The demo server's config directory, removed when the app ends.
@@ -100,11 +107,14 @@ impl OmicontrolApp {
             selected: 0,
             adding: false,
             main: MainView::Camera,
+            open_path: String::new(),
+            open_error: None,
+            opening: false,
             field_view: FieldView::default(),
             recent,
             allow_close: false,
-            embedded: Vec::new(),
             colours_used: 0,
+            demos: 0,
         })
     }
 
@@ -125,7 +135,7 @@ impl OmicontrolApp {
         let path = dir.0.join("omicam.toml");
         let mut editor = ConfigEditor::new(omicam::config::DEFAULT_CONFIG_TOML, Some(path.clone()))
             .map_err(std::io::Error::other)?;
-        let name = match self.embedded.len() {
+        let name = match self.demos {
             0 => "demo (synthetic camera)".to_string(),
             n => format!("demo {} ({})", n + 1, scene.unwrap_or("match-like")),
         };
@@ -136,9 +146,45 @@ impl OmicontrolApp {
         let server = EmbeddedServer::start_with(store, source, SocketAddr::from(([127, 0, 0, 1], 0)), token.clone())?;
         let addr = server.addr();
         tracing::info!("demo server on {addr}, config {}", path.display());
-        self.embedded.push((server, dir));
+        self.demos += 1;
         self.connect.set_address(&addr.to_string());
         self.connect_with_token(ctx, addr.to_string(), token, false);
+        if let Some(e) = self.robots.last_mut() {
+            e.embedded = Some((server, dir));
+        }
+        Ok(addr)
+    }
+
+    /// Opens a recording for review: an embedded replay server plays it through the pipeline
+    /// (with the recorded config, paused on its first frame), so every view works on it as on a
+    /// robot, and the timeline, plots and A/B run on the file. Remembered in the recent
+    /// recordings.
+    pub fn open_recording(&mut self, ctx: &egui::Context, path: &std::path::Path) -> Result<SocketAddr, String> {
+        let recording = std::sync::Arc::new(omicam::record::Recording::open(path).map_err(|e| e.to_string())?);
+        let first = recording.configs.first().ok_or_else(|| {
+            format!("{}: holds no /omicam/config message (was it recorded by omicam?)", path.display())
+        })?;
+        let cfg = omicam::record::config_from_record(first)
+            .map_err(|e| format!("{}: the recorded config does not load: {e}", path.display()))?;
+        let source = omicam::source::ReplaySource::from_recording(recording.clone()).map_err(|e| e.to_string())?;
+        let dir = DemoDir::create().map_err(|e| format!("cannot make a temporary directory: {e}"))?;
+        let cfg_path = dir.0.join("omicam.toml");
+        std::fs::write(&cfg_path, &first.toml).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+        let editor = ConfigEditor::new(&first.toml, Some(cfg_path)).map_err(|e| e.to_string())?;
+        let store = Arc::new(ConfigStore::with_editor(cfg, editor));
+        let token = omicam::token::generate().map_err(|e| format!("cannot make a token: {e}"))?;
+        let server =
+            EmbeddedServer::start_with(store, Box::new(source), SocketAddr::from(([127, 0, 0, 1], 0)), token.clone())
+                .map_err(|e| format!("cannot start the replay server: {e}"))?;
+        let addr = server.addr();
+        tracing::info!("replaying {} on {addr}", path.display());
+        self.connect_with_token(ctx, addr.to_string(), token, false);
+        if let Some(e) = self.robots.last_mut() {
+            e.embedded = Some((server, dir));
+            e.screen.review = Some(Box::new(crate::replay::Review::new(path, recording)));
+        }
+        self.recent.remember_recording(path);
+        self.main = MainView::Camera;
         Ok(addr)
     }
 
@@ -165,7 +211,7 @@ impl OmicontrolApp {
         let screen = self.start_screen(ctx, addr, token, remember);
         let colour = PALETTE[self.colours_used % PALETTE.len()];
         self.colours_used += 1;
-        self.robots.push(RobotEntry { screen, colour, closed: None, remember });
+        self.robots.push(RobotEntry { screen, colour, closed: None, remember, embedded: None });
         self.selected = self.robots.len() - 1;
         self.adding = false;
     }
@@ -309,6 +355,14 @@ impl OmicontrolApp {
                 self.main = MainView::Field;
             }
         }
+        // A recording dropped on the window opens for review.
+        let dropped: Vec<std::path::PathBuf> = ctx.input(|i| {
+            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
+        });
+        for path in dropped {
+            self.open_or_say(&ctx, &path);
+        }
+        self.open_window(&ctx);
         let connecting = self.robots.get(self.selected).is_some_and(|e| e.closed.is_none() && !e.screen.is_connected());
         if !self.robots.is_empty() {
             self.robots_panel(ui);
@@ -328,6 +382,11 @@ impl OmicontrolApp {
                 {
                     self.connect_to(&ctx, addr, true);
                 }
+                ui.add_space(16.0);
+                ui.separator();
+                if ui.button("Open a recording…").on_hover_text("Or drop an .mcap file on the window").clicked() {
+                    self.opening = true;
+                }
             });
             return;
         }
@@ -340,6 +399,57 @@ impl OmicontrolApp {
         }
         if let Some(leave) = leave {
             self.do_leave(&ctx, leave);
+        }
+    }
+
+    /// Opens a recording, or says why it did not open (in the open window).
+    fn open_or_say(&mut self, ctx: &egui::Context, path: &std::path::Path) {
+        match self.open_recording(ctx, path) {
+            Ok(_) => {
+                self.opening = false;
+                self.open_error = None;
+            }
+            Err(e) => {
+                self.opening = true;
+                self.open_error = Some(e);
+            }
+        }
+    }
+
+    /// The window to open a recording: a path and the recent recordings.
+    fn open_window(&mut self, ctx: &egui::Context) {
+        if !self.opening {
+            return;
+        }
+        let mut open = None;
+        let mut keep = true;
+        egui::Window::new("Open a recording").collapsible(false).open(&mut keep).show(ctx, |ui| {
+            ui.horizontal(|ui| {
+                let field = ui.add(
+                    egui::TextEdit::singleline(&mut self.open_path).hint_text("path/to/game.mcap").desired_width(380.0),
+                );
+                let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.button("Open").clicked() || enter {
+                    open = Some(std::path::PathBuf::from(self.open_path.trim()));
+                }
+            });
+            if let Some(e) = &self.open_error {
+                ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+            }
+            if !self.recent.recordings.is_empty() {
+                ui.label(RichText::new("Recent recordings").strong());
+                for r in &self.recent.recordings {
+                    if ui.link(r).clicked() {
+                        open = Some(std::path::PathBuf::from(r));
+                    }
+                }
+            }
+        });
+        if !keep {
+            self.opening = false;
+        }
+        if let Some(path) = open {
+            self.open_or_say(ctx, &path);
         }
     }
 
@@ -400,6 +510,9 @@ impl OmicontrolApp {
             if ui.button("Add robot…").clicked() {
                 self.adding = true;
                 self.connect.message = None;
+            }
+            if ui.button("Open recording…").on_hover_text("Or drop an .mcap file on the window").clicked() {
+                self.opening = true;
             }
         });
         if let Some(i) = select {

@@ -14,6 +14,7 @@ pub mod clock;
 pub mod connection;
 pub mod field_track;
 pub mod recent;
+pub mod replay;
 pub mod robot;
 pub mod tuning;
 pub mod views;

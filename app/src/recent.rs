@@ -11,6 +11,8 @@ pub struct RecentRobots {
     path: Option<PathBuf>,
     /// Addresses, newest first.
     pub addresses: Vec<String>,
+    /// Recordings opened, newest first.
+    pub recordings: Vec<String>,
     tokens: std::collections::BTreeMap<String, String>,
 }
 
@@ -25,7 +27,7 @@ impl RecentRobots {
 
     /// A list that is never saved (for demos and screenshots).
     pub fn in_memory(addresses: Vec<String>) -> Self {
-        Self { path: None, addresses, tokens: Default::default() }
+        Self { path: None, addresses, recordings: Vec::new(), tokens: Default::default() }
     }
 
     /// Where tokens are kept: `tokens.json` beside the list, readable by the owner only.
@@ -84,7 +86,26 @@ impl RecentRobots {
                 }
             })
             .unwrap_or_default();
-        Self { path, addresses, tokens }
+        let recordings = path
+            .as_ref()
+            .and_then(|p| std::fs::read_to_string(p.with_file_name("recordings.json")).ok())
+            .and_then(|t| serde_json::from_str::<Vec<String>>(&t).ok())
+            .unwrap_or_default();
+        Self { path, addresses, recordings, tokens }
+    }
+
+    /// Moves a recording's path to the front of the recent recordings and saves.
+    pub fn remember_recording(&mut self, file: &Path) {
+        let file = file.display().to_string();
+        self.recordings.retain(|a| *a != file);
+        self.recordings.insert(0, file);
+        self.recordings.truncate(MAX_RECENT);
+        if let Some(p) = &self.path {
+            let p = p.with_file_name("recordings.json");
+            if let Err(e) = save_atomic(&p, &self.recordings) {
+                tracing::warn!("cannot save recent recordings to {}: {e}", p.display());
+            }
+        }
     }
 
     /// Moves `addr` to the front and saves.
@@ -120,6 +141,10 @@ mod tests {
         }
         assert_eq!(r.addresses, ["a:1", "b:2"]);
         assert_eq!(RecentRobots::load(Some(path.clone())).addresses, ["a:1", "b:2"]);
+        r.remember_recording(Path::new("/games/final.mcap"));
+        r.remember_recording(Path::new("/games/semi.mcap"));
+        r.remember_recording(Path::new("/games/final.mcap"));
+        assert_eq!(RecentRobots::load(Some(path.clone())).recordings, ["/games/final.mcap", "/games/semi.mcap"]);
         std::fs::write(&path, "garbage").unwrap();
         assert!(RecentRobots::load(Some(path)).addresses.is_empty());
         std::fs::remove_dir_all(dir).ok();

@@ -47,6 +47,12 @@ pub struct RobotScreen {
     pub field_message: Option<(bool, String)>,
     /// The first frame localised from the last placement or relocalisation the robot took.
     pub placed_at: Option<u64>,
+    /// The recording under review, when this robot is the app's replay server.
+    pub review: Option<Box<crate::replay::Review>>,
+    /// The stream frame the last replay move landed on.
+    pub replay_landed: Option<u64>,
+    replay_wanted: Option<pb::replay_control::Op>,
+    review_started: bool,
     roles: Roles,
     field_requests: FieldRequests,
     heatmap_arrived: Option<pb::Costmap>,
@@ -62,6 +68,7 @@ struct FieldRequests {
     heatmap: Option<u64>,
     place: Option<u64>,
     relocalise: Option<u64>,
+    replay: Option<u64>,
 }
 
 impl FieldRequests {
@@ -107,6 +114,10 @@ impl RobotScreen {
             field: None,
             field_message: None,
             placed_at: None,
+            review: None,
+            replay_landed: None,
+            replay_wanted: None,
+            review_started: false,
             roles: Roles::default(),
             field_requests: FieldRequests::default(),
             heatmap_arrived: None,
@@ -147,6 +158,46 @@ impl RobotScreen {
     /// Drops the pose; the next frame searches the whole field (needs the token).
     pub fn relocalise(&mut self) {
         self.field_requests.relocalise = self.field_request(Body::Relocalise(pb::Relocalise {}));
+    }
+
+    /// Moves the replay (seek, step, speed, looping); one move is in flight at a time, and a
+    /// move asked for meanwhile waits (a newer seek replaces an older, steps add up).
+    pub fn replay_control(&mut self, op: pb::replay_control::Op) {
+        use pb::replay_control::Op;
+        if self.field_requests.replay.is_some() {
+            self.replay_wanted = Some(match (self.replay_wanted.take(), op) {
+                (Some(Op::Step(a)), Op::Step(b)) => Op::Step(a.saturating_add(b)),
+                (_, op) => op,
+            });
+            return;
+        }
+        let body = Body::ReplayControl(pb::ReplayControl { op: Some(op) });
+        self.field_requests.replay = self.field_request(body);
+    }
+
+    /// Whether the review stands paused on its first frame (or has moved on since): the
+    /// opening seek, sent once the pause took hold, has landed.
+    pub fn review_ready(&self) -> bool {
+        self.review_started && !self.replay_busy()
+    }
+
+    /// Once the pause the review opens with took hold, goes to the first frame (frames played
+    /// before the pause would otherwise be the one held).
+    fn start_review(&mut self) {
+        if self.review_started || self.review.is_none() {
+            return;
+        }
+        if self.session.as_ref().is_some_and(|s| s.paused && s.held_frame.is_some() && s.settled()) {
+            self.review_started = true;
+            if let Some(first) = self.review.as_ref().and_then(|r| r.timeline.points.first()).map(|p| p.frame_number) {
+                self.replay_control(pb::replay_control::Op::SeekFrame(first));
+            }
+        }
+    }
+
+    /// Whether a replay move is in flight or waiting.
+    pub fn replay_busy(&self) -> bool {
+        self.field_requests.replay.is_some() || self.replay_wanted.is_some()
     }
 
     /// Asks for the cost heatmap around the newest frame's pose (default window and step).
@@ -206,6 +257,20 @@ impl RobotScreen {
                     Body::Error(e) => self.field_message = Some((true, format!("heatmap: {}", refused(&e)))),
                     _ => {}
                 }
+            } else if req.replay == Some(r.tag) {
+                req.replay = None;
+                match r.body {
+                    Body::ReplayReply(reply) => self.replay_landed = Some(reply.effective_frame),
+                    Body::Error(e) => {
+                        if let Some(review) = &mut self.review {
+                            review.message = Some((true, refused(&e)));
+                        }
+                    }
+                    _ => {}
+                }
+                if let Some(op) = self.replay_wanted.take() {
+                    self.replay_control(op);
+                }
             } else if req.place == Some(r.tag) || req.relocalise == Some(r.tag) {
                 let what = if req.place == Some(r.tag) { "placed" } else { "relocalising" };
                 req.place = req.place.filter(|t| *t != r.tag);
@@ -254,6 +319,7 @@ impl RobotScreen {
                     }
                 }
                 let replies = self.field_replies(self.connection.take_replies());
+                self.start_review();
                 let rest = match &mut self.session {
                     Some(s) => s.handle(replies),
                     None => replies,
@@ -297,6 +363,10 @@ impl RobotScreen {
             Ok(mut s) => {
                 s.refresh();
                 s.list_profiles();
+                // A review starts paused on the recording's first frame.
+                if self.review.is_some() {
+                    s.set_paused(true);
+                }
                 self.session = Some(s);
             }
             Err(e) => tracing::warn!("the robot's config cannot be edited here: {e}"),
@@ -326,6 +396,7 @@ impl RobotScreen {
         let welcome = self.connection.welcome().unwrap_or_default();
         let (leave, discard) = self.toolbar(ui, &welcome, main);
         self.status_bar(ui, &welcome);
+        self.timeline_panel(ui);
         if *main == MainView::Camera {
             self.side_panel(ui);
             self.image_panel(ui, &welcome);
@@ -438,6 +509,106 @@ impl RobotScreen {
             conn.send(Command::SetStream(self.stream.clone()));
         }
         (leave, discard)
+    }
+
+    /// The replay's timeline, plots and A/B along the bottom, when reviewing a recording.
+    fn timeline_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(review) = self.review.as_deref_mut() else { return };
+        let paused = self.session.as_ref().is_some_and(|s| s.paused);
+        let can_control = self.session.as_ref().is_some_and(|s| s.can_control);
+        let at = crate::views::replay_at(self.camera.server_stats().replay.as_ref(), paused, can_control);
+        let mut actions = Vec::new();
+        egui::Panel::bottom("timeline").resizable(true).default_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().id_salt("timeline scroll").show(ui, |ui| {
+                actions = crate::views::timeline_ui(ui, review, at);
+            });
+        });
+        let focused = ui.ctx().memory(|m| m.focused().is_some());
+        if !focused && can_control {
+            let keys = ui.ctx().input_mut(|i| {
+                [
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::Space),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::ArrowLeft),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::ArrowRight),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::PageUp),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::PageDown),
+                ]
+            });
+            if keys[0] {
+                actions.push(crate::views::ReplayAction::Paused(!paused));
+            }
+            if keys[1] {
+                actions.push(crate::views::ReplayAction::Step(-1));
+            }
+            if keys[2] {
+                actions.push(crate::views::ReplayAction::Step(1));
+            }
+            for (pressed, forward) in [(keys[3], false), (keys[4], true)] {
+                if pressed && let Some(n) = review.next_stop(at.frame, forward) {
+                    actions.push(crate::views::ReplayAction::Seek(n));
+                }
+            }
+        }
+        for a in actions {
+            self.replay_action(a);
+        }
+    }
+
+    /// Carries out a timeline action.
+    pub fn replay_action(&mut self, action: crate::views::ReplayAction) {
+        use crate::views::ReplayAction as A;
+        use pb::replay_control::Op;
+        match action {
+            A::Seek(n) => self.replay_control(Op::SeekFrame(n)),
+            A::Step(k) => self.replay_control(Op::Step(k)),
+            A::Speed(s) => self.replay_control(Op::Speed(s)),
+            A::Looping(l) => self.replay_control(Op::Looping(l)),
+            A::Paused(p) => {
+                if let Some(s) = &mut self.session {
+                    s.set_paused(p);
+                }
+            }
+            A::AbEdited => {
+                let text = self.session.as_ref().map(|s| s.text());
+                if let (Some(review), Some(text)) = (self.review.as_deref_mut(), text) {
+                    review.ab =
+                        Some(crate::replay::AbRun::start(review.recording.clone(), text, "the edited config".into()));
+                }
+            }
+            A::AbFile(path) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                match std::fs::read_to_string(&path) {
+                    Ok(text) => {
+                        let name = std::path::Path::new(&path)
+                            .file_name()
+                            .map_or(path.clone(), |n| n.to_string_lossy().to_string());
+                        review.ab = Some(crate::replay::AbRun::start(review.recording.clone(), text, name));
+                    }
+                    Err(e) => review.message = Some((true, format!("{path}: {e}"))),
+                }
+            }
+            A::SaveB(path) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                let Some(toml) = review.ab.as_ref().and_then(|a| a.result()).map(|r| r.config_toml.clone()) else {
+                    return;
+                };
+                review.message = Some(match omicam::atomic_file::write(std::path::Path::new(&path), toml.as_bytes()) {
+                    Ok(()) => (false, format!("B saved to {path}")),
+                    Err(e) => (true, format!("cannot save B to {path}: {e}")),
+                });
+            }
+            A::ExportCsv(path, from, to) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                review.message = Some(match review.export_csv(std::path::Path::new(&path), from, to) {
+                    Ok(rows) => (false, format!("{rows} frames written to {path}")),
+                    Err(e) => (true, format!("cannot write {path}: {e}")),
+                });
+            }
+            A::OpenInRerun => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                review.message = Some(open_in_rerun(&review.path));
+            }
+        }
     }
 
     /// Robot, link and edit figures along the bottom.
@@ -758,6 +929,25 @@ impl RobotScreen {
             Some(false) => self.discard = None,
             None => {}
         }
+    }
+}
+
+/// Starts the Rerun viewer on a recording (it reads MCAP with protobuf schemas directly), or
+/// says how to install it.
+fn open_in_rerun(path: &std::path::Path) -> (bool, String) {
+    let found = std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join("rerun")).find(|p| p.is_file()));
+    match found {
+        Some(viewer) => match std::process::Command::new(&viewer).arg(path).spawn() {
+            Ok(_) => (false, format!("opened {} in {}", path.display(), viewer.display())),
+            Err(e) => (true, format!("cannot start {}: {e}", viewer.display())),
+        },
+        None => (
+            true,
+            "no `rerun` viewer on the PATH: install it with `pip install rerun-sdk` (or `cargo install rerun-cli --locked`) \
+             and click again; it opens this MCAP file directly"
+                .into(),
+        ),
     }
 }
 

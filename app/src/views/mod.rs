@@ -7,6 +7,7 @@ mod config_view;
 mod connect;
 mod field;
 mod threshold;
+mod timeline;
 
 pub use calibration::{CalibrationView, PREVIEW_CM, Tool, dewarped_preview};
 pub use camera::{CameraView, MaskStyle, Sample};
@@ -16,3 +17,4 @@ pub use field::{DrawnRobot, FieldAction, FieldTransform, FieldView, ROBOT_RADIUS
 pub use threshold::{
     BoxList, PixelSource, RegionFit, SampledColour, ThresholdEditor, boxes_toml, convert_box, region_colours,
 };
+pub use timeline::{ReplayAction, ReplayAt, SPEEDS, marker_colour, replay_at, timeline_ui};

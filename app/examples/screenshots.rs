@@ -142,6 +142,56 @@ fn field(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
+/// Replay review of a recorded `kidnap` stretch: the timeline with its events, the plots, and
+/// an A/B re-run with a narrower ball threshold, on the frame of the first kidnap.
+fn replay(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+    let path = std::env::temp_dir().join(format!("omicontrol-screenshot-kidnap-{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let options =
+        omicam::record::RecordOptions { images: omicam::record::Rate::Every, evidence: omicam::record::Rate::Every };
+    omicam::record::record_scene("kidnap", 90..390, omicam::config::Config::default(), &path, options, |_, _| {})?;
+    let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new()))?;
+    let mut h: H =
+        Harness::builder().with_size([1440.0, 1200.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), {
+            app.open_recording(&egui::Context::default(), &path)?;
+            app
+        });
+    wait(&mut h, "the review paused on its first frame", |app| app.robot().is_some_and(|r| r.review_ready()))?;
+    let edit =
+        vec![("vision.classes[ball].boxes".to_string(), "[{ min = [10, 60, 35], max = [22, 100, 100] }]".to_string())];
+    robot_screen_mut(h.state_mut())
+        .session
+        .as_mut()
+        .ok_or("no session")?
+        .edit("narrow ball", edit, None)
+        .map_err(|_| "edit refused")?;
+    wait(&mut h, "the edit applied", |app| robot_screen(app).session.as_ref().is_some_and(|s| s.settled()))?;
+    h.get_by_label("Re-run with the edited config").click();
+    wait(&mut h, "B", |app| {
+        robot_screen(app).review.as_ref().and_then(|r| r.ab.as_ref()).is_some_and(|a| !a.running())
+    })?;
+    let kidnap = robot_screen(h.state())
+        .review
+        .as_ref()
+        .and_then(|r| {
+            r.timeline.markers.iter().find(|m| {
+                m.frame_number > 40
+                    && m.kind != omicontrol::replay::MarkerKind::BallSeen
+                    && m.kind != omicontrol::replay::MarkerKind::BallUnseen
+            })
+        })
+        .map(|m| m.frame_number)
+        .ok_or("no kidnap marker")?;
+    robot_screen_mut(h.state_mut()).replay_action(omicontrol::views::ReplayAction::Seek(kidnap));
+    wait(&mut h, "the kidnap on screen", |app| {
+        robot_screen(app).camera.server_stats().replay.is_some_and(|s| s.recorded_frame == kidnap)
+    })?;
+    h.run_steps(4);
+    h.render()?.save(out.join("replay.png"))?;
+    let _ = std::fs::remove_file(&path);
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../screenshots");
     std::fs::create_dir_all(&out)?;
@@ -193,8 +243,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     h.render()?.save(out.join("config.png"))?;
     calibration(&out)?;
     field(&out)?;
+    replay(&out)?;
     println!(
-        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png and field.png",
+        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png, field.png and replay.png",
         out.display()
     );
     Ok(())

@@ -65,12 +65,22 @@ pub struct OmicontrolApp {
     pub open_error: Option<String>,
     /// The open-a-recording window is up.
     pub opening: bool,
+    /// Where demo robots record (default [`recordings_dir`]).
+    pub recordings: Option<std::path::PathBuf>,
     /// The field view's state.
     pub field_view: FieldView,
     recent: RecentRobots,
     allow_close: bool,
     colours_used: usize,
     demos: usize,
+}
+
+/// Where the demo's recordings go: `$OMICONTROL_RECORDINGS_DIR`, else `omicontrol/recordings` in
+/// the platform data directory.
+pub fn recordings_dir() -> Option<std::path::PathBuf> {
+    std::env::var_os("OMICONTROL_RECORDINGS_DIR")
+        .map(std::path::PathBuf::from)
+        .or_else(|| dirs::data_dir().map(|d| d.join("omicontrol").join("recordings")))
 }
 
 /// The demo server's config directory, removed when the app ends.
@@ -110,6 +120,7 @@ impl OmicontrolApp {
             open_path: String::new(),
             open_error: None,
             opening: false,
+            recordings: recordings_dir(),
             field_view: FieldView::default(),
             recent,
             allow_close: false,
@@ -146,6 +157,13 @@ impl OmicontrolApp {
         let server = EmbeddedServer::start_with(store, source, SocketAddr::from(([127, 0, 0, 1], 0)), token.clone())?;
         let addr = server.addr();
         tracing::info!("demo server on {addr}, config {}", path.display());
+        // The Record button works as on a robot; recordings outlive the demo's temporary files.
+        if let Some(dir) = self.recordings.clone() {
+            match std::fs::create_dir_all(&dir) {
+                Ok(()) => server.core().recording.set_dir(dir),
+                Err(e) => tracing::warn!("no recordings in the demo: cannot make {}: {e}", dir.display()),
+            }
+        }
         self.demos += 1;
         self.connect.set_address(&addr.to_string());
         self.connect_with_token(ctx, addr.to_string(), token, false);
@@ -394,6 +412,9 @@ impl OmicontrolApp {
         let mut main = self.main;
         let leave = self.robots.get_mut(self.selected).and_then(|e| e.screen.ui(ui, &mut main));
         self.main = main;
+        if let Some(path) = self.robots.get_mut(self.selected).and_then(|e| e.screen.open_request.take()) {
+            self.open_or_say(&ctx, &path);
+        }
         if self.main == MainView::Field {
             self.field_ui(ui);
         }
@@ -476,9 +497,17 @@ impl OmicontrolApp {
                     let colour = if e.closed.is_some() { Color32::from_gray(90) } else { e.colour };
                     let (r, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
                     ui.painter().circle_filled(r.center(), 6.0, colour);
-                    let name = RichText::new(e.screen.name());
+                    let full = e.screen.name();
+                    // A long name (a recording's file) would widen the list past the views.
+                    let short: String = if full.chars().count() > 26 {
+                        full.chars().take(25).chain(std::iter::once('…')).collect()
+                    } else {
+                        full.clone()
+                    };
+                    let name = RichText::new(short);
                     let name = if e.closed.is_some() { name.color(Color32::GRAY) } else { name };
-                    if ui.selectable_label(i == self.selected, name).clicked() && e.closed.is_none() {
+                    if ui.selectable_label(i == self.selected, name).on_hover_text(full).clicked() && e.closed.is_none()
+                    {
                         select = Some(i);
                     }
                 });
@@ -494,6 +523,9 @@ impl OmicontrolApp {
                                 remove = Some(i);
                             }
                         });
+                    }
+                    None if e.screen.is_connected() && e.screen.review.is_some() => {
+                        ui.label(RichText::new("replaying a recording").small());
                     }
                     None if e.screen.is_connected() => {
                         let link = e.screen.connection().link_stats();

@@ -53,6 +53,10 @@ pub struct RobotScreen {
     pub replay_landed: Option<u64>,
     replay_wanted: Option<pb::replay_control::Op>,
     review_started: bool,
+    /// The last recording this robot finished (offered for review).
+    pub last_recording: Option<std::path::PathBuf>,
+    /// A recording the user asked to review (the app opens it).
+    pub open_request: Option<std::path::PathBuf>,
     roles: Roles,
     field_requests: FieldRequests,
     heatmap_arrived: Option<pb::Costmap>,
@@ -69,6 +73,7 @@ struct FieldRequests {
     place: Option<u64>,
     relocalise: Option<u64>,
     replay: Option<u64>,
+    recording: Option<u64>,
 }
 
 impl FieldRequests {
@@ -118,6 +123,8 @@ impl RobotScreen {
             replay_landed: None,
             replay_wanted: None,
             review_started: false,
+            last_recording: None,
+            open_request: None,
             roles: Roles::default(),
             field_requests: FieldRequests::default(),
             heatmap_arrived: None,
@@ -132,6 +139,10 @@ impl RobotScreen {
 
     /// The robot's name, as it introduced itself (its address until then).
     pub fn name(&self) -> String {
+        if let Some(r) = &self.review {
+            let file = r.path.file_name().map_or_else(String::new, |f| f.to_string_lossy().to_string());
+            return format!("replay: {file}");
+        }
         match self.connection.welcome() {
             Some(w) if !w.robot_name.is_empty() => w.robot_name,
             _ => self.connection.addr().to_string(),
@@ -173,6 +184,18 @@ impl RobotScreen {
         }
         let body = Body::ReplayControl(pb::ReplayControl { op: Some(op) });
         self.field_requests.replay = self.field_request(body);
+    }
+
+    /// Starts recording on the robot (every picture and all evidence), or stops the recording
+    /// running; the robot names the file, in its recording directory.
+    pub fn toggle_recording(&mut self) {
+        let running = self.camera.server_stats().recording.as_ref().is_some_and(|r| r.active);
+        let body = if running {
+            Body::StopRecording(pb::StopRecording {})
+        } else {
+            Body::StartRecording(pb::StartRecording { images_hz: 0.0, evidence_hz: 0.0, label: String::new() })
+        };
+        self.field_requests.recording = self.field_request(body);
     }
 
     /// Whether the review stands paused on its first frame (or has moved on since): the
@@ -257,6 +280,31 @@ impl RobotScreen {
                     Body::Error(e) => self.field_message = Some((true, format!("heatmap: {}", refused(&e)))),
                     _ => {}
                 }
+            } else if req.recording == Some(r.tag) {
+                req.recording = None;
+                self.field_message = Some(match r.body {
+                    Body::RecordingReply(reply) => {
+                        let st = reply.state.unwrap_or_default();
+                        if st.active {
+                            (false, format!("recording to {}", st.path))
+                        } else {
+                            self.last_recording = Some(st.path.clone().into());
+                            (
+                                !st.error.is_empty(),
+                                format!(
+                                    "recorded {} frames ({:.1} s, {:.1} MB) to {}{}",
+                                    st.frames,
+                                    st.duration_us as f64 / 1e6,
+                                    st.bytes as f64 / 1e6,
+                                    st.path,
+                                    if st.error.is_empty() { String::new() } else { format!(": {}", st.error) }
+                                ),
+                            )
+                        }
+                    }
+                    Body::Error(e) => (true, format!("recording: {}", refused(&e))),
+                    _ => continue,
+                });
             } else if req.replay == Some(r.tag) {
                 req.replay = None;
                 match r.body {
@@ -421,6 +469,7 @@ impl RobotScreen {
         let mut leave = false;
         let mut discard = None;
         let mut stream_changed = false;
+        let mut record_clicked = false;
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(&welcome.robot_name).strong());
@@ -500,6 +549,31 @@ impl RobotScreen {
                     }
                     ui.separator();
                 }
+                if self.review.is_none() && welcome.capabilities.iter().any(|c| c == "control") {
+                    let rec = self.camera.server_stats().recording.clone().filter(|r| r.active);
+                    let label = match &rec {
+                        Some(r) => format!(
+                            "Stop recording ({:.0} s, {:.0} MB)",
+                            r.duration_us as f64 / 1e6,
+                            r.bytes as f64 / 1e6
+                        ),
+                        None => "Record".to_string(),
+                    };
+                    if ui
+                        .button(label)
+                        .on_hover_text("Record this robot to an MCAP file in its recording directory")
+                        .clicked()
+                    {
+                        record_clicked = true;
+                    }
+                    if rec.is_none()
+                        && let Some(path) = &self.last_recording
+                        && ui.button("Review it").on_hover_text(path.display().to_string()).clicked()
+                    {
+                        self.open_request = Some(path.clone());
+                    }
+                    ui.separator();
+                }
                 if ui.button("Disconnect").clicked() {
                     leave = true;
                 }
@@ -507,6 +581,9 @@ impl RobotScreen {
         });
         if stream_changed {
             conn.send(Command::SetStream(self.stream.clone()));
+        }
+        if record_clicked {
+            self.toggle_recording();
         }
         (leave, discard)
     }
@@ -518,7 +595,7 @@ impl RobotScreen {
         let can_control = self.session.as_ref().is_some_and(|s| s.can_control);
         let at = crate::views::replay_at(self.camera.server_stats().replay.as_ref(), paused, can_control);
         let mut actions = Vec::new();
-        egui::Panel::bottom("timeline").resizable(true).default_size(330.0).show(ui, |ui| {
+        egui::Panel::bottom("timeline").resizable(true).default_size(400.0).show(ui, |ui| {
             egui::ScrollArea::vertical().id_salt("timeline scroll").show(ui, |ui| {
                 actions = crate::views::timeline_ui(ui, review, at);
             });
@@ -633,9 +710,14 @@ impl RobotScreen {
                 ui.separator();
                 ui.label(format!("{:.0} kB/s", link.bytes_per_s / 1000.0));
                 ui.separator();
-                ui.label(format!("latency {:.1} ms", self.camera.latency_ms())).on_hover_text(
-                    "Capture on the robot to decoded here, with the robot's clock estimated by Ping/Pong",
-                );
+                if let Some(r) = self.camera.server_stats().replay.filter(|_| self.review.is_some()) {
+                    // A recorded frame's capture time is the game's, not now: latency means nothing.
+                    ui.label(RichText::new(format!("recorded frame {}", r.recorded_frame)).strong());
+                } else {
+                    ui.label(format!("latency {:.1} ms", self.camera.latency_ms())).on_hover_text(
+                        "Capture on the robot to decoded here, with the robot's clock estimated by Ping/Pong",
+                    );
+                }
                 if let Some(rtt) = link.rtt_ms {
                     ui.label(format!("rtt {rtt:.1} ms"));
                 }

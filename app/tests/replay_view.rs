@@ -172,3 +172,35 @@ fn a_recording_cut_short_opens_and_says_how_much_is_missing() {
     assert!(h.query_by_label_contains("the recording's end was cut").is_some(), "on screen");
     let _ = std::fs::remove_file(&cut);
 }
+
+#[test]
+fn the_demo_records_what_it_plays_and_the_recording_opens_for_review() {
+    let dir = std::env::temp_dir().join(format!("omicontrol-demo-recordings-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new())).expect("app starts");
+    app.recordings = Some(dir.clone());
+    let mut h =
+        Harness::builder().with_size([1400.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    let ctx = h.ctx.clone();
+    h.state_mut().start_demo_scene(&ctx, Some("centre-still")).expect("demo starts");
+    step_until(&mut h, "the demo streaming", |app| app.robot().is_some_and(|r| r.camera.frames_shown >= 3));
+    h.get_by_label("Record").click();
+    step_until(&mut h, "ten frames recorded", |app| {
+        app.robot().and_then(|r| r.camera.server_stats().recording.clone()).is_some_and(|s| s.active && s.frames >= 10)
+    });
+    h.get_by_label_contains("Stop recording").click();
+    step_until(&mut h, "the recording finished", |app| app.robot().is_some_and(|r| r.last_recording.is_some()));
+    let path = h.state().robot().and_then(|r| r.last_recording.clone()).expect("a file");
+    assert!(path.starts_with(&dir), "{} is in the recordings directory", path.display());
+    let rec = Recording::open(&path).expect("the demo's recording opens");
+    assert!(rec.frames.len() >= 10 && rec.summary_intact, "{} frames", rec.frames.len());
+    // The button appears once the robot's frames say the recording stopped.
+    step_until(&mut h, "the robot's stats say it stopped", |app| {
+        app.robot().and_then(|r| r.camera.server_stats().recording.clone()).is_none_or(|s| !s.active)
+    });
+    h.get_by_label("Review it").click();
+    step_until(&mut h, "the recording under review", |app| {
+        app.robots().len() == 2 && app.robot().is_some_and(|r| r.review.is_some() && r.review_ready())
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -793,6 +793,19 @@ impl RobotScreen {
     fn image_panel(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome) {
         let robot_mask = self.session.as_ref().map(|s| s.config().vision.robot_mask_radius_px as f32);
         self.camera.calibrating = self.tab == Tab::Calibration;
+        // Reviewing: the recorded detections (A) of the frame on screen, dashed under the live run.
+        self.camera.reference = match (&self.review, self.camera.server_stats().replay) {
+            (Some(r), Some(at)) => {
+                let i = r.recording.position_of_frame(at.recorded_frame);
+                r.recording
+                    .frames
+                    .get(i)
+                    .filter(|f| f.frame_number == at.recorded_frame)
+                    .and_then(|f| f.frame.as_ref())
+                    .map_or_else(Vec::new, |f| f.detections.clone())
+            }
+            _ => Vec::new(),
+        };
         egui::CentralPanel::default().show(ui, |ui| {
             let sample = self.camera.ui(ui, &welcome.classes, robot_mask);
             let scale = f64::from(self.camera.scale().max(1e-3));

@@ -77,6 +77,8 @@ fn stepping_ten_frames_shows_what_the_recording_holds_for_that_frame() {
     let shown: Vec<_> = robot.camera.detections().iter().map(key).collect();
     let kept: Vec<_> = recorded.detections.iter().map(key).collect();
     assert_eq!(shown, kept, "frame {target}'s detections");
+    // ...and the recorded ones (A) are drawn over them for comparison.
+    assert_eq!(robot.camera.reference, recorded.detections, "A is the recording's frame {target}");
     // The recorded pose is the one the timeline names, and the live re-run agrees with it.
     let pose = recorded.localisation.as_ref().and_then(|l| l.pose).expect("a recorded pose");
     let line = format!("({:.1}, {:.1}) cm", pose.x_cm, pose.y_cm);

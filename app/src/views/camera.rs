@@ -72,6 +72,9 @@ pub struct CameraView {
     pub mask_styles: BTreeMap<u32, MaskStyle>,
     /// Draw detections.
     pub show_detections: bool,
+    /// Another run's detections of the frame on screen, drawn dashed in white over this run's
+    /// (a replay's recorded A under the live B).
+    pub reference: Vec<pb::Detection>,
     /// Draw the mirror circle and centre.
     pub show_mirror: bool,
     /// Draw the robot mask circle (radius from the config).
@@ -115,6 +118,7 @@ impl CameraView {
             show_masks: true,
             mask_styles: BTreeMap::new(),
             show_detections: true,
+            reference: Vec::new(),
             show_mirror: true,
             show_robot_mask: false,
             show_crop: false,
@@ -305,6 +309,21 @@ impl CameraView {
         classes: &[pb::ClassInfo],
         to_screen: &dyn Fn(f32, f32) -> Pos2,
     ) {
+        let dashed = Stroke::new(1.5, Color32::from_white_alpha(220));
+        for d in self.reference.iter().filter(|d| d.rank == 0) {
+            let Some(b) = &d.bbox else { continue };
+            let (a, c) =
+                (to_screen(b.x as f32, b.y as f32), to_screen((b.x + b.width) as f32, (b.y + b.height) as f32));
+            let corners = vec![a, pos2(c.x, a.y), c, pos2(a.x, c.y), a];
+            painter.extend(egui::Shape::dashed_line(&corners, dashed, 5.0, 4.0));
+            painter.text(
+                c + vec2(2.0, 2.0),
+                egui::Align2::LEFT_TOP,
+                "A",
+                egui::FontId::proportional(12.0),
+                dashed.color,
+            );
+        }
         for d in self.shown.detections.iter().filter(|d| d.rank == 0) {
             let class = classes.iter().find(|c| c.id == d.class_id);
             let colour = class

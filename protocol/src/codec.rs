@@ -77,7 +77,12 @@ fn peek_varint(buf: &[u8]) -> Result<Option<(u64, usize)>, CodecError> {
 #[derive(Debug, Clone)]
 pub struct EnvelopeCodec {
     max_message_bytes: usize,
+    max_decode_bytes: usize,
 }
+
+/// A message still arriving gets buffer for at most this much more at a time: a length prefix
+/// alone never makes the reader allocate the whole message.
+const RESERVE_STEP: usize = 64 * 1024;
 
 impl Default for EnvelopeCodec {
     fn default() -> Self {
@@ -88,7 +93,18 @@ impl Default for EnvelopeCodec {
 impl EnvelopeCodec {
     /// A codec that rejects messages longer than `max_message_bytes`.
     pub fn new(max_message_bytes: usize) -> Self {
-        Self { max_message_bytes }
+        Self { max_message_bytes, max_decode_bytes: max_message_bytes }
+    }
+
+    /// Lowers (or raises, up to the encode limit) the largest message this codec will read: a
+    /// server reads little from a client before its handshake and more once it has the token.
+    pub fn set_max_decode_bytes(&mut self, n: usize) {
+        self.max_decode_bytes = n.min(self.max_message_bytes);
+    }
+
+    /// The largest message this codec reads now.
+    pub fn max_decode_bytes(&self) -> usize {
+        self.max_decode_bytes
     }
 
     /// The configured maximum message size.
@@ -105,13 +121,13 @@ impl Decoder for EnvelopeCodec {
         let Some((len, prefix)) = peek_varint(src)? else {
             return Ok(None);
         };
-        if len > self.max_message_bytes as u64 {
-            return Err(CodecError::TooLarge { len, max: self.max_message_bytes });
+        if len > self.max_decode_bytes as u64 {
+            return Err(CodecError::TooLarge { len, max: self.max_decode_bytes });
         }
         let len = len as usize;
         let total = prefix + len;
         if src.len() < total {
-            src.reserve(total - src.len());
+            src.reserve((total - src.len()).min(RESERVE_STEP));
             return Ok(None);
         }
         src.advance(prefix);
@@ -297,6 +313,22 @@ mod tests {
             other => panic!("expected TooLarge, got {other:?}"),
         }
         assert!(buf.capacity() <= cap_before.max(64));
+    }
+
+    #[test]
+    fn a_length_prefix_alone_reserves_one_step_and_a_lowered_limit_refuses() {
+        // A client claims a message just under the limit and sends nothing more: the buffer
+        // grows by one step, not by the claimed size.
+        let mut buf = BytesMut::new();
+        prost::encoding::encode_varint((16 << 20) - 1, &mut buf);
+        let mut codec = EnvelopeCodec::default();
+        assert!(codec.decode(&mut buf).unwrap().is_none());
+        assert!(buf.capacity() <= RESERVE_STEP + 64, "reserved {} bytes", buf.capacity());
+        // Before its handshake a client may send at most what the server allows then.
+        codec.set_max_decode_bytes(64 * 1024);
+        assert!(matches!(codec.decode(&mut buf), Err(CodecError::TooLarge { max: 65536, .. })));
+        // The encode limit stays: frames out are larger than anything a client sends.
+        assert_eq!(codec.max_message_bytes(), DEFAULT_MAX_MESSAGE_BYTES);
     }
 
     #[test]

@@ -111,7 +111,31 @@ pub struct ServerConfig {
     pub listen: String,
     /// Most clients served at once; more are refused with an error.
     pub max_clients: u32,
+    /// Of those, slots only a client with the token may take, so the team can always connect.
+    #[serde(default = "default_reserved_slots")]
+    pub reserved_control_slots: u32,
+    /// Most connections from one address at once (handshaking or connected).
+    #[serde(default = "default_per_address")]
+    pub max_connections_per_address: u32,
+    /// Refuse every change, even with the token (set for a match).
+    #[serde(default)]
+    pub read_only: bool,
 }
+
+fn default_reserved_slots() -> u32 {
+    4
+}
+
+fn default_per_address() -> u32 {
+    8
+}
+
+/// Longest robot name, class name or other free-text value, in characters.
+pub const MAX_NAME_CHARS: usize = 64;
+/// Most boxes (or exclusion boxes) one class may have.
+pub const MAX_BOXES_PER_LIST: usize = 64;
+/// Most colour samples one class may keep.
+pub const MAX_SAMPLES: usize = 4096;
 
 /// Default per-client stream settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -368,8 +392,37 @@ impl Config {
     pub fn validate(&self) -> Vec<FieldProblem> {
         let mut p = Vec::new();
         let mut bad = |field: String, reason: String| p.push(FieldProblem { field, reason });
-        if self.server.max_clients == 0 {
-            bad("server.max_clients".into(), "expected at least 1".into());
+        let srv = &self.server;
+        if !(1..=256).contains(&srv.max_clients) {
+            bad("server.max_clients".into(), format!("expected 1 to 256, got {}", srv.max_clients));
+        }
+        if srv.reserved_control_slots >= srv.max_clients.max(1) {
+            bad(
+                "server.reserved_control_slots".into(),
+                format!(
+                    "expected fewer than server.max_clients ({}), got {}",
+                    srv.max_clients, srv.reserved_control_slots
+                ),
+            );
+        }
+        if !(1..=256).contains(&srv.max_connections_per_address) {
+            bad(
+                "server.max_connections_per_address".into(),
+                format!("expected 1 to 256, got {}", srv.max_connections_per_address),
+            );
+        }
+        if srv.robot_name.chars().count() > MAX_NAME_CHARS || srv.robot_name.chars().any(char::is_control) {
+            bad(
+                "server.robot_name".into(),
+                format!(
+                    "expected at most {MAX_NAME_CHARS} characters and no control characters, got {} characters",
+                    srv.robot_name.chars().count()
+                ),
+            );
+        }
+        if srv.listen.parse::<std::net::SocketAddr>().is_err() {
+            let shown: String = srv.listen.chars().take(MAX_NAME_CHARS).collect();
+            bad("server.listen".into(), format!("expected an address such as 0.0.0.0:42708, got `{shown}`"));
         }
         if !(1..=100).contains(&self.stream.jpeg_quality) {
             bad("stream.jpeg_quality".into(), format!("expected 1 to 100, got {}", self.stream.jpeg_quality));
@@ -389,8 +442,16 @@ impl Config {
         if v.crop.width == 0 || v.crop.height == 0 {
             bad("vision.crop".into(), "width and height must be at least 1".into());
         }
-        if !(v.mirror_radius_px > 0.0 && v.mirror_radius_px.is_finite()) {
-            bad("vision.mirror_radius_px".into(), format!("expected a positive number, got {}", v.mirror_radius_px));
+        if v.crop.width > 8192 || v.crop.height > 8192 || v.crop.x > 8192 || v.crop.y > 8192 {
+            bad("vision.crop".into(), "expected x, y, width and height of at most 8192 pixels".into());
+        }
+        // Radii and distances in pixels are bounded by the crop: nothing beyond it is seen.
+        let diagonal = f64::from(v.crop.width).hypot(f64::from(v.crop.height)).max(1.0);
+        if !(v.mirror_radius_px > 0.0 && v.mirror_radius_px <= diagonal) {
+            bad(
+                "vision.mirror_radius_px".into(),
+                format!("expected a radius in (0, {diagonal:.0}] (the crop's diagonal), got {}", v.mirror_radius_px),
+            );
         }
         if !(v.robot_mask_radius_px >= 0.0 && v.robot_mask_radius_px < v.mirror_radius_px) {
             bad(
@@ -398,16 +459,21 @@ impl Config {
                 format!("expected 0 to mirror_radius_px ({}), got {}", v.mirror_radius_px, v.robot_mask_radius_px),
             );
         }
-        if !v.mirror_centre_px.iter().all(|c| c.is_finite()) {
-            bad("vision.mirror_centre_px".into(), "expected two finite numbers".into());
+        let [w, h] = [f64::from(v.crop.width), f64::from(v.crop.height)];
+        let [cx, cy] = v.mirror_centre_px;
+        if !(cx.is_finite() && cy.is_finite() && (0.0..=w).contains(&cx) && (0.0..=h).contains(&cy)) {
+            bad(
+                "vision.mirror_centre_px".into(),
+                format!("expected a point inside the crop (0 to {w}, 0 to {h}), got [{cx}, {cy}]"),
+            );
         }
         if let Err(e) = v.dewarp.validate() {
             bad("vision.dewarp".into(), e);
         }
         if let Some(h) = v.camera_height_cm
-            && !(h > 0.0 && h.is_finite())
+            && !(h > 0.0 && h <= 500.0)
         {
-            bad("vision.camera_height_cm".into(), format!("expected a positive height, got {h}"));
+            bad("vision.camera_height_cm".into(), format!("expected a height in (0, 500] cm, got {h}"));
         }
         self.validate_localisation(&mut bad);
         let mut seen = std::collections::HashSet::new();
@@ -419,10 +485,33 @@ impl Config {
             if parse_hex_colour(&c.colour).is_none() {
                 bad(format!("vision.classes[{i}].colour"), format!("expected `#rrggbb`, got `{}`", c.colour));
             }
-            if !(c.merge_within_px >= 0.0 && c.merge_within_px.is_finite()) {
+            if !(c.merge_within_px >= 0.0 && c.merge_within_px <= diagonal) {
                 bad(
                     format!("vision.classes[{i}].merge_within_px"),
-                    format!("expected 0 or more, got {}", c.merge_within_px),
+                    format!("expected 0 to {diagonal:.0} px (the crop's diagonal), got {}", c.merge_within_px),
+                );
+            }
+            if c.name.chars().count() > MAX_NAME_CHARS {
+                bad(format!("vision.classes[{i}].name"), format!("expected at most {MAX_NAME_CHARS} characters"));
+            }
+            if !(1..=64).contains(&c.max_candidates) {
+                bad(
+                    format!("vision.classes[{i}].max_candidates"),
+                    format!("expected 1 to 64, got {}", c.max_candidates),
+                );
+            }
+            for (list, n) in [("boxes", c.boxes.len()), ("exclude", c.exclude.len())] {
+                if n > MAX_BOXES_PER_LIST {
+                    bad(
+                        format!("vision.classes[{i}].{list}"),
+                        format!("expected at most {MAX_BOXES_PER_LIST} boxes, got {n}"),
+                    );
+                }
+            }
+            if c.samples.len() > MAX_SAMPLES {
+                bad(
+                    format!("vision.classes[{i}].samples"),
+                    format!("expected at most {MAX_SAMPLES} samples, got {}", c.samples.len()),
                 );
             }
             let max_height = v.camera_height_cm.unwrap_or(f64::INFINITY);
@@ -443,10 +532,10 @@ impl Config {
             if !(0.0..=1.0).contains(&c.min_roundness) {
                 bad(format!("vision.classes[{i}].min_roundness"), format!("expected 0 to 1, got {}", c.min_roundness));
             }
-            if !(c.downscale > 0.0 && c.downscale <= 1.0) {
+            if !(c.downscale >= 0.05 && c.downscale <= 1.0) {
                 bad(
                     format!("vision.classes[{i}].downscale"),
-                    format!("expected a value in (0, 1], got {}", c.downscale),
+                    format!("expected a value in [0.05, 1], got {}", c.downscale),
                 );
             }
             let ranges = c.space.ranges();
@@ -545,8 +634,9 @@ impl Config {
             ("max_run_cm", l.max_run_cm),
             ("obstacle_min_shortfall_cm", l.obstacle_min_shortfall_cm),
         ] {
-            if !(v > 0.0 && v.is_finite()) {
-                bad(key(k), format!("expected a positive distance, got {v}"));
+            // No field is larger than 25 m; a ray longer than that reads nothing more.
+            if !(v > 0.0 && v <= 2500.0) {
+                bad(key(k), format!("expected a distance in (0, 2500] cm, got {v}"));
             }
         }
         if !(0.0..=1.0).contains(&l.min_inlier_share) {

@@ -22,8 +22,6 @@ use crate::core::{CoreHandle, PublishedFrame, now_us};
 
 /// Kernel send buffer per client: about four default frames.
 const SEND_BUFFER_BYTES: usize = 128 * 1024;
-/// How long a client may take to say Hello.
-const HELLO_TIMEOUT: Duration = Duration::from_secs(5);
 /// A client whose socket accepts nothing for this long is dropped (it holds no one else up).
 const STALL_TIMEOUT: Duration = Duration::from_secs(20);
 
@@ -46,8 +44,8 @@ pub enum ConnectionError {
 pub struct Shared {
     /// Encoded payloads shared across clients.
     pub cache: EncodeCache,
-    /// Number of connected clients.
-    pub clients: std::sync::atomic::AtomicU32,
+    /// Who holds a connection, and how much they may send.
+    pub admission: Arc<super::admission::Admission>,
     /// Token that state-changing requests need.
     pub token: String,
 }
@@ -70,16 +68,21 @@ pub async fn serve_client(
     core: CoreHandle,
     shared: Arc<Shared>,
     shutdown: CancellationToken,
+    pending: super::admission::PendingSlot,
 ) -> Result<(), ConnectionError> {
+    use super::admission::{CONTROL_BYTES, PRE_HELLO_BYTES, WATCHER_BYTES, loggable};
     let _ = stream.set_nodelay(true);
     // A small send buffer makes a slow client drop frames within a few frames instead of
     // queueing seconds of them in the kernel as latency (Linux doubles the value).
     let _ = socket2::SockRef::from(&stream).set_send_buffer_size(SEND_BUFFER_BYTES);
     let mut framed = Framed::new(stream, EnvelopeCodec::default());
-    let Some(client) = handshake(&mut framed, &core, &shared).await? else { return Ok(()) };
+    framed.codec_mut().set_max_decode_bytes(PRE_HELLO_BYTES);
+    let Some((client, _slot)) = handshake(&mut framed, &core, &shared, peer).await? else { return Ok(()) };
+    drop(pending);
+    framed.codec_mut().set_max_decode_bytes(if client.authorised.is_some() { CONTROL_BYTES } else { WATCHER_BYTES });
     tracing::info!(
         "{peer}: `{}` connected ({})",
-        client.name,
+        loggable(&client.name),
         if client.authorised.is_some() {
             "with the token: may change the robot"
         } else {
@@ -112,9 +115,11 @@ async fn handshake(
     framed: &mut Framed<TcpStream, EnvelopeCodec>,
     core: &CoreHandle,
     shared: &Shared,
-) -> Result<Option<Client>, ConnectionError> {
-    let hello_env = match tokio::time::timeout(HELLO_TIMEOUT, framed.next()).await {
-        Err(_) => return Err(ConnectionError::Handshake(format!("no Hello within {HELLO_TIMEOUT:?}"))),
+    peer: SocketAddr,
+) -> Result<Option<(Client, super::admission::ClientSlot)>, ConnectionError> {
+    use super::admission::{HANDSHAKE_BUDGET, loggable};
+    let hello_env = match tokio::time::timeout(HANDSHAKE_BUDGET, framed.next()).await {
+        Err(_) => return Err(ConnectionError::Handshake(format!("no Hello within {HANDSHAKE_BUDGET:?}"))),
         Ok(None) => return Ok(None),
         Ok(Some(r)) => r?,
     };
@@ -130,7 +135,7 @@ async fn handshake(
     if hello.protocol_version != PROTOCOL_VERSION {
         let msg = format!(
             "client `{}` speaks protocol version {}, this server (omicam {}) speaks version {}",
-            hello.client_name,
+            loggable(&hello.client_name),
             hello.protocol_version,
             env!("CARGO_PKG_VERSION"),
             PROTOCOL_VERSION
@@ -138,8 +143,24 @@ async fn handshake(
         let _ = framed.send(error_env(request_id, pb::ErrorCode::VersionMismatch, msg.clone())).await;
         return Err(ConnectionError::Handshake(msg));
     }
+    // Guessing tokens gets slower and slower from one address.
+    let delay = shared.admission.token_delay(peer.ip());
+    if !delay.is_zero() {
+        tokio::time::sleep(delay).await;
+    }
     let authorised = Authorised::check(&hello.token, &shared.token);
+    if authorised.is_none() && !hello.token.is_empty() && shared.admission.wrong_token(peer.ip()) {
+        tracing::warn!("{peer}: a wrong token (further ones from {} in the next 30 s are not logged)", peer.ip());
+    }
     let cfg = core.config.get();
+    let slot = match shared.admission.admit(authorised.is_some(), &cfg.server) {
+        Ok(slot) => slot,
+        Err(why) => {
+            tracing::debug!("{peer}: refused: {why}");
+            let _ = framed.send(error_env(request_id, pb::ErrorCode::BadRequest, why.clone())).await;
+            return Err(ConnectionError::Handshake(why));
+        }
+    };
     let class_count = cfg.vision.classes.len();
     let mut params = StreamParams::from_config(&cfg);
     if let Some(req) = &hello.stream {
@@ -154,7 +175,7 @@ async fn handshake(
     }
     let welcome = welcome(core, &cfg, &params, authorised.is_some());
     framed.send(Envelope { request_id, body: Some(Body::Welcome(welcome)) }).await?;
-    Ok(Some(Client { name: hello.client_name, authorised, params, class_count }))
+    Ok(Some((Client { name: hello.client_name, authorised, params, class_count }, slot)))
 }
 
 /// What the server tells a client it accepted: versions, what it may do, config and classes.
@@ -203,6 +224,7 @@ async fn answer_requests(
     shutdown: CancellationToken,
 ) -> Result<(), ConnectionError> {
     let cx = Context { core: &core, params: &params, class_count: client.class_count };
+    let mut refusals = super::admission::Quiet::default();
     loop {
         let env = tokio::select! {
             _ = shutdown.cancelled() => return Ok(()),
@@ -216,6 +238,14 @@ async fn answer_requests(
             Err(message) => error_body(pb::ErrorCode::BadRequest, message),
             Ok(Request::Read(read)) => handlers::read(read, &cx).await,
             Ok(Request::Change(change)) => match &client.authorised {
+                Some(_) if core.config.get().server.read_only && !change.lifts_read_only() => error_body(
+                    pb::ErrorCode::Unauthorised,
+                    format!(
+                        "{} refused: the robot is read-only (server.read_only = true, e.g. for a match); \
+                             set server.read_only = false or reload its file first",
+                        change.name()
+                    ),
+                ),
                 Some(authorised) => {
                     if let Change::SetPaused(p) = &change {
                         tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
@@ -223,7 +253,14 @@ async fn answer_requests(
                     handlers::change(change, authorised, &cx).await
                 }
                 None => {
-                    tracing::warn!("{peer}: `{}` refused {}: no valid token", client.name, change.name());
+                    // A watcher may send these as fast as it likes: log the first of each burst only.
+                    if refusals.note() {
+                        tracing::warn!(
+                            "{peer}: `{}` refused {}: no valid token (further refusals in the next 10 s not logged)",
+                            super::admission::loggable(&client.name),
+                            change.name()
+                        );
+                    }
                     handlers::unauthorised(&change)
                 }
             },
@@ -320,7 +357,7 @@ impl FrameOut {
             stats.bytes_per_s = bytes as u64;
             stats.sent_fps = self.sent_window.len() as f32;
             stats.dropped_frames = self.dropped;
-            stats.clients = shared.clients.load(std::sync::atomic::Ordering::Relaxed);
+            stats.clients = shared.admission.clients.load(std::sync::atomic::Ordering::Relaxed);
         }
         msg.sent_timestamp_us = now_us();
         let env = Envelope { request_id: 0, body: Some(Body::Frame(msg)) };

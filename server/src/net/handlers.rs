@@ -77,6 +77,16 @@ pub enum Change {
 }
 
 impl Change {
+    /// Whether this change is allowed on a read-only robot: only what turns read-only off
+    /// (`server.read_only` edits alone, or reloading the file).
+    pub fn lifts_read_only(&self) -> bool {
+        match self {
+            Change::SetConfig(s) => !s.edits.is_empty() && s.edits.iter().all(|e| e.key.trim() == "server.read_only"),
+            Change::ReloadConfig => true,
+            _ => false,
+        }
+    }
+
     /// The message's name, for refusals and logs.
     pub fn name(&self) -> &'static str {
         match self {

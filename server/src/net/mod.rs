@@ -1,6 +1,7 @@
 //! The network side: the TCP server that streams frames and takes requests, and an embedded
 //! server for the app's demo mode and tests.
 
+mod admission;
 mod connection;
 mod costmap;
 mod encode;
@@ -9,6 +10,7 @@ mod pacer;
 mod pixels;
 mod server;
 
+pub use admission::{CONTROL_BYTES, HANDSHAKE_BUDGET, PRE_HELLO_BYTES, WATCHER_BYTES, loggable};
 pub use connection::ConnectionError;
 pub use costmap::{DEFAULT_STEP_CM, DEFAULT_WINDOW_CM};
 pub use encode::{EncodeCache, StreamParams, encode_frame};

@@ -1,7 +1,6 @@
-//! The accept loop: one task per client, a cap on clients, shutdown broadcast to all.
+//! The accept loop: one task per client, admission by [`super::admission`], shutdown broadcast to all.
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 
 use tokio::net::TcpListener;
 use tokio_util::sync::CancellationToken;
@@ -35,20 +34,23 @@ pub async fn run(
                 }
             },
         };
-        let max = core.config.get().server.max_clients;
-        if shared.clients.load(Ordering::Acquire) >= max {
-            tracing::warn!("{peer}: refused, already serving {max} clients (server.max_clients)");
-            tracker.spawn(refuse(stream, format!("server is full: it serves at most {max} clients")));
-            continue;
-        }
-        shared.clients.fetch_add(1, Ordering::AcqRel);
+        let cfg = core.config.get();
+        let (address, pending) = match shared.admission.connect(peer.ip(), &cfg.server) {
+            Ok(slots) => slots,
+            Err(why) => {
+                // Refusals are what a flood looks like: logged quietly, answered briefly.
+                tracing::debug!("{peer}: refused: {why}");
+                tracker.spawn(refuse(stream, why));
+                continue;
+            }
+        };
         let (core, shared, shutdown) = (core.clone(), shared.clone(), shutdown.clone());
         tracker.spawn(async move {
-            match serve_client(stream, peer, core, shared.clone(), shutdown).await {
+            let _address = address;
+            match serve_client(stream, peer, core, shared.clone(), shutdown, pending).await {
                 Ok(()) => tracing::info!("{peer}: disconnected"),
                 Err(e) => tracing::warn!("{peer}: dropped: {e}"),
             }
-            shared.clients.fetch_sub(1, Ordering::AcqRel);
         });
     }
     tracker.close();

@@ -284,7 +284,9 @@ impl ConfigEditor {
         if path.exists() {
             let mut backup = path.clone().into_os_string();
             backup.push(".bak");
-            std::fs::copy(&path, &backup).map_err(write_err)?;
+            // Atomic too: a save killed half way leaves the old backup or the new one, whole.
+            let old = std::fs::read(&path).map_err(write_err)?;
+            crate::atomic_file::write(std::path::Path::new(&backup), &old).map_err(write_err)?;
         }
         crate::atomic_file::write(&path, self.current.to_string().as_bytes()).map_err(write_err)?;
         self.saved = self.current.clone();

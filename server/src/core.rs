@@ -589,6 +589,15 @@ fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pa
     }
 }
 
+/// What a caught panic said.
+fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
+}
+
 /// Where the loop's frames go.
 struct Outputs {
     tx: watch::Sender<Option<Arc<PublishedFrame>>>,
@@ -616,6 +625,8 @@ fn frame_loop(
     // The last camera frame, kept so a paused robot re-processes it when the config changes:
     // a team tunes thresholds on a frozen frame and sees the masks follow.
     let mut held: Option<FrameInput> = None;
+    // The config of the last frame that went through, to go back to if a step panics.
+    let mut last_good: Option<(u64, Arc<Config>)> = None;
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         pending.take(inbox);
@@ -664,7 +675,17 @@ fn frame_loop(
             kept => {
                 held = kept;
                 let was_failing = camera_errors > 0;
-                match capture(source, frame_number + 1, &mut camera_errors, &pacing) {
+                // A source that panics (a driver bug) is a camera error, not the end of the loop.
+                let captured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    capture(source, frame_number + 1, &mut camera_errors, &pacing)
+                }))
+                .unwrap_or_else(|panic| {
+                    camera_errors += 1;
+                    tracing::error!("the camera source panicked: {}", panic_text(&panic));
+                    std::thread::sleep(pacing.period);
+                    None
+                });
+                match captured {
                     Some(input) => {
                         if was_failing {
                             out.recording.event(kind::CAMERA_BACK, frame_number + 1, source.describe());
@@ -686,7 +707,26 @@ fn frame_loop(
         pending.take(inbox);
         pending.fold_into(&mut input);
         frame_number = input.frame_number;
-        let mut frame = p.step(&input);
+        let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| p.step(&input)));
+        let mut frame = match stepped {
+            Ok(frame) => frame,
+            Err(panic) => {
+                // Supervised: the step's state may be broken, so the pipeline is rebuilt, and
+                // the config goes back to the last one that ran a frame.
+                let why = panic_text(&panic);
+                pipeline = None;
+                let reverted = last_good.as_ref().filter(|(g, _)| *g != generation).map(|(_, c)| (**c).clone());
+                let note = match reverted {
+                    Some(c) => format!("reverted to the last config that ran (generation {})", store.set(c)),
+                    None => "rebuilding the pipeline".to_string(),
+                };
+                tracing::error!("frame {frame_number}: the pipeline step panicked ({why}); {note}");
+                out.recording.event(kind::STEP_FAILED, frame_number, format!("{why}; {note}"));
+                held = None;
+                continue;
+            }
+        };
+        last_good = Some((generation, p.config().clone()));
         frame.total_us = started.elapsed().as_micros() as u32;
         // Without a localiser the replies are dropped, which tells the requester it is off.
         for reply in pending.replies.drain(..) {

@@ -120,7 +120,8 @@ enum Command {
         /// Most frames per second to request (default: the server's).
         #[arg(long)]
         max_fps: Option<f32>,
-        /// Seconds to wait for the connection and handshake.
+        /// Seconds to wait for the connection and handshake, and for each frame: a stream that
+        /// stops for that long ends the run with an error.
         #[arg(long, default_value_t = 5.0)]
         timeout: f64,
     },

@@ -37,6 +37,9 @@ pub enum WatchError {
     /// Talking to the server failed.
     #[error(transparent)]
     Client(#[from] ClientError),
+    /// The stream stopped: no frame arrived for this long.
+    #[error("no frame for {0:?}: the server stopped streaming (is its camera delivering?)")]
+    Stalled(std::time::Duration),
     /// A frame's JPEG or mask did not decode to its announced size.
     #[error("frame {frame}: {reason}")]
     BadFrame {
@@ -67,10 +70,15 @@ pub fn verify_frame(f: &pb::Frame) -> Result<(), WatchError> {
 pub async fn watch(
     client: &mut Client,
     frames: u64,
+    gap: std::time::Duration,
     mut each: impl FnMut(&pb::Frame, f64),
 ) -> Result<WatchSummary, WatchError> {
+    let next = async |client: &mut Client| match tokio::time::timeout(gap, client.next_frame()).await {
+        Ok(f) => f.map_err(WatchError::from),
+        Err(_) => Err(WatchError::Stalled(gap)),
+    };
     // The first frame may have waited in the socket since the handshake; do not time it.
-    let first = client.next_frame().await?;
+    let first = next(client).await?;
     verify_frame(&first)?;
     let mut latencies = Vec::new();
     let mut bytes = 0usize;
@@ -78,7 +86,7 @@ pub async fn watch(
     let start = Instant::now();
     let mut last = start;
     for _ in 0..frames {
-        let f = client.next_frame().await?;
+        let f = next(client).await?;
         verify_frame(&f)?;
         last = Instant::now();
         let latency_ms = now_us().saturating_sub(f.capture_timestamp_us) as f64 / 1000.0;

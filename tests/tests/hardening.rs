@@ -178,3 +178,55 @@ async fn values_that_would_stop_the_frame_loop_are_refused_by_key_and_range() {
     let f2 = owner.next_frame().await.expect("another").frame_number;
     assert!(f2 > f1);
 }
+
+/// A camera whose driver panics on one frame.
+struct PanicsOnce {
+    inner: SyntheticCamera,
+    frames: u64,
+}
+
+impl omicam::source::FrameSource for PanicsOnce {
+    fn next_frame(&mut self) -> Result<omicam::frame::RgbImage, omicam::source::SourceError> {
+        self.frames += 1;
+        if self.frames == 5 {
+            panic!("driver bug on frame 5");
+        }
+        self.inner.next_frame()
+    }
+    fn fps(&self) -> f64 {
+        self.inner.fps()
+    }
+    fn describe(&self) -> String {
+        "a camera that panics once".into()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_frame_loop_survives_a_panicking_camera() {
+    let _serial = serial().await;
+    let camera = PanicsOnce { inner: SyntheticCamera::open("centre-still", Some(20.0)).expect("scene"), frames: 0 };
+    let s = EmbeddedServer::start(Config::default(), Box::new(camera), SocketAddr::from(([127, 0, 0, 1], 0)))
+        .expect("server starts");
+    let mut c = omicron_e2e::connect(s.addr()).await;
+    let mut last = 0;
+    while last < 15 {
+        let f = tokio::time::timeout(Duration::from_secs(10), c.next_frame()).await.expect("frames keep coming");
+        last = f.expect("a frame").frame_number;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn watching_a_stream_that_stops_returns_instead_of_waiting_forever() {
+    let _serial = serial().await;
+    let s = server(|_| {});
+    let mut c = omicron_e2e::connect(s.addr()).await;
+    c.next_frame().await.expect("streaming");
+    s.core().paused.store(true, std::sync::atomic::Ordering::Release);
+    let started = Instant::now();
+    let gap = Duration::from_millis(800);
+    match omicam::watch::watch(&mut c, 1000, gap, |_, _| {}).await {
+        Err(omicam::watch::WatchError::Stalled(d)) => assert_eq!(d, gap),
+        other => panic!("expected Stalled, got {:?}", other.map(|s| s.frames)),
+    }
+    assert!(started.elapsed() < Duration::from_secs(5), "it gave up after the gap");
+}

@@ -38,8 +38,49 @@ fn write_mode(path: &Path, bytes: &[u8], mode: u32) -> std::io::Result<()> {
     result
 }
 
+/// Removes temporary files that an interrupted [`write`] of `path` (or of its `.bak`) by another
+/// process left beside it; returns how many. Run on start, before anything writes.
+pub fn remove_stale_temporaries(path: &Path) -> usize {
+    let Some(dir) = path.parent().map(|d| if d.as_os_str().is_empty() { Path::new(".") } else { d }) else {
+        return 0;
+    };
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().to_string()) else { return 0 };
+    let ours = format!(".tmp{}", std::process::id());
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().to_string();
+        let stale = [name.clone(), format!("{name}.bak")].iter().any(|stem| {
+            file.strip_prefix(stem.as_str())
+                .and_then(|rest| rest.strip_prefix(".tmp"))
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        }) && !file.ends_with(&ours);
+        if stale && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn stale_temporaries_of_other_processes_are_removed_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("omicam-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("omicam.toml");
+        for f in ["omicam.toml", "omicam.toml.tmp1234", "omicam.toml.bak.tmp99", "omicam.toml.tmpx", "other.toml.tmp5"]
+        {
+            std::fs::write(dir.join(f), b"x").unwrap();
+        }
+        assert_eq!(super::remove_stale_temporaries(&path), 2);
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
+        left.sort();
+        assert_eq!(left, ["omicam.toml", "omicam.toml.tmpx", "other.toml.tmp5"]);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
     #[test]
     fn replaces_the_file_and_leaves_no_temporary() {
         let dir = std::env::temp_dir().join(format!("omicam-atomic-{}", std::process::id()));

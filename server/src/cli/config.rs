@@ -132,6 +132,9 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
                 println!("{}", serde_json::json!({ "ok": true, "effective_frame": a.effective_frame }));
             } else if a.effective_frame > 0 {
                 println!("ok: in force from frame {}", a.effective_frame);
+            } else if matches!(action, Action::Set(_)) {
+                // In force, but no frame has used it: the frame loop is paused or stuck.
+                println!("ok, but no frame used it within 5 s (is the robot paused, or its camera stopped?)");
             } else {
                 println!("ok");
             }

@@ -68,6 +68,11 @@ pub fn run(
     };
     let (cfg, editor) = match (&config, recorded) {
         (Some(p), _) => {
+            let stale = omicam::atomic_file::remove_stale_temporaries(p)
+                + omicam::atomic_file::remove_stale_temporaries(&omicam::token::path_for(p));
+            if stale > 0 {
+                tracing::info!("removed {stale} temporary files an interrupted save left beside {}", p.display());
+            }
             let cfg = Config::load(p)?;
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.clone()))?)

@@ -32,7 +32,8 @@ pub fn run(
                 w.robot_name, w.server_version, w.protocol_version
             );
         }
-        let summary = omicam::watch::watch(&mut client, frames, |f, latency_ms| {
+        let gap = Duration::from_secs_f64(timeout);
+        let summary = omicam::watch::watch(&mut client, frames, gap, |f, latency_ms| {
             if !json {
                 let stats = f.stats.clone().unwrap_or_default();
                 println!(

@@ -26,6 +26,8 @@ pub mod kind {
     pub const CONFIG_SAVED: &str = "config_saved";
     /// A new config was put in force.
     pub const CONFIG_CHANGED: &str = "config_changed";
+    /// A pipeline step panicked; the server rebuilt it (and went back to the last good config).
+    pub const STEP_FAILED: &str = "step_failed";
 }
 
 /// Follows the localisation frame to frame.

@@ -681,6 +681,11 @@ impl RobotScreen {
                     Err(e) => (true, format!("cannot write {path}: {e}")),
                 });
             }
+            A::ExportRrd(path) => {
+                if let Some(review) = self.review.as_deref_mut() {
+                    review.export_rrd(std::path::Path::new(&path));
+                }
+            }
             A::OpenInRerun => {
                 let Some(review) = self.review.as_deref_mut() else { return };
                 review.message = Some(open_in_rerun(&review.path));
@@ -1030,18 +1035,17 @@ impl RobotScreen {
 /// Starts the Rerun viewer on a recording (it reads MCAP with protobuf schemas directly), or
 /// says how to install it.
 fn open_in_rerun(path: &std::path::Path) -> (bool, String) {
-    let found = std::env::var_os("PATH")
-        .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join("rerun")).find(|p| p.is_file()));
-    match found {
+    match omicam::record::find_rerun() {
         Some(viewer) => match std::process::Command::new(&viewer).arg(path).spawn() {
             Ok(_) => (false, format!("opened {} in {}", path.display(), viewer.display())),
             Err(e) => (true, format!("cannot start {}: {e}", viewer.display())),
         },
         None => (
             true,
-            "no `rerun` viewer on the PATH: install it with `pip install rerun-sdk` (or `cargo install rerun-cli --locked`) \
-             and click again; it opens this MCAP file directly"
-                .into(),
+            format!(
+                "no `rerun` viewer on the PATH: {}, then click again; it opens this MCAP file directly",
+                omicam::record::RERUN_INSTALL_HINT
+            ),
         ),
     }
 }

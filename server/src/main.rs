@@ -45,7 +45,8 @@ enum Command {
         #[command(flatten)]
         record: cli::serve::RecordArgs,
     },
-    /// Inspect recordings: `info FILE` (duration, frames, topics, events, config changes).
+    /// Inspect recordings: `info FILE` (duration, frames, topics, events, config changes),
+    /// `export-rrd IN.mcap OUT.rrd` (a Rerun file, made by Rerun's converter).
     Recording {
         #[command(subcommand)]
         command: cli::recording::RecordingCommand,
@@ -342,6 +343,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
             cli::recording::info(&file, json)
+        }
+        Command::Recording { command: cli::recording::RecordingCommand::ExportRrd { input, output } } => {
+            cli::recording::export_rrd(&input, &output)
         }
         Command::Replay { input, config, out, json } => {
             cli::recording::replay(&input, config.as_deref(), out.as_deref(), json)

@@ -363,3 +363,44 @@ fn a_full_disk_stops_the_recording_and_the_stream_goes_on() {
     assert!(!rec.frames.is_empty());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Rerun (the viewer and CLI, 0.36) reads our recordings itself, and `export-rrd` makes an
+/// `.rrd` of one that Rerun verifies. Needs the `rerun` command (`.ci/run` installs it with pip);
+/// without it the test says so and checks nothing.
+#[test]
+fn rerun_reads_our_recordings_and_export_rrd_writes_a_verified_file() {
+    let Some(rerun) = omicam::record::find_rerun() else {
+        eprintln!("SKIPPED: no `rerun` on the PATH ({})", omicam::record::RERUN_INSTALL_HINT);
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("omicam-rerun-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let mcap = dir.join("kidnap.mcap");
+    let options =
+        omicam::record::RecordOptions { images: omicam::record::Rate::Every, evidence: omicam::record::Rate::Every };
+    omicam::record::record_scene("kidnap", 140..150, omicam::config::Config::default(), &mcap, options, |_, _| {})
+        .expect("records");
+    // Rerun's own structural check of every topic.
+    let check = Command::new(&rerun).args(["mcap", "check"]).arg(&mcap).output().expect("runs");
+    let text = String::from_utf8_lossy(&check.stdout).to_string() + &String::from_utf8_lossy(&check.stderr);
+    assert!(check.status.success(), "{text}");
+    for topic in ["/camera/image", "/omicam/frame", "/omicam/input", "/omicam/config", "/omicam/event"] {
+        assert!(text.lines().any(|l| l.contains(topic) && l.trim_start().starts_with("ok")), "{topic}: {text}");
+    }
+    let rrd = dir.join("kidnap.rrd");
+    omicam::record::export_rrd(&mcap, &rrd).expect("exports");
+    assert!(omicam::record::export_rrd(&mcap, &rrd).is_err(), "never overwrites");
+    // What the viewer gets: the pictures as images, our messages decoded by their schemas.
+    let stats = Command::new(&rerun).args(["rrd", "stats"]).arg(&rrd).output().expect("runs");
+    let stats = String::from_utf8_lossy(&stats.stdout).to_string();
+    for component in [
+        "EncodedImage:blob",
+        "omicam.v1.Frame:message",
+        "omicam.v1.ConfigRecord:message",
+        "omicam.v1.EventRecord:message",
+    ] {
+        assert!(stats.contains(component), "{component} missing from:\n{stats}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

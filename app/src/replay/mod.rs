@@ -41,6 +41,10 @@ pub struct Review {
     pub message: Option<(bool, String)>,
     /// The plots under the views are open.
     pub plots: bool,
+    /// Where the Rerun file is exported.
+    pub rrd_to: String,
+    /// An export to Rerun in progress: its outcome arrives here.
+    pub exporting: Option<std::sync::mpsc::Receiver<(bool, String)>>,
 }
 
 impl Review {
@@ -82,6 +86,8 @@ impl Review {
             csv_to: dir.join(format!("{stem}.csv")).display().to_string(),
             message: None,
             plots: true,
+            rrd_to: dir.join(format!("{stem}.rrd")).display().to_string(),
+            exporting: None,
         }
     }
 
@@ -100,6 +106,31 @@ impl Review {
         match (marker, diff) {
             (Some(a), Some(b)) => Some(if forward { a.min(b) } else { a.max(b) }),
             (a, b) => a.or(b),
+        }
+    }
+
+    /// Starts converting the recording to a Rerun file at `to` on a thread of its own.
+    pub fn export_rrd(&mut self, to: &Path) {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (from, to) = (self.path.clone(), to.to_path_buf());
+        std::thread::spawn(move || {
+            let outcome = match omicam::record::export_rrd(&from, &to) {
+                Ok(_) => (false, format!("wrote {} (open it with `rerun {}`)", to.display(), to.display())),
+                Err(e) => (true, e),
+            };
+            let _ = tx.send(outcome);
+        });
+        self.exporting = Some(rx);
+        self.message = Some((false, "converting to a Rerun file…".into()));
+    }
+
+    /// Takes the outcome of an export, once it is done.
+    pub fn poll_export(&mut self) {
+        if let Some(rx) = &self.exporting
+            && let Ok(outcome) = rx.try_recv()
+        {
+            self.message = Some(outcome);
+            self.exporting = None;
         }
     }
 

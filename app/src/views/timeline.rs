@@ -50,6 +50,8 @@ pub enum ReplayAction {
     ExportCsv(String, u64, u64),
     /// Open the recording in the Rerun viewer.
     OpenInRerun,
+    /// Convert the recording to a Rerun file.
+    ExportRrd(String),
 }
 
 /// A marker kind's colour.
@@ -70,6 +72,10 @@ pub fn marker_colour(kind: MarkerKind) -> Color32 {
 /// Draws the timeline panel's contents; returns what the user asked for.
 pub fn timeline_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt) -> Vec<ReplayAction> {
     let mut actions = Vec::new();
+    review.poll_export();
+    if review.exporting.is_some() {
+        ui.ctx().request_repaint_after(std::time::Duration::from_millis(200));
+    }
     let current = review.timeline.point(at.frame).cloned();
     let now_s = current.as_ref().map_or(0.0, |p| p.time_s);
     let duration_s = review.timeline.duration_s;
@@ -298,6 +304,14 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
         if ui.button("Save CSV").on_hover_text("Every recorded frame's figures (and B's, after a re-run)").clicked() {
             let last = review.timeline.points.last().map_or(0, |p| p.frame_number);
             actions.push(ReplayAction::ExportCsv(review.csv_to.clone(), 0, last));
+        }
+        ui.add(egui::TextEdit::singleline(&mut review.rrd_to).desired_width(260.0));
+        if ui
+            .add_enabled(review.exporting.is_none(), egui::Button::new("Save .rrd"))
+            .on_hover_text("A Rerun file, made by Rerun's converter (`rerun mcap convert`)")
+            .clicked()
+        {
+            actions.push(ReplayAction::ExportRrd(review.rrd_to.clone()));
         }
     });
     let Some(ab) = &review.ab else { return };

@@ -19,6 +19,23 @@ pub enum RecordingCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Converts a recording to a Rerun `.rrd` with Rerun's own converter (`rerun mcap convert`,
+    /// which must be on the PATH or in $OMICAM_RERUN), then has Rerun verify it.
+    ExportRrd {
+        /// The recording (.mcap).
+        input: std::path::PathBuf,
+        /// The Rerun file to write (.rrd); never overwritten.
+        output: std::path::PathBuf,
+    },
+}
+
+/// Writes a Rerun file of a recording.
+pub fn export_rrd(input: &Path, output: &Path) -> Result<()> {
+    Recording::open(input)?;
+    omicam::record::export_rrd(input, output).map_err(anyhow::Error::msg)?;
+    let bytes = std::fs::metadata(output).map(|m| m.len()).unwrap_or(0);
+    println!("wrote {} ({:.1} MB), verified by Rerun", output.display(), bytes as f64 / 1e6);
+    Ok(())
 }
 
 /// Prints what a recording holds.

@@ -9,6 +9,7 @@
 mod events;
 mod offline;
 mod reader;
+mod rerun_cli;
 mod scene;
 mod sink;
 
@@ -24,6 +25,7 @@ use omicam_protocol::pb;
 pub use events::{EventDetector, JUMP_CM, kind};
 pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
+pub use rerun_cli::{INSTALL_HINT as RERUN_INSTALL_HINT, export_rrd, find_rerun};
 pub use scene::record_scene;
 pub use sink::McapSink;
 

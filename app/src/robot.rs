@@ -681,6 +681,17 @@ impl RobotScreen {
                     Err(e) => (true, format!("cannot write {path}: {e}")),
                 });
             }
+            A::SavePng(path) => {
+                let classes = self.connection.welcome().unwrap_or_default().classes;
+                let Some(review) = self.review.as_deref_mut() else { return };
+                review.message = Some(match self.camera.composite(&classes) {
+                    None => (true, "no frame on screen yet".into()),
+                    Some(img) => match save_png(std::path::Path::new(&path), &img) {
+                        Ok(()) => (false, format!("frame saved to {path}")),
+                        Err(e) => (true, format!("cannot save {path}: {e}")),
+                    },
+                });
+            }
             A::ExportRrd(path) => {
                 if let Some(review) = self.review.as_deref_mut() {
                     review.export_rrd(std::path::Path::new(&path));
@@ -798,6 +809,7 @@ impl RobotScreen {
     fn image_panel(&mut self, ui: &mut egui::Ui, welcome: &pb::Welcome) {
         let robot_mask = self.session.as_ref().map(|s| s.config().vision.robot_mask_radius_px as f32);
         self.camera.calibrating = self.tab == Tab::Calibration;
+        self.camera.keep_masks = self.review.is_some();
         // Reviewing: the recorded detections (A) of the frame on screen, dashed under the live run.
         self.camera.reference = match (&self.review, self.camera.server_stats().replay) {
             (Some(r), Some(at)) => {
@@ -1030,6 +1042,16 @@ impl RobotScreen {
             None => {}
         }
     }
+}
+
+/// Writes an RGB picture as PNG, atomically.
+fn save_png(path: &std::path::Path, img: &omicam::frame::RgbImage) -> std::io::Result<()> {
+    use image::ImageEncoder;
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(&img.data, img.width, img.height, image::ExtendedColorType::Rgb8)
+        .map_err(std::io::Error::other)?;
+    omicam::atomic_file::write(path, &png)
 }
 
 /// Starts the Rerun viewer on a recording (it reads MCAP with protobuf schemas directly), or

@@ -86,6 +86,24 @@ fn stepping_ten_frames_shows_what_the_recording_holds_for_that_frame() {
     let live = robot.track.latest().and_then(|e| e.pose()).expect("the replay localised the frame");
     assert!((live.x - f64::from(pose.x_cm)).hypot(live.y - f64::from(pose.y_cm)) < 1.0, "{live:?} vs {pose:?}");
     assert!(h.query_by_label(&format!("frame {target}")).is_some(), "the frame number is on screen");
+
+    // Save the frame as a picture: the streamed image, with the ball's box in its class colour.
+    h.get_by_label("Save frame PNG").click();
+    h.run_steps(2);
+    let review = h.state().robot().and_then(|r| r.review.as_ref()).expect("review");
+    let png = review.png_path(target);
+    assert!(review.message.as_ref().is_some_and(|(e, m)| !e && m.contains("saved")), "{:?}", review.message);
+    let img = image::open(&png).expect("a PNG").to_rgb8();
+    let robot = h.state().robot().expect("robot");
+    let (w, hgt) = (robot.camera.pixels().width, robot.camera.pixels().height);
+    assert_eq!((img.width(), img.height()), (w, hgt));
+    let ball = recorded.detections.iter().find(|d| d.class_id == 0 && d.rank == 0).and_then(|d| d.bbox);
+    if let Some(b) = ball {
+        let k = robot.camera.scale();
+        let corner = img.get_pixel((b.x as f32 * k) as u32, (b.y as f32 * k) as u32).0;
+        assert_eq!(corner, [255, 255, 255], "the box corner is drawn (A's white over B's)");
+    }
+    let _ = std::fs::remove_file(&png);
 }
 
 #[test]

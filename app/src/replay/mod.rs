@@ -109,6 +109,12 @@ impl Review {
         }
     }
 
+    /// Where the frame `n` picture goes: beside the recording.
+    pub fn png_path(&self, n: u64) -> String {
+        let stem = self.path.file_stem().map_or_else(|| "recording".into(), |s| s.to_string_lossy().to_string());
+        self.path.with_file_name(format!("{stem}-frame{n}.png")).display().to_string()
+    }
+
     /// Starts converting the recording to a Rerun file at `to` on a thread of its own.
     pub fn export_rrd(&mut self, to: &Path) {
         let (tx, rx) = std::sync::mpsc::channel();

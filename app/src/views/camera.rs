@@ -75,6 +75,10 @@ pub struct CameraView {
     /// Another run's detections of the frame on screen, drawn dashed in white over this run's
     /// (a replay's recorded A under the live B).
     pub reference: Vec<pb::Detection>,
+    /// Keep the shown frame's mask images (besides their textures), for saving the frame as a
+    /// picture; off unless reviewing, since it copies every mask of every frame.
+    pub keep_masks: bool,
+    kept_masks: Vec<(u32, egui::ColorImage)>,
     /// Draw the mirror circle and centre.
     pub show_mirror: bool,
     /// Draw the robot mask circle (radius from the config).
@@ -119,6 +123,8 @@ impl CameraView {
             mask_styles: BTreeMap::new(),
             show_detections: true,
             reference: Vec::new(),
+            keep_masks: false,
+            kept_masks: Vec::new(),
             show_mirror: true,
             show_robot_mask: false,
             show_crop: false,
@@ -176,6 +182,7 @@ impl CameraView {
             None => self.frame_texture = Some(ctx.load_texture("camera-frame", f.image, TextureOptions::LINEAR)),
         }
         self.mask_textures.retain(|(id, _)| f.masks.iter().any(|(m, _)| m == id));
+        self.kept_masks = if self.keep_masks { f.masks.clone() } else { Vec::new() };
         for (id, img) in f.masks {
             self.mask_styles.entry(id).or_default();
             match self.mask_textures.iter_mut().find(|(m, _)| *m == id) {
@@ -197,6 +204,63 @@ impl CameraView {
             crop: f.crop,
         };
         self.frames_shown += 1;
+    }
+
+    /// The frame on screen as a picture: the image with the visible masks at their opacity and
+    /// the detections' boxes (this run's in their class colours, the reference's in white), at
+    /// the streamed image's size.
+    pub fn composite(&self, classes: &[pb::ClassInfo]) -> Option<RgbImage> {
+        let mut out = (*self.pixels).clone();
+        let (w, h) = (out.width as usize, out.height as usize);
+        if w == 0 || h == 0 {
+            return None;
+        }
+        if self.show_masks {
+            for (id, mask) in &self.kept_masks {
+                let style = self.mask_styles.get(id).copied().unwrap_or_default();
+                if !style.visible || mask.size != [w, h] {
+                    continue;
+                }
+                let a = style.opacity.clamp(0.0, 1.0);
+                for (px, m) in out.data.chunks_exact_mut(3).zip(&mask.pixels) {
+                    if m.a() > 0 {
+                        for (c, v) in px.iter_mut().zip([m.r(), m.g(), m.b()]) {
+                            *c = (f32::from(*c) * (1.0 - a) + f32::from(v) * a) as u8;
+                        }
+                    }
+                }
+            }
+        }
+        let k = self.shown.scale.max(1e-3);
+        let mut rect = |b: &pb::Rect, rgb: [u8; 3]| {
+            let x0 = ((b.x as f32 * k) as usize).min(w - 1);
+            let y0 = ((b.y as f32 * k) as usize).min(h - 1);
+            let x1 = (((b.x + b.width) as f32 * k) as usize).min(w - 1);
+            let y1 = (((b.y + b.height) as f32 * k) as usize).min(h - 1);
+            let mut put = |x: usize, y: usize| out.data[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&rgb);
+            for x in x0..=x1 {
+                put(x, y0);
+                put(x, y1);
+            }
+            for y in y0..=y1 {
+                put(x0, y);
+                put(x1, y);
+            }
+        };
+        if self.show_detections {
+            for d in self.shown.detections.iter().filter(|d| d.rank == 0) {
+                let c = classes.iter().find(|c| c.id == d.class_id).map_or(0xFF_FF_FF, |c| c.rgb);
+                if let Some(b) = &d.bbox {
+                    rect(b, [(c >> 16) as u8, (c >> 8) as u8, c as u8]);
+                }
+            }
+            for d in self.reference.iter().filter(|d| d.rank == 0) {
+                if let Some(b) = &d.bbox {
+                    rect(b, [255, 255, 255]);
+                }
+            }
+        }
+        Some(out)
     }
 
     /// Latency of the frame on screen, ms.

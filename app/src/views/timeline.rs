@@ -52,6 +52,8 @@ pub enum ReplayAction {
     OpenInRerun,
     /// Convert the recording to a Rerun file.
     ExportRrd(String),
+    /// Save the frame on screen, with its masks and boxes, as a PNG.
+    SavePng(String),
 }
 
 /// A marker kind's colour.
@@ -304,6 +306,10 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
         if ui.button("Save CSV").on_hover_text("Every recorded frame's figures (and B's, after a re-run)").clicked() {
             let last = review.timeline.points.last().map_or(0, |p| p.frame_number);
             actions.push(ReplayAction::ExportCsv(review.csv_to.clone(), 0, last));
+        }
+        if ui.button("Save frame PNG").on_hover_text("The frame on screen with its masks and boxes (A white)").clicked()
+        {
+            actions.push(ReplayAction::SavePng(review.png_path(at.frame)));
         }
         ui.add(egui::TextEdit::singleline(&mut review.rrd_to).desired_width(260.0));
         if ui

@@ -230,3 +230,29 @@ async fn watching_a_stream_that_stops_returns_instead_of_waiting_forever() {
     }
     assert!(started.elapsed() < Duration::from_secs(5), "it gave up after the gap");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flood_of_requests_is_answered_at_the_sustained_rate_and_others_are_not_slowed() {
+    let _serial = serial().await;
+    let s = server(|_| {});
+    let mut flood = omicron_e2e::connect(s.addr()).await;
+    let n = omicam::net::REQUEST_BURST as u64 + 300;
+    let started = Instant::now();
+    for _ in 0..n {
+        flood.send(Body::Ping(pb::Ping { client_time_us: 1 })).await.expect("sent");
+    }
+    // Another client on the same robot is answered at once meanwhile.
+    let mut other = connect_with_token(s.addr(), TOKEN).await;
+    let t = Instant::now();
+    assert!(matches!(other.request(Body::Ping(pb::Ping { client_time_us: 2 })).await.expect("pong"), Body::Pong(_)));
+    assert!(t.elapsed() < Duration::from_secs(1), "the other client waited {:?}", t.elapsed());
+    let mut pongs = 0;
+    while pongs < n {
+        if let Some(Body::Pong(_)) = flood.next_message().await.expect("a message").body {
+            pongs += 1;
+        }
+    }
+    // Past the burst, 300 more at 200 a second take at least 1.5 s.
+    let least = Duration::from_secs_f64(300.0 / omicam::net::REQUESTS_PER_S);
+    assert!(started.elapsed() >= least - Duration::from_millis(100), "{n} answered in {:?}", started.elapsed());
+}

@@ -158,6 +158,36 @@ impl Admission {
     }
 }
 
+/// Requests a connection may make per second, sustained.
+pub const REQUESTS_PER_S: f64 = 200.0;
+/// Requests it may make in a burst.
+pub const REQUEST_BURST: f64 = 400.0;
+
+/// A token bucket per connection: past the burst, requests are read no faster than
+/// [`REQUESTS_PER_S`], so a flood slows its sender (its own socket fills) and no one else.
+#[derive(Debug)]
+pub struct RequestRate {
+    tokens: f64,
+    at: Instant,
+}
+
+impl Default for RequestRate {
+    fn default() -> Self {
+        Self { tokens: REQUEST_BURST, at: Instant::now() }
+    }
+}
+
+impl RequestRate {
+    /// How long to wait before answering the next request (zero while within the budget).
+    pub fn take(&mut self) -> Duration {
+        let now = Instant::now();
+        self.tokens = (self.tokens + now.duration_since(self.at).as_secs_f64() * REQUESTS_PER_S).min(REQUEST_BURST);
+        self.at = now;
+        self.tokens -= 1.0;
+        if self.tokens >= 0.0 { Duration::ZERO } else { Duration::from_secs_f64(-self.tokens / REQUESTS_PER_S) }
+    }
+}
+
 /// Lets one log line through per [`QUIET_FOR`]: a flood of the same refusal is one line.
 #[derive(Debug, Default)]
 pub struct Quiet {
@@ -247,6 +277,16 @@ mod tests {
         }
         assert_eq!(a.token_delay(ip), Duration::from_secs(8), "capped");
         assert_eq!(a.token_delay("10.0.0.10".parse().unwrap()), Duration::ZERO);
+    }
+
+    #[test]
+    fn requests_past_the_burst_wait_for_the_sustained_rate() {
+        let mut r = RequestRate::default();
+        for _ in 0..REQUEST_BURST as usize {
+            assert_eq!(r.take(), Duration::ZERO);
+        }
+        let wait = r.take();
+        assert!(wait > Duration::ZERO && wait <= Duration::from_secs_f64(1.5 / REQUESTS_PER_S), "{wait:?}");
     }
 
     #[test]

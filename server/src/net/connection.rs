@@ -225,6 +225,7 @@ async fn answer_requests(
 ) -> Result<(), ConnectionError> {
     let cx = Context { core: &core, params: &params, class_count: client.class_count };
     let mut refusals = super::admission::Quiet::default();
+    let mut rate = super::admission::RequestRate::default();
     loop {
         let env = tokio::select! {
             _ = shutdown.cancelled() => return Ok(()),
@@ -234,6 +235,13 @@ async fn answer_requests(
                 Some(Ok(env)) => env,
             },
         };
+        let wait = rate.take();
+        if !wait.is_zero() {
+            tokio::select! {
+                _ = shutdown.cancelled() => return Ok(()),
+                _ = tokio::time::sleep(wait) => {}
+            }
+        }
         let reply = match Request::sort(env.body) {
             Err(message) => error_body(pb::ErrorCode::BadRequest, message),
             Ok(Request::Read(read)) => handlers::read(read, &cx).await,

@@ -10,7 +10,9 @@ mod pacer;
 mod pixels;
 mod server;
 
-pub use admission::{CONTROL_BYTES, HANDSHAKE_BUDGET, PRE_HELLO_BYTES, WATCHER_BYTES, loggable};
+pub use admission::{
+    CONTROL_BYTES, HANDSHAKE_BUDGET, PRE_HELLO_BYTES, REQUEST_BURST, REQUESTS_PER_S, WATCHER_BYTES, loggable,
+};
 pub use connection::ConnectionError;
 pub use costmap::{DEFAULT_STEP_CM, DEFAULT_WINDOW_CM};
 pub use encode::{EncodeCache, StreamParams, encode_frame};

@@ -14,19 +14,9 @@ use omicam_protocol::pb;
 use crate::connection::Connection;
 use crate::recent::RecentRobots;
 use crate::robot::{Poll, RobotScreen};
-use crate::views::{ConnectAction, ConnectView, FieldAction, FieldView, RobotOnField};
+use crate::views::{ConnectAction, ConnectView, FieldAction, FieldView, PALETTE, RobotOnField};
 
 pub use crate::robot::{Leave, MainView, Tab};
-
-/// Colours robots take in the order they are added.
-const PALETTE: [Color32; 6] = [
-    Color32::from_rgb(90, 200, 255),
-    Color32::from_rgb(255, 150, 80),
-    Color32::from_rgb(200, 120, 255),
-    Color32::from_rgb(120, 230, 120),
-    Color32::from_rgb(255, 110, 160),
-    Color32::from_rgb(240, 220, 90),
-];
 
 /// One robot in the list.
 pub struct RobotEntry {

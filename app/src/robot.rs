@@ -53,6 +53,10 @@ pub struct RobotScreen {
     pub replay_landed: Option<u64>,
     replay_wanted: Option<pb::replay_control::Op>,
     review_started: bool,
+    /// The robot's name and whether it gave us control, from its Welcome (read every frame by
+    /// the robot list and the field view, so not cloned from the connection each time).
+    robot_name: String,
+    control: bool,
     /// The last recording this robot finished (offered for review).
     pub last_recording: Option<std::path::PathBuf>,
     /// A recording the user asked to review (the app opens it).
@@ -123,6 +127,8 @@ impl RobotScreen {
             replay_landed: None,
             replay_wanted: None,
             review_started: false,
+            robot_name: String::new(),
+            control: false,
             last_recording: None,
             open_request: None,
             roles: Roles::default(),
@@ -143,15 +149,12 @@ impl RobotScreen {
             let file = r.path.file_name().map_or_else(String::new, |f| f.to_string_lossy().to_string());
             return format!("replay: {file}");
         }
-        match self.connection.welcome() {
-            Some(w) if !w.robot_name.is_empty() => w.robot_name,
-            _ => self.connection.addr().to_string(),
-        }
+        if self.robot_name.is_empty() { self.connection.addr().to_string() } else { self.robot_name.clone() }
     }
 
     /// Whether the robot accepted our token (changes are allowed).
     pub fn can_control(&self) -> bool {
-        self.connection.welcome().is_some_and(|w| w.capabilities.iter().any(|c| c == "control"))
+        self.control
     }
 
     /// Sends a field-view request under a fresh tag; `None` if the link cannot take it.
@@ -399,6 +402,8 @@ impl RobotScreen {
         self.welcomed = true;
         let conn = &self.connection;
         let welcome = conn.welcome().unwrap_or_default();
+        self.robot_name.clone_from(&welcome.robot_name);
+        self.control = welcome.capabilities.iter().any(|c| c == "control");
         if self.remember {
             recent.remember(conn.addr());
             // Only a token the robot accepted is worth remembering.

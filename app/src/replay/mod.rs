@@ -11,7 +11,7 @@ use std::sync::Arc;
 use omicam::record::Recording;
 
 pub use ab::{AbResult, AbRun, ClassDifference};
-pub use timeline::{FramePoint, Marker, MarkerKind, Timeline, clock, parse_clock};
+pub use timeline::{FramePoint, Marker, MarkerKind, Timeline, clock, decimate, parse_clock};
 
 /// An open recording under review.
 pub struct Review {

@@ -266,6 +266,28 @@ impl Timeline {
     }
 }
 
+/// At most about `max` points of a series for drawing: each bucket of consecutive points keeps
+/// its lowest and highest (in time order), so a one-frame spike stays visible on a 45-minute
+/// plot that would otherwise draw 160,000 points a frame.
+pub fn decimate(points: Vec<[f64; 2]>, max: usize) -> Vec<[f64; 2]> {
+    let buckets = (max / 2).max(1);
+    if points.len() <= max.max(2) {
+        return points;
+    }
+    let size = points.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(2 * buckets);
+    for chunk in points.chunks(size) {
+        let lo = chunk.iter().enumerate().min_by(|a, b| a.1[1].total_cmp(&b.1[1])).map_or(0, |(i, _)| i);
+        let hi = chunk.iter().enumerate().max_by(|a, b| a.1[1].total_cmp(&b.1[1])).map_or(0, |(i, _)| i);
+        let (first, second) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push(chunk[first]);
+        if second != first {
+            out.push(chunk[second]);
+        }
+    }
+    out
+}
+
 /// A time from the start as a game clock, `mm:ss.s`.
 pub fn clock(time_s: f64) -> String {
     let t = time_s.max(0.0);
@@ -287,6 +309,19 @@ pub fn parse_clock(text: &str) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn decimation_keeps_spikes_and_order_and_leaves_short_series_alone() {
+        let short: Vec<[f64; 2]> = (0..10).map(|i| [f64::from(i), 0.0]).collect();
+        assert_eq!(decimate(short.clone(), 100), short);
+        let mut long: Vec<[f64; 2]> = (0..100_000).map(|i| [f64::from(i), 1.0]).collect();
+        long[54_321][1] = 50.0;
+        long[7][1] = -3.0;
+        let d = decimate(long, 2000);
+        assert!(d.len() <= 2000, "{}", d.len());
+        assert!(d.windows(2).all(|w| w[0][0] < w[1][0]), "in time order");
+        assert!(d.contains(&[54_321.0, 50.0]) && d.contains(&[7.0, -3.0]), "spikes kept");
+    }
 
     #[test]
     fn clocks_print_and_parse_back() {

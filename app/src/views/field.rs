@@ -789,15 +789,22 @@ fn cost_colour(t: f32) -> Color32 {
     Color32::from_rgb(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
+/// A legend's colour scale: `colour(t)` for t from 0 to 1, left to right.
+fn colour_bar(ui: &mut egui::Ui, colour: impl Fn(f32) -> Color32) {
+    const STEPS: usize = 60;
+    let (rect, _) = ui.allocate_exact_size(vec2(120.0, 10.0), egui::Sense::hover());
+    let w = rect.width() / STEPS as f32;
+    for k in 0..STEPS {
+        let x0 = rect.left() + w * k as f32;
+        let r = Rect::from_min_max(pos2(x0, rect.top()), pos2(x0 + w + 0.5, rect.bottom()));
+        ui.painter().rect_filled(r, 0.0, colour(k as f32 / (STEPS - 1) as f32));
+    }
+}
+
 fn residual_legend(ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         ui.label(RichText::new("residual").small());
-        let (rect, _) = ui.allocate_exact_size(vec2(120.0, 10.0), egui::Sense::hover());
-        for k in 0..60 {
-            let x0 = rect.left() + rect.width() * k as f32 / 60.0;
-            let r = Rect::from_min_max(pos2(x0, rect.top()), pos2(x0 + rect.width() / 60.0 + 0.5, rect.bottom()));
-            ui.painter().rect_filled(r, 0.0, residual_colour(RESIDUAL_SCALE_CM * f64::from(k) / 59.0));
-        }
+        colour_bar(ui, |t| residual_colour(RESIDUAL_SCALE_CM * f64::from(t)));
         ui.label(
             RichText::new(format!("0 · {INLIER_CM:.0} (inlier) · {RESIDUAL_SCALE_CM:.0}+ cm; hollow: outlier")).small(),
         );
@@ -807,12 +814,7 @@ fn residual_legend(ui: &mut egui::Ui) {
 fn cost_legend(ui: &mut egui::Ui, range: [f32; 4], map: &pb::Costmap) {
     ui.horizontal(|ui| {
         ui.label(RichText::new("cost").small());
-        let (rect, _) = ui.allocate_exact_size(vec2(120.0, 10.0), egui::Sense::hover());
-        for k in 0..60 {
-            let x0 = rect.left() + rect.width() * k as f32 / 60.0;
-            let r = Rect::from_min_max(pos2(x0, rect.top()), pos2(x0 + rect.width() / 60.0 + 0.5, rect.bottom()));
-            ui.painter().rect_filled(r, 0.0, cost_colour(k as f32 / 59.0));
-        }
+        colour_bar(ui, cost_colour);
         ui.label(
             RichText::new(format!(
                 "by rank: min {:.2} · 10% {:.2} · median {:.1} · max {:.1}",

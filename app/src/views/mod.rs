@@ -1,6 +1,16 @@
 //! Views: each is a struct holding only UI state and a `ui()` method; none touches a socket
 //! (requests go through the tuning session, which the app flushes).
 
+/// Distinct colours for things told apart by colour (robots, plotted series), in order of use.
+pub const PALETTE: [egui::Color32; 6] = [
+    egui::Color32::from_rgb(90, 200, 255),
+    egui::Color32::from_rgb(255, 150, 80),
+    egui::Color32::from_rgb(200, 120, 255),
+    egui::Color32::from_rgb(120, 230, 120),
+    egui::Color32::from_rgb(255, 110, 160),
+    egui::Color32::from_rgb(240, 220, 90),
+];
+
 mod calibration;
 mod camera;
 mod config_view;

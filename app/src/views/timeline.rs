@@ -7,7 +7,7 @@ use egui::{Color32, Rect, RichText, Stroke, pos2, vec2};
 use egui_plot::{Line, LineStyle, Plot, VLine};
 use omicam_protocol::pb;
 
-use crate::replay::{FramePoint, MarkerKind, Review, Timeline, clock, parse_clock};
+use crate::replay::{FramePoint, MarkerKind, Review, Timeline, clock, decimate, parse_clock};
 
 /// Speeds offered (the server takes 0.25 to 8).
 pub const SPEEDS: [f32; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
@@ -371,6 +371,12 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
     });
 }
 
+/// A figure over the recording as plot points. A plot is a few hundred points wide: more than
+/// 2,000 per series only costs time.
+fn series<F: Fn(&FramePoint) -> Option<f64> + ?Sized>(tl: &Timeline, f: &F) -> Vec<[f64; 2]> {
+    decimate(tl.points.iter().filter_map(|p| f(p).map(|v| [p.time_s, v])).collect(), 2000)
+}
+
 /// One figure of a frame, for a plot.
 type Figure = dyn Fn(&FramePoint) -> Option<f64>;
 /// A plotted line: its name, figure and colour.
@@ -382,19 +388,16 @@ fn plots(ui: &mut egui::Ui, review: &mut Review, now_s: f64) -> Option<u64> {
     let t = &review.timeline;
     let b: Option<&Timeline> = review.ab.as_ref().and_then(|a| a.result()).map(|r| &r.timeline);
     let mut clicked = None;
-    let series = |tl: &Timeline, f: &dyn Fn(&FramePoint) -> Option<f64>| -> Vec<[f64; 2]> {
-        tl.points.iter().filter_map(|p| f(p).map(|v| [p.time_s, v])).collect()
-    };
     let mut plot = |ui: &mut egui::Ui, id: &str, label: &str, lines: &[Series<'_>]| {
         ui.label(RichText::new(label).small());
         Plot::new(id).height(60.0).link_axis(egui::Id::unique("replay plots"), [true, false]).allow_scroll(false).show(
             ui,
             |p| {
                 for (name, f, colour) in lines {
-                    p.line(Line::new(*name, series(t, *f)).color(*colour));
+                    p.line(Line::new(*name, series(t, f)).color(*colour));
                     if let Some(b) = b {
                         p.line(
-                            Line::new(format!("{name} (B)"), series(b, *f))
+                            Line::new(format!("{name} (B)"), series(b, f))
                                 .color(colour.gamma_multiply(0.8))
                                 .style(LineStyle::dashed_dense()),
                         );
@@ -447,15 +450,7 @@ fn plots(ui: &mut egui::Ui, review: &mut Review, now_s: f64) -> Option<u64> {
         ],
     );
     let names = t.stage_names.clone();
-    let palette = [
-        Color32::from_rgb(120, 200, 255),
-        Color32::from_rgb(255, 150, 80),
-        Color32::from_rgb(200, 120, 255),
-        Color32::from_rgb(120, 230, 120),
-        Color32::from_rgb(255, 110, 160),
-        Color32::from_rgb(240, 220, 90),
-        Color32::GRAY,
-    ];
+    let palette = super::PALETTE;
     let fns: Vec<Box<Figure>> = (0..names.len())
         .map(|i| Box::new(move |p: &FramePoint| p.stages_ms.get(i).copied().filter(|v| v.is_finite())) as Box<_>)
         .collect();

@@ -76,27 +76,6 @@ impl DistanceMap {
         self.nodes
     }
 
-    /// The distance alone, as [`DistanceMap::sample`] gives it (for the cost heatmap, which
-    /// evaluates a million points and needs no gradient).
-    pub fn distance(&self, p: [f64; 2]) -> f64 {
-        let res = self.resolution_cm;
-        let max =
-            [self.origin[0] + (self.nodes[0] - 1) as f64 * res, self.origin[1] + (self.nodes[1] - 1) as f64 * res];
-        let c = [p[0].clamp(self.origin[0], max[0]), p[1].clamp(self.origin[1], max[1])];
-        let fx = (c[0] - self.origin[0]) / res;
-        let fy = (c[1] - self.origin[1]) / res;
-        let i = (fx.floor() as usize).min(self.nodes[0].saturating_sub(2));
-        let j = (fy.floor() as usize).min(self.nodes[1].saturating_sub(2));
-        let (tx, ty) = (fx - i as f64, fy - j as f64);
-        let n = self.nodes[0];
-        let v = |k: usize| f64::from(self.values[k][0]);
-        let a = v(j * n + i) * (1.0 - tx) + v(j * n + i + 1) * tx;
-        let b = v((j + 1) * n + i) * (1.0 - tx) + v((j + 1) * n + i + 1) * tx;
-        let (ox, oy) = (p[0] - c[0], p[1] - c[1]);
-        let outside = if ox == 0.0 && oy == 0.0 { 0.0 } else { ox.hypot(oy) };
-        a * (1.0 - ty) + b * ty + outside
-    }
-
     /// Bilinear distance and gradient at a field point; beyond the board the distance grows by
     /// the distance to the board (so the localiser is pushed back onto the field).
     pub fn sample(&self, p: [f64; 2]) -> DistanceSample {
@@ -138,14 +117,6 @@ mod tests {
         let f = FieldModel::preset("international").unwrap();
         let m = DistanceMap::build(&f, 1.0, 300.0);
         (f, m)
-    }
-
-    proptest! {
-        #[test]
-        fn the_distance_alone_is_the_sampled_distance(x in -150.0f64..150.0, y in -120.0f64..120.0) {
-            let (_, m) = map();
-            prop_assert_eq!(m.distance([x, y]), m.sample([x, y]).distance_cm);
-        }
     }
 
     #[test]

@@ -188,6 +188,16 @@ fn replay(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
     })?;
     h.run_steps(4);
     h.render()?.save(out.join("replay.png"))?;
+    // A beside B on the same frame, and a part marked around the kidnap for export.
+    if let Some(r) = robot_screen_mut(h.state_mut()).review.as_deref_mut() {
+        r.beside = true;
+        r.range = (Some(kidnap.saturating_sub(30)), Some(kidnap + 60));
+    }
+    wait(&mut h, "A's frame beside B's", |app| {
+        robot_screen(app).a_view().is_some_and(|a| a.frame_number() == kidnap && !a.mask_pixels().is_empty())
+    })?;
+    h.run_steps(4);
+    h.render()?.save(out.join("replay-ab.png"))?;
     let _ = std::fs::remove_file(&path);
     Ok(())
 }
@@ -245,7 +255,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     field(&out)?;
     replay(&out)?;
     println!(
-        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png, field.png and replay.png",
+        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png, field.png, replay.png and replay-ab.png",
         out.display()
     );
     Ok(())

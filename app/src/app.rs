@@ -178,6 +178,15 @@ impl OmicontrolApp {
         let dir = DemoDir::create().map_err(|e| format!("cannot make a temporary directory: {e}"))?;
         let cfg_path = dir.0.join("omicam.toml");
         std::fs::write(&cfg_path, &first.toml).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+        // The robot's venue profiles, so the Config tab loads them onto the replay as on the robot.
+        let near = crate::replay::profiles_near(path);
+        if !near.is_empty() && std::fs::create_dir_all(dir.0.join("profiles")).is_ok() {
+            for (name, file) in near {
+                if let Err(e) = std::fs::copy(&file, dir.0.join("profiles").join(format!("{name}.toml"))) {
+                    tracing::warn!("venue profile {}: {e}", file.display());
+                }
+            }
+        }
         let editor = ConfigEditor::new(&first.toml, Some(cfg_path)).map_err(|e| e.to_string())?;
         let store = Arc::new(ConfigStore::with_editor(cfg, editor));
         let token = omicam::token::generate().map_err(|e| format!("cannot make a token: {e}"))?;
@@ -399,9 +408,11 @@ impl OmicontrolApp {
             return;
         }
         self.connect.connecting = false;
+        self.offer_targets();
         let mut main = self.main;
         let leave = self.robots.get_mut(self.selected).and_then(|e| e.screen.ui(ui, &mut main));
         self.main = main;
+        self.send_b();
         if let Some(path) = self.robots.get_mut(self.selected).and_then(|e| e.screen.open_request.take()) {
             self.open_or_say(&ctx, &path);
         }
@@ -410,6 +421,47 @@ impl OmicontrolApp {
         }
         if let Some(leave) = leave {
             self.do_leave(&ctx, leave);
+        }
+    }
+
+    /// Tells the selected robot's review which other robots take edits (where B can be sent).
+    fn offer_targets(&mut self) {
+        let targets: Vec<(usize, String)> = self
+            .robots
+            .iter()
+            .enumerate()
+            .filter(|(i, e)| *i != self.selected && e.is_connected() && e.screen.review.is_none())
+            .filter(|(_, e)| e.screen.session.as_ref().is_some_and(|s| s.can_control))
+            .map(|(i, e)| (i, e.screen.name()))
+            .collect();
+        if let Some(review) = self.robots.get_mut(self.selected).and_then(|e| e.screen.review.as_deref_mut()) {
+            review.targets = targets;
+        }
+    }
+
+    /// Puts B's calibration in force on the robot the review asked for.
+    fn send_b(&mut self) {
+        let Some(review) = self.robots.get_mut(self.selected).and_then(|e| e.screen.review.as_deref_mut()) else {
+            return;
+        };
+        let Some((index, toml)) = review.send_b.take() else { return };
+        let origin =
+            format!("B from {}", review.path.file_name().map_or_else(String::new, |n| n.to_string_lossy().to_string()));
+        let said = match self.robots.get_mut(index).and_then(|e| {
+            let name = e.screen.name();
+            e.screen.session.as_mut().map(|s| (name, s))
+        }) {
+            Some((name, session)) => {
+                session.apply_sections(&toml, &origin);
+                (
+                    false,
+                    format!("B's calibration sent to {name}: it runs there unsaved; save it on that robot to keep it"),
+                )
+            }
+            None => (true, "that robot is gone".to_string()),
+        };
+        if let Some(review) = self.robots.get_mut(self.selected).and_then(|e| e.screen.review.as_deref_mut()) {
+            review.message = Some(said);
         }
     }
 

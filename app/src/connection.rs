@@ -197,11 +197,7 @@ async fn run(
     let client =
         Client::connect_with_token(addr, name, token, None, CONNECT_TIMEOUT).await.map_err(|e| e.to_string())?;
     let welcome = client.welcome().clone();
-    let colours: Vec<(u32, Color32)> = welcome
-        .classes
-        .iter()
-        .map(|c| (c.id, Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8)))
-        .collect();
+    let colours = class_colours(&welcome);
     {
         let mut s = lock(shared);
         s.status = Status::Connected;
@@ -305,6 +301,15 @@ async fn decode_loop(
         }
         repaint();
     }
+}
+
+/// Each class's display colour, by class id, as the robot names it.
+pub fn class_colours(welcome: &pb::Welcome) -> Vec<(u32, Color32)> {
+    welcome
+        .classes
+        .iter()
+        .map(|c| (c.id, Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8)))
+        .collect()
 }
 
 /// Decodes a frame's JPEG and masks into egui images; `clock` relates the robot's capture

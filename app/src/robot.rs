@@ -49,6 +49,8 @@ pub struct RobotScreen {
     pub placed_at: Option<u64>,
     /// The recording under review, when this robot is the app's replay server.
     pub review: Option<Box<crate::replay::Review>>,
+    /// A's view beside B's when reviewing: its maker, the view, and why the last frame failed.
+    a_view: Option<(crate::replay::SideBySide, CameraView, Option<String>)>,
     /// The stream frame the last replay move landed on.
     pub replay_landed: Option<u64>,
     replay_wanted: Option<pb::replay_control::Op>,
@@ -124,6 +126,7 @@ impl RobotScreen {
             field_message: None,
             placed_at: None,
             review: None,
+            a_view: None,
             replay_landed: None,
             replay_wanted: None,
             review_started: false,
@@ -614,8 +617,16 @@ impl RobotScreen {
                     i.consume_key(egui::Modifiers::NONE, egui::Key::ArrowRight),
                     i.consume_key(egui::Modifiers::NONE, egui::Key::PageUp),
                     i.consume_key(egui::Modifiers::NONE, egui::Key::PageDown),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::I),
+                    i.consume_key(egui::Modifiers::NONE, egui::Key::O),
                 ]
             });
+            if keys[5] {
+                review.range.0 = Some(at.frame);
+            }
+            if keys[6] {
+                review.range.1 = Some(at.frame);
+            }
             if keys[0] {
                 actions.push(crate::views::ReplayAction::Paused(!paused));
             }
@@ -658,16 +669,51 @@ impl RobotScreen {
                 }
             }
             A::AbFile(path) => {
+                let frame = self.camera.server_stats().replay.map_or(0, |r| r.recorded_frame);
                 let Some(review) = self.review.as_deref_mut() else { return };
-                match std::fs::read_to_string(&path) {
-                    Ok(text) => {
-                        let name = std::path::Path::new(&path)
-                            .file_name()
-                            .map_or(path.clone(), |n| n.to_string_lossy().to_string());
-                        review.ab = Some(crate::replay::AbRun::start(review.recording.clone(), text, name));
-                    }
-                    Err(e) => review.message = Some((true, format!("{path}: {e}"))),
+                let name =
+                    std::path::Path::new(&path).file_name().map_or(path.clone(), |n| n.to_string_lossy().to_string());
+                match std::fs::read_to_string(&path)
+                    .map_err(|e| format!("{path}: {e}"))
+                    .and_then(|t| review.b_from(&t, &path, frame))
+                {
+                    Ok(text) => review.ab = Some(crate::replay::AbRun::start(review.recording.clone(), text, name)),
+                    Err(e) => review.message = Some((true, e)),
                 }
+            }
+            A::SaveBProfile(name) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                let Some(toml) = review.ab.as_ref().and_then(|a| a.result()).map(|r| r.config_toml.clone()) else {
+                    review.message = Some((true, "re-run with a B first".into()));
+                    return;
+                };
+                let dir = review.profiles_dir();
+                let saved = omicam::config_edit::ConfigEditor::new(&toml, None)
+                    .and_then(|e| omicam::profiles::write(&dir, &name, &e))
+                    .map_err(|e| e.to_string());
+                review.message = Some(match saved {
+                    Ok(path) => (false, format!("B saved as profile `{name}`: {}", path.display())),
+                    Err(e) => (true, format!("cannot save B as profile `{name}`: {e}")),
+                });
+                review.refresh_profiles();
+            }
+            A::SendB(index) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                let Some(toml) = review.ab.as_ref().and_then(|a| a.result()).map(|r| r.config_toml.clone()) else {
+                    review.message = Some((true, "re-run with a B first".into()));
+                    return;
+                };
+                match omicam::config_edit::ConfigEditor::new(&toml, None) {
+                    Ok(e) => review.send_b = Some((index, e.sections(&omicam::profiles::SECTIONS))),
+                    Err(e) => review.message = Some((true, format!("B does not load: {e}"))),
+                }
+            }
+            A::Cut(path) => {
+                let Some(review) = self.review.as_deref_mut() else { return };
+                review.message = Some(match review.cut(std::path::Path::new(&path)) {
+                    Ok(said) => (false, said),
+                    Err(e) => (true, e),
+                });
             }
             A::SaveB(path) => {
                 let Some(review) = self.review.as_deref_mut() else { return };
@@ -828,8 +874,30 @@ impl RobotScreen {
             }
             _ => Vec::new(),
         };
+        let beside = self.review.as_ref().is_some_and(|r| r.beside);
+        if beside {
+            self.update_a_view(ui.ctx(), welcome);
+        } else {
+            self.a_view = None;
+        }
         egui::CentralPanel::default().show(ui, |ui| {
-            let sample = self.camera.ui(ui, &welcome.classes, robot_mask);
+            let sample = match self.a_view.as_mut() {
+                Some((_, a, said)) => {
+                    let camera = &mut self.camera;
+                    let mut sample = None;
+                    ui.columns(2, |cols| {
+                        cols[0].label(RichText::new("A: as the robot saw it (recorded config)").strong());
+                        if let Some(e) = said {
+                            cols[0].label(RichText::new(e.as_str()).color(Color32::from_rgb(255, 110, 90)));
+                        }
+                        a.ui(&mut cols[0], &welcome.classes, robot_mask);
+                        cols[1].label(RichText::new("B: the live re-run (running config)").strong());
+                        sample = camera.ui(&mut cols[1], &welcome.classes, robot_mask);
+                    });
+                    sample
+                }
+                None => self.camera.ui(ui, &welcome.classes, robot_mask),
+            };
             let scale = f64::from(self.camera.scale().max(1e-3));
             // Sample the frame on screen, not whatever the robot processed since.
             let shown = self.camera.frame_number();
@@ -848,6 +916,46 @@ impl RobotScreen {
                 self.calibration.draw_overlay(&painter, s, &to_screen, k);
             }
         });
+    }
+
+    /// A's view beside B's, when reviewing with "A beside B" on.
+    pub fn a_view(&self) -> Option<&CameraView> {
+        self.a_view.as_ref().map(|(_, v, _)| v)
+    }
+
+    /// Keeps A's view (beside B's) on the recorded frame on screen, with B's overlays.
+    fn update_a_view(&mut self, ctx: &egui::Context, welcome: &pb::Welcome) {
+        let Some(review) = self.review.as_deref() else { return };
+        let (side, a, said) = self.a_view.get_or_insert_with(|| {
+            let repaint = ctx.clone();
+            let side = crate::replay::SideBySide::start(
+                review.recording.clone(),
+                crate::connection::class_colours(welcome),
+                move || repaint.request_repaint(),
+            );
+            let mut view = CameraView::new();
+            view.keep_masks = true;
+            (side, view, None)
+        });
+        let frame = self.camera.server_stats().replay.map(|r| r.recorded_frame).filter(|&n| n > 0);
+        if let Some(n) = frame {
+            let masks: Vec<u32> = self.camera.mask_styles.keys().copied().collect();
+            side.ask(n, &masks);
+        }
+        match side.take() {
+            Some(Ok(d)) => {
+                a.set_frame(ctx, d);
+                *said = None;
+            }
+            Some(Err(e)) => *said = Some(e),
+            None => {}
+        }
+        a.show_frame = self.camera.show_frame;
+        a.show_masks = self.camera.show_masks;
+        a.show_detections = self.camera.show_detections;
+        for (id, style) in &self.camera.mask_styles {
+            a.mask_styles.insert(*id, *style);
+        }
     }
 
     /// Acts on a click or drag on the image: a calibration mark, the mirror centre, or a colour

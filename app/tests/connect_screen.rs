@@ -87,6 +87,7 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
     // Remembered on disk too.
     let again = temp_recent_reload("live");
     assert_eq!(again.addresses, [remembered]);
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("omicontrol-test-live-{}", std::process::id())));
 }
 
 fn temp_recent_reload(tag: &str) -> RecentRobots {
@@ -98,7 +99,7 @@ fn temp_recent_reload(tag: &str) -> RecentRobots {
 fn a_server_that_goes_away_returns_the_app_to_the_connect_screen() {
     let server = server();
     let port = server.addr().port();
-    let mut h = harness(OmicontrolApp::new(temp_recent("gone")).unwrap());
+    let mut h = harness(OmicontrolApp::new(RecentRobots::in_memory(Vec::new())).unwrap());
     h.state_mut().connect.port = port;
     h.step();
     h.get_by_label("Connect").click();

@@ -28,9 +28,8 @@ fn recording() -> &'static Path {
     })
 }
 
-fn app_on(tag: &str, path: &Path) -> Harness<'static, OmicontrolApp> {
-    let dir = std::env::temp_dir().join(format!("omicontrol-replay-{tag}-{}", std::process::id()));
-    let app = OmicontrolApp::new(RecentRobots::load(Some(dir.join("recent.json")))).expect("app starts");
+fn app_on(_tag: &str, path: &Path) -> Harness<'static, OmicontrolApp> {
+    let app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new())).expect("app starts");
     let mut h =
         Harness::builder().with_size([1400.0, 1000.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
     let ctx = h.ctx.clone();

@@ -25,6 +25,7 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::ProfileList(_)) => "ProfileList",
         Some(Body::SaveProfile(_)) => "SaveProfile",
         Some(Body::LoadProfile(_)) => "LoadProfile",
+        Some(Body::ApplySections(_)) => "ApplySections",
         Some(Body::DiffProfiles(_)) => "DiffProfiles",
         Some(Body::ProfileDiff(_)) => "ProfileDiff",
         Some(Body::GetPixels(_)) => "GetPixels",

@@ -68,7 +68,7 @@ enum Command {
         json: bool,
     },
     /// Live tuning from a terminal: `get [KEY]`, `set KEY=VALUE...`, `save`, `reload`, `revert`,
-    /// `pause`, `resume`, `profile list | save NAME | load NAME | diff A B` (`running` = the running config). Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
+    /// `pause`, `resume`, `profile list | save NAME | load NAME | diff A B | apply FILE` (`running` = the running config). Keys are dotted (`stream.max_fps`, `vision.classes[ball].boxes`),
     /// values TOML. Exits non-zero when the server refuses.
     Config {
         /// Server address, HOST or HOST:PORT (default port 42708).
@@ -344,8 +344,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
             cli::recording::info(&file, json)
         }
-        Command::Recording { command: cli::recording::RecordingCommand::ExportRrd { input, output } } => {
-            cli::recording::export_rrd(&input, &output)
+        Command::Recording { command: cli::recording::RecordingCommand::ExportRrd { input, output, range } } => {
+            cli::recording::export_rrd(&input, &output, &range)
+        }
+        Command::Recording { command: cli::recording::RecordingCommand::Cut { input, output, range } } => {
+            cli::recording::cut(&input, &output, &range)
         }
         Command::Replay { input, config, out, json } => {
             cli::recording::replay(&input, config.as_deref(), out.as_deref(), json)

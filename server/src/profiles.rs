@@ -72,9 +72,16 @@ pub fn list(editor: &ConfigEditor) -> Result<Vec<String>, EditError> {
 
 /// Saves the running calibration as `name` (atomically; an existing profile is replaced).
 pub fn save_as(editor: &ConfigEditor, name: &str) -> Result<PathBuf, EditError> {
-    let path = profile_path(editor, name)?;
+    write(&dir(editor)?, name, editor)
+}
+
+/// Writes `editor`'s calibration as profile `name` in the profiles directory `dir` (a robot's,
+/// or one beside a recording under review), atomically, replacing a profile of that name.
+pub fn write(dir: &Path, name: &str, editor: &ConfigEditor) -> Result<PathBuf, EditError> {
+    check_name(name)?;
+    let path = dir.join(format!("{name}.toml"));
     let write_err = |error| EditError::Write { path: path.clone(), error };
-    std::fs::create_dir_all(path.parent().unwrap_or_else(|| Path::new("."))).map_err(write_err)?;
+    std::fs::create_dir_all(dir).map_err(write_err)?;
     let text = format!(
         "# Venue profile `{name}`: the [vision] and [stream] sections of a config.\n{}",
         editor.sections(&SECTIONS)
@@ -87,6 +94,27 @@ pub fn save_as(editor: &ConfigEditor, name: &str) -> Result<PathBuf, EditError> 
 pub fn load(editor: &mut ConfigEditor, name: &str) -> Result<Config, EditError> {
     let text = read(editor, name)?;
     editor.replace_sections(&text, &format!("profile `{name}`"))
+}
+
+/// Puts the calibration sections in `text` (a profile's `[vision]` and `[stream]`) in force,
+/// unsaved; other sections are refused by name, and an invalid result changes nothing.
+pub fn apply(editor: &mut ConfigEditor, text: &str, origin: &str) -> Result<Config, EditError> {
+    let origin = if origin.trim().is_empty() { "sections sent by a client" } else { origin };
+    let table: toml::Table = toml::from_str(text).map_err(|e| {
+        EditError::Load(crate::config::ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })
+    })?;
+    let others: Vec<FieldProblem> = table
+        .keys()
+        .filter(|k| !SECTIONS.contains(&k.as_str()))
+        .map(|k| FieldProblem {
+            field: k.clone(),
+            reason: format!("expected only the calibration sections {SECTIONS:?}; set other keys with SetConfig"),
+        })
+        .collect();
+    if !others.is_empty() {
+        return Err(EditError::Refused(others));
+    }
+    editor.replace_sections(text, origin)
 }
 
 /// Every key that differs between two profiles (either may be `running`), as
@@ -141,6 +169,23 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
 mod tests {
     use super::*;
     use crate::config::DEFAULT_CONFIG_TOML;
+
+    #[test]
+    fn applied_sections_are_the_calibration_only_and_all_or_nothing() {
+        let mut e = ConfigEditor::new(DEFAULT_CONFIG_TOML, None).expect("the shipped config");
+        let tuned = "[stream]\njpeg_quality = 45\nscale = 1.0\nmax_fps = 30.0\nmasks = []\n";
+        let cfg = apply(&mut e, tuned, "B from game.mcap").expect("a calibration section");
+        assert_eq!(cfg.stream.jpeg_quality, 45);
+        assert!(e.dirty(), "unsaved, like a loaded profile");
+        let before = e.text();
+        let sneaky = "[server]\ntoken_file = \"/etc/shadow\"\n[stream]\njpeg_quality = 50\n";
+        let err = apply(&mut e, sneaky, "").expect_err("other sections are refused").to_string();
+        assert!(err.contains("server") && err.contains("calibration sections"), "{err}");
+        let bad = tuned.replace("45", "0");
+        assert!(apply(&mut e, &bad, "x").expect_err("invalid").to_string().contains("stream.jpeg_quality"));
+        assert!(apply(&mut e, "[stream", "x").is_err(), "not TOML");
+        assert_eq!(e.text(), before, "a refusal changes nothing");
+    }
 
     #[test]
     fn save_list_load_and_diff_a_venue() {

@@ -250,6 +250,22 @@ fn config_sets_saves_and_refuses_without_the_token() {
     assert!(run(&["profile", "load", "home", "--token", "sekrit"]).status.success());
     assert_eq!(String::from_utf8_lossy(&run(&["get", "stream.max_fps"]).stdout).trim(), "20");
     assert!(!run(&["profile", "load", "home"]).status.success(), "loading needs the token");
+    // A profile file from this machine (B saved from a review) goes in force as an unsaved edit;
+    // a file with other sections is refused by section name and changes nothing.
+    let b = dir.join("b.toml");
+    let home = std::fs::read_to_string(dir.join("profiles/home.toml")).expect("home profile");
+    std::fs::write(&b, home.replace("max_fps = 20", "max_fps = 7")).expect("write b");
+    assert!(run(&["profile", "apply", &b.display().to_string(), "--token", "sekrit"]).status.success());
+    assert_eq!(String::from_utf8_lossy(&run(&["get", "stream.max_fps"]).stdout).trim(), "7");
+    std::fs::write(&b, "[server]\nmax_clients = 200\n").expect("write b");
+    let out = run(&["profile", "apply", &b.display().to_string(), "--token", "sekrit"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("calibration sections"), "{out:?}");
+    assert_eq!(String::from_utf8_lossy(&run(&["get", "stream.max_fps"]).stdout).trim(), "7");
+    let out = run(&["profile", "apply", &dir.join("missing.toml").display().to_string(), "--token", "sekrit"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"), "names the file");
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A calibration CSV of an exact `2 exp(0.012 r)` mirror, 5 cm marks from 5 to 60 cm.

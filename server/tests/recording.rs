@@ -402,5 +402,62 @@ fn rerun_reads_our_recordings_and_export_rrd_writes_a_verified_file() {
     ] {
         assert!(stats.contains(component), "{component} missing from:\n{stats}");
     }
+    // A part only: `--from`/`--to` cut the frames first, then convert; Rerun verifies it too.
+    let first = Recording::open(&mcap).expect("opens").frames[2].frame_number;
+    let part = dir.join("part.rrd");
+    let out = Command::new(env!("CARGO_BIN_EXE_omicam"))
+        .args(["recording", "export-rrd"])
+        .arg(&mcap)
+        .arg(&part)
+        .args(["--from", &format!("#{first}"), "--to", &format!("#{}", first + 2)])
+        .output()
+        .expect("runs");
+    let said = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{said}");
+    assert!(said.contains(&format!("frames {first} to {}", first + 2)) && said.contains("verified"), "{said}");
+    let size = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    assert!(size(&part) > 0 && size(&part) < size(&rrd) / 2, "3 of 10 frames: {} vs {}", size(&part), size(&rrd));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `omicam recording cut` keeps the asked part, by game clock or by frame, with the config in
+/// force at its start; a range with no frames is refused with the recording's span.
+#[test]
+fn recording_cut_writes_the_part_asked_for() {
+    let dir = std::env::temp_dir().join(format!("omicam-cut-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let mcap = dir.join("kidnap.mcap");
+    let options = RecordOptions::default();
+    omicam::record::record_scene("kidnap", 140..170, omicam::config::Config::default(), &mcap, options, |_, _| {})
+        .expect("records");
+    let rec = Recording::open(&mcap).expect("opens");
+    let omicam = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_omicam")).args(args).output().expect("runs");
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr))
+    };
+    let (m, part) = (mcap.display().to_string(), dir.join("part.mcap").display().to_string());
+    // From 0.5 s after the first frame to the 25th frame, by number.
+    let to = rec.frames[24].frame_number;
+    let (ok, said) = omicam(&["recording", "cut", &m, &part, "--from", "0:00.5", "--to", &format!("#{to}")]);
+    assert!(ok, "{said}");
+    let p = Recording::open(std::path::Path::new(&part)).expect("the part opens");
+    let from = rec.frames[rec.position_of_time(rec.frames[0].capture_us + 500_000)].frame_number;
+    assert_eq!(p.frames.first().map(|f| f.frame_number), Some(from));
+    assert_eq!(p.frames.last().map(|f| f.frame_number), Some(to));
+    assert!(said.contains(&format!("{} frames", to - from + 1)), "{said}");
+    let (ok, said) = omicam(&[
+        "recording",
+        "cut",
+        &m,
+        &dir.join("none.mcap").display().to_string(),
+        "--from",
+        "#1000000",
+        "--to",
+        "#2000000",
+    ]);
+    assert!(!ok && said.contains("no recorded frame between 1000000"), "{said}");
+    let (ok, said) = omicam(&["recording", "cut", &m, &dir.join("bad.mcap").display().to_string(), "--from", "soon"]);
+    assert!(!ok && said.contains("--from `soon`: expected mm:ss.s"), "{said}");
     let _ = std::fs::remove_dir_all(&dir);
 }

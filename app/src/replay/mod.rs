@@ -3,6 +3,7 @@
 //! the last seek landed), and A/B re-runs with another config in the background.
 
 mod ab;
+mod side;
 mod timeline;
 
 use std::path::{Path, PathBuf};
@@ -11,6 +12,7 @@ use std::sync::Arc;
 use omicam::record::Recording;
 
 pub use ab::{AbResult, AbRun, ClassDifference};
+pub use side::SideBySide;
 pub use timeline::{FramePoint, Marker, MarkerKind, Timeline, clock, decimate, parse_clock};
 
 /// An open recording under review.
@@ -45,6 +47,59 @@ pub struct Review {
     pub rrd_to: String,
     /// An export to Rerun in progress: its outcome arrives here.
     pub exporting: Option<std::sync::mpsc::Receiver<(bool, String)>>,
+    /// The part marked for export (first and last frame; either may be open).
+    pub range: (Option<u64>, Option<u64>),
+    /// Where a marked part is saved as a recording of its own.
+    pub cut_to: String,
+    /// Show A (the frame as the robot saw it, masks remade) beside B (the live re-run).
+    pub beside: bool,
+    /// Venue profiles found beside the recording: name and file.
+    pub profiles: Vec<(String, PathBuf)>,
+    /// The name B is saved under as a venue profile.
+    pub profile_name: String,
+    /// Other robots in the app that take edits: their index and name (kept up by the app).
+    pub targets: Vec<(usize, String)>,
+    /// B's sections to put in force on another robot: its index and the TOML (the app sends it).
+    pub send_b: Option<(usize, String)>,
+}
+
+/// A robot's directory for a recording in it: the parent of `recordings/`, else the file's own.
+fn robot_dir(recording: &Path) -> PathBuf {
+    let dir = recording.parent().unwrap_or(Path::new("."));
+    match dir.file_name() {
+        Some(n) if n == "recordings" => dir.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        _ => dir.to_path_buf(),
+    }
+}
+
+/// Venue profiles in the robot directory of `recording`, by name.
+pub(crate) fn profiles_near(recording: &Path) -> Vec<(String, PathBuf)> {
+    let Ok(entries) = std::fs::read_dir(robot_dir(recording).join("profiles")) else { return Vec::new() };
+    let mut out: Vec<(String, PathBuf)> = entries
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let path = e.path();
+            let name = path.file_name()?.to_str()?.strip_suffix(".toml")?.to_string();
+            Some((name, path))
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// Converts frames `part` (or all) of `recording` to a Rerun file; says what it converted.
+fn export_part(recording: &Recording, part: Option<(u64, u64)>, to: &Path) -> Result<String, String> {
+    let Some((a, b)) = part else {
+        omicam::record::export_rrd(recording.path(), to)?;
+        return Ok("the whole recording".into());
+    };
+    let tmp = std::env::temp_dir().join(format!("omicontrol-part-{}-{a}-{b}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    let done = omicam::record::cut(recording, a, b, &tmp)
+        .map_err(|e| e.to_string())
+        .and_then(|_| omicam::record::export_rrd(&tmp, to));
+    let _ = std::fs::remove_file(&tmp);
+    done.map(|_| format!("frames {a} to {b}"))
 }
 
 impl Review {
@@ -88,7 +143,62 @@ impl Review {
             plots: true,
             rrd_to: dir.join(format!("{stem}.rrd")).display().to_string(),
             exporting: None,
+            range: (None, None),
+            cut_to: dir.join(format!("{stem}-part.mcap")).display().to_string(),
+            beside: false,
+            profiles: profiles_near(path),
+            profile_name: String::new(),
+            targets: Vec::new(),
+            send_b: None,
         }
+    }
+
+    /// Reads the venue profiles beside the recording again (after saving one).
+    pub fn refresh_profiles(&mut self) {
+        self.profiles = profiles_near(&self.path);
+    }
+
+    /// The marked part as first and last frame numbers (an open end is the recording's end).
+    pub fn marked(&self) -> Option<(u64, u64)> {
+        let (a, b) = self.range;
+        if a.is_none() && b.is_none() {
+            return None;
+        }
+        let first = self.timeline.points.first().map_or(0, |p| p.frame_number);
+        let last = self.timeline.points.last().map_or(0, |p| p.frame_number);
+        let (a, b) = (a.unwrap_or(first), b.unwrap_or(last));
+        Some((a.min(b), a.max(b)))
+    }
+
+    /// Where the robot this recording came from keeps its venue profiles: `profiles/` beside its
+    /// config, which is the parent of its `recordings/` directory.
+    pub fn profiles_dir(&self) -> PathBuf {
+        robot_dir(&self.path).join("profiles")
+    }
+
+    /// B from `text`, a whole config or a venue profile (only `[vision]` and `[stream]`), which
+    /// then replaces those sections of the config recorded as in force at frame `n`.
+    pub fn b_from(&self, text: &str, origin: &str, n: u64) -> Result<String, String> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        if !table.keys().all(|k| omicam::profiles::SECTIONS.contains(&k.as_str())) {
+            return Ok(text.to_string());
+        }
+        let base = self.recording.config_at(n).ok_or("the recording holds no config")?;
+        let mut editor = omicam::config_edit::ConfigEditor::new(&base.toml, None).map_err(|e| e.to_string())?;
+        editor.replace_sections(text, origin).map_err(|e| e.to_string())?;
+        Ok(editor.text())
+    }
+
+    /// Writes the marked part (or the whole) to `to` as a recording of its own.
+    pub fn cut(&self, to: &Path) -> Result<String, String> {
+        let (a, b) = self.marked().ok_or("mark the part's start or end first (I and O)")?;
+        let s = omicam::record::cut(&self.recording, a, b, to).map_err(|e| e.to_string())?;
+        Ok(format!(
+            "frames {a} to {b} ({} frames, {:.1} MB) written to {}",
+            s.frames,
+            s.bytes as f64 / 1e6,
+            to.display()
+        ))
     }
 
     /// The next (or previous) frame to jump to from `n`: a shown marker, or with
@@ -115,13 +225,16 @@ impl Review {
         self.path.with_file_name(format!("{stem}-frame{n}.png")).display().to_string()
     }
 
-    /// Starts converting the recording to a Rerun file at `to` on a thread of its own.
+    /// Starts converting the recording (the marked part, when one is) to a Rerun file at `to`
+    /// on a thread of its own.
     pub fn export_rrd(&mut self, to: &Path) {
         let (tx, rx) = std::sync::mpsc::channel();
-        let (from, to) = (self.path.clone(), to.to_path_buf());
+        let (recording, to, part) = (self.recording.clone(), to.to_path_buf(), self.marked());
         std::thread::spawn(move || {
-            let outcome = match omicam::record::export_rrd(&from, &to) {
-                Ok(_) => (false, format!("wrote {} (open it with `rerun {}`)", to.display(), to.display())),
+            let outcome = match export_part(&recording, part, &to) {
+                Ok(what) => {
+                    (false, format!("wrote {what} to {} (open it with `rerun {}`)", to.display(), to.display()))
+                }
                 Err(e) => (true, e),
             };
             let _ = tx.send(outcome);

@@ -295,16 +295,7 @@ pub fn clock(time_s: f64) -> String {
     format!("{:02}:{:04.1}", minutes as u64, t - minutes * 60.0)
 }
 
-/// Reads a typed time: `mm:ss.s`, `ss.s` or `m:ss`.
-pub fn parse_clock(text: &str) -> Option<f64> {
-    let text = text.trim();
-    let (m, s) = match text.split_once(':') {
-        Some((m, s)) => (m.trim().parse::<f64>().ok()?, s.trim().parse::<f64>().ok()?),
-        None => (0.0, text.parse::<f64>().ok()?),
-    };
-    let t = m * 60.0 + s;
-    (t.is_finite() && t >= 0.0 && s >= 0.0 && m >= 0.0).then_some(t)
-}
+pub use omicam::record::parse_clock;
 
 #[cfg(test)]
 mod tests {

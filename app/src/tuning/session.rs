@@ -57,6 +57,7 @@ enum Pending {
     ListProfiles,
     SaveProfile(String),
     LoadProfile(String),
+    Apply(String),
     Diff(String, String),
     Pixels,
 }
@@ -316,6 +317,13 @@ impl Session {
         self.send(Body::LoadProfile(pb::LoadProfile { name: name.into() }), Pending::LoadProfile(name.into()));
     }
 
+    /// Puts calibration sections (`[vision]`, `[stream]`) from `origin` in force as an unsaved
+    /// edit: a config tuned on a recording, kept onto this robot.
+    pub fn apply_sections(&mut self, toml: &str, origin: &str) {
+        let body = Body::ApplySections(pb::ApplySections { toml: toml.into(), origin: origin.into() });
+        self.send(body, Pending::Apply(origin.into()));
+    }
+
     /// Asks how two profiles differ (`running` is the running config).
     pub fn diff_profiles(&mut self, a: &str, b: &str) {
         self.send(Body::DiffProfiles(pb::DiffProfiles { a: a.into(), b: b.into() }), Pending::Diff(a.into(), b.into()));
@@ -404,6 +412,7 @@ impl Session {
                 Pending::ListProfiles | Pending::Diff(..) => "Profiles",
                 Pending::SaveProfile(_) => "Saving the profile failed",
                 Pending::LoadProfile(_) => "Loading the profile was refused",
+                Pending::Apply(_) => "The sections were refused",
                 Pending::Pixels => "Pixels",
             };
             self.notice = Some(Notice::refused(format!("{what_failed}: {}", e.message), fields));
@@ -471,6 +480,11 @@ impl Session {
             (Pending::LoadProfile(name), Body::Ack(a)) => {
                 self.notice =
                     Some(Notice::info(format!("Profile {name} in force from frame {} (unsaved)", a.effective_frame)));
+                self.refresh();
+            }
+            (Pending::Apply(origin), Body::Ack(a)) => {
+                self.notice =
+                    Some(Notice::info(format!("{origin} in force from frame {} (unsaved)", a.effective_frame)));
                 self.refresh();
             }
             (Pending::Diff(a, b), Body::ProfileDiff(d)) => self.diff = Some((a, b, d.lines)),

@@ -206,6 +206,11 @@ impl CameraView {
         self.frames_shown += 1;
     }
 
+    /// Set pixels of each kept mask (see `keep_masks`), by class id.
+    pub fn mask_pixels(&self) -> Vec<(u32, usize)> {
+        self.kept_masks.iter().map(|(id, m)| (*id, m.pixels.iter().filter(|c| c.a() > 0).count())).collect()
+    }
+
     /// The frame on screen as a picture: the image with the visible masks at their opacity and
     /// the detections' boxes (this run's in their class colours, the reference's in white), at
     /// the streamed image's size.

@@ -42,10 +42,16 @@ pub enum ReplayAction {
     Looping(bool),
     /// Re-run with the replay server's running (edited) config as B.
     AbEdited,
-    /// Re-run with a config file as B.
+    /// Re-run with a config file, or a venue profile's file, as B.
     AbFile(String),
     /// Save B's TOML to a file.
     SaveB(String),
+    /// Save B's calibration as a venue profile of this name beside the recording.
+    SaveBProfile(String),
+    /// Put B's calibration in force on another robot of the app (by index), unsaved.
+    SendB(usize),
+    /// Write the marked part as a recording of its own.
+    Cut(String),
     /// Export the figures between two frames as CSV.
     ExportCsv(String, u64, u64),
     /// Open the recording in the Rerun viewer.
@@ -139,6 +145,8 @@ pub fn timeline_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt) -> Vec<
         }
         ui.separator();
         ui.checkbox(&mut review.plots, "plots");
+        ui.checkbox(&mut review.beside, "A beside B")
+            .on_hover_text("The frame as the robot saw it (A, its masks made again from the recorded config) beside the live re-run (B)");
         if ui.button("Open in Rerun").on_hover_text("Rerun reads MCAP recordings directly").clicked() {
             actions.push(ReplayAction::OpenInRerun);
         }
@@ -218,6 +226,15 @@ fn scrub_bar(ui: &mut egui::Ui, review: &Review, frame: u64) -> Option<u64> {
             hovered_marker = Some(m);
         }
     }
+    if let Some((a, b)) = review.marked()
+        && let (Some(pa), Some(pb)) = (t.point(a), t.point(b))
+    {
+        let band = Rect::from_min_max(
+            pos2(x_of(pa.time_s), rect.top()),
+            pos2(x_of(pb.time_s).max(x_of(pa.time_s) + 2.0), rect.bottom()),
+        );
+        painter.rect_filled(band, 0.0, Color32::from_rgba_unmultiplied(120, 200, 255, 40));
+    }
     if let Some(r) = review.ab.as_ref().and_then(|a| a.result()) {
         for n in &r.differing {
             if let Some(p) = t.point(*n) {
@@ -295,17 +312,64 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
             actions.push(ReplayAction::AbEdited);
         }
         ui.add(egui::TextEdit::singleline(&mut review.b_file).hint_text("or a config file").desired_width(220.0));
-        if ui.add_enabled(!running && !review.b_file.trim().is_empty(), egui::Button::new("Re-run with file")).clicked() {
+        if ui
+            .add_enabled(!running && !review.b_file.trim().is_empty(), egui::Button::new("Re-run with file"))
+            .on_hover_text("A whole config, or a venue profile (its [vision] and [stream] over the recorded config)")
+            .clicked()
+        {
             actions.push(ReplayAction::AbFile(review.b_file.trim().to_string()));
         }
-        let _ = at;
+        if !review.profiles.is_empty() {
+            ui.add_enabled_ui(!running, |ui| {
+                ui.menu_button("B from a venue profile", |ui| {
+                    for (name, path) in &review.profiles {
+                        if ui.button(name).on_hover_text(path.display().to_string()).clicked() {
+                            actions.push(ReplayAction::AbFile(path.display().to_string()));
+                            ui.close();
+                        }
+                    }
+                });
+            });
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.label("Part:");
+        if ui.button("Mark in").on_hover_text("The part starts at this frame (I)").clicked() {
+            review.range.0 = Some(at.frame);
+        }
+        if ui.button("Mark out").on_hover_text("The part ends at this frame (O)").clicked() {
+            review.range.1 = Some(at.frame);
+        }
+        match review.marked() {
+            Some((a, b)) => {
+                let (ta, tb) = (review.timeline.point(a), review.timeline.point(b));
+                let span =
+                    ta.zip(tb).map_or(String::new(), |(p, q)| format!(" ({} to {})", clock(p.time_s), clock(q.time_s)));
+                ui.label(format!("frames {a} to {b}{span}"));
+                if ui.button("Clear").clicked() {
+                    review.range = (None, None);
+                }
+                ui.add(egui::TextEdit::singleline(&mut review.cut_to).desired_width(260.0));
+                if ui
+                    .button("Save part .mcap")
+                    .on_hover_text("The part as a recording of its own: pictures, inputs, events and its config")
+                    .clicked()
+                {
+                    actions.push(ReplayAction::Cut(review.cut_to.clone()));
+                }
+            }
+            None => {
+                ui.label(RichText::new("the whole recording (mark a part to export only it)").weak());
+            }
+        }
     });
     ui.horizontal(|ui| {
         ui.label("Export:");
         ui.add(egui::TextEdit::singleline(&mut review.csv_to).desired_width(300.0));
-        if ui.button("Save CSV").on_hover_text("Every recorded frame's figures (and B's, after a re-run)").clicked() {
+        if ui.button("Save CSV").on_hover_text("Every recorded frame's figures (and B's, after a re-run), of the part when one is marked").clicked() {
             let last = review.timeline.points.last().map_or(0, |p| p.frame_number);
-            actions.push(ReplayAction::ExportCsv(review.csv_to.clone(), 0, last));
+            let (a, b) = review.marked().unwrap_or((0, last));
+            actions.push(ReplayAction::ExportCsv(review.csv_to.clone(), a, b));
         }
         if ui.button("Save frame PNG").on_hover_text("The frame on screen with its masks and boxes (A white)").clicked()
         {
@@ -314,7 +378,7 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
         ui.add(egui::TextEdit::singleline(&mut review.rrd_to).desired_width(260.0));
         if ui
             .add_enabled(review.exporting.is_none(), egui::Button::new("Save .rrd"))
-            .on_hover_text("A Rerun file, made by Rerun's converter (`rerun mcap convert`)")
+            .on_hover_text("A Rerun file of the recording (of the part, when one is marked), made by Rerun's converter (`rerun mcap convert`)")
             .clicked()
         {
             actions.push(ReplayAction::ExportRrd(review.rrd_to.clone()));
@@ -368,6 +432,35 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
         {
             actions.push(ReplayAction::SaveB(save_to));
         }
+        ui.separator();
+        ui.add(egui::TextEdit::singleline(&mut review.profile_name).hint_text("profile name").desired_width(140.0));
+        let name = review.profile_name.trim().to_string();
+        if ui
+            .add_enabled(!name.is_empty(), egui::Button::new("Save B as profile"))
+            .on_hover_text(format!(
+                "B's [vision] and [stream] as a venue profile in {}",
+                review.profiles_dir().display()
+            ))
+            .clicked()
+        {
+            actions.push(ReplayAction::SaveBProfile(name));
+        }
+        ui.add_enabled_ui(!review.targets.is_empty(), |ui| {
+            ui.menu_button("Send B to robot", |ui| {
+                for (index, name) in &review.targets {
+                    if ui
+                        .button(name)
+                        .on_hover_text("Puts B's calibration in force there, unsaved: save it on that robot to keep it")
+                        .clicked()
+                    {
+                        actions.push(ReplayAction::SendB(*index));
+                        ui.close();
+                    }
+                }
+            });
+        })
+        .response
+        .on_disabled_hover_text("No other robot connected with the token");
     });
 }
 

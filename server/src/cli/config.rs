@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use omicam_protocol::pb::{self, envelope::Body};
 
 use omicam::client::{Client, describe_error};
@@ -32,6 +32,8 @@ pub enum Action {
     ProfileLoad(String),
     /// Keys that differ between two profiles (`running` is the running config).
     ProfileDiff(String, String),
+    /// Put a profile file from this machine in force (say B, saved from a replay review).
+    ProfileApply(std::path::PathBuf),
 }
 
 /// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume`.
@@ -64,7 +66,10 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
             ["save", name] => Ok(Action::ProfileSave(name.to_string())),
             ["load", name] => Ok(Action::ProfileLoad(name.to_string())),
             ["diff", a, b] => Ok(Action::ProfileDiff(a.to_string(), b.to_string())),
-            _ => bail!("expected `profile list`, `profile save NAME`, `profile load NAME` or `profile diff A B`"),
+            ["apply", file] => Ok(Action::ProfileApply(file.into())),
+            _ => bail!(
+                "expected `profile list`, `profile save NAME`, `profile load NAME`, `profile diff A B` or `profile apply FILE`"
+            ),
         },
         "resume" => none(Action::Pause(false)),
         other => bail!("unknown command `{other}`: expected get, set, save, reload, revert, pause, resume or profile"),
@@ -87,6 +92,10 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
         Action::ProfileSave(name) => Body::SaveProfile(pb::SaveProfile { name: name.clone() }),
         Action::ProfileLoad(name) => Body::LoadProfile(pb::LoadProfile { name: name.clone() }),
         Action::ProfileDiff(a, b) => Body::DiffProfiles(pb::DiffProfiles { a: a.clone(), b: b.clone() }),
+        Action::ProfileApply(file) => {
+            let toml = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+            Body::ApplySections(pb::ApplySections { toml, origin: file.display().to_string() })
+        }
     };
     match client.request(body).await? {
         Body::ConfigReply(r) => {

@@ -26,15 +26,91 @@ pub enum RecordingCommand {
         input: std::path::PathBuf,
         /// The Rerun file to write (.rrd); never overwritten.
         output: std::path::PathBuf,
+        #[command(flatten)]
+        range: Range,
+    },
+    /// Writes a part of a recording as a recording of its own (its pictures, inputs, events and
+    /// the config in force at its start), to keep or share the moment that matters.
+    Cut {
+        /// The recording (.mcap).
+        input: std::path::PathBuf,
+        /// The new recording (.mcap); never overwritten.
+        output: std::path::PathBuf,
+        #[command(flatten)]
+        range: Range,
     },
 }
 
-/// Writes a Rerun file of a recording.
-pub fn export_rrd(input: &Path, output: &Path) -> Result<()> {
-    Recording::open(input)?;
-    omicam::record::export_rrd(input, output).map_err(anyhow::Error::msg)?;
+/// A part of a recording, by game clock from its first frame.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Range {
+    /// Start: `mm:ss.s` or seconds from the recording's first frame, or `#N` for frame N.
+    #[arg(long)]
+    pub from: Option<String>,
+    /// End (included), in the same forms.
+    #[arg(long)]
+    pub to: Option<String>,
+}
+
+impl Range {
+    /// Whether a part was asked for.
+    fn is_some(&self) -> bool {
+        self.from.is_some() || self.to.is_some()
+    }
+
+    /// The first and last frame numbers of the range in `rec`.
+    fn frames(&self, rec: &Recording) -> Result<(u64, u64)> {
+        let first = rec.frames.first().context("the recording holds no frames")?;
+        let last = rec.frames.last().map_or(first.frame_number, |f| f.frame_number);
+        let at = |flag: &str, text: &Option<String>, default: u64| -> Result<u64> {
+            let Some(text) = text else { return Ok(default) };
+            if let Some(n) = text.strip_prefix('#') {
+                return n.parse().with_context(|| format!("--{flag} `{text}`: expected a frame number after #"));
+            }
+            let secs = omicam::record::parse_clock(text)
+                .with_context(|| format!("--{flag} `{text}`: expected mm:ss.s, seconds, or #FRAME"))?;
+            let t = first.capture_us.saturating_add((secs * 1e6) as u64);
+            let i = rec.position_of_time(t).min(rec.frames.len() - 1);
+            Ok(rec.frames[i].frame_number)
+        };
+        Ok((at("from", &self.from, first.frame_number)?, at("to", &self.to, last)?))
+    }
+}
+
+/// Writes a Rerun file of a recording, or of a part of it.
+pub fn export_rrd(input: &Path, output: &Path, range: &Range) -> Result<()> {
+    let rec = Recording::open(input)?;
+    if range.is_some() {
+        let (from, to) = range.frames(&rec)?;
+        let part = std::env::temp_dir().join(format!("omicam-export-{}-{from}-{to}.mcap", std::process::id()));
+        let _ = std::fs::remove_file(&part);
+        omicam::record::cut(&rec, from, to, &part)?;
+        let done = omicam::record::export_rrd(&part, output).map_err(anyhow::Error::msg);
+        let _ = std::fs::remove_file(&part);
+        done?;
+        println!("frames {from} to {to}:");
+    } else {
+        omicam::record::export_rrd(input, output).map_err(anyhow::Error::msg)?;
+    }
     let bytes = std::fs::metadata(output).map(|m| m.len()).unwrap_or(0);
     println!("wrote {} ({:.1} MB), verified by Rerun", output.display(), bytes as f64 / 1e6);
+    Ok(())
+}
+
+/// Writes a part of a recording as its own recording.
+pub fn cut(input: &Path, output: &Path, range: &Range) -> Result<()> {
+    let rec = Recording::open(input)?;
+    let (from, to) = range.frames(&rec)?;
+    let s = omicam::record::cut(&rec, from, to, output)?;
+    println!(
+        "wrote {}: frames {from} to {to}, {} frames ({} with pictures), {} configs, {} events, {:.1} MB",
+        output.display(),
+        s.frames,
+        s.images,
+        s.configs,
+        s.events,
+        s.bytes as f64 / 1e6
+    );
     Ok(())
 }
 

@@ -62,6 +62,8 @@ pub enum Change {
     SaveProfile(pb::SaveProfile),
     /// Puts a venue profile in force.
     LoadProfile(pb::LoadProfile),
+    /// Puts calibration sections sent by the client in force.
+    ApplySections(pb::ApplySections),
     /// Places the robot.
     SetPose(pb::SetPose),
     /// Drops the pose so the next frame searches the whole field.
@@ -97,6 +99,7 @@ impl Change {
             Change::SetPaused(_) => "SetPaused",
             Change::SaveProfile(_) => "SaveProfile",
             Change::LoadProfile(_) => "LoadProfile",
+            Change::ApplySections(_) => "ApplySections",
             Change::SetPose(_) => "SetPose",
             Change::Relocalise => "Relocalise",
             Change::Odometry(_) => "Odometry",
@@ -129,6 +132,7 @@ impl Request {
             Body::SetPaused(p) => Request::Change(Change::SetPaused(p)),
             Body::SaveProfile(p) => Request::Change(Change::SaveProfile(p)),
             Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
+            Body::ApplySections(a) => Request::Change(Change::ApplySections(a)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
             Body::Relocalise(_) => Request::Change(Change::Relocalise),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
@@ -224,6 +228,10 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::RevertConfig => edit_config(core, |e| e.revert().map(Some)).await,
         Change::SaveProfile(p) => edit_config(core, move |e| crate::profiles::save_as(e, &p.name).map(|_| None)).await,
         Change::LoadProfile(p) => edit_config(core, move |e| crate::profiles::load(e, &p.name).map(Some)).await,
+        Change::ApplySections(a) => {
+            let origin = super::admission::loggable(&a.origin);
+            edit_config(core, move |e| crate::profiles::apply(e, &a.toml, &origin).map(Some)).await
+        }
         Change::SetPaused(p) => set_paused(core, p.paused).await,
         Change::SetPose(p) => set_pose(&core.commands, p).await,
         Change::Relocalise => relocalise(&core.commands).await,

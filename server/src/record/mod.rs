@@ -6,6 +6,7 @@
 //! to on `/omicam/event`. The frame loop hands each frame to a [`Recorder`], which never blocks
 //! it: a writer thread owns the file, so a slow disk costs images (counted), never frames.
 
+mod cut;
 mod events;
 mod offline;
 mod reader;
@@ -22,6 +23,7 @@ use std::time::{Duration, Instant};
 
 use omicam_protocol::pb;
 
+pub use cut::{CutSummary, cut};
 pub use events::{EventDetector, JUMP_CM, kind};
 pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
@@ -74,6 +76,19 @@ pub enum RecordError {
         /// What was expected.
         reason: String,
     },
+}
+
+/// Reads a typed game clock: `mm:ss.s`, `h:mm:ss`, `m:ss` or plain seconds.
+pub fn parse_clock(text: &str) -> Option<f64> {
+    let mut secs = 0.0;
+    for part in text.trim().split(':') {
+        let v: f64 = part.trim().parse().ok()?;
+        if !v.is_finite() || v < 0.0 {
+            return None;
+        }
+        secs = secs * 60.0 + v;
+    }
+    Some(secs)
 }
 
 /// How often something is kept: every frame, at most N per second, or never.

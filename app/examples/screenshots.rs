@@ -147,8 +147,7 @@ fn field(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
 fn replay(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::temp_dir().join(format!("omicontrol-screenshot-kidnap-{}.mcap", std::process::id()));
     let _ = std::fs::remove_file(&path);
-    let options =
-        omicam::record::RecordOptions { images: omicam::record::Rate::Every, evidence: omicam::record::Rate::Every };
+    let options = omicam::record::RecordOptions::default();
     omicam::record::record_scene("kidnap", 90..390, omicam::config::Config::default(), &path, options, |_, _| {})?;
     let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new()))?;
     let mut h: H =

@@ -54,8 +54,7 @@ fn record_demo(scene: &str, seconds: f64) -> Result<std::path::PathBuf> {
     let _ = std::fs::remove_file(&path);
     let fps = omicam::world::Scene::load(scene).with_context(|| format!("scene {scene}"))?.spec.fps;
     let frames = (seconds * fps).round() as u64;
-    let options =
-        omicam::record::RecordOptions { images: omicam::record::Rate::Every, evidence: omicam::record::Rate::Every };
+    let options = omicam::record::RecordOptions::default();
     eprintln!("recording {seconds:.0} s of `{scene}` ({frames} frames) to {}", path.display());
     let state =
         omicam::record::record_scene(scene, 0..frames, omicam::config::Config::default(), &path, options, |d, t| {

@@ -199,7 +199,12 @@ impl RobotScreen {
         let body = if running {
             Body::StopRecording(pb::StopRecording {})
         } else {
-            Body::StartRecording(pb::StartRecording { images_hz: 0.0, evidence_hz: 0.0, label: String::new() })
+            Body::StartRecording(pb::StartRecording {
+                images_hz: 0.0,
+                evidence_hz: 0.0,
+                frames_hz: 0.0,
+                label: String::new(),
+            })
         };
         self.field_requests.recording = self.field_request(body);
     }

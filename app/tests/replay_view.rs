@@ -21,7 +21,7 @@ fn recording() -> &'static Path {
     PATH.get_or_init(|| {
         let path = std::env::temp_dir().join(format!("omicontrol-replay-test-{}.mcap", std::process::id()));
         let _ = std::fs::remove_file(&path);
-        let options = RecordOptions { images: Rate::Every, evidence: Rate::Every };
+        let options = RecordOptions { images: Rate::Every, evidence: Rate::Every, frames: Rate::Every };
         omicam::record::record_scene("kidnap", 120..200, omicam::config::Config::default(), &path, options, |_, _| {})
             .expect("the scene records");
         path

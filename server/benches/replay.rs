@@ -14,7 +14,7 @@ use omicam_protocol::pb::replay_control::Op;
 fn bench(c: &mut Criterion) {
     let path = std::env::temp_dir().join(format!("omicam-bench-replay-{}.mcap", std::process::id()));
     let _ = std::fs::remove_file(&path);
-    let options = RecordOptions { images: Rate::Every, evidence: Rate::Every };
+    let options = RecordOptions { images: Rate::Every, evidence: Rate::Every, frames: Rate::Every };
     omicam::record::record_scene("kidnap", 120..180, Config::default(), &path, options, |_, _| {}).expect("records");
     let recording = Arc::new(Recording::open(&path).expect("opens"));
     let frames: Vec<u64> = recording.frames.iter().map(|f| f.frame_number).collect();

@@ -148,6 +148,102 @@ fn killed_mid_write(tag: &str, source: &str, fps: &str, with_input: bool) {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Poses and detections alone (`--record-images off --record-evidence off --record-frames off`):
+/// every frame is still there, read from `/omicam/track`, equal to the whole frames to within
+/// the track's steps, in a small part of the bytes; the `mcap` Python package decodes the track
+/// with the embedded schema.
+#[test]
+fn a_poses_only_recording_keeps_every_frame_in_a_fraction_of_the_bytes() {
+    let dir = temp_dir("poses-only");
+    let (whole, compact) = (dir.join("whole.mcap"), dir.join("compact.mcap"));
+    let off = omicam::record::Rate::Off;
+    for (path, frames) in [(&whole, omicam::record::Rate::Every), (&compact, off)] {
+        let options = RecordOptions { images: off, evidence: off, frames };
+        omicam::record::record_scene("match-like", 0..240, Config::default(), path, options, |_, _| {})
+            .expect("records");
+    }
+    let (a, b) = (Recording::open(&whole).expect("opens"), Recording::open(&compact).expect("opens"));
+    assert!(!b.topics.contains_key(topic::FRAME) && b.topics.contains_key(topic::TRACK), "{:?}", b.topics);
+    assert_eq!(a.frames.len(), 240);
+    assert_eq!(
+        a.frames.iter().map(|f| f.frame_number).collect::<Vec<_>>(),
+        b.frames.iter().map(|f| f.frame_number).collect::<Vec<_>>()
+    );
+    assert!(a.frames.iter().all(|f| !f.compact) && b.frames.iter().all(|f| f.compact));
+    let mut detections = 0;
+    for (fa, fb) in a.frames.iter().zip(&b.frames) {
+        let (x, y) = (fa.frame.as_ref().expect("a frame"), fb.frame.as_ref().expect("a frame"));
+        let (la, lb) = (x.localisation.as_ref().expect("loc"), y.localisation.as_ref().expect("loc"));
+        assert_eq!(la.status, lb.status, "frame {}", fa.frame_number);
+        assert_eq!(la.pose.is_some(), lb.pose.is_some());
+        if let (Some(p), Some(q)) = (la.pose, lb.pose) {
+            assert!(
+                (p.x_cm - q.x_cm).abs() <= 0.0051 && (p.heading_deg - q.heading_deg).abs() <= 0.0051,
+                "{p:?} {q:?}"
+            );
+        }
+        assert_eq!(x.detections.len(), y.detections.len(), "frame {}", fa.frame_number);
+        for (d, e) in x.detections.iter().zip(&y.detections) {
+            assert_eq!((d.class_id, d.rank, d.bbox, d.area_px), (e.class_id, e.rank, e.bbox, e.area_px));
+            assert!((d.distance_cm - e.distance_cm).abs() <= 0.051 && (d.bearing_deg - e.bearing_deg).abs() <= 0.051);
+            assert!((d.field_x_cm - e.field_x_cm).abs() < 0.5, "{d:?} {e:?}");
+            detections += 1;
+        }
+        assert_eq!(
+            fa.input.as_ref().and_then(|i| i.odometry).is_some(),
+            fb.input.as_ref().and_then(|i| i.odometry).is_some()
+        );
+    }
+    assert!(detections > 240, "the scene's ball and goals are seen: {detections}");
+    // What each frame costs beyond what every file carries (the header, schemas and summary).
+    let empty = dir.join("empty.mcap");
+    let fixed = omicam::record::McapSink::create_with(&empty, omicam::record::Effort::Small)
+        .and_then(|s| s.finish())
+        .expect("an empty recording");
+    let per_frame = |r: &Recording| (r.file_bytes - fixed) as f64 / r.frames.len() as f64;
+    let (pa, pb) = (per_frame(&a), per_frame(&b));
+    assert!(pb * 4.0 < pa, "{pb:.0} bytes a frame compact, {pa:.0} whole");
+    assert!(pb < 130.0, "{pb:.0} bytes a frame: 45 minutes at 60 fps would take {:.1} MB", pb * 162_000.0 / 1e6);
+    let py = python_reads(&compact);
+    assert_eq!(py["schemas"][topic::TRACK], "omicam.v1.TrackBatch", "{py}");
+    assert_eq!(py["track"]["first_frame"], 1, "{py}");
+    assert!(py["track"]["columns"].as_array().is_some_and(|c| c.iter().any(|n| n == "x_cm")), "{py}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// SIGTERM (how systemd stops the robot's service) ends the server cleanly: the recording gets
+/// its summary and a `recording_stopped` event, and the process exits 0.
+#[test]
+fn sigterm_closes_the_recording_properly() {
+    let dir = temp_dir("sigterm");
+    let file = dir.join("game.mcap");
+    let out = file.display().to_string();
+    let log = Arc::new(std::sync::Mutex::new(String::new()));
+    let args = ["--source", "synthetic:centre-still", "--fps", "10", "--record", &out, "--record-images", "off"];
+    let mut server = serve("", &args, log.clone());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Recording::open(&file).map_or(0, |r| r.frames.len()) < 5 {
+        assert!(Instant::now() < deadline, "no frames recorded: {}", log.lock().map(|l| l.clone()).unwrap_or_default());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let kill = Command::new("kill").args(["-TERM", &server.0.id().to_string()]).status().expect("kill runs");
+    assert!(kill.success());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let status = loop {
+        if let Some(s) = server.0.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "the server did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "exit {status:?}: {}", log.lock().map(|l| l.clone()).unwrap_or_default());
+    let rec = Recording::open(&file).expect("opens");
+    assert!(rec.summary_intact && rec.tail.is_none(), "closed with its summary");
+    assert_eq!(rec.events.last().map(|e| e.kind.as_str()), Some(kind::RECORDING_STOPPED));
+    assert!(log.lock().map(|l| l.contains("terminated: shutting down")).unwrap_or(false), "the log says why");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn a_killed_scene_recording_keeps_all_but_the_last_second() {
     // 5 fps: the synthetic camera's pictures are kept losslessly (PNG), the costliest case.
@@ -377,8 +473,7 @@ fn rerun_reads_our_recordings_and_export_rrd_writes_a_verified_file() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let mcap = dir.join("kidnap.mcap");
-    let options =
-        omicam::record::RecordOptions { images: omicam::record::Rate::Every, evidence: omicam::record::Rate::Every };
+    let options = omicam::record::RecordOptions::default();
     omicam::record::record_scene("kidnap", 140..150, omicam::config::Config::default(), &mcap, options, |_, _| {})
         .expect("records");
     // Rerun's own structural check of every topic.

@@ -120,6 +120,7 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
     let rec = Recording::open(file)?;
     let open_ms = started.elapsed().as_secs_f64() * 1e3;
     let images = rec.frames.iter().filter(|f| f.image.is_some()).count();
+    let compact = rec.frames.iter().filter(|f| f.compact).count();
     let (first, last) = (rec.frames.first().map(|f| f.frame_number), rec.frames.last().map(|f| f.frame_number));
     if json {
         let topics: serde_json::Map<String, serde_json::Value> = rec
@@ -133,6 +134,7 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
             "duration_s": rec.duration_us() as f64 / 1e6,
             "frames": rec.frames.len(),
             "frames_with_images": images,
+            "frames_from_track_only": compact,
             "first_frame": first,
             "last_frame": last,
             "topics": topics,
@@ -159,6 +161,9 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
         last.unwrap_or(0),
         images
     );
+    if compact > 0 {
+        println!("  {compact} frames from /omicam/track alone (figures rounded to its steps, no localiser evidence)");
+    }
     if rec.summary_intact {
         println!("  closed properly (summary intact); indexed in {open_ms:.0} ms");
     } else if let Some(t) = &rec.tail {
@@ -169,10 +174,19 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
     }
     let p = per_45_min(&rec);
     println!(
-        "  45 minutes like this: {:.1} MB at the recorded rate, {:.1} MB at 60 fps",
+        "  45 minutes like this: {:.1} MB at the recorded rate, {:.1} MB at 60 fps ({:.0} bytes a frame, plus {:.0} kB once)",
         p["bytes_at_recorded_rate"].as_f64().unwrap_or(0.0) / 1e6,
-        p["bytes_at_60_fps"].as_f64().unwrap_or(0.0) / 1e6
+        p["bytes_at_60_fps"].as_f64().unwrap_or(0.0) / 1e6,
+        p["bytes_per_frame"].as_f64().unwrap_or(0.0),
+        p["fixed_bytes"].as_f64().unwrap_or(0.0) / 1e3
     );
+    if p["picture_bytes_mean"].as_u64().unwrap_or(0) > 0 {
+        println!(
+            "  pictures: {:.0} kB each as sent, {:.1} MB per 45 minutes at the recorded picture rate",
+            p["picture_bytes_mean"].as_f64().unwrap_or(0.0) / 1e3,
+            p["picture_bytes_per_45_min"].as_f64().unwrap_or(0.0) / 1e6
+        );
+    }
     println!("  topics:");
     for (t, s) in &rec.topics {
         println!("    {t:<16} {:>8} messages {:>12} bytes", s.messages, s.bytes);
@@ -233,14 +247,40 @@ pub fn replay(input: &Path, config: Option<&Path>, out: Option<&Path>, json: boo
 }
 
 /// The file's size extrapolated to a 45-minute game: at its own frame rate, and at 60 fps with
-/// the same bytes per frame.
+/// the same bytes per frame. What every file carries once (the header, a schema per topic with
+/// the protocol's descriptors, the summary) is measured by writing an empty recording and not
+/// multiplied: in a short test recording it is most of the file.
 fn per_45_min(rec: &Recording) -> serde_json::Value {
+    // The recorder compresses harder without pictures (`Effort`); so must the empty one.
+    let effort = if rec.frames.iter().any(|f| f.image.is_some()) {
+        omicam::record::Effort::Fast
+    } else {
+        omicam::record::Effort::Small
+    };
+    let fixed = empty_recording_bytes(effort).min(rec.file_bytes);
     let secs = rec.duration_us() as f64 / 1e6;
     let frames = rec.frames.len().max(1) as f64;
-    let rate = if secs > 0.0 { rec.file_bytes as f64 / secs * 2700.0 } else { 0.0 };
+    let per_frame = (rec.file_bytes - fixed) as f64 / frames;
+    let rate = if secs > 0.0 { (rec.file_bytes - fixed) as f64 / secs * 2700.0 + fixed as f64 } else { 0.0 };
+    // Pictures as the camera sent them: JPEG does not compress, but a looping file source's
+    // repeated pictures do, which would make the file-based figure too low for a real camera.
+    let pictures = rec.topics.get(omicam::record::topic::IMAGE).map_or(0, |t| t.bytes);
+    let picture_count = rec.topics.get(omicam::record::topic::IMAGE).map_or(0, |t| t.messages);
     serde_json::json!({
+        "picture_bytes_mean": pictures.checked_div(picture_count).unwrap_or(0),
+        "picture_bytes_per_45_min": if secs > 0.0 { pictures as f64 / secs * 2700.0 } else { 0.0 },
         "bytes_at_recorded_rate": rate,
-        "bytes_at_60_fps": rec.file_bytes as f64 / frames * 60.0 * 2700.0,
-        "bytes_per_frame": rec.file_bytes as f64 / frames,
+        "bytes_at_60_fps": per_frame * 60.0 * 2700.0 + fixed as f64,
+        "bytes_per_frame": per_frame,
+        "fixed_bytes": fixed,
     })
+}
+
+/// The size of a recording with nothing in it.
+fn empty_recording_bytes(effort: omicam::record::Effort) -> u64 {
+    let path = std::env::temp_dir().join(format!("omicam-empty-{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let bytes = omicam::record::McapSink::create_with(&path, effort).and_then(|s| s.finish()).unwrap_or(0);
+    let _ = std::fs::remove_file(&path);
+    bytes
 }

@@ -23,6 +23,11 @@ pub struct RecordArgs {
     /// The localiser's evidence (line points, rays) to keep: `every`, Hz, or `off`.
     #[arg(long, default_value = "every")]
     pub record_evidence: Rate,
+    /// Whole `/omicam/frame` messages to keep: `every`, Hz, or `off`. Every frame's pose and
+    /// detections are on `/omicam/track` either way (`off` with `--record-images off` is the
+    /// smallest recording: 45 minutes at 60 fps in a few MB).
+    #[arg(long, default_value = "every")]
+    pub record_frames: Rate,
     /// Where recordings started over the protocol go (default: `recordings/` beside --config,
     /// else in the working directory).
     #[arg(long)]
@@ -114,7 +119,11 @@ pub fn run(
     };
     let recorder = match &record.record {
         Some(path) => {
-            let options = RecordOptions { images: record.record_images, evidence: record.record_evidence };
+            let options = RecordOptions {
+                images: record.record_images,
+                evidence: record.record_evidence,
+                frames: record.record_frames,
+            };
             Some(Recorder::start(path, options)?)
         }
         None => None,
@@ -133,12 +142,37 @@ pub fn run(
         let shutdown = CancellationToken::new();
         let token = shutdown.clone();
         tokio::spawn(async move {
-            let _ = tokio::signal::ctrl_c().await;
-            tracing::info!("shutting down");
+            let why = stop_signal().await;
+            tracing::info!("{why}: shutting down");
             token.cancel();
         });
         omicam::net::run(listener, core.handle(), shutdown, control_token).await?;
         drop(core);
         Ok(())
     })
+}
+
+/// Waits for Ctrl-C or, on Unix, SIGTERM (what systemd and `kill` send to stop a robot's
+/// service): either way the recording is closed with its summary and the clients are told.
+async fn stop_signal() -> &'static str {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => tokio::select! {
+                _ = tokio::signal::ctrl_c() => "interrupted",
+                _ = term.recv() => "terminated",
+            },
+            Err(e) => {
+                tracing::warn!("cannot listen for SIGTERM ({e}); Ctrl-C still stops the server cleanly");
+                let _ = tokio::signal::ctrl_c().await;
+                "interrupted"
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+        "interrupted"
+    }
 }

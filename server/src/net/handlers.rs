@@ -244,19 +244,12 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
 
 /// Starts a recording named by the server in its recording directory.
 async fn start_recording(core: &CoreHandle, r: pb::StartRecording) -> Body {
-    let rates = (Rate::from_protocol(r.images_hz), Rate::from_protocol(r.evidence_hz));
-    let (images, evidence) = match rates {
-        (Ok(i), Ok(e)) => (i, e),
-        (i, e) => {
-            let mut bad = Vec::new();
-            if let Err(reason) = i {
-                bad.push(problem("images_hz", reason));
-            }
-            if let Err(reason) = e {
-                bad.push(problem("evidence_hz", reason));
-            }
-            return invalid("StartRecording refused", bad);
-        }
+    let rates = [("images_hz", r.images_hz), ("evidence_hz", r.evidence_hz), ("frames_hz", r.frames_hz)]
+        .map(|(name, hz)| (name, Rate::from_protocol(hz)));
+    let bad: Vec<FieldProblem> =
+        rates.iter().filter_map(|(name, r)| r.as_ref().err().map(|reason| problem(name, reason.clone()))).collect();
+    let [Ok(images), Ok(evidence), Ok(frames)] = rates.map(|(_, r)| r) else {
+        return invalid("StartRecording refused", bad);
     };
     let Some(dir) = core.recording.dir() else {
         return error_body(
@@ -269,7 +262,7 @@ async fn start_recording(core: &CoreHandle, r: pb::StartRecording) -> Body {
     }
     let robot = core.config.get().server.robot_name.clone();
     let path = dir.join(crate::record::file_name(&robot, &r.label, now_us()));
-    let options = RecordOptions { images, evidence };
+    let options = RecordOptions { images, evidence, frames };
     let slot = core.recording.clone();
     let started = tokio::task::spawn_blocking(move || {
         let recorder = Recorder::start(&path, options).map_err(|e| e.to_string())?;

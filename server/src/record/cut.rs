@@ -4,6 +4,8 @@
 
 use std::path::Path;
 
+use omicam_protocol::pb;
+
 use super::{McapSink, RecordError, Recording};
 
 /// What a cut kept.
@@ -65,11 +67,21 @@ pub fn cut(recording: &Recording, from: u64, to: u64, out: &Path) -> Result<CutS
             sink.image(f.frame_number, f.capture_us, &recording.image(at)?)?;
             summary.images += 1;
         }
-        if let Some(input) = &f.input {
+        // A compact frame (read from the track) goes back to the track only, as it came.
+        if let Some(input) = f.input.as_ref().filter(|_| !f.compact || f.image.is_some()) {
             sink.input(input)?;
         }
         if let Some(frame) = &f.frame {
-            sink.frame(frame)?;
+            if !f.compact {
+                sink.frame(frame)?;
+            }
+            let bare = pb::FrameInputRecord {
+                frame_number: f.frame_number,
+                capture_timestamp_us: f.capture_us,
+                has_image: f.image.is_some(),
+                ..Default::default()
+            };
+            sink.track(frame.clone(), f.input.as_ref().unwrap_or(&bare))?;
         }
         while let Some(e) = events.next_if(|e| e.frame_number <= f.frame_number) {
             sink.event(e)?;

@@ -13,6 +13,7 @@ mod reader;
 mod rerun_cli;
 mod scene;
 mod sink;
+mod track;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -29,7 +30,8 @@ pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
 pub use rerun_cli::{INSTALL_HINT as RERUN_INSTALL_HINT, export_rrd, find_rerun};
 pub use scene::record_scene;
-pub use sink::McapSink;
+pub use sink::{Effort, McapSink};
+pub use track::{TrackRow, TrackWriter, read_batch};
 
 use crate::config::Config;
 use crate::core::{FrameInput, PublishedFrame};
@@ -47,6 +49,8 @@ pub mod topic {
     pub const CONFIG: &str = "/omicam/config";
     /// Moments to jump to, `omicam.v1.EventRecord`.
     pub const EVENT: &str = "/omicam/event";
+    /// Every frame's pose and detections, compactly, `omicam.v1.TrackBatch`.
+    pub const TRACK: &str = "/omicam/track";
 }
 
 /// Why a recording could not be written or read.
@@ -166,11 +170,14 @@ pub struct RecordOptions {
     pub images: Rate,
     /// The localiser's evidence (line points and rays) in `/omicam/frame`.
     pub evidence: Rate,
+    /// Whole `/omicam/frame` messages (`/omicam/track` has every frame's pose and detections
+    /// either way, in a twentieth of the bytes).
+    pub frames: Rate,
 }
 
 impl Default for RecordOptions {
     fn default() -> Self {
-        Self { images: Rate::Every, evidence: Rate::Every }
+        Self { images: Rate::Every, evidence: Rate::Every, frames: Rate::Every }
     }
 }
 
@@ -183,7 +190,7 @@ enum Picture {
 
 /// Work for the writer thread.
 enum Item {
-    Frame { input: pb::FrameInputRecord, frame: Box<pb::Frame>, picture: Option<Picture> },
+    Frame { input: pb::FrameInputRecord, frame: Box<pb::Frame>, picture: Option<Picture>, whole: bool },
     Config { record: pb::ConfigRecord, config: Arc<Config>, time_us: u64 },
     Event(pb::EventRecord),
 }
@@ -210,6 +217,7 @@ pub struct Recorder {
     thread: Option<JoinHandle<()>>,
     images: Gate,
     evidence: Gate,
+    frames: Gate,
     events: EventDetector,
     generation: u64,
     first_us: Option<u64>,
@@ -220,7 +228,8 @@ pub struct Recorder {
 impl Recorder {
     /// Creates the file at `path` (never overwriting one) and starts its writer thread.
     pub fn start(path: &Path, options: RecordOptions) -> Result<Self, RecordError> {
-        let sink = McapSink::create(path)?;
+        let effort = if options.images == Rate::Off { sink::Effort::Small } else { sink::Effort::Fast };
+        let sink = McapSink::create_with(path, effort)?;
         let shared = Arc::new(Shared { active: AtomicBool::new(true), ..Default::default() });
         let (tx, rx) = mpsc::channel();
         let thread_shared = shared.clone();
@@ -236,6 +245,7 @@ impl Recorder {
             thread: Some(thread),
             images: Gate::new(options.images),
             evidence: Gate::new(options.evidence),
+            frames: Gate::new(options.frames),
             events: EventDetector::default(),
             generation: 0,
             first_us: None,
@@ -304,7 +314,8 @@ impl Recorder {
             }
         };
         let input = input_record(input, picture.is_some());
-        self.send(Item::Frame { input, frame: Box::new(msg), picture });
+        let whole = self.frames.due(time_us);
+        self.send(Item::Frame { input, frame: Box::new(msg), picture, whole });
     }
 
     /// Records an event at a frame.
@@ -434,7 +445,8 @@ fn encode_picture(picture: Picture) -> Result<EncodedImage, String> {
 
 fn write_item(sink: &mut McapSink, item: Item, shared: &Shared) -> Result<(), RecordError> {
     match item {
-        Item::Frame { input, frame, picture } => {
+        Item::Frame { input, frame, picture, whole } => {
+            let with_picture = picture.is_some();
             if let Some(p) = picture {
                 let size = match &p {
                     Picture::Encoded(e) => e.bytes.len(),
@@ -447,11 +459,15 @@ fn write_item(sink: &mut McapSink, item: Item, shared: &Shared) -> Result<(), Re
                     Err(e) => tracing::warn!("frame {}: image not recorded: {e}", input.frame_number),
                 }
             }
-            // A step that took nothing but its picture needs no input record (a camera-only robot).
-            if carries_more(&input) {
+            // A step that took nothing but its picture needs no input record (a camera-only robot);
+            // without its picture or its whole frame, the track keeps what it took.
+            if carries_more(&input) && (whole || with_picture) {
                 sink.input(&input)?;
             }
-            sink.frame(&frame)?;
+            if whole {
+                sink.frame(&frame)?;
+            }
+            sink.track(*frame, &input)?;
             shared.frames.fetch_add(1, Ordering::Relaxed);
         }
         Item::Config { record, config, time_us } => {

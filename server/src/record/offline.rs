@@ -155,7 +155,8 @@ pub fn rerun(
             PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None, model: None };
         let msg = crate::frame_message::frame_message(&published);
         cmp.frames += 1;
-        if let Some(old) = &rf.frame {
+        // A compact frame's figures are rounded: only whole recorded frames are compared.
+        if let Some(old) = rf.frame.as_ref().filter(|_| !rf.compact) {
             let classes = pipeline.config().vision.classes.iter().map(|c| c.name.clone()).collect::<Vec<_>>();
             let (by_class, pose) = differences(old, &msg, &classes);
             if !by_class.is_empty() || pose.is_some() {
@@ -186,6 +187,7 @@ pub fn rerun(
                 s.input(&rec)?;
             }
             s.frame(&msg)?;
+            s.track(msg.clone(), &rec)?;
             for e in events.frame(&msg) {
                 s.event(&e)?;
             }

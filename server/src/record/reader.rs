@@ -63,6 +63,9 @@ pub struct RecordedFrame {
     pub frame: Option<pb::Frame>,
     /// Where its picture is, when it was kept.
     pub image: Option<ImageRef>,
+    /// Its frame was read from `/omicam/track`: figures rounded to the track's steps, no
+    /// localiser evidence (the whole `/omicam/frame` was not recorded for it).
+    pub compact: bool,
 }
 
 /// Where a chunk sits in the file.
@@ -313,6 +316,22 @@ impl Indexer {
                         let msg = pb::Frame::decode(&*data).map_err(bad)?;
                         let f = self.frame(msg.frame_number, msg.capture_timestamp_us);
                         f.frame = Some(msg);
+                        f.compact = false;
+                    }
+                    topic::TRACK => {
+                        let batch = pb::TrackBatch::decode(&*data).map_err(bad)?;
+                        let rows = super::read_batch(&batch).map_err(|e| format!("a {topic} message: {e}"))?;
+                        for row in rows {
+                            let f = self.frame(row.frame.frame_number, row.frame.capture_timestamp_us);
+                            // The whole frame and its own input record, where recorded, win.
+                            if f.frame.is_none() {
+                                f.frame = Some(row.frame);
+                                f.compact = true;
+                            }
+                            if f.input.is_none() && super::carries_more(&row.input) {
+                                f.input = Some(row.input);
+                            }
+                        }
                     }
                     topic::INPUT => {
                         let msg = pb::FrameInputRecord::decode(&*data).map_err(bad)?;

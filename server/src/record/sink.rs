@@ -16,13 +16,37 @@ use prost::Message;
 use super::{RecordError, topic};
 use crate::frame::EncodedImage;
 
-/// Channel ids of the five topics.
+/// Channel ids of the six topics.
 struct Channels {
     image: u16,
     frame: u16,
     input: u16,
     config: u16,
     event: u16,
+    track: u16,
+}
+
+/// A track batch is written at every sync, and at the latest after this many frames (an
+/// offline re-run never syncs).
+const TRACK_BATCH_FRAMES: usize = 256;
+
+/// How hard chunks are compressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Effort {
+    /// zstd's default: pictures (already compressed) pass through at hundreds of MB/s.
+    Fast,
+    /// zstd level 19: for recordings without pictures, a few kB a second, where it costs
+    /// the writer thread a millisecond or two a second and saves a fifth of the file.
+    Small,
+}
+
+impl Effort {
+    fn zstd_level(self) -> u32 {
+        match self {
+            Effort::Fast => 0,
+            Effort::Small => 19,
+        }
+    }
 }
 
 /// An open recording file.
@@ -32,6 +56,7 @@ pub struct McapSink {
     file: File,
     channels: Channels,
     bytes: u64,
+    track: super::TrackWriter,
 }
 
 /// MCAP's `sequence` is 32 bits; frame numbers wrap there after 2.2 years at 60 fps.
@@ -42,6 +67,11 @@ fn sequence(frame_number: u64) -> u32 {
 impl McapSink {
     /// Creates `path` (refusing to overwrite a file) and writes the header, schemas and channels.
     pub fn create(path: &Path) -> Result<Self, RecordError> {
+        Self::create_with(path, Effort::Fast)
+    }
+
+    /// As [`McapSink::create`], compressing with `effort`.
+    pub fn create_with(path: &Path, effort: Effort) -> Result<Self, RecordError> {
         let io = |error: std::io::Error| RecordError::Io { path: path.to_path_buf(), error };
         let mcap = |error: mcap::McapError| RecordError::Mcap { path: path.to_path_buf(), error };
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -53,6 +83,7 @@ impl McapSink {
             .profile("")
             .library(concat!("omicam ", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(effort.zstd_level())
             .compression_threads(0)
             .chunk_size(Some(1 << 20))
             // 16 bytes per message outside the compressed chunks, a third of a pose-only
@@ -70,8 +101,10 @@ impl McapSink {
             input: channel("omicam.v1.FrameInputRecord", topic::INPUT).map_err(mcap)?,
             config: channel("omicam.v1.ConfigRecord", topic::CONFIG).map_err(mcap)?,
             event: channel("omicam.v1.EventRecord", topic::EVENT).map_err(mcap)?,
+            track: channel("omicam.v1.TrackBatch", topic::TRACK).map_err(mcap)?,
         };
-        let mut sink = Self { path: path.to_path_buf(), writer, file: sync_handle, channels, bytes: 0 };
+        let mut sink =
+            Self { path: path.to_path_buf(), writer, file: sync_handle, channels, bytes: 0, track: Default::default() };
         sink.sync()?;
         Ok(sink)
     }
@@ -118,6 +151,22 @@ impl McapSink {
         self.write(self.channels.frame, frame.frame_number, frame.capture_timestamp_us, &frame.encode_to_vec())
     }
 
+    /// A frame's pose and detections for `/omicam/track` (every frame, whether or not its whole
+    /// message is written with [`McapSink::frame`]); batched until the next sync.
+    pub fn track(&mut self, frame: pb::Frame, input: &pb::FrameInputRecord) -> Result<(), RecordError> {
+        self.track.push(frame, input);
+        if self.track.len() >= TRACK_BATCH_FRAMES {
+            self.write_track()?;
+        }
+        Ok(())
+    }
+
+    fn write_track(&mut self) -> Result<(), RecordError> {
+        let Some(batch) = self.track.take() else { return Ok(()) };
+        let (n, t) = read_first(&batch);
+        self.write(self.channels.track, n, t, &batch.encode_to_vec())
+    }
+
     /// What else the step took.
     pub fn input(&mut self, input: &pb::FrameInputRecord) -> Result<(), RecordError> {
         self.write(self.channels.input, input.frame_number, input.capture_timestamp_us, &input.encode_to_vec())
@@ -136,6 +185,7 @@ impl McapSink {
     /// Closes the current chunk, hands it to the OS and fsyncs: everything written so far
     /// survives the process (and, on most filesystems, the machine) dying.
     pub fn sync(&mut self) -> Result<(), RecordError> {
+        self.write_track()?;
         self.writer.flush().map_err(|error| RecordError::Mcap { path: self.path.clone(), error })?;
         let io = |error| RecordError::Io { path: self.path.clone(), error };
         self.file.sync_data().map_err(io)?;
@@ -144,7 +194,8 @@ impl McapSink {
     }
 
     /// Writes the summary (index, statistics) and footer, and syncs; returns the file's size.
-    pub fn finish(self) -> Result<u64, RecordError> {
+    pub fn finish(mut self) -> Result<u64, RecordError> {
+        self.write_track()?;
         let Self { path, mut writer, file, .. } = self;
         writer.finish().map_err(|error| RecordError::Mcap { path: path.clone(), error })?;
         let io = |error| RecordError::Io { path: path.clone(), error };
@@ -152,4 +203,12 @@ impl McapSink {
         file.sync_all().map_err(io)?;
         Ok(file.metadata().map_err(io)?.len())
     }
+}
+
+/// A batch's first frame number and capture time (its message's sequence and log time).
+fn read_first(batch: &pb::TrackBatch) -> (u64, u64) {
+    let first = |name: &str| {
+        batch.frames.iter().find(|c| c.name == name).and_then(|c| c.values.first()).map_or(0, |&v| v.max(0) as u64)
+    };
+    (first("frame_number"), first("capture_us"))
 }

@@ -22,6 +22,14 @@ def read(reader, out, **order):
                 "detections": len(decoded.detections),
                 "has_localisation": decoded.HasField("localisation"),
             }
+        if channel.topic == "/omicam/track" and "track" not in out:
+            columns = {c.name: list(c.values) for c in decoded.frames}
+            out["track"] = {
+                "frames": len(columns.get("flags", [])),
+                "first_frame": columns.get("frame_number", [0])[0],
+                "columns": sorted(columns),
+                "detection_columns": sorted(c.name for c in decoded.detections),
+            }
         if channel.topic == "/camera/image" and "image_format" not in out:
             out["image_format"] = decoded.format
             out["image_bytes"] = len(decoded.data)

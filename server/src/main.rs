@@ -344,9 +344,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
             cli::recording::info(&file, json)
         }
-        Command::Recording { command: cli::recording::RecordingCommand::ExportRrd { input, output, range } } => {
-            cli::recording::export_rrd(&input, &output, &range)
-        }
+        Command::Recording {
+            command: cli::recording::RecordingCommand::ExportRrd { input, output, range, converter },
+        } => cli::recording::export_rrd(&input, &output, &range, converter),
         Command::Recording { command: cli::recording::RecordingCommand::Cut { input, output, range } } => {
             cli::recording::cut(&input, &output, &range)
         }

@@ -204,6 +204,10 @@ fn a_poses_only_recording_keeps_every_frame_in_a_fraction_of_the_bytes() {
     let (pa, pb) = (per_frame(&a), per_frame(&b));
     assert!(pb * 4.0 < pa, "{pb:.0} bytes a frame compact, {pa:.0} whole");
     assert!(pb < 130.0, "{pb:.0} bytes a frame: 45 minutes at 60 fps would take {:.1} MB", pb * 162_000.0 / 1e6);
+    // Without pictures there is nothing to play through the pipeline, and the error says what
+    // still reads it.
+    let err = omicam::source::ReplaySource::from_recording(Arc::new(b)).err().expect("no pictures to play");
+    assert!(err.to_string().contains("holds no pictures") && err.to_string().contains("export-rrd"), "{err}");
     let py = python_reads(&compact);
     assert_eq!(py["schemas"][topic::TRACK], "omicam.v1.TrackBatch", "{py}");
     assert_eq!(py["track"]["first_frame"], 1, "{py}");

@@ -90,16 +90,26 @@ pub(crate) fn profiles_near(recording: &Path) -> Vec<(String, PathBuf)> {
 /// Converts frames `part` (or all) of `recording` to a Rerun file; says what it converted.
 fn export_part(recording: &Recording, part: Option<(u64, u64)>, to: &Path) -> Result<String, String> {
     let Some((a, b)) = part else {
-        omicam::record::export_rrd(recording.path(), to)?;
+        export_whole(recording, to)?;
         return Ok("the whole recording".into());
     };
     let tmp = std::env::temp_dir().join(format!("omicontrol-part-{}-{a}-{b}.mcap", std::process::id()));
     let _ = std::fs::remove_file(&tmp);
     let done = omicam::record::cut(recording, a, b, &tmp)
         .map_err(|e| e.to_string())
-        .and_then(|_| omicam::record::export_rrd(&tmp, to));
+        .and_then(|_| Recording::open(&tmp).map_err(|e| e.to_string()))
+        .and_then(|part| export_whole(&part, to));
     let _ = std::fs::remove_file(&tmp);
     done.map(|_| format!("frames {a} to {b}"))
+}
+
+/// One recording to a Rerun file: drawn with Rerun's SDK (the `rerun` feature), else converted
+/// by the `rerun` command.
+fn export_whole(recording: &Recording, to: &Path) -> Result<(), String> {
+    #[cfg(feature = "rerun")]
+    return omicam::record::export_drawn(recording, to, |_, _| {}).map(|_| ());
+    #[cfg(not(feature = "rerun"))]
+    omicam::record::export_rrd(recording.path(), to).map(|_| ())
 }
 
 impl Review {

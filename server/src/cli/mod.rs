@@ -15,6 +15,7 @@ pub mod import_ini;
 pub mod localise;
 pub mod recording;
 pub mod render;
+pub mod rerun_live;
 pub mod serve;
 pub mod watch;
 

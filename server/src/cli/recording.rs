@@ -28,6 +28,11 @@ pub enum RecordingCommand {
         output: std::path::PathBuf,
         #[command(flatten)]
         range: Range,
+        /// With the `rerun` feature the export draws the field, robot, masks and boxes with
+        /// Rerun's SDK; this converts with Rerun's own MCAP converter instead (what a build
+        /// without the feature always does).
+        #[arg(long)]
+        converter: bool,
     },
     /// Writes a part of a recording as a recording of its own (its pictures, inputs, events and
     /// the config in force at its start), to keep or share the moment that matters.
@@ -78,22 +83,39 @@ impl Range {
 }
 
 /// Writes a Rerun file of a recording, or of a part of it.
-pub fn export_rrd(input: &Path, output: &Path, range: &Range) -> Result<()> {
+pub fn export_rrd(input: &Path, output: &Path, range: &Range, converter: bool) -> Result<()> {
     let rec = Recording::open(input)?;
     if range.is_some() {
         let (from, to) = range.frames(&rec)?;
         let part = std::env::temp_dir().join(format!("omicam-export-{}-{from}-{to}.mcap", std::process::id()));
         let _ = std::fs::remove_file(&part);
         omicam::record::cut(&rec, from, to, &part)?;
-        let done = omicam::record::export_rrd(&part, output).map_err(anyhow::Error::msg);
+        let done = Recording::open(&part).map_err(anyhow::Error::from).and_then(|r| export(&r, output, converter));
         let _ = std::fs::remove_file(&part);
         done?;
         println!("frames {from} to {to}:");
     } else {
-        omicam::record::export_rrd(input, output).map_err(anyhow::Error::msg)?;
+        export(&rec, output, converter)?;
     }
     let bytes = std::fs::metadata(output).map(|m| m.len()).unwrap_or(0);
     println!("wrote {} ({:.1} MB), verified by Rerun", output.display(), bytes as f64 / 1e6);
+    Ok(())
+}
+
+/// One export: drawn by the SDK (the `rerun` feature, unless `converter`), else converted by
+/// Rerun's own converter; either way then verified by Rerun when its command is there.
+fn export(rec: &Recording, output: &Path, converter: bool) -> Result<()> {
+    #[cfg(feature = "rerun")]
+    if !converter {
+        let frames = omicam::record::export_drawn(rec, output, |_, _| {}).map_err(anyhow::Error::msg)?;
+        eprintln!("drew {frames} frames with Rerun's SDK");
+        return match omicam::record::verify_rrd(output) {
+            Some(Err(e)) => Err(anyhow::Error::msg(e)),
+            _ => Ok(()),
+        };
+    }
+    let _ = converter;
+    omicam::record::export_rrd(rec.path(), output).map_err(anyhow::Error::msg)?;
     Ok(())
 }
 

@@ -38,6 +38,17 @@ pub struct RecordArgs {
     /// Replay in a loop (with a `replay:` source).
     #[arg(long = "loop")]
     pub looping: bool,
+    /// Stream live to a Rerun viewer: `rerun+http://HOST:9876/proxy`, or nothing for one on this
+    /// machine (needs the `rerun` feature; the frame loop never waits for it).
+    #[arg(long, num_args = 0..=1, default_missing_value = "")]
+    pub rerun_connect: Option<String>,
+    /// Write what would be streamed to Rerun to this `.rrd` file instead (the `rerun` feature).
+    #[arg(long, conflicts_with = "rerun_connect")]
+    pub rerun_save: Option<PathBuf>,
+    /// Pictures (the cropped view with its masks) sent to Rerun per second; the figures go
+    /// every frame.
+    #[arg(long, default_value_t = 5.0)]
+    pub rerun_images: f64,
 }
 
 /// Serves `source` with the config at `config` (or the shipped one, or a replay's recorded
@@ -146,7 +157,9 @@ pub fn run(
             tracing::info!("{why}: shutting down");
             token.cancel();
         });
+        let rerun = super::rerun_live::start(record, core.handle())?;
         omicam::net::run(listener, core.handle(), shutdown, control_token).await?;
+        drop(rerun);
         drop(core);
         Ok(())
     })

@@ -11,6 +11,8 @@ mod events;
 mod offline;
 mod reader;
 mod rerun_cli;
+#[cfg(feature = "rerun")]
+mod rerun_sdk;
 mod scene;
 mod sink;
 mod track;
@@ -28,7 +30,9 @@ pub use cut::{CutSummary, cut};
 pub use events::{EventDetector, JUMP_CM, kind};
 pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
-pub use rerun_cli::{INSTALL_HINT as RERUN_INSTALL_HINT, export_rrd, find_rerun};
+pub use rerun_cli::{INSTALL_HINT as RERUN_INSTALL_HINT, export_rrd, find_rerun, verify_rrd};
+#[cfg(feature = "rerun")]
+pub use rerun_sdk::{RerunLog, RerunTarget, export_drawn};
 pub use scene::record_scene;
 pub use sink::{Effort, McapSink};
 pub use track::{TrackRow, TrackWriter, read_batch};

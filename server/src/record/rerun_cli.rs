@@ -1,7 +1,7 @@
-//! Handing recordings to Rerun. The Rerun viewer and CLI read our MCAP files themselves: pictures
-//! as `EncodedImage`, every protobuf topic decoded by its embedded schema. So an `.rrd` is made by
-//! Rerun's own converter (`rerun mcap convert`), and the SDK, which more than doubles the build,
-//! stays out of the robot's binary.
+//! Handing recordings to Rerun's own tools. The Rerun viewer and CLI read our MCAP files
+//! themselves: pictures as `EncodedImage`, every protobuf topic decoded by its embedded schema.
+//! So without the `rerun` feature an `.rrd` is made by Rerun's converter (`rerun mcap convert`),
+//! and the SDK, which more than doubles the build, stays out of the robot's binary.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -33,9 +33,21 @@ pub fn export_rrd(mcap: &Path, rrd: &Path) -> Result<String, String> {
         if out.status.success() { Ok(text) } else { Err(format!("{} failed: {}", rerun.display(), text.trim())) }
     };
     let said = run(&["mcap".as_ref(), "convert".as_ref(), mcap.as_os_str(), "-o".as_ref(), rrd.as_os_str()])?;
-    if let Err(e) = run(&["rrd".as_ref(), "verify".as_ref(), rrd.as_os_str()]) {
+    if let Some(Err(e)) = verify_rrd(rrd) {
         let _ = std::fs::remove_file(rrd);
         return Err(format!("Rerun could not verify the file it wrote: {e}"));
     }
     Ok(said)
+}
+
+/// Has Rerun check an `.rrd` (`rerun rrd verify`); `None` when the `rerun` command is missing.
+pub fn verify_rrd(rrd: &Path) -> Option<Result<(), String>> {
+    let rerun = find_rerun()?;
+    Some(match Command::new(&rerun).args(["rrd".as_ref(), "verify".as_ref(), rrd.as_os_str()]).output() {
+        Ok(out) if out.status.success() => Ok(()),
+        Ok(out) => Err(format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+            .trim()
+            .to_string()),
+        Err(e) => Err(format!("cannot run {}: {e}", rerun.display())),
+    })
 }

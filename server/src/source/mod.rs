@@ -45,6 +45,13 @@ pub enum SourceError {
     /// A directory or stream holds no frames.
     #[error("{0} holds no frames")]
     Empty(PathBuf),
+    /// A recording holds no pictures to play through the pipeline.
+    #[error(
+        "{0} holds no pictures (recorded with --record-images off), so it cannot be played through the pipeline: \
+         `omicam recording info` and `export-rrd` read its poses and detections; record pictures (even \
+         `--record-images 2`) to replay and review it"
+    )]
+    NoPictures(PathBuf),
     /// A source that does not loop has played its last frame.
     #[error("the source has played its last frame")]
     Ended,

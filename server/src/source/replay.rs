@@ -74,7 +74,12 @@ impl ReplaySource {
             .map(|(i, _)| i)
             .collect();
         if playable.is_empty() {
-            return Err(SourceError::Empty(recording.path().to_path_buf()));
+            let path = recording.path().to_path_buf();
+            return Err(if recording.frames.is_empty() {
+                SourceError::Empty(path)
+            } else {
+                SourceError::NoPictures(path)
+            });
         }
         Ok(Self {
             recording,

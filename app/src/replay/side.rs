@@ -7,10 +7,9 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
 use egui::Color32;
-use omicam::config::Config;
-use omicam::core::{FrameInput, Pipeline, PublishedFrame};
+use omicam::core::PublishedFrame;
 use omicam::net::{EncodeCache, StreamParams, encode_frame};
-use omicam::record::{Recording, config_from_record};
+use omicam::record::{Recording, Restep};
 
 use crate::clock::ClockSync;
 use crate::connection::DecodedFrame;
@@ -36,13 +35,13 @@ impl SideBySide {
         let done = Arc::new(Mutex::new(None));
         let out = done.clone();
         let work = move || {
-            let mut pipeline: Option<(u64, Pipeline)> = None;
+            let mut restep = Restep::default();
             while let Ok(mut ask) = rx.recv() {
                 // Scrubbing asks faster than frames are made: only the newest matters.
                 while let Ok(newer) = rx.try_recv() {
                     ask = newer;
                 }
-                let made = a_frame(&recording, &ask, &colours, &mut pipeline);
+                let made = a_frame(&recording, &ask, &colours, &mut restep);
                 *out.lock().unwrap_or_else(|p| p.into_inner()) = Some(made);
                 repaint();
             }
@@ -68,12 +67,12 @@ impl SideBySide {
     }
 }
 
-/// Recorded frame `ask.frame` through the pipeline with the config in force then.
+/// Recorded frame `ask.frame` stepped again with the config in force then.
 fn a_frame(
     recording: &Recording,
     ask: &Ask,
     colours: &[(u32, Color32)],
-    pipeline: &mut Option<(u64, Pipeline)>,
+    restep: &mut Restep,
 ) -> Result<DecodedFrame, String> {
     let n = ask.frame;
     let rf = recording
@@ -81,17 +80,7 @@ fn a_frame(
         .get(recording.position_of_frame(n))
         .filter(|f| f.frame_number == n)
         .ok_or_else(|| format!("frame {n} is not in the recording"))?;
-    let at = rf.image.ok_or_else(|| format!("frame {n} was recorded without its picture"))?;
-    let encoded = recording.image(at).map_err(|e| e.to_string())?;
-    let image = omicam::source::decode_recorded(&encoded).map_err(|e| format!("frame {n}: {e}"))?;
-    let rec = recording.config_at(n).ok_or("the recording holds no config")?;
-    if pipeline.as_ref().is_none_or(|(g, _)| *g != rec.generation) {
-        let cfg: Config = config_from_record(rec)?;
-        let p = Pipeline::new(Arc::new(cfg), rec.generation).map_err(|e| e.to_string())?;
-        *pipeline = Some((rec.generation, p));
-    }
-    let Some((_, p)) = pipeline.as_mut() else { return Err("no pipeline".into()) };
-    let frame = p.step(&FrameInput::new(image, n, rf.capture_us));
+    let (frame, _) = restep.step(recording, rf)?;
     let view = frame.vision.view.clone();
     let published = PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None, model: None };
     // The view's own pixels, not a JPEG of them: nothing goes over a network here.

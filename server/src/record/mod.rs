@@ -13,6 +13,7 @@ mod reader;
 mod rerun_cli;
 #[cfg(feature = "rerun")]
 mod rerun_sdk;
+mod restep;
 mod scene;
 mod sink;
 mod track;
@@ -33,6 +34,7 @@ pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};
 pub use rerun_cli::{INSTALL_HINT as RERUN_INSTALL_HINT, export_rrd, find_rerun, verify_rrd};
 #[cfg(feature = "rerun")]
 pub use rerun_sdk::{RerunLog, RerunTarget, export_drawn};
+pub use restep::Restep;
 pub use scene::record_scene;
 pub use sink::{Effort, McapSink};
 pub use track::{TrackRow, TrackWriter, read_batch};

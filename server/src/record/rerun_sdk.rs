@@ -84,25 +84,8 @@ impl RerunLog {
         if !picture {
             return self.frame(&msg, None, &[]);
         }
-        let view = &frame.vision.view;
-        let jpeg = crate::jpeg::default_codec().encode(view, 80).map_err(err)?;
-        let image = EncodedImage { format: crate::frame::ImageFormat::Jpeg, bytes: jpeg.into() };
-        let resized: Vec<(u32, Mask)> = frame
-            .vision
-            .masks
-            .iter()
-            .enumerate()
-            .map(|(i, m)| {
-                let m = if (m.width, m.height) == (view.width, view.height) {
-                    m.clone()
-                } else {
-                    m.resize_nearest(view.width, view.height)
-                };
-                (i as u32, m)
-            })
-            .collect();
-        let masks: Vec<(u32, &Mask)> = resized.iter().map(|(i, m)| (*i, m)).collect();
-        self.frame(&msg, Some(&image), &masks)
+        let (image, masks) = view_layers(&frame.vision, 80)?;
+        self.frame(&msg, Some(&image), &masks.iter().map(|(i, m)| (*i, m)).collect::<Vec<_>>())
     }
 
     /// Logs one frame: its result, its picture when given, and the masks given (class id, mask).
@@ -264,6 +247,16 @@ impl RerunLog {
     }
 }
 
+/// A step's cropped view as a JPEG and every class's mask at the view's size (class id, mask).
+fn view_layers(vision: &crate::vision::VisionOutput, quality: u8) -> Result<(EncodedImage, Vec<(u32, Mask)>), String> {
+    let view = &vision.view;
+    let jpeg = crate::jpeg::default_codec().encode(view, quality).map_err(err)?;
+    let image = EncodedImage { format: crate::frame::ImageFormat::Jpeg, bytes: jpeg.into() };
+    let masks =
+        vision.masks.iter().enumerate().map(|(i, m)| (i as u32, m.resize_nearest(view.width, view.height))).collect();
+    Ok((image, masks))
+}
+
 /// The review layout: the camera with its masks and boxes beside the field, the stats below.
 fn blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
@@ -327,39 +320,22 @@ pub fn export_drawn(
     }
     let robot = recording.path().file_stem().map_or_else(|| "recording".into(), |s| s.to_string_lossy().to_string());
     let mut log = RerunLog::open(&robot, RerunTarget::Save(out))?;
-    let mut pipeline: Option<(u64, crate::core::Pipeline)> = None;
+    let mut restep = super::Restep::default();
     let total = recording.frames.len() as u64;
     for (done, rf) in recording.frames.iter().enumerate() {
         progress(done as u64, total);
         let Some(msg) = &rf.frame else { continue };
-        let Some(rec) = recording.config_at(rf.frame_number) else { continue };
-        if pipeline.as_ref().is_none_or(|(g, _)| *g != rec.generation) {
-            let cfg = super::config_from_record(rec)?;
-            log.config(&cfg)?;
-            let p = crate::core::Pipeline::new(std::sync::Arc::new(cfg), rec.generation).map_err(err)?;
-            pipeline = Some((rec.generation, p));
-        }
-        let Some((_, p)) = pipeline.as_mut() else { continue };
-        let Some(at) = rf.image else {
+        if rf.image.is_none() {
             log.frame(msg, None, &[])?;
             continue;
-        };
-        let encoded = recording.image(at).map_err(err)?;
-        let image = crate::source::decode_recorded(&encoded).map_err(|e| format!("frame {}: {e}", rf.frame_number))?;
-        let frame = p.step(&crate::core::FrameInput::new(image, rf.frame_number, rf.capture_us));
-        let view = &frame.vision.view;
-        let jpeg = crate::jpeg::default_codec().encode(view, 85).map_err(err)?;
-        let picture = EncodedImage { format: crate::frame::ImageFormat::Jpeg, bytes: jpeg.into() };
-        let resized: Vec<(u32, Mask)> = frame
-            .vision
-            .masks
-            .iter()
-            .enumerate()
-            .map(|(i, m)| (i as u32, m.resize_nearest(view.width, view.height)))
-            .collect();
-        let masks: Vec<(u32, &Mask)> = resized.iter().map(|(i, m)| (*i, m)).collect();
+        }
+        let (frame, config) = restep.step(recording, rf)?;
+        if let Some(c) = config {
+            log.config(&c)?;
+        }
+        let (picture, masks) = view_layers(&frame.vision, 85)?;
         // The recorded figures (what the robot had), over the picture and masks made again.
-        log.frame(msg, Some(&picture), &masks)?;
+        log.frame(msg, Some(&picture), &masks.iter().map(|(i, m)| (*i, m)).collect::<Vec<_>>())?;
     }
     progress(total, total);
     log.flush()?;

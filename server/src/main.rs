@@ -154,6 +154,11 @@ enum Command {
         /// Worker threads (this build's pipeline runs on one).
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// The whole frame, from the camera's JPEG bytes to the published message: decode, the
+        /// vision, localisation and obstacles, and the message; JSON `fps`, `total_ms_median`,
+        /// `total_ms_p95`, `stages_ms_median`, `stream_encode_ms_median`, `threads`.
+        #[arg(long)]
+        end_to_end: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -298,8 +303,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Detect { image, config, json, debug_out } => {
             cli::detect::run(&image, config.as_deref(), json, debug_out.as_deref())
         }
-        Command::Bench { source, config, frames, threads, json } => {
+        Command::Bench { source, config, frames, threads, end_to_end: false, json } => {
             cli::bench::vision(&source, config.as_deref(), frames, threads, json)
+        }
+        Command::Bench { source, config, frames, threads, end_to_end: true, json } => {
+            cli::bench::end_to_end(&source, config.as_deref(), frames, threads, json)
         }
         Command::Render { scene, frame, pose, out, truth, rays } => {
             let placement = match pose {

@@ -390,3 +390,29 @@ fn calibrate_lines_recovers_a_miscalibrated_mirror_from_a_rendered_scene() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("synthetic:SCENE or image:PATH"));
     std::fs::remove_dir_all(dir).expect("cleanup");
 }
+
+/// `omicam bench --end-to-end --json` reports the whole frame: every stage from the JPEG decode
+/// to the message, with the figures consistent with each other (a tool check, not a speed test).
+#[test]
+fn bench_end_to_end_reports_every_stage_of_the_frame() {
+    let out = Command::new(BIN)
+        .args(["bench", "--source", "synthetic:centre-still", "--end-to-end", "--frames", "5", "--json"])
+        .output()
+        .expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!((v["frames"].as_u64(), v["threads"].as_u64()), (Some(5), Some(1)));
+    let stages = v["stages_ms_median"].as_object().expect("stages");
+    for s in ["decode", "crop", "classify", "blobs", "localise", "message"] {
+        assert!(stages.get(s).and_then(|x| x.as_f64()).is_some_and(|ms| ms >= 0.0), "{s} in {v}");
+    }
+    let (median, p95, fps) = (v["total_ms_median"].as_f64(), v["total_ms_p95"].as_f64(), v["fps"].as_f64());
+    let (median, p95, fps) = (median.expect("median"), p95.expect("p95"), fps.expect("fps"));
+    assert!(median > 0.0 && p95 >= median && fps > 0.0, "{v}");
+    assert!(v["stream_encode_ms_median"].as_f64().is_some_and(|ms| ms > 0.0), "{v}");
+    let out = Command::new(BIN)
+        .args(["bench", "--source", "synthetic", "--end-to-end", "--threads", "2"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads 2"));
+}

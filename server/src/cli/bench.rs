@@ -28,6 +28,71 @@ pub fn vision(source: &str, config: Option<&std::path::Path>, frames: usize, thr
     Ok(())
 }
 
+/// `omicam bench --end-to-end`: the whole frame from the camera's JPEG bytes (a file source's
+/// own, up to 64 frames; a synthetic scene's frames encoded once at quality 90, as a camera
+/// would) to the published message.
+pub fn end_to_end(
+    source: &str,
+    config: Option<&std::path::Path>,
+    frames: usize,
+    threads: usize,
+    json: bool,
+) -> Result<()> {
+    if threads != 1 {
+        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
+    }
+    let cfg = std::sync::Arc::new(super::load_config(config)?);
+    let spec: SourceSpec = source.parse()?;
+    let mut src = source::open(&spec, None)?;
+    let mut pictures = Vec::new();
+    for n in 1..=64 {
+        let input = match src.next_input(n) {
+            Ok(i) => i,
+            Err(_) if !pictures.is_empty() => break,
+            Err(e) => return Err(e.into()),
+        };
+        let picture = match input.encoded {
+            Some(e) => e,
+            None => {
+                let jpeg = omicam::jpeg::default_codec().encode(&input.image, 90)?;
+                omicam::frame::EncodedImage { format: omicam::frame::ImageFormat::Jpeg, bytes: jpeg.into() }
+            }
+        };
+        // A file source loops: stop at the first picture seen again.
+        if pictures.iter().any(|p: &omicam::frame::EncodedImage| p.bytes == picture.bytes) {
+            break;
+        }
+        pictures.push(picture);
+        if matches!(spec, SourceSpec::Synthetic(_)) && pictures.len() >= 8 {
+            break;
+        }
+    }
+    let report = omicam::bench::bench_end_to_end(&cfg, &pictures, frames.max(1)).map_err(anyhow::Error::msg)?;
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{} frames of {} pictures from {}, end to end, {} thread",
+            report.frames,
+            pictures.len(),
+            src.describe(),
+            report.threads
+        );
+        for (stage, ms) in &report.stages_ms_median {
+            println!("  {stage:<10} {ms:>8.3} ms median");
+        }
+        println!(
+            "  total      {:>8.3} ms median, {:.3} ms p95: {:.0} fps",
+            report.total_ms_median, report.total_ms_p95, report.fps
+        );
+        println!(
+            "  and per client, off the frame's path: the stream's JPEG {:.3} ms median",
+            report.stream_encode_ms_median
+        );
+    }
+    Ok(())
+}
+
 /// `omicam bench-localise`: each method tracked over `scene`, as JSON.
 pub fn localise(scene: &str, frames: Option<u64>, method: &str, json: bool) -> Result<()> {
     use omicam::localise::FilterKind;

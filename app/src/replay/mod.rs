@@ -93,14 +93,7 @@ fn export_part(recording: &Recording, part: Option<(u64, u64)>, to: &Path) -> Re
         export_whole(recording, to)?;
         return Ok("the whole recording".into());
     };
-    let tmp = std::env::temp_dir().join(format!("omicontrol-part-{}-{a}-{b}.mcap", std::process::id()));
-    let _ = std::fs::remove_file(&tmp);
-    let done = omicam::record::cut(recording, a, b, &tmp)
-        .map_err(|e| e.to_string())
-        .and_then(|_| Recording::open(&tmp).map_err(|e| e.to_string()))
-        .and_then(|part| export_whole(&part, to));
-    let _ = std::fs::remove_file(&tmp);
-    done.map(|_| format!("frames {a} to {b}"))
+    omicam::record::with_part(recording, a, b, |part| export_whole(part, to)).map(|_| format!("frames {a} to {b}"))
 }
 
 /// One recording to a Rerun file: drawn with Rerun's SDK (the `rerun` feature), else converted

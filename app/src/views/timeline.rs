@@ -145,8 +145,6 @@ pub fn timeline_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt) -> Vec<
         }
         ui.separator();
         ui.checkbox(&mut review.plots, "plots");
-        ui.checkbox(&mut review.beside, "A beside B")
-            .on_hover_text("The frame as the robot saw it (A, its masks made again from the recorded config) beside the live re-run (B)");
         if ui.button("Open in Rerun").on_hover_text("Rerun reads MCAP recordings directly").clicked() {
             actions.push(ReplayAction::OpenInRerun);
         }
@@ -303,6 +301,8 @@ fn ab_ui(ui: &mut egui::Ui, review: &mut Review, at: ReplayAt, actions: &mut Vec
         ui.label(RichText::new("A/B").strong()).on_hover_text(
             "A: what the robot recorded. B: the recording re-run with another config, frame by frame, as `omicam replay` does",
         );
+        ui.checkbox(&mut review.beside, "A beside B")
+            .on_hover_text("The frame as the robot saw it (A, its masks made again from the recorded config) beside the live re-run (B)");
         let running = review.ab.as_ref().is_some_and(|a| a.running());
         if ui
             .add_enabled(!running, egui::Button::new("Re-run with the edited config"))

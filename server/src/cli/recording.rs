@@ -87,12 +87,8 @@ pub fn export_rrd(input: &Path, output: &Path, range: &Range, converter: bool) -
     let rec = Recording::open(input)?;
     if range.is_some() {
         let (from, to) = range.frames(&rec)?;
-        let part = std::env::temp_dir().join(format!("omicam-export-{}-{from}-{to}.mcap", std::process::id()));
-        let _ = std::fs::remove_file(&part);
-        omicam::record::cut(&rec, from, to, &part)?;
-        let done = Recording::open(&part).map_err(anyhow::Error::from).and_then(|r| export(&r, output, converter));
-        let _ = std::fs::remove_file(&part);
-        done?;
+        omicam::record::with_part(&rec, from, to, |part| export(part, output, converter).map_err(|e| format!("{e:#}")))
+            .map_err(anyhow::Error::msg)?;
         println!("frames {from} to {to}:");
     } else {
         export(&rec, output, converter)?;

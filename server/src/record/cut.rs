@@ -93,6 +93,26 @@ pub fn cut(recording: &Recording, from: u64, to: u64, out: &Path) -> Result<CutS
     Ok(summary)
 }
 
+/// Runs `f` on frames `from..=to` of `recording` as a recording of their own (an export of a
+/// part): cut to a temporary file, opened, and the file removed afterwards.
+pub fn with_part<T>(
+    recording: &Recording,
+    from: u64,
+    to: u64,
+    f: impl FnOnce(&Recording) -> Result<T, String>,
+) -> Result<T, String> {
+    static PARTS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let k = PARTS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = std::env::temp_dir().join(format!("omicam-part-{}-{k}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    let done = cut(recording, from, to, &tmp)
+        .and_then(|_| Recording::open(&tmp))
+        .map_err(|e| e.to_string())
+        .and_then(|part| f(&part));
+    let _ = std::fs::remove_file(&tmp);
+    done
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use omicam_protocol::pb;
 
-pub use cut::{CutSummary, cut};
+pub use cut::{CutSummary, cut, with_part};
 pub use events::{EventDetector, JUMP_CM, kind};
 pub use offline::{Comparison, Spread, config_from_record, differences, rerun};
 pub use reader::{ImageRef, RecordedFrame, Recording, TailCut, TopicStats};

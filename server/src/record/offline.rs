@@ -187,10 +187,10 @@ pub fn rerun(
                 s.input(&rec)?;
             }
             s.frame(&msg)?;
-            s.track(msg.clone(), &rec)?;
             for e in events.frame(&msg) {
                 s.event(&e)?;
             }
+            s.track(msg, &rec)?;
         }
         last_image = Some(input.image);
     }

@@ -136,13 +136,10 @@ impl RerunLog {
 
     fn field_entities(&self, msg: &pb::Frame) -> Result<(), String> {
         let rec = &self.rec;
-        let loc = msg.localisation.as_ref();
-        let pose = loc.and_then(|l| l.pose);
-        let Some(p) = pose else {
+        let Some((l, p)) = msg.localisation.as_ref().and_then(|l| l.pose.map(|p| (l, p))) else {
             rec.log("field/robot", &rerun::Clear::flat()).map_err(err)?;
             return Ok(());
         };
-        let l = loc.cloned().unwrap_or_default();
         let (s, c) = f64::from(p.heading_deg).to_radians().sin_cos();
         let at = [p.x_cm, p.y_cm];
         rec.log(

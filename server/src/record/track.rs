@@ -46,8 +46,10 @@ mod has {
     pub const STATS: i64 = 1 << 11;
 }
 
-fn loc(r: &TrackRow) -> pb::Localisation {
-    r.frame.localisation.clone().unwrap_or_default()
+/// A row's localisation, or an empty one: read per column per row, so never cloned.
+fn loc(r: &TrackRow) -> &pb::Localisation {
+    static NONE: std::sync::OnceLock<pb::Localisation> = std::sync::OnceLock::new();
+    r.frame.localisation.as_ref().unwrap_or_else(|| NONE.get_or_init(pb::Localisation::default))
 }
 
 fn loc_mut(r: &mut TrackRow) -> &mut pb::Localisation {

@@ -1,5 +1,5 @@
 //! The localiser on a rendered frame: observing line points, one LM solve from a 10 cm / 5°
-//! estimate, a global search with no estimate, the field view's cost heatmap, obstacles, and one
+//! estimate, the global search with no estimate (from the goals' pose, and over the grid), the field view's cost heatmap, obstacles, and one
 //! whole tracker step.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -28,7 +28,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("localise/locate-with-estimate (observe + solve)", |b| {
         b.iter(|| localiser.locate(&out, Some(estimate), None))
     });
-    c.bench_function("localise/global-search", |b| b.iter(|| localiser.locate(&out, None, None)));
+    c.bench_function("localise/global-search (goals in view: their pose, refined)", |b| {
+        b.iter(|| localiser.locate(&out, None, None))
+    });
+    // No goal in view (hidden by robots, or a field without goal colours): the grid.
+    let blind = omicam::vision::VisionOutput { detections: Vec::new(), ..out.clone() };
+    c.bench_function("localise/global-search (no goals: the grid)", |b| {
+        b.iter(|| localiser.locate(&blind, None, None))
+    });
     // The field view's heatmap as `GetCostmap` computes it by default: ±50 cm at 1 cm.
     let model = localiser.cost_model();
     c.bench_function(&format!("localise/costmap-101x101-{}-points", points.len()), |b| {

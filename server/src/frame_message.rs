@@ -104,6 +104,7 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
         cov_xy_cm2: if step.cov_xy_cm2.is_finite() { step.cov_xy_cm2 as f32 } else { 0.0 },
         update: step.update.map_or("", Update::name).to_string(),
         estimate: step.estimate.map(pose_pb),
+        goal_pose: step.fix.goal_estimate.map(pose_pb),
         bound_cm: step.bound_cm as f32,
         line_points_cm: step.fix.points.iter().flat_map(|p| [p.xy_cm[0] as f32, p.xy_cm[1] as f32]).collect(),
         rays: step

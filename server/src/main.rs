@@ -212,9 +212,21 @@ enum Command {
         /// Frames to render and localise (default: the whole scene).
         #[arg(long)]
         frames: Option<u64>,
-        /// `all`, `lm` (fixes as is), `lm-kalman`, `lm-average`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`.
+        /// `all`, `lm` (fixes as is), `lm-kalman`, `lm-average`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`;
+        /// with `--estimate-offset-cm`: `all`, `lm` (coarse to fine, then more starts when few points fit), `lm-wide` (coarse to fine only), `lm-single` (one fine solve, the earlier localiser), `nelder-mead` or `nelder-mead-fixed`.
         #[arg(long, default_value = "all")]
         method: String,
+        /// Instead of tracking, solve every frame once from its true pose plus a seeded offset
+        /// of up to this many cm (the same offsets for every method): the basin of convergence.
+        #[arg(long)]
+        estimate_offset_cm: Option<f64>,
+        /// With `--estimate-offset-cm`: offset the heading by up to this many degrees and solve
+        /// it (default 0: every method is given the IMU's heading).
+        #[arg(long, default_value_t = 0.0)]
+        heading_offset_deg: f64,
+        /// Seed of the offsets.
+        #[arg(long, default_value_t = 20)]
+        seed: u64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -320,7 +332,21 @@ fn run(cli: Cli) -> Result<()> {
             let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
-        Command::BenchLocalise { scene, frames, method, json } => cli::bench::localise(&scene, frames, &method, json),
+        Command::BenchLocalise {
+            scene,
+            frames,
+            method,
+            estimate_offset_cm: Some(d),
+            heading_offset_deg,
+            seed,
+            json,
+        } => {
+            let offsets = omicam::world::Offsets { max_cm: d, max_heading_deg: heading_offset_deg, seed };
+            cli::bench::basin(&scene, frames, &method, &offsets, json)
+        }
+        Command::BenchLocalise { scene, frames, method, json, .. } => {
+            cli::bench::localise(&scene, frames, &method, json)
+        }
         Command::Field { field, ff_out, compare, json } => {
             cli::field::run(&field, ff_out.as_deref(), compare.as_deref(), json)
         }

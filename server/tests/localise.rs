@@ -182,7 +182,7 @@ fn the_tracker_recovers_from_a_kidnap_and_reports_lost_when_blind() {
         }
     }
     let recovered = recovered.expect("recovers from the kidnap");
-    assert!(recovered <= 10, "recovered {recovered} frames after the kidnap");
+    assert!(recovered <= 1, "recovered {recovered} frames after the kidnap, not within one");
     // Blind (blank masks): coasts on odometry, then says it is lost and gives no pose.
     let state = scene.state(kidnap + 15).clone();
     let (img, _) = renderer.render(&state, &mut Scratch::default());
@@ -198,4 +198,158 @@ fn the_tracker_recovers_from_a_kidnap_and_reports_lost_when_blind() {
     let last = statuses.last().expect("steps");
     assert_eq!(last.status, TrackStatus::Lost);
     assert!(last.pose.is_none());
+}
+
+/// The nearest point, seen from `robot`, where a goal's coloured inside meets the floor: 2D
+/// rays against the goal's wall boxes (as the renderer builds them), keeping the first hit of
+/// each ray when it lands on an inside face.
+fn nearest_inside_floor_cm(goal: &omicam::field::Goal, robot: [f64; 2]) -> f64 {
+    let o = goal.outward();
+    let (m, d, w, hw) = (goal.mouth_x_cm, goal.depth_cm, goal.wall_cm, goal.width_cm / 2.0);
+    let xs = |a: f64, b: f64| if o > 0.0 { (a, b) } else { (-b, -a) };
+    let (bx0, bx1) = xs(m.abs() + d, m.abs() + d + w);
+    let (sx0, sx1) = xs(m.abs(), m.abs() + d + w);
+    // (min, max, inside normal)
+    let boxes = [
+        ([bx0, -hw - w], [bx1, hw + w], [-o, 0.0]),
+        ([sx0, hw], [sx1, hw + w], [0.0, -1.0]),
+        ([sx0, -hw - w], [sx1, -hw], [0.0, 1.0]),
+    ];
+    let mut best = f64::INFINITY;
+    for k in 0..36_000 {
+        let a = (f64::from(k) * 0.01).to_radians();
+        let u = [a.cos(), a.sin()];
+        // Slab method: the entry distance and the normal of the face entered.
+        let hit = boxes
+            .iter()
+            .filter_map(|(lo, hi, inside)| {
+                let mut t_in = (f64::NEG_INFINITY, [0.0, 0.0]);
+                let mut t_out = f64::INFINITY;
+                for ax in 0..2 {
+                    if u[ax].abs() < 1e-12 {
+                        if robot[ax] < lo[ax] || robot[ax] > hi[ax] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let (t0, t1) = ((lo[ax] - robot[ax]) / u[ax], (hi[ax] - robot[ax]) / u[ax]);
+                    let (near, far, sign) = if t0 < t1 { (t0, t1, -1.0) } else { (t1, t0, 1.0) };
+                    if near > t_in.0 {
+                        let mut n = [0.0, 0.0];
+                        n[ax] = sign;
+                        t_in = (near, n);
+                    }
+                    t_out = t_out.min(far);
+                }
+                (t_in.0 <= t_out && t_in.0 > 0.0).then_some((t_in.0, t_in.1 == *inside))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((t, true)) = hit {
+            best = best.min(t);
+        }
+    }
+    best
+}
+
+#[test]
+fn a_goal_is_placed_where_it_meets_the_floor_not_at_its_centroid() {
+    let mut r = rig("centre-still");
+    let field = r.scene.field.clone();
+    let mut checked = 0;
+    for truth in [
+        Pose { x_cm: 40.0, y_cm: 0.0, heading_deg: 0.0 },
+        Pose { x_cm: 0.0, y_cm: 20.0, heading_deg: 90.0 },
+        Pose { x_cm: -50.0, y_cm: -30.0, heading_deg: 15.0 },
+        Pose { x_cm: 60.0, y_cm: 40.0, heading_deg: -150.0 },
+    ] {
+        let (img, _) = r.renderer.render(&r.scene.state_at_pose(truth), &mut Scratch::default());
+        let out = r.vision.process(&img);
+        for goal in &field.goals {
+            let Some(d) = out.detections.iter().find(|d| d.rank == 0 && d.class == goal.colour.class_name()) else {
+                continue;
+            };
+            let expected = nearest_inside_floor_cm(goal, [truth.x_cm, truth.y_cm]);
+            assert!(
+                (d.distance_cm - expected).abs() <= 0.02 * expected + 1.5,
+                "{truth:?} {}: {:.1} cm, where it meets the floor {expected:.1} cm",
+                d.class,
+                d.distance_cm
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 6, "only {checked} goals seen");
+}
+
+#[test]
+fn with_goals_in_view_the_search_starts_from_the_pose_they_imply() {
+    let mut r = rig("centre-still");
+    let truth = Pose { x_cm: -35.0, y_cm: 45.0, heading_deg: 120.0 };
+    let (img, _) = r.renderer.render(&r.scene.state_at_pose(truth), &mut Scratch::default());
+    let out = r.vision.process(&img);
+    let fix = r.localiser.locate(&out, None, None);
+    let guess = fix.goal_estimate.expect("both goals seen give a pose");
+    assert!((guess.x_cm - truth.x_cm).hypot(guess.y_cm - truth.y_cm) < 20.0, "goals' pose {guess:?}");
+    let s = fix.solution.expect("a solution");
+    assert!((s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm) < 1.0, "{s:?}");
+    assert!(heading_err(s.pose.heading_deg, truth.heading_deg) < 1.0, "{s:?}");
+}
+
+#[test]
+fn with_no_goal_in_view_the_imu_heading_breaks_the_symmetry() {
+    let mut r = rig("centre-still");
+    for truth in
+        [Pose { x_cm: 45.0, y_cm: 30.0, heading_deg: 160.0 }, Pose { x_cm: -20.0, y_cm: -50.0, heading_deg: -70.0 }]
+    {
+        let (img, _) = r.renderer.render(&r.scene.state_at_pose(truth), &mut Scratch::default());
+        let mut out = r.vision.process(&img);
+        // Goals hidden (robots in front of them, or a field without goal colours).
+        out.detections.clear();
+        let fix = r.localiser.locate(&out, None, Some(truth.heading_deg + 1.5));
+        assert_eq!(fix.goal_estimate, None);
+        let s = fix.solution.expect("a solution");
+        let err = (s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm);
+        assert!(err < 2.0, "{truth:?}: {s:?}, not its twin at ({:.0}, {:.0})", -truth.x_cm, -truth.y_cm);
+    }
+}
+
+#[test]
+fn estimates_30_cm_and_15_degrees_off_converge_and_the_single_solve_did_not() {
+    use omicam::world::{BasinMethod, Offsets, basin_scene};
+    let scene = Scene::load("lap").expect("scene");
+    let offsets = Offsets { max_cm: 30.0, max_heading_deg: 15.0, seed: 20 };
+    let methods: Vec<_> = BasinMethod::all().into_iter().filter(|(n, _)| *n == "lm" || *n == "lm-single").collect();
+    let reports = basin_scene(&scene, 40, &offsets, &methods).expect("bench");
+    let get = |name: &str| &reports.iter().find(|(n, _)| *n == name).expect("method").1;
+    let (lm, single) = (get("lm"), get("lm-single"));
+    assert_eq!(lm.frames, 40);
+    assert!(lm.within_1cm_share >= 0.99, "{lm:?}");
+    assert_eq!(lm.over_5cm_20_points, 0, "{lm:?}");
+    // The same offsets defeat one fine solve: the bench tells the two apart.
+    assert!(single.over_5cm >= 4, "{single:?}");
+}
+
+#[test]
+fn kidnapped_while_the_goals_are_hidden_it_recovers_within_the_frame() {
+    use omicam::localise::{Motion, TrackStatus, Tracker};
+    let scene = Scene::load("hidden-goals").expect("scene");
+    let renderer = Renderer::new(&scene, 2);
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
+    let mut tracker = Tracker::new(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
+    let kidnap = scene.spec.kidnap[0].frame;
+    assert!(scene.state(kidnap).goals_hidden, "the scene hides the goals over its first kidnap");
+    tracker.set_pose(scene.state(kidnap - 5).pose);
+    for n in kidnap - 5..kidnap + 6 {
+        let state = scene.state(n).clone();
+        let (img, _) = renderer.render(&state, &mut Scratch::default());
+        let out = vision.process(&img);
+        assert!(out.detections.iter().all(|d| !d.class.ends_with("_goal")), "frame {n}: a goal in view");
+        let motion = Motion { odometry: Some(state.odometry), imu_heading_deg: Some(state.imu_heading_deg) };
+        let step = tracker.step(&out, &motion);
+        let err = step.pose.map_or(f64::INFINITY, |p| (p.x_cm - state.pose.x_cm).hypot(p.y_cm - state.pose.y_cm));
+        // From the kidnap frame itself: the failed fit triggers the search in the same frame.
+        assert!(err < 2.0 && step.status != TrackStatus::Lost, "frame {n}: {err:.1} cm, {:?}", step.status);
+    }
 }

@@ -39,7 +39,7 @@ fn fingerprint(f: &ProcessedFrame) -> String {
 fn strip_timings(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(map) => {
-            map.retain(|k, _| k != "time_us");
+            map.retain(|k, _| k != "time_us" && k != "solve_us");
             map.values_mut().for_each(strip_timings);
         }
         serde_json::Value::Array(a) => a.iter_mut().for_each(strip_timings),

@@ -98,12 +98,15 @@ async fn the_cost_map_field_and_evidence_the_field_view_draws_from() {
     let l = f.localisation.clone().expect("localisation");
     // The optimiser's path starts at the estimate and ends at the fix; the ellipse's terms are set.
     let (first, last, fix) = (l.path.first().copied(), l.path.last().copied(), l.fix.expect("fix"));
-    assert!(!l.path.is_empty() && l.path.len() <= 31, "{} iterates", l.path.len());
+    assert!(!l.path.is_empty() && l.path.len() <= 62, "{} iterates", l.path.len());
     let e = l.estimate.expect("estimate");
     assert!(first.is_some_and(|p| p == e), "path starts at the estimate: {first:?} vs {e:?}");
     let last = last.expect("last");
     assert!((last.x_cm - fix.x_cm).hypot(last.y_cm - fix.y_cm) < 0.01, "path ends at the fix");
     assert!(l.sigma_x_cm > 0.0 && l.cov_xy_cm2.is_finite() && l.cov_xy_cm2.abs() <= l.sigma_x_cm * l.sigma_y_cm);
+    // Both goals are in view here: the pose they imply is sent, near the fix.
+    let g = l.goal_pose.expect("the goals' pose");
+    assert!((g.x_cm - fix.x_cm).hypot(g.y_cm - fix.y_cm) < 25.0, "goals' pose {g:?} vs fix {fix:?}");
 
     let get = pb::GetCostmap { frame_number: f.frame_number, ..Default::default() };
     let map = match watcher.request(Body::GetCostmap(get)).await.unwrap() {

@@ -72,7 +72,7 @@ pub struct Toggles {
     pub heatmap: bool,
     /// Trails of every robot.
     pub trails: bool,
-    /// Lines from the robot to the goals it sees.
+    /// Lines from the robot to the goals it sees, and the pose they imply.
     pub goal_lines: bool,
     /// A 10 cm grid.
     pub grid: bool,
@@ -477,6 +477,20 @@ impl FieldView {
                 l.bound_cm * t.scale,
                 Stroke::new(1.0, Color32::from_rgba_unmultiplied(120, 200, 255, 110)),
             );
+        }
+        if self.show.goal_lines
+            && let Some(g) = &l.goal_pose
+        {
+            // The goals' own answer: far from the fix means a goal is misread (or the fix is
+            // the field's twin).
+            let p = t.to_screen([f64::from(g.x_cm), f64::from(g.y_cm)]);
+            let gold = Color32::from_rgb(255, 215, 80);
+            let k = 6.0;
+            let diamond = vec![p + vec2(0.0, -k), p + vec2(k, 0.0), p + vec2(0.0, k), p + vec2(-k, 0.0)];
+            painter.add(Shape::closed_line(diamond, Stroke::new(1.5, gold)));
+            let (s, c) = f64::from(g.heading_deg).to_radians().sin_cos();
+            let tip = t.to_screen([f64::from(g.x_cm) + c * 15.0, f64::from(g.y_cm) + s * 15.0]);
+            painter.line_segment([p, tip], Stroke::new(1.5, gold));
         }
         if self.show.path && l.path.len() > 1 {
             let pts: Vec<Pos2> = l.path.iter().map(|p| t.to_screen([f64::from(p.x_cm), f64::from(p.y_cm)])).collect();

@@ -129,3 +129,48 @@ pub fn localise(scene: &str, frames: Option<u64>, method: &str, json: bool) -> R
     }
     Ok(())
 }
+
+/// `omicam bench-localise --estimate-offset-cm`: each method's basin of convergence on `scene`.
+pub fn basin(
+    scene: &str,
+    frames: Option<u64>,
+    method: &str,
+    offsets: &omicam::world::Offsets,
+    json: bool,
+) -> Result<()> {
+    use omicam::world::BasinMethod;
+    if !(offsets.max_cm.is_finite() && (0.0..=200.0).contains(&offsets.max_cm)) {
+        anyhow::bail!("--estimate-offset-cm {}: expected 0 to 200 cm", offsets.max_cm);
+    }
+    if !(offsets.max_heading_deg.is_finite() && (0.0..=180.0).contains(&offsets.max_heading_deg)) {
+        anyhow::bail!("--heading-offset-deg {}: expected 0 to 180 degrees", offsets.max_heading_deg);
+    }
+    let all = BasinMethod::all();
+    let methods: Vec<_> = match method {
+        "all" => all,
+        name => match all.iter().find(|(n, _)| *n == name) {
+            Some(m) => vec![*m],
+            None => anyhow::bail!(
+                "--method {name}: with --estimate-offset-cm, expected all, lm, lm-wide, lm-single, nelder-mead or \
+                 nelder-mead-fixed"
+            ),
+        },
+    };
+    let scene = omicam::world::Scene::load(scene)?;
+    let frames = frames.unwrap_or(scene.len()).min(scene.len());
+    let reports = omicam::world::basin_scene(&scene, frames, offsets, &methods)?;
+    let mut out = serde_json::Map::new();
+    for (name, r) in reports {
+        out.insert(name.to_string(), serde_json::to_value(r)?);
+    }
+    let v = serde_json::json!({
+        "scene": scene.spec.name, "frames": frames, "estimate_offset_cm": offsets.max_cm,
+        "heading_offset_deg": offsets.max_heading_deg, "seed": offsets.seed, "methods": out,
+    });
+    if json {
+        println!("{v}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    Ok(())
+}

@@ -693,6 +693,7 @@ mod tests {
                 fix: with_pose.then_some(pb::Pose { x_cm: -50.01, y_cm: 20.49, heading_deg: 3.0 }),
                 update: "accepted".into(),
                 estimate: None,
+                goal_pose: None,
                 bound_cm: 50.0,
                 line_points_cm: vec![1.0, 2.0],
                 rays: vec![pb::RayObservation::default()],

@@ -4,6 +4,7 @@
 //! It depends on the vision core ([`omicam_core`]) for the field models, camera profiles and
 //! config it renders for, never the other way: the localiser does not know the renderer.
 
+mod basin;
 mod camera;
 mod objects;
 mod render;
@@ -12,6 +13,7 @@ mod texture;
 mod track;
 mod truth;
 
+pub use basin::{BasinMethod, BasinReport, Offsets, basin_scene, offset};
 pub use camera::{MirrorCamera, PixelRay};
 pub use omicam_core::rng::Rng;
 pub use render::{BALL_RADIUS_CM, Renderer, Scratch};

@@ -225,7 +225,7 @@ impl Renderer {
 
     /// The objects of a frame: goals, ball, robots, hands.
     fn objects(&self, state: &SceneState) -> Vec<Object> {
-        let mut out = self.goals.clone();
+        let mut out = if state.goals_hidden { Vec::new() } else { self.goals.clone() };
         if let Some(b) = state.ball {
             out.push(Object {
                 kind: ObjectKind::Ball,

@@ -11,7 +11,7 @@ use omicam_core::field::{FieldError, FieldModel};
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in scenes (files in `assets/scenes/`).
-pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "tape"];
+pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "hidden-goals", "tape"];
 
 /// The scene the plain `synthetic` source loops.
 pub const DEFAULT_SCENE: &str = "match-like";
@@ -22,6 +22,7 @@ fn builtin(name: &str) -> Option<&'static str> {
         "lap" => include_str!("../../../assets/scenes/lap.toml"),
         "match-like" => include_str!("../../../assets/scenes/match-like.toml"),
         "kidnap" => include_str!("../../../assets/scenes/kidnap.toml"),
+        "hidden-goals" => include_str!("../../../assets/scenes/hidden-goals.toml"),
         "tape" => include_str!("../../../assets/scenes/tape.toml"),
         _ => return None,
     })
@@ -411,6 +412,10 @@ pub struct SceneSpec {
     /// Kidnap events.
     #[serde(default)]
     pub kidnap: Vec<Kidnap>,
+    /// Time windows `[from_s, to_s]` in which both goals are covered (robots, a referee or a
+    /// crowd in front of them): what the localiser must cope with on lines alone.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub goals_hidden: Vec<[f64; 2]>,
     /// Odometry errors.
     #[serde(default)]
     pub odometry: OdometryNoise,
@@ -444,6 +449,8 @@ pub struct SceneState {
     pub imu_heading_deg: f64,
     /// The robot was kidnapped into this frame.
     pub kidnapped: bool,
+    /// The goals are covered in this frame.
+    pub goals_hidden: bool,
 }
 
 /// A loaded scene: its definition, field and every frame's state.
@@ -533,6 +540,10 @@ impl Scene {
             return Err(bad("frames", "expected 1 to 1000000 frames"));
         }
         spec.camera.validate().map_err(|e| bad("camera", &e))?;
+        if let Some(k) = spec.goals_hidden.iter().position(|w| !(w[0].is_finite() && w[1].is_finite() && w[0] <= w[1]))
+        {
+            return Err(bad(&format!("goals_hidden[{k}]"), "expected [from_s, to_s] with from_s <= to_s"));
+        }
         let field = FieldModel::preset_or_file(&spec.field)
             .map_err(|error| SceneError::Field { source_name: source_name.to_string(), error })?;
         let [hx, hy] = field.half_board();
@@ -706,6 +717,7 @@ fn simulate(spec: &SceneSpec) -> Vec<SceneState> {
             odometry,
             imu_heading_deg,
             kidnapped: kidnap.is_some(),
+            goals_hidden: spec.goals_hidden.iter().any(|w| t >= w[0] && t <= w[1]),
         });
         prev_pose = Some(pose);
     }

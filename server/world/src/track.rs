@@ -29,6 +29,10 @@ pub struct TrackReport {
     pub recovery_frames: Vec<Option<u64>>,
     /// Frames where the global search ran.
     pub searches: u64,
+    /// Median time of a frame's solve when the global search ran (its failed LM included), ms.
+    pub search_ms_median: f64,
+    /// Longest such frame, ms.
+    pub search_ms_max: f64,
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -75,6 +79,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
     let mut last: Option<Pose> = None;
     let (mut errors, mut heading_errors, mut times) = (Vec::new(), Vec::new(), Vec::new());
     let (mut tracking, mut searches) = (0u64, 0u64);
+    let mut search_times = Vec::new();
     let mut converged = false;
     let kidnaps: Vec<u64> = scene.spec.kidnap.iter().map(|k| k.frame).collect();
     let mut recovery: Vec<Option<u64>> = vec![None; kidnaps.len()];
@@ -95,6 +100,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
                 let Some(step) = processed.localisation.as_ref() else { continue };
                 if step.fix.method == omicam_core::localise::FixMethod::Search {
                     searches += 1;
+                    search_times.push(step.fix.solve_us as f64 / 1e3);
                 }
                 times.push(step.fix.time_us as f64 / 1e3);
                 step.pose.filter(|_| step.status != TrackStatus::Lost)
@@ -154,5 +160,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
         tracking_share: tracking as f64 / frames.max(1) as f64,
         recovery_frames: recovery,
         searches,
+        search_ms_median: percentile(&mut search_times.clone(), 0.5),
+        search_ms_max: search_times.iter().copied().fold(f64::NAN, f64::max),
     })
 }

@@ -76,6 +76,16 @@ impl DistanceMap {
         self.nodes
     }
 
+    /// The field position of node (0, 0), cm.
+    pub fn origin(&self) -> [f64; 2] {
+        self.origin
+    }
+
+    /// The distance stored at node `(i, j)` (`i` along x), cm; `None` off the grid.
+    pub fn node_distance(&self, i: usize, j: usize) -> Option<f64> {
+        (i < self.nodes[0] && j < self.nodes[1]).then(|| f64::from(self.values[j * self.nodes[0] + i][0]))
+    }
+
     /// Bilinear distance and gradient at a field point; beyond the board the distance grows by
     /// the distance to the board (so the localiser is pushed back onto the field).
     pub fn sample(&self, p: [f64; 2]) -> DistanceSample {

@@ -6,6 +6,7 @@
 
 mod costmap;
 mod filter;
+mod goal_fix;
 mod observe;
 mod obstacles;
 mod parity;
@@ -15,11 +16,12 @@ mod tracker;
 
 pub use costmap::{CostGrid, CostMapError, CostModel, MAX_CELLS};
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
+pub use goal_fix::goal_estimate;
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
 pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
-pub use search::{GoalSighting, SearchConfig, search};
-pub use solver::{Loss, Solution, SolverConfig, cost, solve};
+pub use search::{GoalSighting, SearchConfig, SearchMap, search};
+pub use solver::{Basin, Loss, Solution, SolverConfig, cost, refine, solve};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};
 
 use std::sync::Arc;
@@ -76,12 +78,19 @@ pub struct Fix {
     pub points: Vec<LinePoint>,
     /// Time to observe and solve, microseconds.
     pub time_us: u64,
+    /// Of that, the solve (or search) alone, microseconds.
+    pub solve_us: u64,
+    /// The pose the seen goals imply (both goals, or one with the IMU's heading): the global
+    /// search's first guess, and evidence to compare a fix with.
+    pub goal_estimate: Option<Pose>,
 }
 
 /// Localises frames on one field with one vision config.
 pub struct Localiser {
     field: Arc<FieldModel>,
     map: Arc<DistanceMap>,
+    /// The loss at the map's nodes for the global search (built on its first use).
+    lookup: std::sync::OnceLock<SearchMap>,
     observe: ObserveConfig,
     rays: RayTable,
     obstacle_rays: RayTable,
@@ -180,6 +189,7 @@ impl Localiser {
         Localiser {
             field: Arc::new(field),
             map: Arc::new(map),
+            lookup: std::sync::OnceLock::new(),
             observe,
             rays,
             obstacle_rays,
@@ -225,6 +235,19 @@ impl Localiser {
     /// Localises one frame: from `estimate` if given, else by global search; `heading_deg` (the
     /// IMU's) fixes the heading when given.
     pub fn locate(&self, out: &VisionOutput, estimate: Option<Pose>, heading_deg: Option<f64>) -> Fix {
+        self.locate_hinted(out, estimate, heading_deg, None)
+    }
+
+    /// [`Localiser::locate`], with the IMU's heading as a hint for the global search when it
+    /// is not trusted to fix the pose's (`heading_deg` is `None`): it tells the true pose from
+    /// its half-turn twin when no goal is in view.
+    pub fn locate_hinted(
+        &self,
+        out: &VisionOutput,
+        estimate: Option<Pose>,
+        heading_deg: Option<f64>,
+        hint_deg: Option<f64>,
+    ) -> Fix {
         let start = std::time::Instant::now();
         let points = match self.line_class.and_then(|i| out.masks.get(i)) {
             Some(mask) if mask.width > 0 => {
@@ -239,9 +262,11 @@ impl Localiser {
             .filter(|d| d.rank == 0)
             .filter_map(|d| {
                 let (_, colour) = self.goal_classes.iter().find(|(i, _)| *i == d.class_id as usize)?;
-                Some(GoalSighting { colour: *colour, bearing_deg: d.bearing_deg })
+                Some(GoalSighting { colour: *colour, bearing_deg: d.bearing_deg, distance_cm: d.distance_cm })
             })
             .collect();
+        let goal_estimate = goal_estimate(&self.field, &goals, heading_deg);
+        let solve_start = std::time::Instant::now();
         let (solution, method) = if points.len() < self.min_points {
             (None, FixMethod::None)
         } else {
@@ -251,14 +276,25 @@ impl Localiser {
                     if let Some(h) = heading_deg {
                         e.heading_deg = h;
                     }
-                    (Some(solve(&self.map, &points, e, &cfg)), FixMethod::Lm)
+                    (Some(refine(&self.map, &points, e, &cfg)), FixMethod::Lm)
                 }
                 None => {
-                    let cfg = SearchConfig { heading_deg, ..self.search.clone() };
-                    (search(&self.map, &self.field, &points, &goals, &cfg, &self.solver), FixMethod::Search)
+                    let heading_hint_deg = hint_deg.filter(|h| h.is_finite() && heading_deg.is_none());
+                    let cfg = SearchConfig { heading_deg, heading_hint_deg, ..self.search.clone() };
+                    let built = self.lookup.get_or_init(|| SearchMap::new(&self.map, self.solver.loss));
+                    // The solver's loss is public and may have changed since.
+                    let fresh;
+                    let lookup = if built.loss() == self.solver.loss {
+                        built
+                    } else {
+                        fresh = SearchMap::new(&self.map, self.solver.loss);
+                        &fresh
+                    };
+                    (search(&self.map, lookup, &self.field, &points, &goals, &cfg, &self.solver), FixMethod::Search)
                 }
             }
         };
+        let solve_us = solve_start.elapsed().as_micros() as u64;
         // Lines alone fit the field's symmetric twin pose as well as the true one; a goal seen
         // where the pose says the other goal is means the pose is the twin.
         let goals_agree = |pose: &Pose| {
@@ -280,6 +316,6 @@ impl Localiser {
             }
             _ => Status::Lost,
         };
-        Fix { solution, status, method, points, time_us: start.elapsed().as_micros() as u64 }
+        Fix { solution, status, method, points, time_us: start.elapsed().as_micros() as u64, solve_us, goal_estimate }
     }
 }

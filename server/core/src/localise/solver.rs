@@ -56,6 +56,36 @@ pub struct SolverConfig {
     pub solve_heading: bool,
     /// A point within this distance of a line is an inlier, cm.
     pub inlier_cm: f64,
+    /// How a rough estimate is brought into the fine fit's basin.
+    pub basin: Basin,
+}
+
+/// How [`refine`] reaches the fine fit from an estimate that may be tens of centimetres off.
+///
+/// Coarse to fine: a solve with a wide Cauchy loss sees lines far from each point, so it is not
+/// caught by the nearest wrong one; the fine solve then starts where it ended. When that answer
+/// puts too few points on lines, more starts around the estimate are tried and the lowest fine
+/// cost wins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Basin {
+    /// Scale of the wide first stage's loss, cm (`None`: the fine solve alone).
+    pub wide_cm: Option<f64>,
+    /// Four more starts this far from the estimate along the field's axes, cm (0: none).
+    pub seed_cm: f64,
+    /// The extra starts run only when the first answer has less than this share of its points
+    /// within `inlier_cm` of a line (1: always).
+    pub seed_below_share: f64,
+}
+
+impl Basin {
+    /// One fine solve from the estimate: the narrow basin of the first LM localiser.
+    pub const SINGLE: Basin = Basin { wide_cm: None, seed_cm: 0.0, seed_below_share: 0.0 };
+}
+
+impl Default for Basin {
+    fn default() -> Self {
+        Basin { wide_cm: Some(20.0), seed_cm: 15.0, seed_below_share: 0.85 }
+    }
 }
 
 impl Default for SolverConfig {
@@ -67,6 +97,7 @@ impl Default for SolverConfig {
             bound_cm: 50.0,
             solve_heading: true,
             inlier_cm: 4.0,
+            basin: Basin::default(),
         }
     }
 }
@@ -86,8 +117,8 @@ pub struct Solution {
     pub inliers: usize,
     /// Points used.
     pub points: usize,
-    /// The estimate and every accepted iterate, in order (at most `max_iterations + 1`): the
-    /// optimiser's path, drawn on the field view.
+    /// The estimate and every accepted iterate, in order (at most `2 max_iterations + 2`: the
+    /// wide stage's, then the fine stage's): the optimiser's path, drawn on the field view.
     #[serde(skip)]
     pub path: Vec<Pose>,
 }
@@ -98,7 +129,57 @@ pub fn cost(map: &DistanceMap, loss: Loss, points: &[LinePoint], pose: &Pose) ->
     points.iter().map(|p| loss.value(map.sample(pose.field_from_robot(p.xy_cm)).distance_cm)).sum()
 }
 
-/// Refines `estimate` so the points fall on the field's lines.
+/// Refines `estimate`, which may be well off, so the points fall on the field's lines: the
+/// configured [`Basin`] stage, then the fine solve. The pose stays within `bound_cm` of the
+/// estimate.
+pub fn refine(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &SolverConfig) -> Solution {
+    let basin = cfg.basin;
+    // The bound holds around the estimate, not around a stage's start; the path (what the
+    // field view draws) runs from the estimate to the answer.
+    let finish = |mut s: Solution, start: Pose| {
+        let before = s.pose;
+        clamp_to(&mut s.pose, &estimate, cfg.bound_cm);
+        if s.pose != before {
+            s.path.push(s.pose);
+        }
+        if start != estimate {
+            s.path.insert(0, estimate);
+        }
+        s
+    };
+    let from = |start: Pose| {
+        let Some(c) = basin.wide_cm else {
+            return finish(solve(map, points, start, cfg), start);
+        };
+        let wide = SolverConfig { loss: Loss::Cauchy { c }, tolerance_cm: 0.1, ..cfg.clone() };
+        let first = solve(map, points, start, &wide);
+        let moved = (first.pose.x_cm - estimate.x_cm).hypot(first.pose.y_cm - estimate.y_cm);
+        let fine = SolverConfig { bound_cm: (cfg.bound_cm - moved).max(cfg.tolerance_cm), ..cfg.clone() };
+        let mut s = solve(map, points, first.pose, &fine);
+        let mut path = first.path;
+        path.extend(s.path.drain(1..));
+        s.path = path;
+        s.iterations += first.iterations;
+        finish(s, start)
+    };
+    let best = from(estimate);
+    let r = basin.seed_cm.min(cfg.bound_cm);
+    if r <= 0.0 || best.points == 0 || best.inliers as f64 >= basin.seed_below_share * best.points as f64 {
+        return best;
+    }
+    // The wide loss can settle between two parallel lines and hand the fine solve a wrong
+    // basin; plain fine solves from spread starts do not share that bias.
+    [[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]]
+        .into_iter()
+        .map(|[dx, dy]| {
+            let start = Pose { x_cm: estimate.x_cm + dx, y_cm: estimate.y_cm + dy, ..estimate };
+            finish(solve(map, points, start, cfg), start)
+        })
+        .fold(best, |a, b| if b.cost < a.cost { b } else { a })
+}
+
+/// Refines `estimate` so the points fall on the field's lines (one Levenberg-Marquardt solve
+/// with the configured loss; [`refine`] adds the basin stage).
 pub fn solve(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &SolverConfig) -> Solution {
     let n = points.len();
     let dims = if cfg.solve_heading { 3 } else { 2 };

@@ -72,7 +72,7 @@ pub struct Step {
     pub filter: FilterKind,
 }
 
-/// Frames skipped between global searches while lost (each costs tens of milliseconds).
+/// Frames skipped between global searches while lost (a search over the grid costs about 2 ms).
 const SEARCH_INTERVAL: u32 = 5;
 
 /// Tracks the robot's pose from frame to frame.
@@ -149,24 +149,34 @@ impl Tracker {
         if let Some(o) = motion.odometry.filter(OdometryDelta::is_finite) {
             self.filter.predict(&o);
         }
-        let heading = if self.use_imu { motion.imu_heading_deg.filter(|h| h.is_finite()) } else { None };
+        let imu = motion.imu_heading_deg.filter(|h| h.is_finite());
+        let heading = if self.use_imu { imu } else { None };
         let estimate = self.filter.pose();
         let mut searched = estimate.is_none();
         let mut fix = if estimate.is_none() && self.search_wait > 0 {
             self.search_wait -= 1;
-            Fix { solution: None, status: Status::Lost, method: FixMethod::None, points: Vec::new(), time_us: 0 }
+            Fix {
+                solution: None,
+                status: Status::Lost,
+                method: FixMethod::None,
+                points: Vec::new(),
+                time_us: 0,
+                solve_us: 0,
+                goal_estimate: None,
+            }
         } else {
-            self.localiser.locate(out, estimate, heading)
+            self.localiser.locate_hinted(out, estimate, heading, imu)
         };
         // A bad fit from the prediction: the robot may have been moved; look everywhere.
         if fix.status == Status::Lost && fix.method == FixMethod::Lm && self.search_wait == 0 {
-            let t = fix.time_us;
-            let again = self.localiser.locate(out, None, heading);
+            let (t, st) = (fix.time_us, fix.solve_us);
+            let again = self.localiser.locate_hinted(out, None, heading, imu);
             searched = true;
             if again.status == Status::Tracking || again.solution.is_some() {
-                fix = Fix { time_us: t + again.time_us, ..again };
+                fix = Fix { time_us: t + again.time_us, solve_us: st + again.solve_us, ..again };
             } else {
                 fix.time_us += again.time_us;
+                fix.solve_us += again.solve_us;
             }
         }
         let mut update = None;

@@ -288,8 +288,17 @@ impl Vision {
         let dy = centroid[1] - self.cfg.mirror_centre_px[1];
         let (fwd, left, r) = coords::robot_direction_from_image(dx, dy);
         let floor_cm = self.cfg.dewarp.distance_cm(r);
-        let height = self.cfg.classes[class_id as usize].height_cm;
+        let params = &self.cfg.classes[class_id as usize];
+        let height = params.height_cm;
+        let is_goal = matches!(params.role, ClassRole::YellowGoal | ClassRole::BlueGoal);
         let distance_cm = match self.cfg.camera_height_cm {
+            // A goal's walls rise from the floor, so its centroid (high on the walls) dewarps
+            // far too far; the blob's edge nearest the mirror centre is where the walls meet the
+            // floor, a true floor point.
+            _ if is_goal => {
+                let [near, _] = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
+                if near > self.cfg.robot_mask_radius_px + 1.0 { self.cfg.dewarp.distance_cm(near) } else { floor_cm }
+            }
             Some(h) if h > 0.0 && height > 0.0 => {
                 let [near, far] = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
                 if near > self.cfg.robot_mask_radius_px + 1.0 {

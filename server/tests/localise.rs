@@ -112,7 +112,7 @@ fn the_2020_parity_method_localises_a_rendered_frame_near_its_start() {
     let grid = omicam::field::FieldGrid::rasterise(&r.scene.field, 1);
     let start = Pose { x_cm: 36.0, y_cm: -14.0, heading_deg: truth.heading_deg };
     let fixed = localise::ParityConfig { fix_zero_cells: true, ..localise::ParityConfig::default() };
-    let s = localise::solve_parity(&grid, &observed, start, &fixed);
+    let s = localise::Parity2020::new(grid, fixed).solve(&observed, Some(start), truth.heading_deg);
     assert!((s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm) < 3.0, "{s:?}");
     assert!(s.evaluations > 3);
 }
@@ -352,4 +352,22 @@ fn kidnapped_while_the_goals_are_hidden_it_recovers_within_the_frame() {
         // From the kidnap frame itself: the failed fit triggers the search in the same frame.
         assert!(err < 2.0 && step.status != TrackStatus::Lost, "frame {n}: {err:.1} cm, {:?}", step.status);
     }
+}
+
+#[test]
+fn the_2020_method_tracks_as_the_2020_code_did_and_fails_where_it_failed() {
+    use omicam::world::{Method, track_scene};
+    // Tracking the still robot: the real 2020 code gave a 0.29 cm median here (cells of 1 cm,
+    // the IMU's heading); the cell-free LM gives 0.03 cm.
+    let still = Scene::load("centre-still").expect("scene");
+    let r = track_scene(&still, 30, Method::NelderMead { fix_zero_cells: false }).expect("track");
+    assert!(r.median_cm > 0.1 && r.median_cm < 0.6, "{r:?}");
+    // With no estimate the 2020 code started at the field centre over the whole grid and
+    // stopped on the first zero of its objective (a line or an edge cell): it never finds the
+    // robot of `kidnap`, whose first frame has no estimate.
+    let kidnap = Scene::load("kidnap").expect("scene");
+    let r = track_scene(&kidnap, 20, Method::NelderMead { fix_zero_cells: false }).expect("track");
+    assert!(r.median_cm.is_nan(), "never within 5 cm: {r:?}");
+    let lm = track_scene(&kidnap, 20, Method::Lm { filter: omicam::localise::FilterKind::None }).expect("track");
+    assert!(lm.max_cm < 1.0, "{lm:?}");
 }

@@ -6,7 +6,7 @@
 use crate::{Renderer, Scene, Scratch};
 use omicam_core::config::Config;
 use omicam_core::coords::{Pose, heading_diff_deg};
-use omicam_core::localise::{self, Basin, Localiser, ParityConfig};
+use omicam_core::localise::{self, Basin, Localiser, Parity2020, ParityConfig};
 use omicam_core::pipeline::{FrameInput, Pipeline, PipelineError};
 use omicam_core::rng::Rng;
 
@@ -106,6 +106,10 @@ pub fn basin_scene(
     let mut localiser = Localiser::with_config(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
     let base_solver = localiser.solver.clone();
     let grid = omicam_core::field::FieldGrid::rasterise(&scene.field, 1);
+    // Faithful and fixed, each with its ray cache kept warm across frames.
+    let mut parity = [false, true].map(|fix_zero_cells| {
+        Parity2020::new(grid.clone(), ParityConfig { fix_zero_cells, ..ParityConfig::default() })
+    });
     let line_class = cfg.class_with_role(omicam_core::config::ClassRole::Line);
     let mut scratch = Scratch::default();
     let mut results: Vec<Samples> = vec![Samples::default(); methods.len()];
@@ -136,9 +140,7 @@ pub fn basin_scene(
                     let observed =
                         localise::observed_rays(mask, v.mirror_centre_px, v.mirror_radius_px, &v.dewarp, heading);
                     let t = std::time::Instant::now();
-                    let pcfg = ParityConfig { fix_zero_cells, bound_cm: 45.0, ..ParityConfig::default() };
-                    let sol =
-                        localise::solve_parity(&grid, &observed, Pose { heading_deg: heading, ..estimate }, &pcfg);
+                    let sol = parity[usize::from(fix_zero_cells)].solve(&observed, Some(estimate), heading);
                     let points = observed.iter().filter(|r| **r > 0.0).count();
                     (sol.pose, t.elapsed().as_secs_f64() * 1e3, points)
                 }

@@ -74,6 +74,14 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
     };
     let mut pipeline = Pipeline::with_field(std::sync::Arc::new(cfg.clone()), 1, scene.field.clone())?;
     let grid = omicam_core::field::FieldGrid::rasterise(&scene.field, 1);
+    // One per run, so its per-cell ray cache stays warm from frame to frame as on the robot.
+    let mut parity = omicam_core::localise::Parity2020::new(
+        grid,
+        omicam_core::localise::ParityConfig {
+            fix_zero_cells: matches!(method, Method::NelderMead { fix_zero_cells: true }),
+            ..Default::default()
+        },
+    );
     let line_class = cfg.class_with_role(omicam_core::config::ClassRole::Line);
     let mut scratch = Scratch::default();
     let mut last: Option<Pose> = None;
@@ -105,7 +113,7 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
                 times.push(step.fix.time_us as f64 / 1e3);
                 step.pose.filter(|_| step.status != TrackStatus::Lost)
             }
-            Method::NelderMead { fix_zero_cells } => {
+            Method::NelderMead { .. } => {
                 let start_time = std::time::Instant::now();
                 let Some(mask) = line_class.and_then(|i| out.masks.get(i)) else { continue };
                 let v = &cfg.vision;
@@ -117,16 +125,8 @@ pub fn track_scene(scene: &Scene, frames: u64, method: Method) -> Result<TrackRe
                     state.imu_heading_deg,
                 );
                 // With no estimate, the 2020 code started at the centre and searched the grid.
-                let (start, bound) = match estimate {
-                    Some(e) => (Pose { heading_deg: state.imu_heading_deg, ..e }, 45.0),
-                    None => (Pose { x_cm: 0.0, y_cm: 0.0, heading_deg: state.imu_heading_deg }, 500.0),
-                };
-                let pcfg = omicam_core::localise::ParityConfig {
-                    fix_zero_cells,
-                    bound_cm: bound,
-                    ..omicam_core::localise::ParityConfig::default()
-                };
-                let sol = omicam_core::localise::solve_parity(&grid, &observed, start, &pcfg);
+                let start = estimate.map(|e| Pose { heading_deg: state.imu_heading_deg, ..e });
+                let sol = parity.solve(&observed, start, state.imu_heading_deg);
                 times.push(start_time.elapsed().as_secs_f64() * 1e3);
                 Some(sol.pose)
             }

@@ -19,7 +19,7 @@ pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use goal_fix::goal_estimate;
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
 pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
-pub use parity::{ParityConfig, ParitySolution, RAYS_2020, objective, observed_rays, solve_parity};
+pub use parity::{Parity2020, ParityConfig, ParitySolution, RAYS_2020, observed_rays};
 pub use search::{GoalSighting, SearchConfig, SearchMap, search};
 pub use solver::{Basin, Loss, Solution, SolverConfig, cost, refine, solve};
 pub use tracker::{Motion, Step, TrackStatus, Tracker};

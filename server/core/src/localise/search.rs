@@ -4,7 +4,7 @@
 
 use super::goal_fix::goal_estimate;
 use super::observe::LinePoint;
-use super::solver::{Basin, Loss, Solution, SolverConfig, refine};
+use super::solver::{Basin, Loss, Solution, SolverConfig, cost, refine, solve};
 use crate::coords::{self, Pose};
 use crate::field::{DistanceMap, FieldModel, GoalColour, Primitive};
 
@@ -50,7 +50,7 @@ impl Default for SearchConfig {
             heading_hint_deg: None,
             hint_window_deg: 60.0,
             refine: 6,
-            goal_fix_share: 0.85,
+            goal_fix_share: 0.75,
         }
     }
 }
@@ -136,8 +136,10 @@ pub fn search(
     let total = |s: &Solution| s.cost * s.points as f64 + goal_penalty(field, goals, &s.pose, full_scale);
     // The goals' pose, refined as an estimate tens of centimetres off: when it fits, the grid
     // is not needed.
+    // Coarse to fine without the extra starts: the grid is the fallback.
+    let no_starts = Basin { seed_cm: 0.0, ..solver.basin };
     let from_goals = goal_estimate(field, goals, cfg.heading_deg).map(|e| {
-        let wide = SolverConfig { bound_cm: 60.0, solve_heading: true, ..solver.clone() };
+        let wide = SolverConfig { bound_cm: 60.0, solve_heading: true, basin: no_starts, ..solver.clone() };
         refine(map, points, e, &wide)
     });
     if let Some(s) = &from_goals
@@ -223,17 +225,27 @@ pub fn search(
             }
         }
     }
-    // Each seed is up to half a cell and half a heading step off: the coarse-to-fine refine's
-    // basin, without its extra starts (the other seeds are those).
-    let wide = SolverConfig {
-        bound_cm: 2.0 * cfg.grid_cm,
-        solve_heading: true,
-        basin: Basin { seed_cm: 0.0, ..solver.basin },
-        ..solver.clone()
-    };
-    seeds
+    // Each seed is up to half a cell and half a heading step off. The wide stage alone on every
+    // seed, ranked by the fine cost where it ends; the fine stage only on the best two.
+    let bound = SolverConfig { bound_cm: 2.0 * cfg.grid_cm, solve_heading: true, ..solver.clone() };
+    let c_wide = solver.basin.wide_cm.unwrap_or(c);
+    let wide = SolverConfig { loss: Loss::Cauchy { c: c_wide }, tolerance_cm: 0.1, ..bound.clone() };
+    let mut coarse_fits: Vec<(f64, Pose, Pose)> = seeds
         .iter()
-        .map(|s| refine(map, points, *s, &wide))
+        .map(|seed| {
+            let p = solve(map, points, *seed, &wide).pose;
+            (cost(map, solver.loss, points, &p) + goal_penalty(field, goals, &p, full_scale), p, *seed)
+        })
+        .collect();
+    coarse_fits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    coarse_fits
+        .iter()
+        .take(2)
+        .map(|(_, p, seed)| {
+            let moved = (p.x_cm - seed.x_cm).hypot(p.y_cm - seed.y_cm);
+            let fine = SolverConfig { bound_cm: (bound.bound_cm - moved).max(1.0), ..bound.clone() };
+            solve(map, points, *p, &fine)
+        })
         .chain(from_goals)
         .map(|s| (total(&s), s))
         .min_by(|a, b| a.0.total_cmp(&b.0))

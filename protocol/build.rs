@@ -4,7 +4,7 @@
 use prost::Message;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let protos = ["proto/omicam.proto", "proto/foxglove/CompressedImage.proto"];
+    let protos = ["proto/omicam.proto", "proto/robot_link.proto", "proto/foxglove/CompressedImage.proto"];
     for p in protos {
         println!("cargo:rerun-if-changed={p}");
     }

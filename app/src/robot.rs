@@ -808,6 +808,10 @@ impl RobotScreen {
                     ui.separator();
                     ui.label(format!("{} dropped", stats.dropped_frames));
                 }
+                if let Some(l) = &stats.link {
+                    ui.separator();
+                    controller_link_label(ui, l);
+                }
                 if self.session.as_ref().is_some_and(|s| s.dirty) {
                     ui.separator();
                     ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 190, 60)));
@@ -1271,4 +1275,21 @@ fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>, raw: Option
             ui.label(RichText::new("hover over the image").weak());
         }
     }
+}
+
+/// The robot's link to its controller in the status bar: up with its rates, or why it is down.
+fn controller_link_label(ui: &mut egui::Ui, l: &pb::LinkState) {
+    let (text, colour) = if l.up {
+        (format!("controller {:.0} Hz out, {:.0} Hz in", l.sent_hz, l.received_hz), Color32::from_rgb(120, 220, 140))
+    } else {
+        ("controller down".to_string(), Color32::from_rgb(255, 140, 80))
+    };
+    let mut detail = format!(
+        "{}: {} summaries sent, {} reports taken, {} bad frames, {} garbage bytes skipped",
+        l.target, l.sent, l.received, l.bad_frames, l.garbage_bytes
+    );
+    if !l.error.is_empty() {
+        detail.push_str(&format!("\n{}", l.error));
+    }
+    ui.label(RichText::new(text).color(colour)).on_hover_text(detail);
 }

@@ -124,3 +124,34 @@ fn demo_mode_starts_its_own_server_and_streams() {
     step_until(&mut h, "demo frames", |app| robot_screen(app).camera.frames_shown >= 3);
     assert!(h.state().is_connected());
 }
+
+#[test]
+fn the_status_bar_shows_the_robot_controller_link() {
+    let robot = common::Robot::scene("link", "centre-still", 30.0);
+    // The controller: a UDP socket on this machine that answers with one report.
+    let controller = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    controller.set_read_timeout(Some(std::time::Duration::from_secs(5))).expect("timeout");
+    let target = format!("udp:{}", controller.local_addr().expect("addr")).parse().expect("target");
+    let link = omicam::link::RobotLink::start(target, robot.server.core()).expect("link");
+    let mut buf = [0u8; 512];
+    let (_, peer) = controller.recv_from(&mut buf).expect("a summary arrives");
+    let report = omicam_protocol::link::ControllerReport { forward_cm: 0.5, ..Default::default() };
+    let bytes = omicam::link::frame(&prost::Message::encode_to_vec(&report)).expect("frames");
+    controller.send_to(&bytes, peer).expect("report sent");
+    let mut h = common::connected(&robot, common::TOKEN, [1400.0, 800.0]);
+    step_until(&mut h, "the link's state in the frame stats", |app| {
+        robot_screen(app).camera.server_stats().link.as_ref().is_some_and(|l| l.up && l.received >= 1)
+    });
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("Hz out").is_some(), "the status bar shows the controller's rates");
+    // Unreachable controller: the bar says it is down.
+    drop(link);
+    drop(controller);
+    let missing = "serial:/nonexistent/ttyNONE".parse().expect("target");
+    let _down = omicam::link::RobotLink::start(missing, robot.server.core()).expect("link");
+    step_until(&mut h, "the link reported down", |app| {
+        robot_screen(app).camera.server_stats().link.as_ref().is_some_and(|l| !l.up)
+    });
+    h.run_steps(2);
+    assert!(h.query_by_label("controller down").is_some(), "the status bar says the controller is down");
+}

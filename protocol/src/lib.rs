@@ -22,6 +22,13 @@ pub mod pb {
     include!(concat!(env!("OUT_DIR"), "/omicam.v1.rs"));
 }
 
+/// Generated types of the link to the robot's controller (package `omicam.link.v1`,
+/// `proto/robot_link.proto`).
+#[allow(clippy::all, missing_docs)]
+pub mod link {
+    include!(concat!(env!("OUT_DIR"), "/omicam.link.v1.rs"));
+}
+
 /// Generated Foxglove schema types (package `foxglove`), for the image topic of recordings.
 #[allow(clippy::all, missing_docs)]
 pub mod foxglove {

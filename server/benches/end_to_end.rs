@@ -32,8 +32,15 @@ fn bench(c: &mut Criterion) {
             let image = omicam::source::decode_recorded(picture).expect("decodes");
             let input = FrameInput { encoded: Some(picture.clone()), ..FrameInput::new(image, k, 0) };
             let frame = pipeline.step(&input);
-            let published =
-                PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None, model: None };
+            let published = PublishedFrame {
+                frame,
+                fps: 0.0,
+                cpu_temp_c: None,
+                recording: None,
+                replay: None,
+                model: None,
+                link: None,
+            };
             let msg = omicam::frame_message::frame_message(&published);
             last = Some(published);
             msg

@@ -102,6 +102,7 @@ pub fn bench_end_to_end(
             recording: None,
             replay: None,
             model: None,
+            link: None,
         };
         let msg = std::hint::black_box(crate::frame_message::frame_message(&published));
         let total = t0.elapsed();

@@ -119,6 +119,8 @@ pub struct PublishedFrame {
     pub replay: Option<pb::ReplayState>,
     /// What this frame was localised against (for cost maps and the field), when localising.
     pub model: Option<crate::localise::CostModel>,
+    /// The link to the robot's controller, when there is one.
+    pub link: Option<pb::LinkState>,
 }
 
 impl std::ops::Deref for PublishedFrame {
@@ -186,6 +188,8 @@ pub struct CoreHandle {
     /// One cost map at a time for all clients: each takes up to tens of milliseconds of a core
     /// the frame loop needs.
     pub costmaps: Arc<tokio::sync::Semaphore>,
+    /// The robot link's state, written by the link and read into every published frame.
+    pub link: crate::link::LinkSlot,
 }
 
 /// Where the frame loop finds the recording in progress; started and stopped from outside it.
@@ -392,7 +396,14 @@ impl Core {
         if let Some(r) = recorder {
             let _ = recording.start(r);
         }
-        let out = Outputs { tx, recent: recent.clone(), evidence: evidence.clone(), recording: recording.clone() };
+        let link = crate::link::LinkSlot::default();
+        let out = Outputs {
+            tx,
+            recent: recent.clone(),
+            evidence: evidence.clone(),
+            recording: recording.clone(),
+            link: link.clone(),
+        };
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
             frame_loop(&store, source.as_mut(), &out, &inbox, &stop_flag, &pause_flag);
@@ -409,6 +420,7 @@ impl Core {
                 evidence,
                 recording,
                 costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
+                link,
             },
             stop,
             thread: Some(thread),
@@ -604,6 +616,7 @@ struct Outputs {
     recent: RecentFrames,
     evidence: RecentEvidence,
     recording: RecordingSlot,
+    link: crate::link::LinkSlot,
 }
 
 fn frame_loop(
@@ -741,6 +754,7 @@ fn frame_loop(
             recording: None,
             replay: source.replay_state(),
             model: p.cost_model(),
+            link: out.link.get(),
         };
         published.recording = out.recording.record(&input, &published, p.config());
         held = Some(input);

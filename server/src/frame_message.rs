@@ -60,6 +60,7 @@ pub fn frame_message(frame: &PublishedFrame) -> pb::Frame {
             cpu_temp_c: frame.cpu_temp_c.unwrap_or(f32::NAN),
             recording: frame.recording.clone(),
             replay: frame.replay,
+            link: frame.link.clone(),
             ..Default::default()
         }),
         sent_timestamp_us: 0,

@@ -17,6 +17,7 @@ pub mod debug_images;
 pub mod frame_message;
 pub mod host;
 pub mod ini;
+pub mod link;
 pub mod logging;
 pub mod net;
 pub mod profiles;

@@ -42,6 +42,11 @@ enum Command {
         /// omicam.token next to --config, made on first start; without --config a new one per run).
         #[arg(long)]
         token: Option<String>,
+        /// The robot's controller: `serial:/dev/ttyS1[?baud=115200]` or `udp:HOST:PORT`. Each frame's
+        /// ball, goals, pose and obstacles go there (proto/robot_link.proto, framed with a CRC);
+        /// its odometry and IMU heading come back. A missing device is retried every second.
+        #[arg(long)]
+        robot_link: Option<omicam::link::LinkTarget>,
         #[command(flatten)]
         record: cli::serve::RecordArgs,
     },
@@ -372,8 +377,8 @@ fn run(cli: Cli) -> Result<()> {
             let pose = cli::render::parse_pose(&pose)?;
             cli::calibrate_lines::run(config.as_deref(), &source, pose, json)
         }
-        Command::Serve { config, source, listen, fps, token, record } => {
-            cli::serve::run(config, &source, listen, fps, token, &record)
+        Command::Serve { config, source, listen, fps, token, robot_link, record } => {
+            cli::serve::run(config, &source, listen, fps, token, robot_link, &record)
         }
         Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
             cli::recording::info(&file, json)

@@ -59,6 +59,7 @@ pub fn run(
     listen: Option<SocketAddr>,
     fps: Option<f64>,
     token: Option<String>,
+    robot_link: Option<omicam::link::LinkTarget>,
     record: &RecordArgs,
 ) -> Result<()> {
     let spec: SourceSpec = source.parse()?;
@@ -146,6 +147,13 @@ pub fn run(
     let core = Core::start_recording(Arc::new(ConfigStore::with_editor(cfg, editor)), src, recorder)
         .context("cannot start the frame loop")?;
     core.handle().recording.set_dir(record_dir);
+    let link = match robot_link {
+        Some(target) => {
+            tracing::info!("robot link to {target}");
+            Some(omicam::link::RobotLink::start(target, core.handle()).context("cannot start the robot link")?)
+        }
+        None => None,
+    };
     super::runtime()?.block_on(async move {
         let listener =
             tokio::net::TcpListener::bind(listen).await.with_context(|| format!("cannot listen on {listen}"))?;
@@ -160,6 +168,7 @@ pub fn run(
         let rerun = super::rerun_live::start(record, core.handle())?;
         omicam::net::run(listener, core.handle(), shutdown, control_token).await?;
         drop(rerun);
+        drop(link);
         drop(core);
         Ok(())
     })

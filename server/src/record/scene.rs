@@ -48,6 +48,7 @@ pub fn record_scene(
             recording: None,
             replay: None,
             model: None,
+            link: None,
         };
         recorder.wait_for_room();
         recorder.record(&input, &published, &config);

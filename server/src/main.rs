@@ -209,6 +209,26 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a server on the synthetic camera for a long time with three clients (one reading every
+    /// frame, one stalled after its Hello, one reconnecting every second), sampling the frame
+    /// loop's rate, resident memory and open files.
+    Soak {
+        /// How long, seconds (after a 20 s measure with no clients).
+        #[arg(long, default_value_t = 3600)]
+        seconds: u64,
+        /// Built-in scene or scene TOML.
+        #[arg(long, default_value = "match-like")]
+        scene: String,
+        /// Camera rate.
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        /// Seconds per sample.
+        #[arg(long, default_value_t = 60)]
+        sample_s: u64,
+        /// Print one JSON summary (with every sample) instead of a line per sample.
+        #[arg(long)]
+        json: bool,
+    },
     /// Score the localiser on a rendered scene against its ground truth.
     BenchLocalise {
         /// Built-in scene or scene TOML.
@@ -336,6 +356,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Localise { image, config, scene, heading, estimate, json } => {
             let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
+        }
+        Command::Soak { seconds, scene, fps, sample_s, json } => {
+            cli::soak::run(seconds, &scene, fps, sample_s.max(1), json)
         }
         Command::BenchLocalise {
             scene,

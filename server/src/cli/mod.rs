@@ -17,6 +17,7 @@ pub mod recording;
 pub mod render;
 pub mod rerun_live;
 pub mod serve;
+pub mod soak;
 pub mod watch;
 
 /// The async runtime for the subcommands that talk to a server.

@@ -333,6 +333,17 @@ impl ConfigEditor {
         Ok(cfg)
     }
 
+    /// Puts back a running document taken earlier with [`ConfigEditor::text`] (the file as last
+    /// saved stays what it is); it must still parse and validate.
+    pub fn restore(&mut self, text: &str) -> Result<Config, EditError> {
+        let doc: DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
+            EditError::Load(ConfigError::Parse { origin: "restore".into(), message: e.to_string() })
+        })?;
+        let cfg = parse_config(&doc, &origin(self.path.as_deref()), self.files.as_ref()).map_err(EditError::Refused)?;
+        self.current = doc;
+        Ok(cfg)
+    }
+
     /// Drops unsaved edits: back to the file as last loaded or saved.
     pub fn revert(&mut self) -> Result<Config, EditError> {
         let cfg = parse_config(&self.saved, &origin(self.path.as_deref()), self.files.as_ref())

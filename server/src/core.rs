@@ -31,7 +31,13 @@ pub struct ConfigStore {
     current: RwLock<Arc<Config>>,
     generation: AtomicU64,
     editor: Mutex<ConfigEditor>,
+    /// The editor's document at each recent generation, so a config that broke the frame loop
+    /// can be undone in the editor too (a Save must not write it back).
+    history: Mutex<std::collections::VecDeque<(u64, String)>>,
 }
+
+/// Generations whose editor document is kept.
+const HISTORY: usize = 16;
 
 impl ConfigStore {
     /// A store holding a validated config at generation 1, with no file behind it.
@@ -42,7 +48,36 @@ impl ConfigStore {
 
     /// A store whose edits go through `editor` (the config file's document).
     pub fn with_editor(config: Config, editor: ConfigEditor) -> Self {
-        Self { current: RwLock::new(Arc::new(config)), generation: AtomicU64::new(1), editor: Mutex::new(editor) }
+        let history = Mutex::new(std::collections::VecDeque::from([(1, editor.text())]));
+        Self {
+            current: RwLock::new(Arc::new(config)),
+            generation: AtomicU64::new(1),
+            editor: Mutex::new(editor),
+            history,
+        }
+    }
+
+    fn remember(&self, generation: u64, editor: &ConfigEditor) {
+        let mut h = self.history.lock().unwrap_or_else(|p| p.into_inner());
+        h.push_back((generation, editor.text()));
+        while h.len() > HISTORY {
+            h.pop_front();
+        }
+    }
+
+    /// Puts the config of `generation` back in force, in the editor too (its unsaved document
+    /// as it was then); returns the new generation, or `None` when that generation is no longer
+    /// remembered or no longer validates.
+    pub fn revert_to(&self, generation: u64) -> Option<u64> {
+        let text = {
+            let h = self.history.lock().unwrap_or_else(|p| p.into_inner());
+            h.iter().find(|(g, _)| *g == generation).map(|(_, t)| t.clone())?
+        };
+        let mut editor = self.editor.lock().unwrap_or_else(|p| p.into_inner());
+        let cfg = editor.restore(&text).ok()?;
+        let (g, _) = self.set_noting(cfg, || 0);
+        self.remember(g, &editor);
+        Some(g)
     }
 
     /// Runs an editor operation; a config it returns is put in force. Returns the new
@@ -52,7 +87,11 @@ impl ConfigStore {
         op: impl FnOnce(&mut ConfigEditor) -> Result<Option<Config>, EditError>,
     ) -> Result<Option<u64>, EditError> {
         let mut editor = self.editor.lock().unwrap_or_else(|p| p.into_inner());
-        Ok(op(&mut editor)?.map(|cfg| self.set(cfg)))
+        Ok(op(&mut editor)?.map(|cfg| {
+            let g = self.set_noting(cfg, || 0).0;
+            self.remember(g, &editor);
+            g
+        }))
     }
 
     /// A read of the editor (text, dirty flag, path, one key).
@@ -87,6 +126,7 @@ impl ConfigStore {
         Ok(match op(&mut editor)? {
             Some(cfg) => {
                 let (generation, frame) = self.set_noting(cfg, newest);
+                self.remember(generation, &editor);
                 (Some(generation), frame)
             }
             None => (None, newest()),
@@ -640,6 +680,7 @@ fn frame_loop(
     let mut held: Option<FrameInput> = None;
     // The config of the last frame that went through, to go back to if a step panics.
     let mut last_good: Option<(u64, Arc<Config>)> = None;
+    let mut clamp_warned: Option<u64> = None;
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         pending.take(inbox);
@@ -728,9 +769,14 @@ fn frame_loop(
                 // the config goes back to the last one that ran a frame.
                 let why = panic_text(&panic);
                 pipeline = None;
-                let reverted = last_good.as_ref().filter(|(g, _)| *g != generation).map(|(_, c)| (**c).clone());
-                let note = match reverted {
-                    Some(c) => format!("reverted to the last config that ran (generation {})", store.set(c)),
+                let note = match last_good.as_ref().filter(|(g, _)| *g != generation) {
+                    // The editor goes back too, so a Save cannot write the config that broke it.
+                    Some((good, c)) => match store.revert_to(*good) {
+                        Some(g) => format!("reverted to the last config that ran, in the editor too (generation {g})"),
+                        None => {
+                            format!("reverted to the last config that ran (generation {})", store.set((**c).clone()))
+                        }
+                    },
                     None => "rebuilding the pipeline".to_string(),
                 };
                 tracing::error!("frame {frame_number}: the pipeline step panicked ({why}); {note}");
@@ -740,6 +786,14 @@ fn frame_loop(
             }
         };
         last_good = Some((generation, p.config().clone()));
+        // A crop off the camera's frame (a file written for another camera) is clamped to what
+        // fits: say so once per config, naming the key, rather than silently.
+        if clamp_warned != Some(generation)
+            && let Some(problem) = p.config().crop_problem(frame.source_size)
+        {
+            tracing::warn!("{}: {}; using {:?}", problem.field, problem.reason, frame.vision.crop);
+            clamp_warned = Some(generation);
+        }
         frame.total_us = started.elapsed().as_micros() as u32;
         // Without a localiser the replies are dropped, which tells the requester it is off.
         for reply in pending.replies.drain(..) {
@@ -766,5 +820,29 @@ fn frame_loop(
             let _ = reply.send(Ok((frame_number, frame.replay.unwrap_or_default())));
         }
         pacing.wait(source.period());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reverting_to_a_generation_restores_the_editor_document_too() {
+        let store = ConfigStore::new(Config::default());
+        let original = store.read(|e| e.text());
+        let radius = store.get().vision.mirror_radius_px;
+        let edit = vec![("vision.mirror_radius_px".to_string(), format!("{}", radius - 10.0))];
+        let g2 = store.edit(|e| e.set(&edit).map(Some)).expect("valid edit").expect("a new generation");
+        assert_eq!(g2, 2);
+        assert!(store.read(|e| e.dirty()) && store.read(|e| e.text()) != original);
+        // Generation 2 broke the frame loop: back to generation 1, config and editor.
+        let g3 = store.revert_to(1).expect("generation 1 is remembered");
+        assert_eq!(g3, 3);
+        assert_eq!(store.get().vision.mirror_radius_px, radius);
+        assert_eq!(store.read(|e| e.text()), original);
+        assert!(!store.read(|e| e.dirty()), "nothing left to save");
+        assert_eq!(store.revert_to(99), None, "an unknown generation changes nothing");
+        assert_eq!(store.generation(), 3);
     }
 }

@@ -179,6 +179,36 @@ async fn values_that_would_stop_the_frame_loop_are_refused_by_key_and_range() {
     assert!(f2 > f1);
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_crop_that_runs_off_the_camera_frame_is_refused_by_key() {
+    let _serial = serial().await;
+    let s = server(|_| {});
+    let mut owner = connect_with_token(s.addr(), TOKEN).await;
+    let f = owner.next_frame().await.expect("a frame");
+    let before = s.core().config.get().vision.crop;
+    // The synthetic camera's frame is 1280x720: x = 600 puts a 791 px crop 111 px past its edge.
+    let body = Body::SetConfig(pb::SetConfig {
+        edits: vec![pb::ConfigEdit { key: "vision.crop.x".into(), value_toml: "600".into() }],
+    });
+    match owner.request(body).await.expect("a reply") {
+        Body::Error(e) => {
+            let p = e.fields.first().expect("a field named");
+            assert_eq!(p.field, "vision.crop");
+            assert!(p.reason.contains(&format!("{}x{}", f.source_width, f.source_height)), "{}", p.reason);
+            assert!(p.reason.contains("x + width = 1391") && p.reason.contains("expected"), "{}", p.reason);
+        }
+        other => panic!("accepted: {other:?}"),
+    }
+    assert_eq!(s.core().config.get().vision.crop, before, "nothing changed");
+    assert!(!s.core().config.read(|e| e.dirty()), "the editor is as it was");
+    // One that fits is taken.
+    let fits = Body::SetConfig(pb::SetConfig {
+        edits: vec![pb::ConfigEdit { key: "vision.crop.x".into(), value_toml: "400".into() }],
+    });
+    assert!(matches!(owner.request(fits).await.expect("a reply"), Body::Ack(_)));
+    assert_eq!(s.core().config.get().vision.crop.x, 400);
+}
+
 /// A camera whose driver panics on one frame.
 struct PanicsOnce {
     inner: SyntheticCamera,

@@ -378,6 +378,21 @@ impl Config {
         toml::to_string_pretty(self).unwrap_or_default()
     }
 
+    /// The crop checked against the camera's frame size (known once a frame has arrived): a
+    /// crop that runs off the frame would be clamped to what fits, silently.
+    pub fn crop_problem(&self, frame: [u32; 2]) -> Option<FieldProblem> {
+        let c = self.vision.crop;
+        let [w, h] = frame;
+        let (right, bottom) = (u64::from(c.x) + u64::from(c.width), u64::from(c.y) + u64::from(c.height));
+        (w > 0 && h > 0 && (right > u64::from(w) || bottom > u64::from(h))).then(|| FieldProblem {
+            field: "vision.crop".into(),
+            reason: format!(
+                "runs off the camera's {w}x{h} frame (x + width = {right}, y + height = {bottom}): expected x + width \
+                 <= {w} and y + height <= {h}"
+            ),
+        })
+    }
+
     /// Id of the class with this role (the first, if validation was skipped).
     pub fn class_with_role(&self, role: ClassRole) -> Option<usize> {
         self.vision.classes.iter().position(|c| c.role() == role)

@@ -214,7 +214,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
     match request {
         Change::SetConfig(s) => {
             let edits: Vec<(String, String)> = s.edits.into_iter().map(|e| (e.key, e.value_toml)).collect();
-            edit_config(core, move |e| e.set(&edits).map(Some)).await
+            edit_config(core, fitting_the_camera(core, move |e| e.set(&edits))).await
         }
         Change::SaveConfig => {
             let reply = edit_config(core, |e| e.save().map(|_| None)).await;
@@ -227,10 +227,12 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::ReloadConfig => edit_config(core, |e| e.reload().map(Some)).await,
         Change::RevertConfig => edit_config(core, |e| e.revert().map(Some)).await,
         Change::SaveProfile(p) => edit_config(core, move |e| crate::profiles::save_as(e, &p.name).map(|_| None)).await,
-        Change::LoadProfile(p) => edit_config(core, move |e| crate::profiles::load(e, &p.name).map(Some)).await,
+        Change::LoadProfile(p) => {
+            edit_config(core, fitting_the_camera(core, move |e| crate::profiles::load(e, &p.name))).await
+        }
         Change::ApplySections(a) => {
             let origin = super::admission::loggable(&a.origin);
-            edit_config(core, move |e| crate::profiles::apply(e, &a.toml, &origin).map(Some)).await
+            edit_config(core, fitting_the_camera(core, move |e| crate::profiles::apply(e, &a.toml, &origin))).await
         }
         Change::SetPaused(p) => set_paused(core, p.paused).await,
         Change::SetPose(p) => set_pose(&core.commands, p).await,
@@ -353,6 +355,26 @@ fn get_pixels(core: &CoreHandle, g: &pb::GetPixels) -> Body {
     match super::pixels::pixels_of(&frame.vision.view, frame.frame_number, g.rect.as_ref(), g.max_pixels) {
         Ok(p) => Body::Pixels(p),
         Err(problems) => invalid("GetPixels refused", problems),
+    }
+}
+
+/// An edit refused, and undone, when its crop runs off the camera's frame (its size is that of
+/// the newest frame; before the first frame nothing is known to check against). Reload and
+/// revert are not held to it: a file must always be loadable, and the frame loop clamps.
+fn fitting_the_camera(
+    core: &CoreHandle,
+    op: impl FnOnce(&mut crate::config_edit::ConfigEditor) -> Result<crate::config::Config, EditError> + Send + 'static,
+) -> impl FnOnce(&mut crate::config_edit::ConfigEditor) -> Result<Option<crate::config::Config>, EditError> + Send + 'static
+{
+    let frame = core.frames.borrow().as_ref().map(|f| f.source_size);
+    move |e| {
+        let before = e.text();
+        let cfg = op(e)?;
+        if let Some(problem) = frame.and_then(|size| cfg.crop_problem(size)) {
+            e.restore(&before)?;
+            return Err(EditError::Refused(vec![problem]));
+        }
+        Ok(Some(cfg))
     }
 }
 

@@ -26,5 +26,5 @@ pub mod source;
 pub mod token;
 pub mod watch;
 
-pub use omicam_core::{atomic_file, calibrate, config, coords, field, frame, jpeg, localise, rng, vision};
+pub use omicam_core::{atomic_file, calibrate, config, coords, exposure, field, frame, jpeg, localise, rng, vision};
 pub use omicam_world as world;

@@ -229,6 +229,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The automatic exposure on a scene whose lights change (default `lights`), with the
+    /// controller off and on: per change the frames until the floor's luma is back on target,
+    /// and the share of frames in which the ball and the goals in view are detected.
+    BenchExposure {
+        /// Built-in scene or scene TOML.
+        #[arg(long, default_value = "lights")]
+        scene: String,
+        /// Frames (default: the whole scene).
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Score the localiser on a rendered scene against its ground truth.
     BenchLocalise {
         /// Built-in scene or scene TOML.
@@ -357,6 +371,7 @@ fn run(cli: Cli) -> Result<()> {
             let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
             cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
         }
+        Command::BenchExposure { scene, frames, json } => cli::bench::exposure(&scene, frames, json),
         Command::Soak { seconds, scene, fps, sample_s, json } => {
             cli::soak::run(seconds, &scene, fps, sample_s.max(1), json)
         }

@@ -15,6 +15,7 @@ pub mod atomic_file;
 pub mod calibrate;
 pub mod config;
 pub mod coords;
+pub mod exposure;
 pub mod field;
 pub mod frame;
 pub mod jpeg;

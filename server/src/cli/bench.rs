@@ -174,3 +174,33 @@ pub fn basin(
     }
     Ok(())
 }
+
+/// `omicam bench-exposure`: the automatic exposure on `scene`, off and on.
+pub fn exposure(scene: &str, frames: Option<u64>, json: bool) -> Result<()> {
+    let scene = omicam::world::Scene::load(scene)?;
+    let frames = frames.unwrap_or(scene.len()).min(scene.len());
+    let b = omicam::world::bench_exposure(&scene, frames, omicam::exposure::ExposureConfig::default())?;
+    if json {
+        println!("{}", serde_json::to_string(&b)?);
+        return Ok(());
+    }
+    println!("{} ({} frames), floor luma target {:.1}", b.scene, b.frames, b.target_y);
+    for (on, off) in b.changes.iter().zip(&b.off.changes) {
+        let f = |c: Option<u64>| c.map_or("never".to_string(), |c| format!("{c} frames"));
+        println!(
+            "  light settles at {:.2} on frame {}: back on target after {} (controller off: {})",
+            on.level,
+            on.frame,
+            f(on.frames_to_converge),
+            f(off.frames_to_converge)
+        );
+    }
+    println!(
+        "  median |luma - target| {:.1} (off {:.1}); ball and goals in view detected in {:.1} % of frames (off {:.1} %)",
+        b.mean_y_error,
+        b.off.mean_y_error,
+        100.0 * b.detected_share_on,
+        100.0 * b.detected_share_off
+    );
+    Ok(())
+}

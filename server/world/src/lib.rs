@@ -6,6 +6,7 @@
 
 mod basin;
 mod camera;
+mod exposure_bench;
 mod objects;
 mod render;
 mod scene;
@@ -15,6 +16,7 @@ mod truth;
 
 pub use basin::{BasinMethod, BasinReport, Offsets, basin_scene, offset};
 pub use camera::{MirrorCamera, PixelRay};
+pub use exposure_bench::{ExposureBench, ExposureRun, LightChange, bench_exposure};
 pub use omicam_core::rng::Rng;
 pub use render::{BALL_RADIUS_CM, Renderer, Scratch};
 pub use scene::{

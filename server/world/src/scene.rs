@@ -11,7 +11,7 @@ use omicam_core::field::{FieldError, FieldModel};
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in scenes (files in `assets/scenes/`).
-pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "hidden-goals", "tape"];
+pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "hidden-goals", "lights", "tape"];
 
 /// The scene the plain `synthetic` source loops.
 pub const DEFAULT_SCENE: &str = "match-like";
@@ -23,6 +23,7 @@ fn builtin(name: &str) -> Option<&'static str> {
         "match-like" => include_str!("../../../assets/scenes/match-like.toml"),
         "kidnap" => include_str!("../../../assets/scenes/kidnap.toml"),
         "hidden-goals" => include_str!("../../../assets/scenes/hidden-goals.toml"),
+        "lights" => include_str!("../../../assets/scenes/lights.toml"),
         "tape" => include_str!("../../../assets/scenes/tape.toml"),
         _ => return None,
     })

@@ -812,6 +812,19 @@ impl RobotScreen {
                     ui.separator();
                     controller_link_label(ui, l);
                 }
+                if let Some(c) = stats.camera.as_ref().filter(|c| c.auto_exposure || c.exposure != 1.0 || c.gain != 1.0)
+                {
+                    ui.separator();
+                    let auto = if c.auto_exposure { " auto" } else { "" };
+                    ui.label(format!("exposure {:.2}{auto}", c.exposure)).on_hover_text(format!(
+                        "floor luma {:.0} (target {:.0}), gain {:.1}{}{}",
+                        c.mean_y,
+                        c.target_y,
+                        c.gain,
+                        if c.saturated { ", at its limit" } else { "" },
+                        if c.error.is_empty() { String::new() } else { format!("\n{}", c.error) }
+                    ));
+                }
                 if self.session.as_ref().is_some_and(|s| s.dirty) {
                     ui.separator();
                     ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 190, 60)));

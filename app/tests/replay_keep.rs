@@ -110,7 +110,11 @@ fn b_from_a_venue_profile_is_kept_as_a_profile_and_sent_to_another_robot() {
     let saved = robot_dir.0.join("profiles/after-game.toml");
     let text = std::fs::read_to_string(&saved).expect("the profile is written");
     let table: toml::Table = toml::from_str(&text).expect("TOML");
-    assert_eq!(table.keys().collect::<Vec<_>>(), ["stream", "vision"], "a profile holds the calibration only");
+    assert_eq!(
+        table.keys().collect::<Vec<_>>(),
+        ["camera", "stream", "vision"],
+        "a profile holds the calibration only"
+    );
     assert!(review(h.state()).profiles.iter().any(|(n, _)| n == "after-game"), "offered from now on");
 
     // Send B to a robot connected beside the replay: it runs B's ball box, unsaved.

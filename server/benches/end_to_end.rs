@@ -32,15 +32,7 @@ fn bench(c: &mut Criterion) {
             let image = omicam::source::decode_recorded(picture).expect("decodes");
             let input = FrameInput { encoded: Some(picture.clone()), ..FrameInput::new(image, k, 0) };
             let frame = pipeline.step(&input);
-            let published = PublishedFrame {
-                frame,
-                fps: 0.0,
-                cpu_temp_c: None,
-                recording: None,
-                replay: None,
-                model: None,
-                link: None,
-            };
+            let published = PublishedFrame::offline(frame);
             let msg = omicam::frame_message::frame_message(&published);
             last = Some(published);
             msg

@@ -95,15 +95,7 @@ pub fn bench_end_to_end(
         let input = FrameInput { encoded: Some(picture.clone()), ..FrameInput::new(image, i as u64 + 1, 0) };
         let frame = pipeline.step(&input);
         let stepped = t0.elapsed();
-        let published = crate::core::PublishedFrame {
-            frame,
-            fps: 0.0,
-            cpu_temp_c: None,
-            recording: None,
-            replay: None,
-            model: None,
-            link: None,
-        };
+        let published = crate::core::PublishedFrame::offline(frame);
         let msg = std::hint::black_box(crate::frame_message::frame_message(&published));
         let total = t0.elapsed();
         let t1 = std::time::Instant::now();

@@ -161,6 +161,25 @@ pub struct PublishedFrame {
     pub model: Option<crate::localise::CostModel>,
     /// The link to the robot's controller, when there is one.
     pub link: Option<pb::LinkState>,
+    /// The camera's controls and the automatic exposure.
+    pub camera: Option<pb::CameraState>,
+}
+
+impl PublishedFrame {
+    /// A frame processed away from the live loop (a re-run, a bench, a rendered recording):
+    /// no rate, host, recording, link or camera figures.
+    pub fn offline(frame: ProcessedFrame) -> Self {
+        PublishedFrame {
+            frame,
+            fps: 0.0,
+            cpu_temp_c: None,
+            recording: None,
+            replay: None,
+            model: None,
+            link: None,
+            camera: None,
+        }
+    }
 }
 
 impl std::ops::Deref for PublishedFrame {
@@ -681,6 +700,7 @@ fn frame_loop(
     // The config of the last frame that went through, to go back to if a step panics.
     let mut last_good: Option<(u64, Arc<Config>)> = None;
     let mut clamp_warned: Option<u64> = None;
+    let mut camera = crate::camera_control::CameraDriver::default();
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         pending.take(inbox);
@@ -716,6 +736,7 @@ fn frame_loop(
         }
         let started = Instant::now();
         follow_config(store, &mut pipeline, &mut generation);
+        camera.follow(&store.get(), generation, source);
         let Some(p) = pipeline.as_mut() else {
             pacing.rest();
             continue;
@@ -786,6 +807,7 @@ fn frame_loop(
             }
         };
         last_good = Some((generation, p.config().clone()));
+        let camera_state = camera.after_frame(&frame.vision.view, p.config(), input.repeat, source);
         // A crop off the camera's frame (a file written for another camera) is clamped to what
         // fits: say so once per config, naming the key, rather than silently.
         if clamp_warned != Some(generation)
@@ -809,6 +831,7 @@ fn frame_loop(
             replay: source.replay_state(),
             model: p.cost_model(),
             link: out.link.get(),
+            camera: Some(camera_state),
         };
         published.recording = out.recording.record(&input, &published, p.config());
         held = Some(input);

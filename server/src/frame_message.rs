@@ -61,6 +61,7 @@ pub fn frame_message(frame: &PublishedFrame) -> pb::Frame {
             recording: frame.recording.clone(),
             replay: frame.replay,
             link: frame.link.clone(),
+            camera: frame.camera.clone(),
             ..Default::default()
         }),
         sent_timestamp_us: 0,

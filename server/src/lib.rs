@@ -10,6 +10,7 @@
 //! never slows capture or another client.
 
 pub mod bench;
+pub mod camera_control;
 pub mod client;
 pub mod config_edit;
 pub mod core;

@@ -1,6 +1,7 @@
 //! Venue profiles: named snapshots of the calibration a venue needs (classes, crop, masks,
-//! mirror model, stream settings), kept on the robot in `profiles/NAME.toml` next to its config,
-//! so a team can go back to last event's lights in one command.
+//! mirror model, stream settings, camera controls and automatic exposure), kept on the robot in
+//! `profiles/NAME.toml` next to its config, so a team can go back to last event's lights in one
+//! command.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -9,7 +10,7 @@ use crate::config::{Config, FieldProblem};
 use crate::config_edit::{ConfigEditor, EditError};
 
 /// The config sections a profile holds.
-pub const SECTIONS: [&str; 2] = ["vision", "stream"];
+pub const SECTIONS: [&str; 3] = ["vision", "stream", "camera"];
 
 /// The name the running config goes by in a diff.
 pub const RUNNING: &str = "running";

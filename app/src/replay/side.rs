@@ -82,8 +82,7 @@ fn a_frame(
         .ok_or_else(|| format!("frame {n} is not in the recording"))?;
     let (frame, _) = restep.step(recording, rf)?;
     let view = frame.vision.view.clone();
-    let published =
-        PublishedFrame { frame, fps: 0.0, cpu_temp_c: None, recording: None, replay: None, model: None, link: None };
+    let published = PublishedFrame::offline(frame);
     // The view's own pixels, not a JPEG of them: nothing goes over a network here.
     let params =
         StreamParams { jpeg_quality: 90, scale: 1.0, max_fps: 0.0, mask_classes: ask.masks.clone(), send_jpeg: false };

@@ -27,10 +27,50 @@ pub struct Config {
     /// Self-localisation, fusion and obstacles. Optional section; every key has a default.
     #[serde(default)]
     pub localisation: LocalisationConfig,
+    /// The camera's controls and the automatic exposure. Optional section; every key has a
+    /// default.
+    #[serde(default)]
+    pub camera: CameraConfig,
     /// The directory of the file this config was read from: relative paths in it (a
     /// `localisation.field` file) are resolved against it, not the working directory.
     #[serde(skip)]
     pub dir: Option<PathBuf>,
+}
+
+/// The camera's controls (for the synthetic camera: what it models) and the automatic exposure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Exposure relative to the camera's nominal one, 0.05 to 20 (with `auto_exposure`: where
+    /// the controller starts).
+    pub exposure: f64,
+    /// Sensor gain, 1 to 16: brightens like exposure, and the noise with it.
+    pub gain: f64,
+    /// White balance, kelvin (2000 to 10000); 0 = the camera's automatic white balance.
+    pub white_balance_k: f64,
+    /// Set the exposure every frame from the floor's mean luma.
+    pub auto_exposure: bool,
+    /// The floor's mean luma (BT.601, 20 to 235) to hold; 0 = what it is on the first frame
+    /// after the controller starts (the light the thresholds were tuned in).
+    pub target_y: f64,
+    /// The controller's exposure range, within 0.05 to 20.
+    pub exposure_min: f64,
+    /// Upper limit.
+    pub exposure_max: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            exposure: 1.0,
+            gain: 1.0,
+            white_balance_k: 0.0,
+            auto_exposure: false,
+            target_y: 0.0,
+            exposure_min: 0.25,
+            exposure_max: 8.0,
+        }
+    }
 }
 
 /// Self-localisation settings.
@@ -491,6 +531,33 @@ impl Config {
             bad("vision.camera_height_cm".into(), format!("expected a height in (0, 500] cm, got {h}"));
         }
         self.validate_localisation(&mut bad);
+        let c = &self.camera;
+        let range = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+        for (k, v, lo, hi) in [
+            ("exposure", c.exposure, 0.05, 20.0),
+            ("gain", c.gain, 1.0, 16.0),
+            ("exposure_min", c.exposure_min, 0.05, 20.0),
+            ("exposure_max", c.exposure_max, 0.05, 20.0),
+        ] {
+            if !range(v, lo, hi) {
+                bad(format!("camera.{k}"), format!("expected {lo} to {hi}, got {v}"));
+            }
+        }
+        if !(c.white_balance_k == 0.0 || range(c.white_balance_k, 2000.0, 10000.0)) {
+            bad(
+                "camera.white_balance_k".into(),
+                format!("expected 0 (automatic) or 2000 to 10000 K, got {}", c.white_balance_k),
+            );
+        }
+        if !(c.target_y == 0.0 || range(c.target_y, 20.0, 235.0)) {
+            bad("camera.target_y".into(), format!("expected 0 (the first frame's) or 20 to 235, got {}", c.target_y));
+        }
+        if c.exposure_min > c.exposure_max {
+            bad(
+                "camera.exposure_min".into(),
+                format!("expected at most camera.exposure_max ({}), got {}", c.exposure_max, c.exposure_min),
+            );
+        }
         let mut seen = std::collections::HashSet::new();
         let mut total_boxes = 0;
         for (i, c) in v.classes.iter().enumerate() {

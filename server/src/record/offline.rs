@@ -151,15 +151,7 @@ pub fn rerun(
         let t0 = Instant::now();
         let mut frame = pipeline.step(&input);
         frame.total_us = t0.elapsed().as_micros() as u32;
-        let published = PublishedFrame {
-            frame,
-            fps: 0.0,
-            cpu_temp_c: None,
-            recording: None,
-            replay: None,
-            model: None,
-            link: None,
-        };
+        let published = PublishedFrame::offline(frame);
         let msg = crate::frame_message::frame_message(&published);
         cmp.frames += 1;
         // A compact frame's figures are rounded: only whole recorded frames are compared.

@@ -41,15 +41,7 @@ pub fn record_scene(
             ..FrameInput::new(image, k + 1, t0 + k * period_us)
         };
         let frame = pipeline.step(&input);
-        let published = PublishedFrame {
-            frame,
-            fps: camera.fps() as f32,
-            cpu_temp_c: None,
-            recording: None,
-            replay: None,
-            model: None,
-            link: None,
-        };
+        let published = PublishedFrame { fps: camera.fps() as f32, ..PublishedFrame::offline(frame) };
         recorder.wait_for_room();
         recorder.record(&input, &published, &config);
         progress(k + 1, total);

@@ -103,6 +103,23 @@ impl std::fmt::Display for SourceSpec {
 }
 
 /// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
+/// A camera's controls as the frame loop sets them (from `[camera]` and the automatic exposure).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraControls {
+    /// Exposure relative to nominal.
+    pub exposure: f64,
+    /// Sensor gain.
+    pub gain: f64,
+    /// White balance, kelvin; 0 = automatic.
+    pub white_balance_k: f64,
+}
+
+impl Default for CameraControls {
+    fn default() -> Self {
+        CameraControls { exposure: 1.0, gain: 1.0, white_balance_k: 0.0 }
+    }
+}
+
 pub trait FrameSource: Send {
     /// The next frame (a looped source wraps around).
     fn next_frame(&mut self) -> Result<RgbImage, SourceError>;
@@ -123,6 +140,12 @@ pub trait FrameSource: Send {
     /// Where a replay is; `None` for a live source.
     fn replay_state(&self) -> Option<omicam_protocol::pb::ReplayState> {
         None
+    }
+    /// Sets the camera's controls for the frames that follow; a source without controls (a
+    /// file, a replay) refuses with the reason.
+    fn set_controls(&mut self, controls: &CameraControls) -> Result<(), String> {
+        let _ = controls;
+        Err(format!("the source is {}: it has no exposure, gain or white balance to set", self.describe()))
     }
     /// Moves a replay (seek, step, speed); a live source refuses.
     fn control(&mut self, op: &omicam_protocol::pb::replay_control::Op) -> Result<(), String> {

@@ -13,6 +13,7 @@ pub struct SyntheticCamera {
     fps: f64,
     frame: u64,
     last_truth: Option<FrameTruth>,
+    controls: super::CameraControls,
 }
 
 impl SyntheticCamera {
@@ -35,7 +36,15 @@ impl SyntheticCamera {
     pub fn from_scene(scene: Scene, fps: Option<f64>) -> Self {
         let renderer = Renderer::new(&scene, world::default_render_threads());
         let fps = fps.unwrap_or(scene.spec.fps);
-        SyntheticCamera { scene, renderer, scratch: Scratch::default(), fps, frame: 0, last_truth: None }
+        SyntheticCamera {
+            scene,
+            renderer,
+            scratch: Scratch::default(),
+            fps,
+            frame: 0,
+            last_truth: None,
+            controls: super::CameraControls::default(),
+        }
     }
 
     /// The scene being played.
@@ -48,9 +57,18 @@ impl SyntheticCamera {
         &self.renderer
     }
 
-    /// Renders scene frame `n` and its ground truth without advancing the camera.
+    /// Renders scene frame `n` and its ground truth without advancing the camera, through the
+    /// camera's controls: exposure and gain scale the light (clipping at white, as a sensor
+    /// does; the gain's noise is not modelled), and a white balance away from the scene's
+    /// 5500 K light tints it (a lower setting blues the image, a higher one warms it).
     pub fn render(&mut self, n: u64) -> (RgbImage, FrameTruth) {
-        let state = self.scene.state(n).clone();
+        let mut state = self.scene.state(n).clone();
+        let c = self.controls;
+        state.light *= c.exposure * c.gain;
+        if c.white_balance_k > 0.0 {
+            let k = c.white_balance_k / 5500.0;
+            state.colour_gain = [k.powf(0.8), 1.0, k.powf(-0.8)];
+        }
         self.renderer.render(&state, &mut self.scratch)
     }
 
@@ -74,6 +92,10 @@ impl FrameSource for SyntheticCamera {
         self.last_truth
             .as_ref()
             .map(|t| crate::localise::Motion { odometry: Some(t.odometry), imu_heading_deg: Some(t.imu_heading_deg) })
+    }
+    fn set_controls(&mut self, controls: &super::CameraControls) -> Result<(), String> {
+        self.controls = *controls;
+        Ok(())
     }
     fn describe(&self) -> String {
         let [w, h] = self.renderer.camera().frame_size;

@@ -473,7 +473,7 @@ impl Renderer {
         let (hx, hy) = (hx as f32, hy as f32);
         let lit = &self.lighting;
         let level = (state.light) as f32;
-        let cast = lit.cast.map(|v| v as f32);
+        let cast = [0, 1, 2].map(|k| (lit.cast[k] * state.colour_gain[k]) as f32);
         let (gs, gc) = lit.gradient_deg.to_radians().sin_cos();
         let grad = [(gc * lit.gradient) as f32 / hx, (gs * lit.gradient) as f32 / hx];
         let walls = self.field.walls.as_ref().map(|w| (w.height_cm as f32, w.rgb.map(f32::from)));

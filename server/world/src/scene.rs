@@ -452,6 +452,8 @@ pub struct SceneState {
     pub kidnapped: bool,
     /// The goals are covered in this frame.
     pub goals_hidden: bool,
+    /// Per-channel gain the camera applies on top of the scene's light (its white balance).
+    pub colour_gain: [f64; 3],
 }
 
 /// A loaded scene: its definition, field and every frame's state.
@@ -719,6 +721,7 @@ fn simulate(spec: &SceneSpec) -> Vec<SceneState> {
             imu_heading_deg,
             kidnapped: kidnap.is_some(),
             goals_hidden: spec.goals_hidden.iter().any(|w| t >= w[0] && t <= w[1]),
+            colour_gain: [1.0; 3],
         });
         prev_pose = Some(pose);
     }

@@ -23,6 +23,16 @@ fn rig(scene: &str) -> Rig {
     Rig { scene, renderer, vision, localiser }
 }
 
+/// A rig with the tracker the server runs, on the default localisation settings.
+fn tracking(scene: &str) -> (Rig, omicam::localise::Tracker, Config) {
+    let r = rig(scene);
+    let mut cfg = Config::default();
+    r.scene.spec.camera.apply_to(&mut cfg.vision);
+    let tracker =
+        omicam::localise::Tracker::new(r.scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
+    (r, tracker, cfg)
+}
+
 fn heading_err(a: f64, b: f64) -> f64 {
     ((a - b + 540.0).rem_euclid(360.0) - 180.0).abs()
 }
@@ -156,13 +166,8 @@ fn obstacles_are_found_where_the_other_robots_stand() {
 
 #[test]
 fn the_tracker_recovers_from_a_kidnap_and_reports_lost_when_blind() {
-    use omicam::localise::{Motion, TrackStatus, Tracker};
-    let scene = Scene::load("kidnap").expect("scene");
-    let renderer = Renderer::new(&scene, 2);
-    let mut cfg = Config::default();
-    scene.spec.camera.apply_to(&mut cfg.vision);
-    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
-    let mut tracker = Tracker::new(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
+    use omicam::localise::{Motion, TrackStatus};
+    let (Rig { scene, renderer, mut vision, .. }, mut tracker, cfg) = tracking("kidnap");
     let kidnap = scene.spec.kidnap[0].frame;
     tracker.set_pose(scene.state(kidnap - 10).pose);
     let mut recovered = None;
@@ -331,13 +336,8 @@ fn estimates_30_cm_and_15_degrees_off_converge_and_the_single_solve_did_not() {
 
 #[test]
 fn kidnapped_while_the_goals_are_hidden_it_recovers_within_the_frame() {
-    use omicam::localise::{Motion, TrackStatus, Tracker};
-    let scene = Scene::load("hidden-goals").expect("scene");
-    let renderer = Renderer::new(&scene, 2);
-    let mut cfg = Config::default();
-    scene.spec.camera.apply_to(&mut cfg.vision);
-    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
-    let mut tracker = Tracker::new(scene.field.clone(), &(&cfg.vision).into(), &(&cfg.localisation).into());
+    use omicam::localise::{Motion, TrackStatus};
+    let (Rig { scene, renderer, mut vision, .. }, mut tracker, _) = tracking("hidden-goals");
     let kidnap = scene.spec.kidnap[0].frame;
     assert!(scene.state(kidnap).goals_hidden, "the scene hides the goals over its first kidnap");
     tracker.set_pose(scene.state(kidnap - 5).pose);

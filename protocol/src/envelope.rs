@@ -26,6 +26,8 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::SaveProfile(_)) => "SaveProfile",
         Some(Body::LoadProfile(_)) => "LoadProfile",
         Some(Body::ApplySections(_)) => "ApplySections",
+        Some(Body::CaptureFrame(_)) => "CaptureFrame",
+        Some(Body::CaptureReply(_)) => "CaptureReply",
         Some(Body::DiffProfiles(_)) => "DiffProfiles",
         Some(Body::ProfileDiff(_)) => "ProfileDiff",
         Some(Body::GetPixels(_)) => "GetPixels",

@@ -218,6 +218,14 @@ pub enum CoreCommand {
         /// Receives the outcome.
         reply: tokio::sync::oneshot::Sender<Result<(u64, pb::ReplayState), String>>,
     },
+    /// Save the newest camera frame into `dir` (a frame set); the reply names the file, the
+    /// frame and how many frames the set holds.
+    Capture {
+        /// The set's directory (made if missing).
+        dir: std::path::PathBuf,
+        /// Receives the result.
+        reply: tokio::sync::oneshot::Sender<Result<(std::path::PathBuf, u64, u32), String>>,
+    },
     /// Motion reported by the robot since its previous report.
     Odometry {
         /// Robot-relative motion.
@@ -511,7 +519,10 @@ struct Pending {
     replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     pause_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     replay: Vec<(pb::replay_control::Op, ReplayReply)>,
+    captures: Vec<(std::path::PathBuf, CaptureReply)>,
 }
+
+type CaptureReply = tokio::sync::oneshot::Sender<Result<(std::path::PathBuf, u64, u32), String>>;
 
 type ReplayReply = tokio::sync::oneshot::Sender<Result<(u64, pb::ReplayState), String>>;
 
@@ -534,6 +545,7 @@ impl Pending {
                 }
                 CoreCommand::Paused { reply } => self.pause_replies.push(reply),
                 CoreCommand::Replay { op, reply } => self.replay.push((op, reply)),
+                CoreCommand::Capture { dir, reply } => self.captures.push((dir, reply)),
                 CoreCommand::Odometry { delta, imu_heading_deg } => {
                     self.odometry = Some(self.odometry.map_or(delta, |d| d.then(&delta)));
                     if imu_heading_deg.is_some() {
@@ -660,6 +672,27 @@ fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pa
     }
 }
 
+/// Writes `input`'s picture into the frame set at `dir` as the next numbered JPEG: the camera's
+/// own bytes when it delivered JPEG, else the raw frame at q95 (a set is for tuning, so it keeps
+/// the camera's pixels, not the stream's).
+fn capture_to(dir: &std::path::Path, input: &FrameInput) -> Result<(std::path::PathBuf, u64, u32), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot make {}: {e}", dir.display()))?;
+    let count = |d: &std::path::Path| {
+        std::fs::read_dir(d).map_or(0, |r| {
+            r.filter_map(Result::ok).filter(|e| e.path().extension().is_some_and(|x| x == "jpg")).count()
+        })
+    };
+    let bytes = match input.encoded.as_ref().filter(|e| e.format == crate::frame::ImageFormat::Jpeg) {
+        Some(e) => e.bytes.to_vec(),
+        None => crate::jpeg::default_codec()
+            .encode(&input.image, 95)
+            .map_err(|e| format!("cannot encode the frame: {e}"))?,
+    };
+    let path = dir.join(format!("{:04}-frame{}.jpg", count(dir) + 1, input.frame_number));
+    crate::atomic_file::write(&path, &bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Ok((path, input.frame_number, count(dir) as u32))
+}
+
 /// What a caught panic said.
 fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
     panic
@@ -704,6 +737,12 @@ fn frame_loop(
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         pending.take(inbox);
+        for (dir, reply) in pending.captures.drain(..) {
+            let _ = reply.send(match &held {
+                Some(input) => capture_to(&dir, input),
+                None => Err("no camera frame has arrived yet".into()),
+            });
+        }
         // A replay moved (seek, step) shows the frame it lands on, paused or not.
         for (op, reply) in pending.replay.drain(..) {
             match source.control(&op) {

@@ -34,9 +34,11 @@ pub enum Action {
     ProfileDiff(String, String),
     /// Put a profile file from this machine in force (say B, saved from a replay review).
     ProfileApply(std::path::PathBuf),
+    /// Save the newest camera frame to a frame set on the robot.
+    Capture(String),
 }
 
-/// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume`.
+/// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume | profile ... | capture SET`.
 pub fn parse_action(words: &[String]) -> Result<Action> {
     let Some((verb, rest)) = words.split_first() else {
         bail!("expected a command: get [KEY], set KEY=VALUE..., save, reload, revert, pause or resume");
@@ -72,7 +74,13 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
             ),
         },
         "resume" => none(Action::Pause(false)),
-        other => bail!("unknown command `{other}`: expected get, set, save, reload, revert, pause, resume or profile"),
+        "capture" => match rest.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+            [set] => Ok(Action::Capture(set.to_string())),
+            _ => bail!("expected `capture SET`: the frame set to save the newest camera frame to"),
+        },
+        other => bail!(
+            "unknown command `{other}`: expected get, set, save, reload, revert, pause, resume, profile or capture"
+        ),
     }
 }
 
@@ -92,6 +100,7 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
         Action::ProfileSave(name) => Body::SaveProfile(pb::SaveProfile { name: name.clone() }),
         Action::ProfileLoad(name) => Body::LoadProfile(pb::LoadProfile { name: name.clone() }),
         Action::ProfileDiff(a, b) => Body::DiffProfiles(pb::DiffProfiles { a: a.clone(), b: b.clone() }),
+        Action::Capture(set) => Body::CaptureFrame(pb::CaptureFrame { set: set.clone() }),
         Action::ProfileApply(file) => {
             let toml = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             Body::ApplySections(pb::ApplySections { toml, origin: file.display().to_string() })
@@ -115,6 +124,15 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
                         if r.path.is_empty() { "-" } else { &r.path }
                     );
                 }
+            }
+            Ok(())
+        }
+        Body::CaptureReply(c) => {
+            if json {
+                let v = serde_json::json!({ "path": c.path, "frame_number": c.frame_number, "frames_in_set": c.frames_in_set });
+                println!("{v}");
+            } else {
+                println!("frame {} saved to {} ({} frames in the set)", c.frame_number, c.path, c.frames_in_set);
             }
             Ok(())
         }

@@ -76,6 +76,8 @@ pub enum Change {
     StopRecording,
     /// Moves a replay (seek, step, speed): what every client sees.
     ReplayControl(pb::ReplayControl),
+    /// Saves the newest camera frame to a frame set on the robot.
+    CaptureFrame(pb::CaptureFrame),
 }
 
 impl Change {
@@ -106,6 +108,7 @@ impl Change {
             Change::StartRecording(_) => "StartRecording",
             Change::StopRecording => "StopRecording",
             Change::ReplayControl(_) => "ReplayControl",
+            Change::CaptureFrame(_) => "CaptureFrame",
         }
     }
 }
@@ -133,6 +136,7 @@ impl Request {
             Body::SaveProfile(p) => Request::Change(Change::SaveProfile(p)),
             Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
             Body::ApplySections(a) => Request::Change(Change::ApplySections(a)),
+            Body::CaptureFrame(c) => Request::Change(Change::CaptureFrame(c)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
             Body::Relocalise(_) => Request::Change(Change::Relocalise),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
@@ -151,6 +155,7 @@ impl Request {
             | Body::Pixels(_)
             | Body::RecordingReply(_)
             | Body::ReplayReply(_)
+            | Body::CaptureReply(_)
             | Body::Costmap(_)
             | Body::FieldReply(_)) => return Err(not_a_request(&b)),
         })
@@ -241,6 +246,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::StartRecording(r) => start_recording(core, r).await,
         Change::StopRecording => stop_recording(core).await,
         Change::ReplayControl(r) => replay_control(core, r).await,
+        Change::CaptureFrame(c) => capture_frame(core, &c.set).await,
     }
 }
 
@@ -435,6 +441,29 @@ fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
         .filter(|(_, v)| !v.is_finite())
         .map(|(n, v)| problem(n, format!("expected a finite number, got {v}")))
         .collect()
+}
+
+/// `framesets/SET/` beside the robot's config (or the working directory without one).
+async fn capture_frame(core: &CoreHandle, set: &str) -> Body {
+    let ok =
+        !set.is_empty() && set.len() <= 64 && set.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if !ok {
+        let reason = format!("`{}`: expected 1-64 letters, digits, - or _", super::admission::loggable(set));
+        return invalid("CaptureFrame refused", vec![problem("set", reason)]);
+    }
+    let base = core.config.read(|e| e.path().and_then(|p| p.parent()).map(std::path::Path::to_path_buf));
+    let dir = base.unwrap_or_default().join("framesets").join(set);
+    let (reply, answer) = tokio::sync::oneshot::channel();
+    if core.commands.send(CoreCommand::Capture { dir, reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), answer).await {
+        Ok(Ok(Ok((path, frame_number, frames_in_set)))) => {
+            Body::CaptureReply(pb::CaptureReply { path: path.display().to_string(), frame_number, frames_in_set })
+        }
+        Ok(Ok(Err(why))) => error_body(pb::ErrorCode::Internal, format!("CaptureFrame failed: {why}")),
+        _ => internal("the frame loop did not answer within 5 s"),
+    }
 }
 
 fn odometry(commands: &std::sync::mpsc::Sender<CoreCommand>, o: &pb::Odometry) -> Body {

@@ -1,0 +1,54 @@
+//! A frame set for tuning: the robot saves its newest camera frame into a named set beside its
+//! config, and the `dir:` source plays the set.
+
+use omicam::source::SourceSpec;
+use omicam_protocol::pb::{self, envelope::Body};
+use omicron_e2e::{connect, connect_with_token, serial, start_with_file};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn captured_frames_land_in_the_set_and_the_dir_source_plays_them() {
+    let _serial = serial().await;
+    let dir = std::env::temp_dir().join(format!("omicron-frameset-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let config = dir.join("omicam.toml");
+    std::fs::write(&config, omicam::config::DEFAULT_CONFIG_TOML).expect("config");
+    let server = start_with_file(&config, "tok", "centre-still", 15.0);
+    let mut owner = connect_with_token(server.addr(), "tok").await;
+    owner.next_frame().await.expect("a frame");
+    let mut saved = Vec::new();
+    for k in 1..=2u32 {
+        match owner.request(Body::CaptureFrame(pb::CaptureFrame { set: "hall-b".into() })).await.expect("reply") {
+            Body::CaptureReply(c) => {
+                assert_eq!(c.frames_in_set, k, "{c:?}");
+                assert!(c.frame_number > 0);
+                saved.push(std::path::PathBuf::from(c.path));
+            }
+            other => panic!("expected CaptureReply, got {other:?}"),
+        }
+        owner.next_frame().await.expect("a frame");
+    }
+    let set = dir.join("framesets/hall-b");
+    for p in &saved {
+        assert!(p.starts_with(&set), "{} outside {}", p.display(), set.display());
+        let img = omicam::source::decode_image_file(p).expect("a JPEG");
+        assert_eq!([img.width, img.height], [1280, 720], "the camera's whole frame, not the stream's crop");
+    }
+    // A bad name, and a watcher without the token, are refused.
+    match owner.request(Body::CaptureFrame(pb::CaptureFrame { set: "../up".into() })).await.expect("reply") {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field == "set" && f.reason.contains("expected"))),
+        other => panic!("accepted: {other:?}"),
+    }
+    let mut watcher = connect(server.addr()).await;
+    match watcher.request(Body::CaptureFrame(pb::CaptureFrame { set: "x".into() })).await.expect("reply") {
+        Body::Error(e) => assert_eq!(e.code, pb::ErrorCode::Unauthorised as i32),
+        other => panic!("a watcher captured: {other:?}"),
+    }
+    assert!(!dir.join("framesets/x").exists());
+    // The set is a source.
+    let mut source = omicam::source::open(&SourceSpec::Dir(set.clone()), Some(10.0)).expect("the set plays");
+    let frame = source.next_frame().expect("a frame");
+    assert_eq!([frame.width, frame.height], [1280, 720]);
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}

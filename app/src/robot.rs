@@ -45,6 +45,10 @@ pub struct RobotScreen {
     pub field: Option<omicam::field::FieldModel>,
     /// The last answer about the field view's requests (placing, relocalising, the field).
     pub field_message: Option<(bool, String)>,
+    /// The frame set Capture saves to, and what the last capture did (error?, text).
+    pub frame_set: String,
+    /// The last capture's outcome.
+    pub capture_message: Option<(bool, String)>,
     /// The first frame localised from the last placement or relocalisation the robot took.
     pub placed_at: Option<u64>,
     /// The recording under review, when this robot is the app's replay server.
@@ -80,6 +84,7 @@ struct FieldRequests {
     relocalise: Option<u64>,
     replay: Option<u64>,
     recording: Option<u64>,
+    capture: Option<u64>,
 }
 
 impl FieldRequests {
@@ -124,6 +129,8 @@ impl RobotScreen {
             track: FieldTrack::default(),
             field: None,
             field_message: None,
+            frame_set: "venue".into(),
+            capture_message: None,
             placed_at: None,
             review: None,
             a_view: None,
@@ -316,6 +323,15 @@ impl RobotScreen {
                     Body::Error(e) => (true, format!("recording: {}", refused(&e))),
                     _ => continue,
                 });
+            } else if req.capture == Some(r.tag) {
+                req.capture = None;
+                self.capture_message = Some(match r.body {
+                    Body::CaptureReply(c) => {
+                        (false, format!("frame {} saved: {} in the set", c.frame_number, c.frames_in_set))
+                    }
+                    Body::Error(e) => (true, refused(&e)),
+                    _ => continue,
+                });
             } else if req.replay == Some(r.tag) {
                 req.replay = None;
                 match r.body {
@@ -483,6 +499,7 @@ impl RobotScreen {
         let mut discard = None;
         let mut stream_changed = false;
         let mut record_clicked = false;
+        let mut capture_clicked = false;
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(&welcome.robot_name).strong());
@@ -579,6 +596,22 @@ impl RobotScreen {
                     {
                         record_clicked = true;
                     }
+                    ui.add(egui::TextEdit::singleline(&mut self.frame_set).desired_width(70.0))
+                        .on_hover_text("The frame set Capture saves to (framesets/NAME/ on the robot)");
+                    if ui
+                        .button("Capture")
+                        .on_hover_text(
+                            "Save this camera frame, as the camera gave it, to the frame set on the robot: \
+                             tune against frames from several places and lights, play the set with --source dir:",
+                        )
+                        .clicked()
+                    {
+                        capture_clicked = true;
+                    }
+                    if let Some((err, text)) = &self.capture_message {
+                        let colour = if *err { Color32::from_rgb(255, 110, 90) } else { Color32::from_gray(180) };
+                        ui.label(RichText::new(text).color(colour).small());
+                    }
                     if rec.is_none()
                         && let Some(path) = &self.last_recording
                         && ui.button("Review it").on_hover_text(path.display().to_string()).clicked()
@@ -597,6 +630,10 @@ impl RobotScreen {
         }
         if record_clicked {
             self.toggle_recording();
+        }
+        if capture_clicked {
+            let set = self.frame_set.trim().to_string();
+            self.field_requests.capture = self.field_request(Body::CaptureFrame(pb::CaptureFrame { set }));
         }
         (leave, discard)
     }

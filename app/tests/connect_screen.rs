@@ -155,3 +155,20 @@ fn the_status_bar_shows_the_robot_controller_link() {
     h.run_steps(2);
     assert!(h.query_by_label("controller down").is_some(), "the status bar says the controller is down");
 }
+
+#[test]
+fn capture_saves_the_camera_frame_to_a_set_on_the_robot() {
+    let robot = common::Robot::scene("capture", "centre-still", 15.0);
+    let mut h = common::connected(&robot, common::TOKEN, [1400.0, 800.0]);
+    step_until(&mut h, "frames on screen", |app| robot_screen(app).camera.frames_shown >= 2);
+    h.get_by_label("Capture").click();
+    h.step();
+    step_until(&mut h, "the capture's reply", |app| robot_screen(app).capture_message.is_some());
+    let (err, text) = robot_screen(h.state()).capture_message.clone().expect("a message");
+    assert!(!err && text.contains("1 in the set"), "{text}");
+    let set = robot.dir.join("framesets/venue");
+    let files: Vec<_> = std::fs::read_dir(&set).expect("the set's directory").collect();
+    assert_eq!(files.len(), 1, "one frame in {}", set.display());
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("1 in the set").is_some(), "the toolbar says so");
+}

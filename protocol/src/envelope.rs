@@ -28,6 +28,8 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::ApplySections(_)) => "ApplySections",
         Some(Body::CaptureFrame(_)) => "CaptureFrame",
         Some(Body::CaptureReply(_)) => "CaptureReply",
+        Some(Body::CheckFrameSet(_)) => "CheckFrameSet",
+        Some(Body::FrameSetReport(_)) => "FrameSetReport",
         Some(Body::DiffProfiles(_)) => "DiffProfiles",
         Some(Body::ProfileDiff(_)) => "ProfileDiff",
         Some(Body::GetPixels(_)) => "GetPixels",

@@ -16,6 +16,7 @@ pub mod config_edit;
 pub mod core;
 pub mod debug_images;
 pub mod frame_message;
+pub mod frame_set;
 pub mod host;
 pub mod ini;
 pub mod link;

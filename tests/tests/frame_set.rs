@@ -45,6 +45,33 @@ async fn captured_frames_land_in_the_set_and_the_dir_source_plays_them() {
         other => panic!("a watcher captured: {other:?}"),
     }
     assert!(!dir.join("framesets/x").exists());
+    // The set checked with the classes in force, then with the ball's boxes made impossible.
+    let check = |set: &str| Body::CheckFrameSet(pb::CheckFrameSet { set: set.into() });
+    let report = match owner.request(check("hall-b")).await.expect("reply") {
+        Body::FrameSetReport(r) => r,
+        other => panic!("expected FrameSetReport, got {other:?}"),
+    };
+    assert_eq!(report.frames.len(), 2);
+    for f in &report.frames {
+        assert!(f.ball && (f.yellow_goal || f.blue_goal), "{f:?}");
+        assert!(f.classes.iter().any(|c| c.class == "ball" && c.pixels > 50), "{f:?}");
+    }
+    let impossible = pb::ConfigEdit {
+        key: "vision.classes[ball].boxes".into(),
+        value_toml: "[{ min = [0, 0, 0], max = [1, 1, 1] }]".into(),
+    };
+    assert!(matches!(
+        owner.request(Body::SetConfig(pb::SetConfig { edits: vec![impossible] })).await.expect("reply"),
+        Body::Ack(_)
+    ));
+    match owner.request(check("hall-b")).await.expect("reply") {
+        Body::FrameSetReport(r) => assert!(r.frames.iter().all(|f| !f.ball), "the edit is what is checked: {r:?}"),
+        other => panic!("expected FrameSetReport, got {other:?}"),
+    }
+    match owner.request(check("nowhere")).await.expect("reply") {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field == "set" && f.reason.contains("no frame set"))),
+        other => panic!("expected a refusal, got {other:?}"),
+    }
     // The set is a source.
     let mut source = omicam::source::open(&SourceSpec::Dir(set.clone()), Some(10.0)).expect("the set plays");
     let frame = source.next_frame().expect("a frame");

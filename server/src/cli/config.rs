@@ -36,6 +36,8 @@ pub enum Action {
     ProfileApply(std::path::PathBuf),
     /// Save the newest camera frame to a frame set on the robot.
     Capture(String),
+    /// Run the vision in force on every frame of a frame set.
+    CheckSet(String),
 }
 
 /// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume | profile ... | capture SET`.
@@ -78,8 +80,12 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
             [set] => Ok(Action::Capture(set.to_string())),
             _ => bail!("expected `capture SET`: the frame set to save the newest camera frame to"),
         },
+        "check-set" => match rest.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+            [set] => Ok(Action::CheckSet(set.to_string())),
+            _ => bail!("expected `check-set SET`: the frame set to run the vision in force on"),
+        },
         other => bail!(
-            "unknown command `{other}`: expected get, set, save, reload, revert, pause, resume, profile or capture"
+            "unknown command `{other}`: expected get, set, save, reload, revert, pause, resume, profile, capture or check-set"
         ),
     }
 }
@@ -101,6 +107,7 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
         Action::ProfileLoad(name) => Body::LoadProfile(pb::LoadProfile { name: name.clone() }),
         Action::ProfileDiff(a, b) => Body::DiffProfiles(pb::DiffProfiles { a: a.clone(), b: b.clone() }),
         Action::Capture(set) => Body::CaptureFrame(pb::CaptureFrame { set: set.clone() }),
+        Action::CheckSet(set) => Body::CheckFrameSet(pb::CheckFrameSet { set: set.clone() }),
         Action::ProfileApply(file) => {
             let toml = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             Body::ApplySections(pb::ApplySections { toml, origin: file.display().to_string() })
@@ -133,6 +140,37 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
                 println!("{v}");
             } else {
                 println!("frame {} saved to {} ({} frames in the set)", c.frame_number, c.path, c.frames_in_set);
+            }
+            Ok(())
+        }
+        Body::FrameSetReport(r) => {
+            if json {
+                let frames: Vec<_> = r
+                    .frames
+                    .iter()
+                    .map(|f| {
+                        let classes: serde_json::Map<String, serde_json::Value> =
+                            f.classes.iter().map(|c| (c.class.clone(), c.pixels.into())).collect();
+                        serde_json::json!({
+                            "file": f.file, "classes": classes, "ball": f.ball,
+                            "yellow_goal": f.yellow_goal, "blue_goal": f.blue_goal,
+                        })
+                    })
+                    .collect();
+                println!("{}", serde_json::json!({ "frames": frames }));
+            } else {
+                let yes = |b: bool| if b { "found" } else { "MISSING" };
+                for f in &r.frames {
+                    let counts: Vec<String> = f.classes.iter().map(|c| format!("{} {}", c.class, c.pixels)).collect();
+                    println!(
+                        "{}: ball {}, yellow goal {}, blue goal {}; pixels: {}",
+                        f.file,
+                        yes(f.ball),
+                        yes(f.yellow_goal),
+                        yes(f.blue_goal),
+                        counts.join(", ")
+                    );
+                }
             }
             Ok(())
         }

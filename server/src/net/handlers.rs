@@ -78,6 +78,8 @@ pub enum Change {
     ReplayControl(pb::ReplayControl),
     /// Saves the newest camera frame to a frame set on the robot.
     CaptureFrame(pb::CaptureFrame),
+    /// Runs the vision on every frame of a frame set.
+    CheckFrameSet(pb::CheckFrameSet),
 }
 
 impl Change {
@@ -109,6 +111,7 @@ impl Change {
             Change::StopRecording => "StopRecording",
             Change::ReplayControl(_) => "ReplayControl",
             Change::CaptureFrame(_) => "CaptureFrame",
+            Change::CheckFrameSet(_) => "CheckFrameSet",
         }
     }
 }
@@ -137,6 +140,7 @@ impl Request {
             Body::LoadProfile(p) => Request::Change(Change::LoadProfile(p)),
             Body::ApplySections(a) => Request::Change(Change::ApplySections(a)),
             Body::CaptureFrame(c) => Request::Change(Change::CaptureFrame(c)),
+            Body::CheckFrameSet(c) => Request::Change(Change::CheckFrameSet(c)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
             Body::Relocalise(_) => Request::Change(Change::Relocalise),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
@@ -156,6 +160,7 @@ impl Request {
             | Body::RecordingReply(_)
             | Body::ReplayReply(_)
             | Body::CaptureReply(_)
+            | Body::FrameSetReport(_)
             | Body::Costmap(_)
             | Body::FieldReply(_)) => return Err(not_a_request(&b)),
         })
@@ -247,6 +252,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::StopRecording => stop_recording(core).await,
         Change::ReplayControl(r) => replay_control(core, r).await,
         Change::CaptureFrame(c) => capture_frame(core, &c.set).await,
+        Change::CheckFrameSet(c) => check_frame_set(core, &c.set).await,
     }
 }
 
@@ -443,16 +449,55 @@ fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
         .collect()
 }
 
-/// `framesets/SET/` beside the robot's config (or the working directory without one).
-async fn capture_frame(core: &CoreHandle, set: &str) -> Body {
+/// `framesets/SET/` beside the robot's config (or the working directory without one), or the
+/// refusal of a name that is not 1-64 letters, digits, - or _.
+fn frame_set_dir(core: &CoreHandle, set: &str, request: &str) -> Result<std::path::PathBuf, Body> {
     let ok =
         !set.is_empty() && set.len() <= 64 && set.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if !ok {
         let reason = format!("`{}`: expected 1-64 letters, digits, - or _", super::admission::loggable(set));
-        return invalid("CaptureFrame refused", vec![problem("set", reason)]);
+        return Err(invalid(&format!("{request} refused"), vec![problem("set", reason)]));
     }
     let base = core.config.read(|e| e.path().and_then(|p| p.parent()).map(std::path::Path::to_path_buf));
-    let dir = base.unwrap_or_default().join("framesets").join(set);
+    Ok(base.unwrap_or_default().join("framesets").join(set))
+}
+
+/// Most frames a set check runs.
+const MAX_SET_FRAMES: usize = 200;
+
+async fn check_frame_set(core: &CoreHandle, set: &str) -> Body {
+    let dir = match frame_set_dir(core, set, "CheckFrameSet") {
+        Ok(d) => d,
+        Err(refusal) => return refusal,
+    };
+    let mut files: Vec<std::path::PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(r) => {
+            r.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "jpg")).collect()
+        }
+        Err(_) => {
+            let reason = format!("no frame set `{set}` on the robot (capture frames into it first)");
+            return invalid("CheckFrameSet refused", vec![problem("set", reason)]);
+        }
+    };
+    files.sort();
+    files.truncate(MAX_SET_FRAMES);
+    let cfg = core.config.get();
+    // The vision on a whole set takes a core for a while: one such job at a time, as cost maps.
+    let Ok(_permit) = core.costmaps.clone().acquire_owned().await else {
+        return internal("the server is shutting down");
+    };
+    match tokio::task::spawn_blocking(move || crate::frame_set::check(&cfg, &files)).await {
+        Ok(Ok(frames)) => Body::FrameSetReport(pb::FrameSetReport { frames }),
+        Ok(Err(why)) => error_body(pb::ErrorCode::Internal, format!("CheckFrameSet failed: {why}")),
+        Err(_) => internal("the set check did not finish"),
+    }
+}
+
+async fn capture_frame(core: &CoreHandle, set: &str) -> Body {
+    let dir = match frame_set_dir(core, set, "CaptureFrame") {
+        Ok(d) => d,
+        Err(refusal) => return refusal,
+    };
     let (reply, answer) = tokio::sync::oneshot::channel();
     if core.commands.send(CoreCommand::Capture { dir, reply }).is_err() {
         return internal("the frame loop has stopped");

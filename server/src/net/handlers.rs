@@ -451,12 +451,12 @@ fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
 
 /// `framesets/SET/` beside the robot's config (or the working directory without one), or the
 /// refusal of a name that is not 1-64 letters, digits, - or _.
-fn frame_set_dir(core: &CoreHandle, set: &str, request: &str) -> Result<std::path::PathBuf, Body> {
+fn frame_set_dir(core: &CoreHandle, set: &str) -> Result<std::path::PathBuf, FieldProblem> {
     let ok =
         !set.is_empty() && set.len() <= 64 && set.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if !ok {
         let reason = format!("`{}`: expected 1-64 letters, digits, - or _", super::admission::loggable(set));
-        return Err(invalid(&format!("{request} refused"), vec![problem("set", reason)]));
+        return Err(problem("set", reason));
     }
     let base = core.config.read(|e| e.path().and_then(|p| p.parent()).map(std::path::Path::to_path_buf));
     Ok(base.unwrap_or_default().join("framesets").join(set))
@@ -466,9 +466,9 @@ fn frame_set_dir(core: &CoreHandle, set: &str, request: &str) -> Result<std::pat
 const MAX_SET_FRAMES: usize = 200;
 
 async fn check_frame_set(core: &CoreHandle, set: &str) -> Body {
-    let dir = match frame_set_dir(core, set, "CheckFrameSet") {
+    let dir = match frame_set_dir(core, set) {
         Ok(d) => d,
-        Err(refusal) => return refusal,
+        Err(p) => return invalid("CheckFrameSet refused", vec![p]),
     };
     let mut files: Vec<std::path::PathBuf> = match std::fs::read_dir(&dir) {
         Ok(r) => {
@@ -494,9 +494,9 @@ async fn check_frame_set(core: &CoreHandle, set: &str) -> Body {
 }
 
 async fn capture_frame(core: &CoreHandle, set: &str) -> Body {
-    let dir = match frame_set_dir(core, set, "CaptureFrame") {
+    let dir = match frame_set_dir(core, set) {
         Ok(d) => d,
-        Err(refusal) => return refusal,
+        Err(p) => return invalid("CaptureFrame refused", vec![p]),
     };
     let (reply, answer) = tokio::sync::oneshot::channel();
     if core.commands.send(CoreCommand::Capture { dir, reply }).is_err() {

@@ -49,6 +49,8 @@ pub struct RobotScreen {
     pub frame_set: String,
     /// The last capture's outcome.
     pub capture_message: Option<(bool, String)>,
+    /// The last check of the frame set (shown in its own window until closed).
+    pub set_report: Option<Result<pb::FrameSetReport, String>>,
     /// The first frame localised from the last placement or relocalisation the robot took.
     pub placed_at: Option<u64>,
     /// The recording under review, when this robot is the app's replay server.
@@ -85,6 +87,7 @@ struct FieldRequests {
     replay: Option<u64>,
     recording: Option<u64>,
     capture: Option<u64>,
+    check_set: Option<u64>,
 }
 
 impl FieldRequests {
@@ -131,6 +134,7 @@ impl RobotScreen {
             field_message: None,
             frame_set: "venue".into(),
             capture_message: None,
+            set_report: None,
             placed_at: None,
             review: None,
             a_view: None,
@@ -332,6 +336,13 @@ impl RobotScreen {
                     Body::Error(e) => (true, refused(&e)),
                     _ => continue,
                 });
+            } else if req.check_set == Some(r.tag) {
+                req.check_set = None;
+                self.set_report = Some(match r.body {
+                    Body::FrameSetReport(report) => Ok(report),
+                    Body::Error(e) => Err(refused(&e)),
+                    _ => continue,
+                });
             } else if req.replay == Some(r.tag) {
                 req.replay = None;
                 match r.body {
@@ -482,6 +493,7 @@ impl RobotScreen {
             self.discard = discard;
         }
         self.discard_dialog(&ctx);
+        self.set_report_window(&ctx);
         let now = if leave { self.request_leave(Leave::Disconnect) } else { None };
         let confirmed = now.or_else(|| self.leave_dialog(&ctx));
         if let Some(s) = &mut self.session {
@@ -500,6 +512,7 @@ impl RobotScreen {
         let mut stream_changed = false;
         let mut record_clicked = false;
         let mut capture_clicked = false;
+        let mut check_clicked = false;
         egui::Panel::top("toolbar").show(ui, |ui| {
             ui.horizontal(|ui| {
                 ui.label(RichText::new(&welcome.robot_name).strong());
@@ -608,6 +621,13 @@ impl RobotScreen {
                     {
                         capture_clicked = true;
                     }
+                    if ui
+                        .button("Check set")
+                        .on_hover_text("Run the classes as edited now on every frame of the set")
+                        .clicked()
+                    {
+                        check_clicked = true;
+                    }
                     if let Some((err, text)) = &self.capture_message {
                         let colour = if *err { Color32::from_rgb(255, 110, 90) } else { Color32::from_gray(180) };
                         ui.label(RichText::new(text).color(colour).small());
@@ -634,6 +654,10 @@ impl RobotScreen {
         if capture_clicked {
             let set = self.frame_set.trim().to_string();
             self.field_requests.capture = self.field_request(Body::CaptureFrame(pb::CaptureFrame { set }));
+        }
+        if check_clicked {
+            let set = self.frame_set.trim().to_string();
+            self.field_requests.check_set = self.field_request(Body::CheckFrameSet(pb::CheckFrameSet { set }));
         }
         (leave, discard)
     }
@@ -868,6 +892,45 @@ impl RobotScreen {
                 }
             });
         });
+    }
+
+    /// The last frame-set check: per frame, whether the ball and goals were found and each
+    /// class's pixels, so a threshold that works here but fails at the other end of the field
+    /// shows.
+    fn set_report_window(&mut self, ctx: &egui::Context) {
+        let Some(report) = &self.set_report else { return };
+        let mut open = true;
+        egui::Window::new(format!("Frame set {}", self.frame_set)).open(&mut open).show(ctx, |ui| match report {
+            Err(e) => {
+                ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+            }
+            Ok(r) => {
+                let all = r.frames.iter().filter(|f| f.ball && f.yellow_goal && f.blue_goal).count();
+                ui.label(format!("{} frames; ball and both goals found in {all}", r.frames.len()));
+                let mark = |b: bool| if b { "yes" } else { "NO" };
+                egui::Grid::new("set report").striped(true).show(ui, |ui| {
+                    ui.strong("frame");
+                    ui.strong("ball");
+                    ui.strong("yellow");
+                    ui.strong("blue");
+                    ui.strong("pixels");
+                    ui.end_row();
+                    for f in &r.frames {
+                        ui.label(&f.file);
+                        ui.label(mark(f.ball));
+                        ui.label(mark(f.yellow_goal));
+                        ui.label(mark(f.blue_goal));
+                        let counts: Vec<String> =
+                            f.classes.iter().map(|c| format!("{} {}", c.class, c.pixels)).collect();
+                        ui.label(counts.join(", "));
+                        ui.end_row();
+                    }
+                });
+            }
+        });
+        if !open {
+            self.set_report = None;
+        }
     }
 
     /// The tuning tabs: thresholds, mirror calibration, config.

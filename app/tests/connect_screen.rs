@@ -171,4 +171,12 @@ fn capture_saves_the_camera_frame_to_a_set_on_the_robot() {
     assert_eq!(files.len(), 1, "one frame in {}", set.display());
     h.run_steps(2);
     assert!(h.query_by_label_contains("1 in the set").is_some(), "the toolbar says so");
+    h.get_by_label("Check set").click();
+    h.step();
+    step_until(&mut h, "the set's check", |app| robot_screen(app).set_report.is_some());
+    let report = robot_screen(h.state()).set_report.clone().expect("a report").expect("not refused");
+    assert_eq!(report.frames.len(), 1);
+    assert!(report.frames[0].ball, "{report:?}");
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("ball and both goals found in").is_some(), "the report's window is up");
 }

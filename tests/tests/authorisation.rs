@@ -134,6 +134,8 @@ fn replies_frames_and_handshakes_are_not_requests() {
                 | Body::ReplayReply(_)
                 | Body::Costmap(_)
                 | Body::FieldReply(_)
+                | Body::CaptureReply(_)
+                | Body::FrameSetReport(_)
         );
         match Request::sort(Some(body)) {
             Err(message) => {

@@ -4,7 +4,7 @@
 use omicam_protocol::pb;
 
 use crate::config::Config;
-use crate::exposure::{AutoExposure, ExposureConfig, mean_floor_y};
+use crate::exposure::{AutoExposure, ExposureConfig, floor_ring, mean_floor_y};
 use crate::frame::RgbImage;
 use crate::source::{CameraControls, FrameSource};
 
@@ -16,6 +16,9 @@ pub struct CameraDriver {
     auto: Option<AutoExposure>,
     /// 0 until the first frame sets it (a `target_y` of 0).
     target_y: f64,
+    /// Where the floor is measured, for the config in force (its mirror model's inverse is not
+    /// solved per frame).
+    ring: ([f64; 2], f64, f64),
     error: String,
 }
 
@@ -27,6 +30,7 @@ impl CameraDriver {
             return;
         }
         self.generation = generation;
+        self.ring = floor_ring(&cfg.vision);
         let c = &cfg.camera;
         let ecfg = ExposureConfig {
             target_y: c.target_y,
@@ -76,10 +80,8 @@ impl CameraDriver {
         repeat: bool,
         source: &mut dyn FrameSource,
     ) -> pb::CameraState {
-        let v = &cfg.vision;
-        // The floor near the robot: from its body out to 100 cm, short of the walls and the hall.
-        let r_out = v.dewarp.radius_px(100.0, v.mirror_radius_px).unwrap_or(0.6 * v.mirror_radius_px);
-        let mean_y = mean_floor_y(view, v.mirror_centre_px, v.robot_mask_radius_px + 4.0, r_out, 4);
+        let (centre, r_in, r_out) = self.ring;
+        let mean_y = mean_floor_y(view, centre, r_in, r_out, 4);
         let mut state = pb::CameraState {
             exposure: self.controls.exposure as f32,
             gain: self.controls.gain as f32,

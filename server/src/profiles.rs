@@ -20,11 +20,14 @@ fn dir(editor: &ConfigEditor) -> Result<PathBuf, EditError> {
     Ok(config.parent().unwrap_or_else(|| Path::new(".")).join("profiles"))
 }
 
+/// Whether `name` can name a file on the robot (a profile, a frame set): 1-64 letters, digits,
+/// - or _, so it can never climb out of its directory.
+pub fn is_plain_name(name: &str) -> bool {
+    !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
 fn check_name(name: &str) -> Result<(), EditError> {
-    let ok = !name.is_empty()
-        && name.len() <= 64
-        && name != RUNNING
-        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    let ok = is_plain_name(name) && name != RUNNING;
     if ok {
         Ok(())
     } else {

@@ -82,6 +82,13 @@ impl AutoExposure {
     }
 }
 
+/// The floor's ring for [`mean_floor_y`] under `v`: the mirror centre, and radii from just past
+/// the robot's body out to 100 cm on the floor, short of the walls and the hall.
+pub fn floor_ring(v: &crate::config::VisionConfig) -> ([f64; 2], f64, f64) {
+    let r_out = v.dewarp.radius_px(100.0, v.mirror_radius_px).unwrap_or(0.6 * v.mirror_radius_px);
+    (v.mirror_centre_px, v.robot_mask_radius_px + 4.0, r_out)
+}
+
 /// Mean luma (BT.601) of the pixels between radii `r_in` and `r_out` around `centre` in `img`,
 /// every `step`-th pixel each way: the floor around the robot, not the hall beyond it.
 pub fn mean_floor_y(img: &RgbImage, centre: [f64; 2], r_in: f64, r_out: f64, step: usize) -> f64 {

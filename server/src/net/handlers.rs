@@ -452,9 +452,7 @@ fn non_finite(names_values: &[(&str, f32)]) -> Vec<FieldProblem> {
 /// `framesets/SET/` beside the robot's config (or the working directory without one), or the
 /// refusal of a name that is not 1-64 letters, digits, - or _.
 fn frame_set_dir(core: &CoreHandle, set: &str) -> Result<std::path::PathBuf, FieldProblem> {
-    let ok =
-        !set.is_empty() && set.len() <= 64 && set.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if !ok {
+    if !crate::profiles::is_plain_name(set) {
         let reason = format!("`{}`: expected 1-64 letters, digits, - or _", super::admission::loggable(set));
         return Err(problem("set", reason));
     }

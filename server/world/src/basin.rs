@@ -77,9 +77,7 @@ pub struct BasinReport {
 type Samples = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<usize>);
 
 fn percentile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
+    crate::track::percentile(&mut v.to_vec(), q)
 }
 
 /// The offset of frame `n`: a point uniform over the disc of `max_cm` and a heading uniform in

@@ -5,7 +5,7 @@
 
 use crate::{Renderer, Scene, Scratch};
 use omicam_core::config::Config;
-use omicam_core::exposure::{AutoExposure, ExposureConfig, mean_floor_y};
+use omicam_core::exposure::{AutoExposure, ExposureConfig, floor_ring, mean_floor_y};
 use omicam_core::pipeline::{FrameInput, Pipeline, PipelineError};
 
 /// A moment the light stops changing, and how long the floor's luma took to come back.
@@ -80,10 +80,7 @@ pub fn bench_exposure(scene: &Scene, frames: u64, cfg: ExposureConfig) -> Result
     let renderer = Renderer::new(scene, crate::default_render_threads());
     let mut config = Config::default();
     scene.spec.camera.apply_to(&mut config.vision);
-    let v = config.vision.clone();
-    // The floor near the robot: from the robot's body out to 100 cm, short of the walls.
-    let r_out = v.dewarp.radius_px(100.0, v.mirror_radius_px).unwrap_or(0.6 * v.mirror_radius_px);
-    let ring = (v.mirror_centre_px, v.robot_mask_radius_px + 4.0, r_out);
+    let ring = floor_ring(&config.vision);
     let mut vision = Pipeline::vision_only(&config)?;
     let classes: Vec<(String, u32)> = config
         .vision
@@ -138,8 +135,7 @@ pub fn bench_exposure(scene: &Scene, frames: u64, cfg: ExposureConfig) -> Result
             .collect();
         let worst = changes.iter().map(|c| c.frames_to_converge).try_fold(0u64, |m, c| c.map(|c| m.max(c)));
         let mut errors: Vec<f64> = ys.iter().map(|y| (y - target).abs()).filter(|e| e.is_finite()).collect();
-        errors.sort_by(f64::total_cmp);
-        let median = errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN);
+        let median = crate::track::percentile(&mut errors, 0.5);
         let r = ExposureRun {
             changes,
             frames_to_converge_max: worst,

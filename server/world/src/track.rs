@@ -35,7 +35,8 @@ pub struct TrackReport {
     pub search_ms_max: f64,
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
+/// The `q` quantile (0 to 1) of `v`, nearest rank; sorts `v`. NaN when empty.
+pub(crate) fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
 }

@@ -10,6 +10,14 @@ pub enum MaskError {
     /// The zlib stream is corrupt.
     #[error("mask is not valid zlib: {0}")]
     Zlib(String),
+    /// The announced size is empty or larger than any camera's.
+    #[error("mask of {width}x{height} refused: each side must be 1 to {MAX_MASK_SIDE} pixels")]
+    Dimensions {
+        /// Announced width.
+        width: u32,
+        /// Announced height.
+        height: u32,
+    },
     /// The inflated size does not match width and height.
     #[error("mask inflates to {got} bytes, expected {want} for {width}x{height} at 1 bit per pixel")]
     Size {
@@ -23,6 +31,10 @@ pub enum MaskError {
         height: u32,
     },
 }
+
+/// The largest side of a mask a decoder accepts: the sizes come from the message, and a
+/// decoder must not allocate what a corrupt or hostile one claims.
+pub const MAX_MASK_SIDE: u32 = 16_384;
 
 /// Bytes per packed row.
 pub fn packed_row_bytes(width: u32) -> usize {
@@ -51,9 +63,13 @@ pub fn encode_mask(pixels: &[u8], width: u32, height: u32) -> Vec<u8> {
 
 /// Inflates and unpacks a mask into one byte per pixel (0 or 255).
 pub fn decode_mask(zlib: &[u8], width: u32, height: u32) -> Result<Vec<u8>, MaskError> {
+    if !(1..=MAX_MASK_SIDE).contains(&width) || !(1..=MAX_MASK_SIDE).contains(&height) {
+        return Err(MaskError::Dimensions { width, height });
+    }
     let stride = packed_row_bytes(width);
     let want = stride * height as usize;
-    let mut packed = Vec::with_capacity(want);
+    // zlib inflates at most about 1032:1; a short payload cannot claim a huge buffer.
+    let mut packed = Vec::with_capacity(want.min(zlib.len().saturating_mul(1032)));
     flate2::read::ZlibDecoder::new(zlib)
         .take(want as u64 + 1)
         .read_to_end(&mut packed)
@@ -88,5 +104,8 @@ mod tests {
         let z = encode_mask(&[255; 64], 8, 8);
         assert!(matches!(decode_mask(&z, 16, 8), Err(MaskError::Size { got: 8, want: 16, .. })));
         assert!(matches!(decode_mask(b"nope", 8, 8), Err(MaskError::Zlib(_))));
+        // Sizes a message claims are bounded before anything is allocated.
+        assert!(matches!(decode_mask(&z, 0, 8), Err(MaskError::Dimensions { .. })));
+        assert!(matches!(decode_mask(&z, u32::MAX, u32::MAX), Err(MaskError::Dimensions { .. })));
     }
 }

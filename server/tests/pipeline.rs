@@ -107,6 +107,29 @@ fn the_same_inputs_give_the_same_frames_on_one_or_two_threads_across_a_config_ch
 }
 
 #[test]
+fn an_edited_pipeline_that_reuses_unchanged_colour_tables_matches_a_fresh_compile() {
+    let scene = Scene::load("match-like").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let input = &inputs(&scene, 1)[10];
+    // One class edited (its table is recompiled), the mirror moved (no table depends on it):
+    // every other class's table is carried over.
+    let mut edited = cfg.clone();
+    edited.vision.classes[1].boxes[0].min[1] += 10.0;
+    edited.vision.mirror_radius_px -= 12.0;
+    edited.vision.robot_mask_radius_px += 4.0;
+    let mut p = Pipeline::new(Arc::new(cfg.clone()), 1).expect("pipeline");
+    p.step(input);
+    p.set_config(Arc::new(edited.clone()), 2).expect("the edit compiles");
+    let reused = p.step(input);
+    let mut fresh = Pipeline::new(Arc::new(edited), 2).expect("pipeline");
+    let compiled = fresh.step(input);
+    assert_eq!(reused.vision.masks, compiled.vision.masks, "the same masks");
+    assert_eq!(reused.vision.detections, compiled.vision.detections, "the same detections");
+    assert_ne!(p.step(input).vision.masks, Pipeline::new(Arc::new(cfg), 1).expect("p").step(input).vision.masks);
+}
+
+#[test]
 fn a_renamed_line_class_with_its_role_still_localises() {
     let text = omicam::config::DEFAULT_CONFIG_TOML
         .replacen("name = \"line\"", "name = \"field_lines\"", 1)

@@ -14,6 +14,10 @@ pub enum JpegError {
     Decode(String),
 }
 
+/// The largest side of a JPEG the decoder accepts: twice a 4K camera's, so no camera is
+/// refused, while a corrupt header cannot make it allocate gigabytes.
+pub const MAX_DECODE_SIDE: usize = 8192;
+
 /// A JPEG encoder/decoder pair; implementations must be usable from any thread.
 pub trait JpegCodec: Send + Sync {
     /// Short backend name for logs and benches.
@@ -48,7 +52,11 @@ impl JpegCodec for PureRustJpeg {
         use zune_jpeg::zune_core::bytestream::ZCursor;
         use zune_jpeg::zune_core::colorspace::ColorSpace;
         use zune_jpeg::zune_core::options::DecoderOptions;
-        let opts = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB);
+        // Sizes come from the file: bound them before the decoder allocates for them.
+        let opts = DecoderOptions::default()
+            .jpeg_set_out_colorspace(ColorSpace::RGB)
+            .set_max_width(MAX_DECODE_SIDE)
+            .set_max_height(MAX_DECODE_SIDE);
         let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
         let pixels = dec.decode().map_err(|e| JpegError::Decode(e.to_string()))?;
         let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
@@ -82,6 +90,13 @@ impl JpegCodec for TurboJpeg {
     }
 
     fn decode(&self, bytes: &[u8]) -> Result<RgbImage, JpegError> {
+        let header = turbojpeg::read_header(bytes).map_err(|e| JpegError::Decode(e.to_string()))?;
+        if header.width > MAX_DECODE_SIDE || header.height > MAX_DECODE_SIDE {
+            return Err(JpegError::Decode(format!(
+                "{}x{} is larger than {MAX_DECODE_SIDE} a side",
+                header.width, header.height
+            )));
+        }
         let img =
             turbojpeg::decompress(bytes, turbojpeg::PixelFormat::RGB).map_err(|e| JpegError::Decode(e.to_string()))?;
         let (w, h) = (img.width as u32, img.height as u32);
@@ -163,6 +178,19 @@ mod tests {
         let img = card(320, 240);
         let c = default_codec();
         assert!(c.encode(&img, 30).unwrap().len() < c.encode(&img, 95).unwrap().len());
+    }
+
+    #[test]
+    fn a_header_claiming_a_huge_picture_is_refused_before_decoding() {
+        let mut bytes = default_codec().encode(&card(16, 16), 80).unwrap();
+        let sof = bytes.windows(2).position(|w| w == [0xFF, 0xC0]).expect("a baseline SOF0 marker");
+        // SOF0: marker, length (2), precision (1), height (2), width (2).
+        bytes[sof + 5..sof + 9].copy_from_slice(&[0x4E, 0x20, 0x4E, 0x20]); // 20000 x 20000
+        for codec in all_codecs() {
+            let err = codec.decode(&bytes).unwrap_err();
+            assert!(matches!(err, JpegError::Decode(_)), "{}: {err}", codec.name());
+            assert!(err.to_string().contains("8192"), "{}: refused for its size, not else: {err}", codec.name());
+        }
     }
 
     #[test]

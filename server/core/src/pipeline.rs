@@ -161,7 +161,7 @@ impl Pipeline {
     /// config stays in force.
     pub fn set_config(&mut self, config: Arc<Config>, generation: u64) -> Result<(), PipelineError> {
         let params = VisionParams::from(&config.vision);
-        self.vision = Vision::new(&params)?;
+        self.vision = self.vision.rebuilt(&params)?;
         let inputs = TrackerInputs::of(&config, &params, TrackerParams::from(&config.localisation));
         if inputs != self.tracker_built_for {
             self.tracker = build_tracker(&config, &params, &inputs.tracker, self.field.as_ref(), self.tracker.as_ref());

@@ -15,7 +15,7 @@ use tokio_util::codec::Framed;
 use tokio_util::sync::CancellationToken;
 
 use super::encode::{EncodeCache, StreamParams, encode_frame};
-use super::handlers::{self, Authorised, Change, Context, Request, error_body, invalid};
+use super::handlers::{self, Authorised, Context, Outcome, error_body, invalid};
 use super::pacer::Pacer;
 use crate::config::parse_hex_colour;
 use crate::core::{CoreHandle, PublishedFrame, now_us};
@@ -242,37 +242,19 @@ async fn answer_requests(
                 _ = tokio::time::sleep(wait) => {}
             }
         }
-        let reply = match Request::sort(env.body) {
-            Err(message) => error_body(pb::ErrorCode::BadRequest, message),
-            Ok(Request::Read(read)) => handlers::read(read, &cx).await,
-            Ok(Request::Change(change)) => match &client.authorised {
-                Some(_) if core.config.get().server.read_only && !change.lifts_read_only() => error_body(
-                    pb::ErrorCode::Unauthorised,
-                    format!(
-                        "{} refused: the robot is read-only (server.read_only = true, e.g. for a match); \
-                             set server.read_only = false or reload its file first",
-                        change.name()
-                    ),
-                ),
-                Some(authorised) => {
-                    if let Change::SetPaused(p) = &change {
-                        tracing::info!("{peer}: processing {}", if p.paused { "paused" } else { "resumed" });
-                    }
-                    handlers::change(change, authorised, &cx).await
-                }
-                None => {
-                    // A watcher may send these as fast as it likes: log the first of each burst only.
-                    if refusals.note() {
-                        tracing::warn!(
-                            "{peer}: `{}` refused {}: no valid token (further refusals in the next 10 s not logged)",
-                            super::admission::loggable(&client.name),
-                            change.name()
-                        );
-                    }
-                    handlers::unauthorised(&change)
-                }
-            },
-        };
+        let (reply, outcome) = handlers::respond(env.body, client.authorised.as_ref(), &cx).await;
+        match outcome {
+            Outcome::Answered => {}
+            Outcome::Paused(paused) => {
+                tracing::info!("{peer}: processing {}", if paused { "paused" } else { "resumed" });
+            }
+            // A watcher may send these as fast as it likes: log the first of each burst only.
+            Outcome::Unauthorised(name) if refusals.note() => tracing::warn!(
+                "{peer}: `{}` refused {name}: no valid token (further refusals in the next 10 s not logged)",
+                super::admission::loggable(&client.name),
+            ),
+            Outcome::Unauthorised(_) => {}
+        }
         if replies.send(Envelope { request_id: env.request_id, body: Some(reply) }).await.is_err() {
             return Ok(());
         }

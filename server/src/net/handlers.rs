@@ -188,6 +188,44 @@ pub struct Context<'a> {
     pub class_count: usize,
 }
 
+/// What [`respond`] did with a message, beside the reply, for the connection to log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Answered (or refused as malformed or read-only).
+    Answered,
+    /// A pause or resume was carried out (`true` for a pause).
+    Paused(bool),
+    /// A change refused for want of the token; its message name.
+    Unauthorised(&'static str),
+}
+
+/// Answers one message from a connected client: sorts it, runs a read, runs a change only with
+/// `authorised` and not on a read-only robot. The one dispatch the connection and the fuzzed
+/// session share.
+pub async fn respond(body: Option<Body>, authorised: Option<&Authorised>, cx: &Context<'_>) -> (Body, Outcome) {
+    let change = match Request::sort(body) {
+        Err(message) => return (error_body(pb::ErrorCode::BadRequest, message), Outcome::Answered),
+        Ok(Request::Read(r)) => return (read(r, cx).await, Outcome::Answered),
+        Ok(Request::Change(change)) => change,
+    };
+    let Some(authorised) = authorised else {
+        return (unauthorised(&change), Outcome::Unauthorised(change.name()));
+    };
+    if cx.core.config.get().server.read_only && !change.lifts_read_only() {
+        let refusal = format!(
+            "{} refused: the robot is read-only (server.read_only = true, e.g. for a match); \
+             set server.read_only = false or reload its file first",
+            change.name()
+        );
+        return (error_body(pb::ErrorCode::Unauthorised, refusal), Outcome::Answered);
+    }
+    let outcome = match &change {
+        Change::SetPaused(p) => Outcome::Paused(p.paused),
+        _ => Outcome::Answered,
+    };
+    (self::change(change, authorised, cx).await, outcome)
+}
+
 /// Answers a request that leaves the robot as it is.
 pub async fn read(request: Read, cx: &Context<'_>) -> Body {
     let core = cx.core;

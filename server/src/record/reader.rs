@@ -25,6 +25,51 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// A record longer than this is not one the writer makes: the file is damaged there.
 const MAX_RECORD_BYTES: u64 = 1 << 30;
 
+/// A chunk that inflates to more than this is not one a writer makes (ours aim at 1 MiB; one
+/// picture larger than that makes one chunk of its own): the header is damaged or hostile, and
+/// is refused before anything is allocated for it.
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The records of a chunk, decompressed within [`MAX_CHUNK_BYTES`] and split by lengths checked
+/// against what is there. mcap's own chunk reader trusts both sizes, and allocates what they
+/// claim.
+fn chunk_records<'a>(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    inflated: &'a mut Vec<u8>,
+) -> Result<Vec<Record<'a>>, String> {
+    if header.uncompressed_size > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "its header claims {} bytes uncompressed, more than the {MAX_CHUNK_BYTES} a chunk may hold",
+            header.uncompressed_size
+        ));
+    }
+    let want = header.uncompressed_size as usize;
+    *inflated = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, want).map_err(|e| format!("its zstd data does not inflate: {e}"))?,
+        other => return Err(format!("compression `{other}`: expected zstd or none")),
+    };
+    if inflated.len() != want {
+        return Err(format!("it inflates to {} bytes, its header says {want}", inflated.len()));
+    }
+    let mut records = Vec::new();
+    let mut rest: &'a [u8] = inflated;
+    while !rest.is_empty() {
+        let Some((head, body)) = rest.split_first_chunk::<9>() else {
+            return Err("a record's header is cut".into());
+        };
+        let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or_default());
+        let Some(len) = usize::try_from(len).ok().filter(|&l| l <= body.len()) else {
+            return Err(format!("a record of {len} bytes runs past the chunk's end"));
+        };
+        let (record, next) = body.split_at(len);
+        records.push(mcap::parse_record(head[0], record).map_err(|e| e.to_string())?);
+        rest = next;
+    }
+    Ok(records)
+}
+
 /// Messages and bytes on one topic.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TopicStats {
@@ -223,11 +268,12 @@ impl Recording {
         let Record::Chunk { header, data } = mcap::parse_record(mcap::records::op::CHUNK, &body).map_err(mcap)? else {
             return Err(format(format!("chunk {} is not a chunk", at.chunk)));
         };
-        let record = mcap::read::ChunkReader::new(header, &data)
-            .map_err(mcap)?
+        let mut inflated = Vec::new();
+        let record = chunk_records(&header, &data, &mut inflated)
+            .map_err(|e| format(format!("chunk {}: {e}", at.chunk)))?
+            .into_iter()
             .nth(at.ordinal)
-            .ok_or_else(|| format(format!("chunk {} has no record {}", at.chunk, at.ordinal)))?
-            .map_err(mcap)?;
+            .ok_or_else(|| format(format!("chunk {} has no record {}", at.chunk, at.ordinal)))?;
         let Record::Message { data, .. } = record else {
             return Err(format(format!("record {} of chunk {} is not a message", at.ordinal, at.chunk)));
         };
@@ -283,10 +329,8 @@ struct Indexer {
 impl Indexer {
     fn chunk(&mut self, chunk: usize, header: mcap::records::ChunkHeader, data: &[u8]) -> Result<(), String> {
         // Decoded first and kept only if the whole chunk is sound: a damaged chunk adds nothing.
-        let records: Vec<Record<'_>> = mcap::read::ChunkReader::new(header, data)
-            .map_err(|e| e.to_string())?
-            .collect::<Result<_, _>>()
-            .map_err(|e| e.to_string())?;
+        let mut inflated = Vec::new();
+        let records = chunk_records(&header, data, &mut inflated)?;
         for (ordinal, rec) in records.into_iter().enumerate() {
             self.record(rec, Some(ImageRef { chunk, ordinal }))?;
         }
@@ -364,5 +408,49 @@ impl Indexer {
             n += 1 << 32;
         }
         self.frame(n, time_us)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(uncompressed_size: u64, compression: &str) -> mcap::records::ChunkHeader {
+        mcap::records::ChunkHeader {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size,
+            uncompressed_crc: 0,
+            compression: compression.into(),
+            compressed_size: 0,
+        }
+    }
+
+    #[test]
+    fn a_chunk_claiming_more_than_a_chunk_may_hold_is_refused_before_allocating() {
+        // Found by the `recording` fuzz target: mcap's chunk reader allocated what this claimed.
+        let mut inflated = Vec::new();
+        let err = chunk_records(&header(1 << 40, "zstd"), b"tiny", &mut inflated).unwrap_err();
+        assert!(err.contains("more than the"), "{err}");
+        assert!(inflated.capacity() < 1 << 20);
+    }
+
+    #[test]
+    fn a_record_longer_than_its_chunk_is_refused() {
+        // A channel record's header saying it is 2^60 bytes long, in an uncompressed chunk.
+        let mut bytes = vec![mcap::records::op::CHANNEL];
+        bytes.extend((1u64 << 60).to_le_bytes());
+        bytes.extend([0u8; 16]);
+        let mut inflated = Vec::new();
+        let err = chunk_records(&header(bytes.len() as u64, ""), &bytes, &mut inflated).unwrap_err();
+        assert!(err.contains("runs past the chunk's end"), "{err}");
+    }
+
+    #[test]
+    fn a_chunk_that_inflates_to_other_than_its_header_says_is_refused() {
+        let data = zstd::bulk::compress(&[0u8; 100], 1).expect("compresses");
+        let err = chunk_records(&header(50, "zstd"), &data, &mut Vec::new()).unwrap_err();
+        assert!(err.contains("inflate"), "{err}");
+        assert!(chunk_records(&header(100, "lz4"), &data, &mut Vec::new()).unwrap_err().contains("lz4"));
     }
 }

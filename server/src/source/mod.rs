@@ -8,7 +8,7 @@ mod synthetic;
 use std::path::PathBuf;
 use std::str::FromStr;
 
-pub use mjpeg::MjpegFileSource;
+pub use mjpeg::{MjpegFileSource, split_jpegs};
 pub use replay::{ReplaySource, SPEEDS, decode as decode_recorded};
 pub use still::{DirSource, ImageSource, decode_image_file};
 pub use synthetic::SyntheticCamera;

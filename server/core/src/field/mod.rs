@@ -83,4 +83,23 @@ mod tests {
         assert!(err.contains("outside the board"), "{err}");
         assert!(FieldModel::preset("wembley").unwrap_err().to_string().contains("international"));
     }
+
+    #[test]
+    fn sizes_that_would_exhaust_the_localisers_memory_or_are_not_numbers_are_refused() {
+        // The first was found by the `field_file` fuzz target: building its distance map
+        // overflowed (and would have allocated beyond any machine).
+        let base = preset_toml("international").unwrap();
+        for (from, to, key) in [
+            ("board_cm = [243.0, 182.0]", "board_cm = [4.4e45, 182.0]", "board_cm"),
+            ("board_cm = [243.0, 182.0]", "board_cm = [nan, 182.0]", "board_cm"),
+            ("max = [96.5, 66.0]", "max = [nan, 66.0]", "finite"),
+            ("width_cm = 60.0", "width_cm = nan", "goals[0]"),
+        ] {
+            assert!(base.contains(from), "the preset holds `{from}`");
+            let err = FieldModel::from_toml(&base.replacen(from, to, 1), "f.toml").unwrap_err().to_string();
+            assert!(err.contains(key), "{to}: {err}");
+        }
+        let msl = FieldModel::preset("msl").expect("the largest preset stays within the bound");
+        assert!(msl.board_cm[0] <= model::MAX_BOARD_CM);
+    }
 }

@@ -303,6 +303,11 @@ pub struct FieldColours {
     pub hall: Rgb,
 }
 
+/// The longest side of a board a field file may give, cm.
+pub const MAX_BOARD_CM: f64 = 3000.0;
+/// Most lines, and most goals, in one field.
+pub const MAX_SHAPES: usize = 256;
+
 /// A whole field: geometry from TOML under `assets/fields/`.
 #[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
@@ -350,8 +355,16 @@ impl FieldModel {
         let bad = |key: &str, problem: &str| {
             Err(FieldError::Invalid { source_name: source_name.into(), key: key.into(), problem: problem.into() })
         };
-        if !(self.board_cm[0] > 0.0 && self.board_cm[1] > 0.0) {
-            return bad("board_cm", "must be two positive lengths");
+        // The largest board: an MSL field (24 x 16 m) with room to spare. The localiser keeps a
+        // map per centimetre of the board, so a size is also a memory bound.
+        if !self.board_cm.iter().all(|&l| l > 0.0 && l <= MAX_BOARD_CM) {
+            return bad("board_cm", &format!("must be two lengths in (0, {MAX_BOARD_CM}] cm"));
+        }
+        if self.lines.len() > MAX_SHAPES || self.goals.len() > MAX_SHAPES {
+            return bad("lines", &format!("a field holds at most {MAX_SHAPES} lines and {MAX_SHAPES} goals"));
+        }
+        if self.name.len() > 64 || self.description.len() > 1024 {
+            return bad("name", "name at most 64 characters, description at most 1024");
         }
         if !(self.line_width_cm > 0.0 && self.line_width_cm < 50.0) {
             return bad("line_width_cm", "must be in (0, 50) cm");
@@ -359,6 +372,9 @@ impl FieldModel {
         let [hx, hy] = self.half_board();
         for (i, p) in self.primitives().iter().enumerate() {
             let b = p.bounds();
+            if !b.iter().all(|v| v.is_finite()) {
+                return bad(&format!("lines (primitive {i})"), "needs finite coordinates");
+            }
             if b[0] < -hx - 1e-9 || b[2] > hx + 1e-9 || b[1] < -hy - 1e-9 || b[3] > hy + 1e-9 {
                 return bad(&format!("lines (primitive {i})"), "lies outside the board");
             }
@@ -369,8 +385,15 @@ impl FieldModel {
             }
         }
         for (i, g) in self.goals.iter().enumerate() {
-            if g.width_cm <= 0.0 || g.depth_cm <= 0.0 || g.height_cm <= 0.0 {
-                return bad(&format!("goals[{i}]"), "needs positive width_cm, depth_cm and height_cm");
+            let sizes = [g.width_cm, g.depth_cm, g.height_cm];
+            if !(sizes.iter().all(|&l| l > 0.0 && l <= MAX_BOARD_CM) && (0.0..=100.0).contains(&g.wall_cm)) {
+                return bad(
+                    &format!("goals[{i}]"),
+                    "needs positive width_cm, depth_cm and height_cm, wall_cm in [0, 100]",
+                );
+            }
+            if !(g.mouth_x_cm.is_finite() && g.width_cm <= 2.0 * hy) {
+                return bad(&format!("goals[{i}]"), "needs a finite mouth_x_cm and a width within the board");
             }
             if g.mouth_x_cm.abs() + g.depth_cm + g.wall_cm > hx + 1e-9 {
                 return bad(&format!("goals[{i}].depth_cm"), "puts the goal's back wall beyond the board");

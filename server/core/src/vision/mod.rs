@@ -188,6 +188,17 @@ pub struct Vision {
 impl Vision {
     /// Compiles the vision's parameters (from a validated config).
     pub fn new(params: &VisionParams) -> Result<Self, ClassifyError> {
+        Self::compile(params, None)
+    }
+
+    /// As [`Vision::new`], reusing this vision's colour tables for every group whose classes
+    /// are unchanged: an edit of the mirror, the crop or one class does not recompile the
+    /// others' tables (up to 4 MiB each, tens of milliseconds in the frame loop).
+    pub fn rebuilt(&self, params: &VisionParams) -> Result<Self, ClassifyError> {
+        Self::compile(params, Some(self))
+    }
+
+    fn compile(params: &VisionParams, previous: Option<&Vision>) -> Result<Self, ClassifyError> {
         let cfg = params.clone();
         let mut groups: Vec<Group> = Vec::new();
         for (id, c) in cfg.classes.iter().enumerate() {
@@ -203,7 +214,17 @@ impl Vision {
         }
         for g in &mut groups {
             let defs: Vec<ClassDef> = g.class_ids.iter().map(|&i| cfg.classes[i].def.clone()).collect();
-            g.table = ClassTable::compile(&defs)?;
+            let same = previous.and_then(|p| {
+                p.groups.iter().find(|old| {
+                    old.scale == g.scale
+                        && old.class_ids.len() == defs.len()
+                        && old.class_ids.iter().zip(&defs).all(|(&i, d)| p.cfg.classes[i].def == *d)
+                })
+            });
+            g.table = match same {
+                Some(old) => old.table.clone(),
+                None => ClassTable::compile(&defs)?,
+            };
         }
         Ok(Self { cfg, groups })
     }

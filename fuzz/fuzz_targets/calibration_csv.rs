@@ -1,0 +1,20 @@
+//! The mirror calibration CSV (`radius_px, distance_cm` per tape mark), then every model fitted
+//! to what it holds, put in a config and run, as `omicam calibrate` does.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use omicam::calibrate::{choose_auto, points, report_all};
+use omicam::config::Config;
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(points) = points::parse(text, "fuzz.csv") else { return };
+    let base = Config::default();
+    let reports = report_all(&points, base.vision.mirror_radius_px);
+    let _ = choose_auto(&reports);
+    for report in reports.iter().filter_map(|(_, r)| r.as_ref().ok()) {
+        let mut cfg = base.clone();
+        cfg.vision.dewarp = report.dewarp.clone();
+        omicron_fuzz::accept_and_run(&cfg);
+    }
+});

@@ -1,0 +1,15 @@
+//! A camera's bytes: an MJPEG stream split into JPEGs as `--source mjpeg:FILE` does, each
+//! decoded as the frame loop decodes camera frames.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    for (start, end) in omicam::source::split_jpegs(data).into_iter().take(4) {
+        if let Ok(img) = omicam::jpeg::default_codec().decode(&data[start..end]) {
+            assert_eq!(img.data.len(), img.width as usize * img.height as usize * 3);
+        }
+    }
+    // A single picture as `image:` and `dir:` read it (the magic number picks the decoder).
+    let _ = omicam::jpeg::default_codec().decode(data);
+});

@@ -14,10 +14,7 @@ use omicam::source::ReplaySource;
 /// One file per fuzzing process, rewritten per input (the reader takes a path).
 fn scratch() -> &'static std::path::PathBuf {
     static PATH: OnceLock<std::path::PathBuf> = OnceLock::new();
-    PATH.get_or_init(|| {
-        let dir = if std::path::Path::new("/dev/shm").is_dir() { "/dev/shm".into() } else { std::env::temp_dir() };
-        dir.join(format!("omicron-fuzz-recording-{}.mcap", std::process::id()))
-    })
+    PATH.get_or_init(|| omicron_fuzz::scratch("recording").with_extension("mcap"))
 }
 
 fuzz_target!(|data: &[u8]| {

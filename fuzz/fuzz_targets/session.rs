@@ -9,7 +9,7 @@
 //! the file and the directories go back to how they started, so a crash reproduces from its input.
 #![no_main]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use bytes::BytesMut;
@@ -46,8 +46,7 @@ fn harness() -> &'static Mutex<Harness> {
 
 impl Harness {
     fn start() -> Result<Self, String> {
-        let root = if Path::new("/dev/shm").is_dir() { PathBuf::from("/dev/shm") } else { std::env::temp_dir() };
-        let dir = root.join(format!("omicron-fuzz-session-{}", std::process::id()));
+        let dir = omicron_fuzz::scratch("session");
         std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
         let config_path = dir.join("omicam.toml");
         std::fs::write(&config_path, SHIPPED).map_err(|e| e.to_string())?;

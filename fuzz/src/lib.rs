@@ -44,3 +44,20 @@ pub fn accept_and_run(cfg: &Config) {
         let _ = pipeline.step(&FrameInput::new(frame().clone(), 1, 0));
     });
 }
+
+/// A scratch path of this process's own, `omicron-fuzz-KIND-PID` in `/dev/shm` (memory) where
+/// there is one; those of fuzzing processes that are gone are removed first.
+pub fn scratch(kind: &str) -> std::path::PathBuf {
+    let shm = std::path::Path::new("/dev/shm");
+    let root = if shm.is_dir() { shm.to_path_buf() } else { std::env::temp_dir() };
+    let prefix = format!("omicron-fuzz-{kind}-");
+    for entry in std::fs::read_dir(&root).into_iter().flatten().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name.strip_prefix(&prefix).and_then(|rest| rest.split('.').next()) else { continue };
+        if pid.parse::<u32>().is_ok() && !std::path::Path::new("/proc").join(pid).exists() {
+            let path = entry.path();
+            let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+        }
+    }
+    root.join(format!("{prefix}{}", std::process::id()))
+}

@@ -1,12 +1,13 @@
 //! Vision stages per frame: the whole pipeline, classification alone and blobs alone, on the
-//! synthetic 1280x720 frame and (when present) the real 2020 frame8 with the 2020 config.
+//! synthetic 1280x720 frame and (when present) the real 2020 frame8 with the 2020 config; and
+//! putting a config edit in force.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use omicam::config::Config;
 use omicam::core::{FrameInput, Pipeline};
 use omicam::frame::CropRect;
 use omicam::source::{SyntheticCamera, decode_image_file};
-use omicam::vision::find_blobs;
+use omicam::vision::{Vision, VisionParams, find_blobs};
 
 fn cases() -> Vec<(String, Config, omicam::frame::RgbImage)> {
     let mut v = vec![("synthetic-1280x720".to_string(), Config::default(), SyntheticCamera::new(30.0).render(0).0)];
@@ -44,5 +45,24 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// Putting an edit in force in the frame loop: a mirror edit recompiled every colour table
+/// before (`Vision::new`, the baseline); now only the tables of edited classes are.
+fn edit(c: &mut Criterion) {
+    let cfg = Config::default();
+    let vision = Vision::new(&VisionParams::from(&cfg.vision)).expect("compiles");
+    let mut mirror = cfg.vision.clone();
+    mirror.mirror_radius_px -= 10.0;
+    let mirror = VisionParams::from(&mirror);
+    let mut class = cfg.vision.clone();
+    class.classes[0].boxes[0].max[0] -= 5.0;
+    let class = VisionParams::from(&class);
+    let mut g = c.benchmark_group("vision/edit");
+    g.bench_function("mirror/full-compile", |b| b.iter(|| Vision::new(&mirror)));
+    g.bench_function("mirror/rebuilt", |b| b.iter(|| vision.rebuilt(&mirror)));
+    g.bench_function("one-class/full-compile", |b| b.iter(|| Vision::new(&class)));
+    g.bench_function("one-class/rebuilt", |b| b.iter(|| vision.rebuilt(&class)));
+    g.finish();
+}
+
+criterion_group!(benches, bench, edit);
 criterion_main!(benches);

@@ -473,7 +473,7 @@ impl Core {
         };
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
-            frame_loop(&store, source.as_mut(), &out, &inbox, &stop_flag, &pause_flag);
+            frame_loop(&store, &mut source, &out, &inbox, &stop_flag, &pause_flag);
             // The file's summary is written as the loop ends, not when the last handle goes.
             out.recording.stop();
         })?;
@@ -713,7 +713,7 @@ struct Outputs {
 
 fn frame_loop(
     store: &ConfigStore,
-    source: &mut dyn FrameSource,
+    source: &mut Box<dyn FrameSource>,
     out: &Outputs,
     inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
@@ -775,7 +775,7 @@ fn frame_loop(
         }
         let started = Instant::now();
         follow_config(store, &mut pipeline, &mut generation);
-        camera.follow(&store.get(), generation, source);
+        camera.follow(&store.get(), generation, source.as_mut());
         let Some(p) = pipeline.as_mut() else {
             pacing.rest();
             continue;
@@ -791,7 +791,7 @@ fn frame_loop(
                 let was_failing = camera_errors > 0;
                 // A source that panics (a driver bug) is a camera error, not the end of the loop.
                 let captured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    capture(source, frame_number + 1, &mut camera_errors, &pacing)
+                    capture(source.as_mut(), frame_number + 1, &mut camera_errors, &pacing)
                 }))
                 .unwrap_or_else(|panic| {
                     camera_errors += 1;
@@ -809,6 +809,11 @@ fn frame_loop(
                     None => {
                         if camera_errors == 1 {
                             out.recording.event(kind::CAMERA_LOST, frame_number, "the camera failed".into());
+                        }
+                        // A source that was not there at start, opened now: it plays from here.
+                        if let Some(opened) = source.replacement() {
+                            *source = opened;
+                            pacing = Pacing::new(source.fps());
                         }
                         for reply in replay_replies.drain(..) {
                             let _ = reply.send(Err("the recording could not be read there".into()));
@@ -846,7 +851,7 @@ fn frame_loop(
             }
         };
         last_good = Some((generation, p.config().clone()));
-        let camera_state = camera.after_frame(&frame.vision.view, p.config(), input.repeat, source);
+        let camera_state = camera.after_frame(&frame.vision.view, p.config(), input.repeat, source.as_mut());
         // A crop off the camera's frame (a file written for another camera) is clamped to what
         // fits: say so once per config, naming the key, rather than silently.
         if clamp_warned != Some(generation)

@@ -70,6 +70,29 @@ fn serve_streams_an_image_file_source() {
 }
 
 #[test]
+fn serve_starts_without_a_source_that_is_not_there_and_streams_it_once_it_is() {
+    let dir = std::env::temp_dir().join(format!("omicam-cli-late-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("late.png");
+    let spec = format!("image:{}", path.display());
+    let server = serve(&["--source", &spec, "--fps", "20"]);
+    // Serving already: a client connects and waits, and the picture appears.
+    let watch = Command::new(BIN)
+        .args(["watch", &server.1, "--frames", "3", "--timeout", "20"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    image::RgbImage::from_pixel(1280, 720, image::Rgb([40, 120, 40])).save(dir.join("late.tmp.png")).unwrap();
+    std::fs::rename(dir.join("late.tmp.png"), &path).unwrap();
+    let out = watch.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("791x711"));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
 fn a_bad_config_is_refused_naming_file_and_key() {
     let dir = std::env::temp_dir().join(format!("omicam-badcfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

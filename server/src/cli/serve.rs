@@ -81,7 +81,8 @@ pub fn run(
             };
             (Box::new(replay), recorded)
         }
-        _ => (source::open(&spec, fps)?, None),
+        // A camera or file that is not there yet is waited for: the server serves meanwhile.
+        _ => (source::open_or_wait(&spec, fps)?, None),
     };
     let (cfg, editor) = match (&config, recorded) {
         (Some(p), _) => {

@@ -4,6 +4,7 @@ mod mjpeg;
 mod replay;
 mod still;
 mod synthetic;
+mod waiting;
 
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -12,6 +13,7 @@ pub use mjpeg::{MjpegFileSource, split_jpegs};
 pub use replay::{ReplaySource, SPEEDS, decode as decode_recorded};
 pub use still::{DirSource, ImageSource, decode_image_file};
 pub use synthetic::SyntheticCamera;
+pub use waiting::{RETRY, open_or_wait};
 
 use crate::frame::RgbImage;
 
@@ -52,6 +54,9 @@ pub enum SourceError {
          `--record-images 2`) to replay and review it"
     )]
     NoPictures(PathBuf),
+    /// What the source names is not there yet (the server waits for it).
+    #[error("{0}")]
+    Unavailable(String),
     /// A source that does not loop has played its last frame.
     #[error("the source has played its last frame")]
     Ended,
@@ -154,6 +159,11 @@ pub trait FrameSource: Send {
     }
     /// The camera's own compressed bytes of the frame last returned, when it delivers them.
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
+        None
+    }
+    /// The source to use from now on in place of this one, when this one stands in for a
+    /// source that was not there (see [`open_or_wait`]) and it has now opened.
+    fn replacement(&mut self) -> Option<Box<dyn FrameSource>> {
         None
     }
     /// The next frame as a pipeline input numbered `frame_number`, stamped with the time it was

@@ -163,6 +163,16 @@ fn converted_cube(space: ColourSpace) -> &'static [[f32; 3]] {
 impl ClassTable {
     /// Compiles classes in order (class k gets bit k).
     pub fn compile(classes: &[ClassDef]) -> Result<Self, ClassifyError> {
+        Self::compile_reusing(classes, None)
+    }
+
+    /// As [`ClassTable::compile`], taking the cube cells of every class whose definition is
+    /// unchanged from `previous` (a table and the classes it was compiled from) instead of
+    /// testing them again: a threshold edit recomputes only the edited class's share of the cube.
+    pub fn compile_reusing(
+        classes: &[ClassDef],
+        previous: Option<(&ClassTable, &[ClassDef])>,
+    ) -> Result<Self, ClassifyError> {
         if classes.len() > MAX_CLASSES {
             return Err(ClassifyError::TooManyClasses(classes.len()));
         }
@@ -219,6 +229,15 @@ impl ClassTable {
             let n = 1usize << (3 * CUBE_BITS);
             let mut cube = vec![0u16; n];
             for (k, class) in classes.iter().enumerate().filter(|(k, _)| cube_classes >> k & 1 == 1) {
+                let unchanged = previous.and_then(|(table, defs)| {
+                    table.cube.as_ref().filter(|_| table.cube_classes >> k & 1 == 1 && defs.get(k) == Some(class))
+                });
+                if let Some(old) = unchanged {
+                    for (cell, &o) in cube.iter_mut().zip(old.iter()) {
+                        *cell |= o & (1 << k);
+                    }
+                    continue;
+                }
                 let values = converted_cube(class.space);
                 let samples: Vec<[f64; 3]> = class.samples.iter().map(|&c| class.space.from_rgb(c)).collect();
                 for (cell, v) in cube.iter_mut().zip(values) {
@@ -438,6 +457,31 @@ mod tests {
                         for (k, c) in classes.iter().enumerate() {
                             prop_assert_eq!(got >> k & 1 == 1, c.contains([r, g, b]), "class {} ({:?}) at {:?}", k, c.space, [r, g, b]);
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+        /// A table compiled reusing a previous one's unchanged classes equals a fresh compile,
+        /// whichever class was edited (or none, or the list made shorter).
+        #[test]
+        fn reusing_unchanged_classes_equals_a_fresh_compile(
+            before in proptest::collection::vec(arb_class(), 1..4),
+            edited in arb_class(),
+            at in 0usize..4,
+        ) {
+            let old = ClassTable::compile(&before).unwrap();
+            let mut after = before.clone();
+            if at < after.len() { after[at] = edited; } else { after.pop(); }
+            let reused = ClassTable::compile_reusing(&after, Some((&old, &before))).unwrap();
+            let fresh = ClassTable::compile(&after).unwrap();
+            for r in (0..=255u8).step_by(5) {
+                for g in (0..=255u8).step_by(5) {
+                    for b in (0..=255u8).step_by(5) {
+                        prop_assert_eq!(reused.classes_of([r, g, b]), fresh.classes_of([r, g, b]), "at {:?}", [r, g, b]);
                     }
                 }
             }

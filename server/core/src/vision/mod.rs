@@ -192,8 +192,9 @@ impl Vision {
     }
 
     /// As [`Vision::new`], reusing this vision's colour tables for every group whose classes
-    /// are unchanged: an edit of the mirror, the crop or one class does not recompile the
-    /// others' tables (up to 4 MiB each, tens of milliseconds in the frame loop).
+    /// are unchanged, and within a group the cube cells of its unchanged classes: an edit of the
+    /// mirror or the crop recompiles no table, a threshold edit only its class's share (a full
+    /// compile is tens of milliseconds in the frame loop).
     pub fn rebuilt(&self, params: &VisionParams) -> Result<Self, ClassifyError> {
         Self::compile(params, Some(self))
     }
@@ -223,7 +224,15 @@ impl Vision {
             });
             g.table = match same {
                 Some(old) => old.table.clone(),
-                None => ClassTable::compile(&defs)?,
+                None => {
+                    // The group at the same scale before: its unchanged classes' cube cells carry over.
+                    let before =
+                        previous.and_then(|p| p.groups.iter().find(|old| old.scale == g.scale).map(|old| (p, old)));
+                    let old_defs: Vec<ClassDef> = before
+                        .map(|(p, old)| old.class_ids.iter().map(|&i| p.cfg.classes[i].def.clone()).collect())
+                        .unwrap_or_default();
+                    ClassTable::compile_reusing(&defs, before.map(|(_, old)| (&old.table, old_defs.as_slice())))?
+                }
             };
         }
         Ok(Self { cfg, groups })

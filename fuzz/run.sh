@@ -6,13 +6,13 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 
-if ! rustup toolchain list 2>/dev/null | grep -q '^nightly'; then
+if ! rustup run nightly rustc --version >/dev/null 2>&1; then
   echo "fuzz: no nightly toolchain on this machine: skipped (cargo fuzz needs nightly)"
   exit 0
 fi
 if ! command -v cargo-fuzz >/dev/null 2>&1; then
   echo "installing: cargo-fuzz (crates.io)"
-  cargo install -q --locked cargo-fuzz
+  cargo install -q --locked cargo-fuzz || { echo "fuzz: cannot install cargo-fuzz (is crates.io reachable?)" >&2; exit 1; }
 fi
 
 budget=(-max_total_time=30)
@@ -30,12 +30,13 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/omicron-target}/fuzz"
 # Without a sanitizer: Rust's own checks (bounds, overflow with debug assertions, which cargo
 # fuzz turns on) catch what an address sanitizer would in safe code, at three times the rate.
 cargo +nightly fuzz build -s none --debug-assertions
-bin="$CARGO_TARGET_DIR/x86_64-unknown-linux-gnu/release"
+bin="$CARGO_TARGET_DIR/$(rustc -vV | sed -n 's/^host: //p')/release"
 
 for t in "${targets[@]}"; do
   mkdir -p "corpus/$t" "artifacts/$t"
   echo "fuzz: $t (${budget[*]})"
-  # 2 GiB resident and 1 GiB in one allocation: what the readers' own limits keep far below.
+  # 2 GiB resident (and 1 GiB in one allocation, which libFuzzer checks only under a sanitizer:
+  # without one, an allocation that fails outright still crashes, and is found).
   "$bin/$t" "corpus/$t" "seeds/$t" -artifact_prefix="artifacts/$t/" "${budget[@]}" \
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=10 -print_final_stats=1 2>"artifacts/$t.log" ||
     { tail -40 "artifacts/$t.log"; echo "fuzz: $t failed: see fuzz/artifacts/$t/" >&2; exit 1; }

@@ -5,8 +5,12 @@
 //! a recording directory. A panic anywhere, the frame thread included, is a crash.
 //!
 //! The runtime's clock is paused: a handler waiting up to 5 s for a frame returns as soon as the
-//! runtime is idle, so one input costs microseconds, not seconds. Between inputs the config,
-//! the file and the directories go back to how they started, so a crash reproduces from its input.
+//! runtime is idle, so one input costs microseconds, not seconds. Between inputs the config
+//! (running and saved), the file and the directories go back to how they started, so a crash
+//! reproduces from its input. Commands an input queued for the frame thread (a pose, odometry,
+//! a capture) may still run after it, and the frame thread sees few of the configs an input puts
+//! in force (they are undone within microseconds): accepted configs through the frame step are
+//! the `config` target's job.
 #![no_main]
 
 use std::path::PathBuf;
@@ -88,14 +92,26 @@ impl Harness {
         }
         let _ = std::fs::remove_file(self.dir.join("omicam.toml.bak"));
         if core.config.generation() != self.generation {
-            let restored = core.config.edit(|e| e.restore(SHIPPED).map(Some));
-            assert!(restored.is_ok(), "the shipped config restores");
+            // Reloaded from the rewritten file: the running and the saved document both go back.
+            let restored = core.config.edit(|e| e.reload().map(Some));
+            assert!(restored.is_ok(), "the shipped config reloads");
             self.generation = core.config.generation();
         }
         self.params.send_replace(self.base.clone());
     }
 
-    fn session(&mut self, data: &[u8]) {
+    /// Resumes a paused frame loop (after [`Harness::reset`], so a read-only config an input
+    /// left cannot refuse it).
+    fn resume(&mut self) {
+        let core = self.core.handle();
+        let authorised = Authorised::check(TOKEN, TOKEN);
+        let cx = Context { core: &core, params: &self.params, class_count: 0 };
+        let resume = Some(Body::SetPaused(pb::SetPaused { paused: false }));
+        let _ = self.runtime.block_on(respond(resume, authorised.as_ref(), &cx));
+    }
+
+    /// Answers every message of `data` in order; whether one paused the frame loop.
+    fn session(&mut self, data: &[u8]) -> bool {
         let core = self.core.handle();
         let authorised = Authorised::check(TOKEN, TOKEN);
         let class_count = core.config.get().vision.classes.len();
@@ -108,15 +124,15 @@ impl Harness {
             paused |= matches!(env.body, Some(Body::SetPaused(pb::SetPaused { paused: true })));
             let _ = self.runtime.block_on(respond(env.body, authorised.as_ref(), &cx));
         }
-        if paused {
-            let resume = Some(Body::SetPaused(pb::SetPaused { paused: false }));
-            let _ = self.runtime.block_on(respond(resume, authorised.as_ref(), &cx));
-        }
+        paused
     }
 }
 
 fuzz_target!(|data: &[u8]| {
     let mut h = harness().lock().unwrap_or_else(|p| p.into_inner());
-    h.session(data);
+    let paused = h.session(data);
     h.reset();
+    if paused {
+        h.resume();
+    }
 });

@@ -57,6 +57,12 @@ impl CameraDriver {
         self.apply(source, cfg);
     }
 
+    /// Puts the controls in force on a source that replaced the one they were set on (a camera
+    /// that was not there at start).
+    pub fn reapply(&mut self, source: &mut dyn FrameSource, cfg: &Config) {
+        self.apply(source, cfg);
+    }
+
     fn apply(&mut self, source: &mut dyn FrameSource, cfg: &Config) {
         match source.set_controls(&self.controls) {
             Ok(()) => self.error.clear(),

@@ -814,6 +814,7 @@ fn frame_loop(
                         if let Some(opened) = source.replacement() {
                             *source = opened;
                             pacing = Pacing::new(source.fps());
+                            camera.reapply(source.as_mut(), &store.get());
                         }
                         for reply in replay_replies.drain(..) {
                             let _ = reply.send(Err("the recording could not be read there".into()));

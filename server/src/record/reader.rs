@@ -47,11 +47,25 @@ fn chunk_records<'a>(
     let want = header.uncompressed_size as usize;
     *inflated = match header.compression.as_str() {
         "" => data.to_vec(),
-        "zstd" => zstd::bulk::decompress(data, want).map_err(|e| format!("its zstd data does not inflate: {e}"))?,
+        "zstd" => {
+            // Grown as it inflates (zstd reaches about 1000:1 at most on real data), so a short
+            // chunk claiming the limit does not reserve it.
+            let mut out = Vec::with_capacity(want.min(data.len().saturating_mul(64)));
+            let decoder = zstd::stream::read::Decoder::new(data).map_err(|e| format!("its zstd data: {e}"))?;
+            decoder
+                .take(want as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("its zstd data does not inflate: {e}"))?;
+            out
+        }
         other => return Err(format!("compression `{other}`: expected zstd or none")),
     };
     if inflated.len() != want {
         return Err(format!("it inflates to {} bytes, its header says {want}", inflated.len()));
+    }
+    // MCAP's checksum of the uncompressed records (0 when the writer left it out).
+    if header.uncompressed_crc != 0 && crc32fast::hash(inflated) != header.uncompressed_crc {
+        return Err("its records fail their CRC (the file is damaged there)".into());
     }
     let mut records = Vec::new();
     let mut rest: &'a [u8] = inflated;
@@ -451,6 +465,9 @@ mod tests {
         let data = zstd::bulk::compress(&[0u8; 100], 1).expect("compresses");
         let err = chunk_records(&header(50, "zstd"), &data, &mut Vec::new()).unwrap_err();
         assert!(err.contains("inflate"), "{err}");
+        let mut damaged = header(100, "zstd");
+        damaged.uncompressed_crc = crc32fast::hash(&[0u8; 100]) ^ 1;
+        assert!(chunk_records(&damaged, &data, &mut Vec::new()).unwrap_err().contains("CRC"));
         assert!(chunk_records(&header(100, "lz4"), &data, &mut Vec::new()).unwrap_err().contains("lz4"));
     }
 }

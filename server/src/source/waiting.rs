@@ -1,6 +1,7 @@
 //! A source that is not there yet: a robot's camera that enumerates after the server started,
-//! a file a user is still copying. The server serves without it, tries again every second, and
-//! plays it from the moment it opens.
+//! a file not yet copied to the robot. The server serves without it, tries again every second,
+//! and plays it from the moment it opens. (A file is read when it opens: one copied in place
+//! rather than renamed into place may be caught half written.)
 
 use std::time::{Duration, Instant};
 
@@ -10,13 +11,18 @@ use crate::frame::RgbImage;
 /// How often a missing source is tried again.
 pub const RETRY: Duration = Duration::from_secs(1);
 
-/// Opens `spec`; when what it names is not there (a file or device that cannot be read, an
+/// Opens `spec`; when what it names does not exist (a missing file, device or directory, an
 /// empty directory), a source that waits for it instead. A source that is there but wrong (a
-/// corrupt file, an unknown scene) is still an error: waiting would not mend it.
+/// corrupt or unreadable file, an unknown scene) is still an error: waiting would not mend it.
 pub fn open_or_wait(spec: &SourceSpec, fps: Option<f64>) -> Result<Box<dyn FrameSource>, SourceError> {
+    let missing = |e: &SourceError| match e {
+        SourceError::Read { error, .. } => error.kind() == std::io::ErrorKind::NotFound,
+        SourceError::Empty(_) => true,
+        _ => false,
+    };
     match super::open(spec, fps) {
         Ok(source) => Ok(source),
-        Err(e @ (SourceError::Read { .. } | SourceError::Empty(_))) => {
+        Err(e) if missing(&e) => {
             tracing::warn!("{spec}: {e}; serving without it and trying again every second");
             Ok(Box::new(Waiting { spec: spec.clone(), fps, reason: e.to_string(), tried: Instant::now() }))
         }

@@ -466,16 +466,26 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(16))]
         /// A table compiled reusing a previous one's unchanged classes equals a fresh compile,
-        /// whichever class was edited (or none, or the list made shorter).
+        /// whichever class was edited, removed, inserted or moved.
         #[test]
         fn reusing_unchanged_classes_equals_a_fresh_compile(
             before in proptest::collection::vec(arb_class(), 1..4),
             edited in arb_class(),
             at in 0usize..4,
+            op in 0u8..4,
         ) {
             let old = ClassTable::compile(&before).unwrap();
             let mut after = before.clone();
-            if at < after.len() { after[at] = edited; } else { after.pop(); }
+            let at = at % after.len();
+            match op {
+                0 => after[at] = edited,
+                1 => { after.remove(at); }
+                2 => after.insert(at, edited),
+                _ => {
+                    let last = after.len() - 1;
+                    after.swap(at, last);
+                }
+            }
             let reused = ClassTable::compile_reusing(&after, Some((&old, &before))).unwrap();
             let fresh = ClassTable::compile(&after).unwrap();
             for r in (0..=255u8).step_by(5) {

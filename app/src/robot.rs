@@ -23,6 +23,8 @@ pub struct RobotScreen {
     pub threshold: ThresholdEditor,
     /// Config view state.
     pub config_view: ConfigView,
+    /// The Camera tab.
+    pub camera_controls: crate::views::CameraControlsView,
     /// Mirror calibration view state.
     pub calibration: CalibrationView,
     /// The side panel's tab.
@@ -117,6 +119,7 @@ impl RobotScreen {
             camera: CameraView::new(),
             threshold: ThresholdEditor::default(),
             config_view: ConfigView::default(),
+            camera_controls: Default::default(),
             calibration: CalibrationView::default(),
             tab: Tab::default(),
             hover_raw: None,
@@ -940,6 +943,7 @@ impl RobotScreen {
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.tab, Tab::Thresholds, "Thresholds");
                     ui.selectable_value(&mut self.tab, Tab::Calibration, "Mirror");
+                    ui.selectable_value(&mut self.tab, Tab::Camera, "Camera settings");
                     ui.selectable_value(&mut self.tab, Tab::Config, "Config");
                 });
                 if !s.can_control {
@@ -971,6 +975,10 @@ impl RobotScreen {
                         let pixels = self.camera.pixels();
                         let scale = f64::from(self.camera.scale().max(1e-3));
                         self.calibration.ui(ui, s, &pixels, scale, self.camera.frame_number());
+                    }
+                    Tab::Camera => {
+                        let state = self.camera.server_stats().camera.clone();
+                        self.camera_controls.ui(ui, s, state.as_ref());
                     }
                     Tab::Config => self.config_view.ui(ui, s),
                 });
@@ -1355,6 +1363,8 @@ pub enum Tab {
     Thresholds,
     /// Mirror calibration.
     Calibration,
+    /// The camera's controls and automatic exposure.
+    Camera,
     /// The config view.
     Config,
 }

@@ -26,6 +26,37 @@ fn bench(c: &mut Criterion) {
         b.iter(|| calibrate::report_all(&points, 384.0))
     });
 
+    // A CSV of 400 marks (eight rays of tape, every 5 cm out to 2.5 m): cross-validated in 32
+    // folds, against leaving each point out (400 refits a model), the cost before the folds.
+    let many: Vec<CalPoint> = (0..400)
+        .map(|i| {
+            let d = 5.0 + 245.0 * f64::from(i) / 400.0;
+            let noise = 0.3 * ((f64::from(i) * 12.9898).sin() * 43758.5453).fract();
+            CalPoint { radius_px: mirror.radius_px(d, 384.0).expect("in range") + noise, distance_cm: d }
+        })
+        .collect();
+    let mut group = c.benchmark_group("calibrate/400-marks");
+    group.sample_size(10);
+    group.bench_function("report-all (32-fold)", |b| b.iter(|| calibrate::report_all(&many, 384.0)));
+    group.bench_function("report-all with leave-one-out (before)", |b| {
+        b.iter(|| {
+            let reports = calibrate::report_all(&many, 384.0);
+            for kind in calibrate::ALL_KINDS {
+                let mut ss = 0.0;
+                for i in 0..many.len() {
+                    let rest: Vec<CalPoint> =
+                        many.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
+                    if let Ok(m) = calibrate::fit(kind, &rest) {
+                        ss += (m.distance_cm(many[i].radius_px) - many[i].distance_cm).powi(2);
+                    }
+                }
+                std::hint::black_box(ss);
+            }
+            reports
+        })
+    });
+    group.finish();
+
     let tape = Scene::load("tape").expect("tape scene");
     let cam = tape.spec.camera.clone();
     let (img, _) = Renderer::new(&tape, 1).render(tape.state(0), &mut Scratch::default());

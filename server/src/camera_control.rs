@@ -53,7 +53,13 @@ impl CameraDriver {
             self.target_y = c.target_y;
         }
         let exposure = self.auto.as_ref().map_or(c.exposure, AutoExposure::exposure);
-        self.controls = CameraControls { exposure, gain: c.gain, white_balance_k: c.white_balance_k };
+        self.controls = CameraControls {
+            exposure,
+            manual_exposure: self.auto.is_some(),
+            gain: c.gain,
+            white_balance_k: c.white_balance_k,
+            named: c.controls.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+        };
         self.apply(source, cfg);
     }
 
@@ -96,6 +102,8 @@ impl CameraDriver {
             mean_y: mean_y as f32,
             target_y: self.target_y as f32,
             error: self.error.clone(),
+            source: source.describe(),
+            controls: source.device_controls(),
             ..Default::default()
         };
         let Some(ae) = self.auto.as_mut() else { return state };

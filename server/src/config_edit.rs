@@ -431,6 +431,25 @@ mod tests {
     }
 
     #[test]
+    fn a_camera_control_is_set_by_its_key_and_a_bad_one_is_named() {
+        let mut e = editor();
+        let cfg = e
+            .set(&[
+                ("camera.controls.power_line_frequency".into(), "1".into()),
+                ("camera.controls.brightness".into(), "140".into()),
+            ])
+            .unwrap();
+        assert_eq!(cfg.camera.controls.get("power_line_frequency"), Some(&1));
+        assert_eq!(cfg.camera.controls.get("brightness"), Some(&140));
+        let cfg = e.set(&[("camera.controls.brightness".into(), "90".into())]).unwrap();
+        assert_eq!(cfg.camera.controls.get("brightness"), Some(&90));
+        let problems = e.set(&[("camera.controls.Bright-ness".into(), "1".into())]).unwrap_err();
+        assert!(format!("{problems:?}").contains("camera.controls"), "{problems:?}");
+        let problems = e.set(&[("camera.controls.gain".into(), "4294967296".into())]).unwrap_err();
+        assert!(format!("{problems:?}").contains("32-bit"), "{problems:?}");
+    }
+
+    #[test]
     fn a_missing_optional_section_is_created_by_an_edit() {
         let text = DEFAULT_CONFIG_TOML
             .split("\n[localisation]")

@@ -28,8 +28,10 @@ enum Command {
         config: Option<PathBuf>,
         /// Camera: `synthetic` (the `match-like` scene, looped), `synthetic:SCENE` (a built-in
         /// scene name or a scene TOML), `image:PATH` (one image, looped), `dir:PATH` (sorted
-        /// images, looped), `mjpeg:PATH` (concatenated JPEGs, looped) or `replay:FILE.mcap` (a
-        /// recording at its recorded pace; without --config it runs with the recorded config).
+        /// images, looped), `mjpeg:PATH` (concatenated JPEGs, looped), `replay:FILE.mcap` (a
+        /// recording at its recorded pace; without --config it runs with the recorded config) or
+        /// `v4l2:/dev/videoN[?width=1280&height=720&fps=60&format=mjpeg|yuyv]` (a camera; see
+        /// `omicam cameras`).
         #[arg(long, default_value = "synthetic")]
         source: String,
         /// Address to listen on; overrides `server.listen` in the config (default 0.0.0.0:42708).
@@ -270,6 +272,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// List the V4L2 cameras (/dev/video*) with their formats, sizes, rates and controls; an
+    /// empty list on a machine with none.
+    Cameras {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show a field (preset, field TOML or 2020 .ff), export it as .ff or compare it with one.
     Field {
         /// Preset (international, australian, superteam, msl), field TOML, or a .ff file.
@@ -390,6 +399,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::BenchLocalise { scene, frames, method, json, .. } => {
             cli::bench::localise(&scene, frames, &method, json)
         }
+        Command::Cameras { json } => cli::cameras::run(json),
         Command::Field { field, ff_out, compare, json } => {
             cli::field::run(&field, ff_out.as_deref(), compare.as_deref(), json)
         }

@@ -125,6 +125,44 @@ fn an_unknown_source_is_refused_with_the_forms_it_accepts() {
     assert!(err.contains("webcam0") && err.contains("mjpeg:PATH"), "{err}");
 }
 
+#[test]
+fn cameras_lists_the_machines_v4l2_devices_and_none_is_not_an_error() {
+    let out = Command::new(BIN).args(["cameras", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).expect("a JSON array");
+    let nodes = std::fs::read_dir("/dev")
+        .map(|d| d.flatten().filter(|e| e.file_name().to_string_lossy().starts_with("video")).count())
+        .unwrap_or(0);
+    assert_eq!(list.len(), nodes, "one entry per /dev/video node: {list:?}");
+    for cam in &list {
+        assert!(cam["path"].as_str().is_some_and(|p| p.starts_with("/dev/video")), "{cam}");
+        assert!(cam["identity"].is_object() || cam["error"].is_string(), "{cam}");
+    }
+    if nodes == 0 {
+        let text = Command::new(BIN).arg("cameras").output().unwrap();
+        assert!(text.status.success());
+        assert!(String::from_utf8_lossy(&text.stdout).contains("no V4L2 devices"));
+    }
+}
+
+#[test]
+fn a_camera_that_is_not_plugged_in_is_waited_for_and_a_wrong_one_is_named() {
+    // Not there yet: the server serves (and keeps trying it every second).
+    let server = serve(&["--source", "v4l2:/dev/omicam-test-no-video9?width=640&height=480&fps=30"]);
+    assert!(std::net::TcpStream::connect(&server.1).is_ok(), "serving without its camera");
+    // There but not a camera, or asked for nonsense: refused, saying what is wrong.
+    for (spec, says) in [
+        ("v4l2:/dev/null", "not a V4L2 device"),
+        ("v4l2:/dev/video0?fps=fast", "fps=fast"),
+        ("v4l2:/dev/video0?format=h264", "expected mjpeg or yuyv"),
+    ] {
+        let out = Command::new(BIN).args(["serve", "--source", spec, "--listen", "127.0.0.1:0"]).output().unwrap();
+        assert!(!out.status.success(), "{spec} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{spec}: {err}");
+    }
+}
+
 fn temp_dir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("omicam-cli-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).expect("temp dir");

@@ -85,3 +85,35 @@ async fn a_source_without_controls_says_so() {
     drop(server);
     let _ = std::fs::remove_dir_all(still.parent().expect("dir"));
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_named_control_the_camera_lacks_is_reported_by_name_and_the_rest_still_apply() {
+    let _serial = serial().await;
+    let server = scene_server("centre-still", 15.0, |_| {});
+    let mut client = connect_with_token(server.addr(), server.token()).await;
+    let first = camera_of(&client.next_frame().await.expect("frame"));
+    assert!(first.source.contains("synthetic scene `centre-still`"), "{first:?}");
+    assert!(first.controls.is_empty(), "the synthetic camera has no device controls of its own");
+    let edits = vec![
+        pb::ConfigEdit { key: "camera.controls.power_line_frequency".into(), value_toml: "1".into() },
+        pb::ConfigEdit { key: "camera.gain".into(), value_toml: "2.0".into() },
+    ];
+    let effective = match client.request(Body::SetConfig(pb::SetConfig { edits })).await.expect("reply") {
+        Body::Ack(a) => a.effective_frame,
+        other => panic!("expected Ack, got {other:?}"),
+    };
+    let state = loop {
+        let f = client.next_frame().await.expect("frame");
+        if f.frame_number > effective {
+            break camera_of(&f);
+        }
+    };
+    assert!(state.error.contains("power_line_frequency"), "{state:?}");
+    assert_eq!(state.gain, 2.0, "the gain is in force beside the refused control");
+    // A key that cannot be a control's is refused before it reaches the camera.
+    let bad = pb::ConfigEdit { key: "camera.controls.Gain!".into(), value_toml: "1".into() };
+    match client.request(Body::SetConfig(pb::SetConfig { edits: vec![bad] })).await.expect("reply") {
+        Body::Error(e) => assert!(e.fields.iter().any(|f| f.field.starts_with("camera.controls")), "{e:?}"),
+        other => panic!("accepted: {other:?}"),
+    }
+}

@@ -13,6 +13,7 @@ pub const PALETTE: [egui::Color32; 6] = [
 
 mod calibration;
 mod camera;
+mod camera_controls;
 mod config_view;
 mod connect;
 mod field;
@@ -21,6 +22,7 @@ mod timeline;
 
 pub use calibration::{CalibrationView, PREVIEW_CM, Tool, dewarped_preview};
 pub use camera::{CameraView, MaskStyle, Sample};
+pub use camera_controls::CameraControlsView;
 pub use config_view::{ConfigView, Group, KeyRow, groups};
 pub use connect::{ConnectAction, ConnectView};
 pub use field::{DrawnRobot, FieldAction, FieldTransform, FieldView, ROBOT_RADIUS_CM, RobotOnField, Toggles};

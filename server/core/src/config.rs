@@ -57,6 +57,9 @@ pub struct CameraConfig {
     pub exposure_min: f64,
     /// Upper limit.
     pub exposure_max: f64,
+    /// Any other control of a V4L2 camera by the key `omicam cameras` lists
+    /// (`power_line_frequency = 1`, `brightness = 128`), set after the ones above.
+    pub controls: std::collections::BTreeMap<String, i64>,
 }
 
 impl Default for CameraConfig {
@@ -69,9 +72,13 @@ impl Default for CameraConfig {
             target_y: 0.0,
             exposure_min: 0.25,
             exposure_max: 8.0,
+            controls: Default::default(),
         }
     }
 }
+
+/// Most named camera controls a config may set.
+pub const MAX_CAMERA_CONTROLS: usize = 32;
 
 /// Self-localisation settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -557,6 +564,26 @@ impl Config {
                 "camera.exposure_min".into(),
                 format!("expected at most camera.exposure_max ({}), got {}", c.exposure_max, c.exposure_min),
             );
+        }
+        if c.controls.len() > MAX_CAMERA_CONTROLS {
+            bad(
+                "camera.controls".into(),
+                format!("expected at most {MAX_CAMERA_CONTROLS} controls, got {}", c.controls.len()),
+            );
+        }
+        for (key, value) in c.controls.iter().take(MAX_CAMERA_CONTROLS + 1) {
+            let shown: String = key.chars().take(64).collect::<String>().escape_debug().to_string();
+            if key.is_empty()
+                || key.len() > 64
+                || !key.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
+            {
+                bad(
+                    format!("camera.controls.{shown}"),
+                    "expected a control key as `omicam cameras` lists it: 1 to 64 of a-z, 0-9 and _".into(),
+                );
+            } else if i32::try_from(*value).is_err() {
+                bad(format!("camera.controls.{key}"), format!("expected a 32-bit value, got {value}"));
+            }
         }
         let mut seen = std::collections::HashSet::new();
         let mut total_boxes = 0;

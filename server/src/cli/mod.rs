@@ -6,6 +6,7 @@ use omicam::config::Config;
 
 pub mod bench;
 pub mod calibrate_lines;
+pub mod cameras;
 pub mod config;
 pub mod costmap;
 pub mod detect;

@@ -4,6 +4,7 @@ mod mjpeg;
 mod replay;
 mod still;
 mod synthetic;
+pub mod v4l2;
 mod waiting;
 
 use std::path::PathBuf;
@@ -16,13 +17,14 @@ pub use synthetic::SyntheticCamera;
 pub use waiting::{RETRY, open_or_wait};
 
 use crate::frame::RgbImage;
+pub use v4l2::V4l2Spec;
 
 /// Why a source could not be opened or read.
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     /// The `--source` text is not one of the known forms.
     #[error(
-        "unknown source `{0}`: expected synthetic, synthetic:SCENE, image:PATH, dir:PATH, mjpeg:PATH or replay:FILE.mcap"
+        "unknown source `{0}`: expected synthetic, synthetic:SCENE, image:PATH, dir:PATH, mjpeg:PATH replay:FILE.mcap or v4l2:/dev/videoN[?width=W&height=H&fps=F&format=mjpeg|yuyv]"
     )]
     BadSpec(String),
     /// A file could not be read.
@@ -57,6 +59,9 @@ pub enum SourceError {
     /// What the source names is not there yet (the server waits for it).
     #[error("{0}")]
     Unavailable(String),
+    /// A camera device refused or failed (with what it said and what to do).
+    #[error("{0}")]
+    Camera(String),
     /// A source that does not loop has played its last frame.
     #[error("the source has played its last frame")]
     Ended,
@@ -75,6 +80,8 @@ pub enum SourceSpec {
     Mjpeg(PathBuf),
     /// A recording played back at its recorded pace.
     Replay(PathBuf),
+    /// A Video4Linux2 camera (the robot's).
+    V4l2(V4l2Spec),
 }
 
 impl FromStr for SourceSpec {
@@ -89,6 +96,9 @@ impl FromStr for SourceSpec {
             ("dir", p) if !p.is_empty() => Ok(SourceSpec::Dir(p.into())),
             ("mjpeg", p) if !p.is_empty() => Ok(SourceSpec::Mjpeg(p.into())),
             ("replay", p) if !p.is_empty() => Ok(SourceSpec::Replay(p.into())),
+            ("v4l2", rest) => {
+                rest.parse().map(SourceSpec::V4l2).map_err(|why| SourceError::Camera(format!("`{s}`: {why}")))
+            }
             _ => Err(SourceError::BadSpec(s.to_string())),
         }
     }
@@ -103,28 +113,33 @@ impl std::fmt::Display for SourceSpec {
             SourceSpec::Dir(p) => write!(f, "dir:{}", p.display()),
             SourceSpec::Mjpeg(p) => write!(f, "mjpeg:{}", p.display()),
             SourceSpec::Replay(p) => write!(f, "replay:{}", p.display()),
+            SourceSpec::V4l2(spec) => write!(f, "v4l2:{spec}"),
         }
     }
 }
 
-/// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
 /// A camera's controls as the frame loop sets them (from `[camera]` and the automatic exposure).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct CameraControls {
     /// Exposure relative to nominal.
     pub exposure: f64,
+    /// The exposure is held where it is set (the controller runs), even at nominal.
+    pub manual_exposure: bool,
     /// Sensor gain.
     pub gain: f64,
     /// White balance, kelvin; 0 = automatic.
     pub white_balance_k: f64,
+    /// Other controls by key (`[camera] controls`), for a camera that has them.
+    pub named: Vec<(String, i64)>,
 }
 
 impl Default for CameraControls {
     fn default() -> Self {
-        CameraControls { exposure: 1.0, gain: 1.0, white_balance_k: 0.0 }
+        CameraControls { exposure: 1.0, manual_exposure: false, gain: 1.0, white_balance_k: 0.0, named: Vec::new() }
     }
 }
 
+/// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
 pub trait FrameSource: Send {
     /// The next frame (a looped source wraps around).
     fn next_frame(&mut self) -> Result<RgbImage, SourceError>;
@@ -156,6 +171,11 @@ pub trait FrameSource: Send {
     fn control(&mut self, op: &omicam_protocol::pb::replay_control::Op) -> Result<(), String> {
         let _ = op;
         Err(format!("the source is {}, not a replay: only a `replay:FILE.mcap` source can seek", self.describe()))
+    }
+    /// The camera device's own controls with their ranges and values (a V4L2 camera's); none
+    /// for other sources, whose controls are the config's `[camera]` keys.
+    fn device_controls(&self) -> Vec<omicam_protocol::pb::CameraControl> {
+        Vec::new()
     }
     /// The camera's own compressed bytes of the frame last returned, when it delivers them.
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
@@ -193,6 +213,7 @@ pub fn open(spec: &SourceSpec, fps: Option<f64>) -> Result<Box<dyn FrameSource>,
         SourceSpec::Dir(p) => Box::new(DirSource::open(p, file_fps)?),
         SourceSpec::Mjpeg(p) => Box::new(MjpegFileSource::open(p, file_fps)?),
         SourceSpec::Replay(p) => Box::new(ReplaySource::open(p)?),
+        SourceSpec::V4l2(spec) => Box::new(v4l2::V4l2Source::open(spec)?),
     })
 }
 

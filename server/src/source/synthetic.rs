@@ -63,7 +63,7 @@ impl SyntheticCamera {
     /// 5500 K light tints it (a lower setting blues the image, a higher one warms it).
     pub fn render(&mut self, n: u64) -> (RgbImage, FrameTruth) {
         let mut state = self.scene.state(n).clone();
-        let c = self.controls;
+        let c = &self.controls;
         state.light *= c.exposure * c.gain;
         if c.white_balance_k > 0.0 {
             let k = c.white_balance_k / 5500.0;
@@ -94,8 +94,14 @@ impl FrameSource for SyntheticCamera {
             .map(|t| crate::localise::Motion { odometry: Some(t.odometry), imu_heading_deg: Some(t.imu_heading_deg) })
     }
     fn set_controls(&mut self, controls: &super::CameraControls) -> Result<(), String> {
-        self.controls = *controls;
-        Ok(())
+        self.controls = controls.clone();
+        match controls.named.first() {
+            // The rendered light follows exposure, gain and white balance; nothing else is modelled.
+            Some((key, _)) => {
+                Err(format!("the synthetic camera models exposure, gain and white balance only: no control `{key}`"))
+            }
+            None => Ok(()),
+        }
     }
     fn describe(&self) -> String {
         let [w, h] = self.renderer.camera().frame_size;

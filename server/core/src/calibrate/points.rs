@@ -82,10 +82,20 @@ pub enum PointsError {
         /// Points found.
         found: usize,
     },
+    /// More rows than a calibration holds (a tape every 5 cm on eight rays is about 500).
+    #[error("{path}:{line}: expected at most {MAX_POINTS} points; is this a calibration CSV?")]
+    TooMany {
+        /// File path.
+        path: String,
+        /// The line of the first point past the limit.
+        line: usize,
+    },
 }
 
 /// Fewest points a file may hold: two determine the simplest models (exp, tan, a line).
 pub const MIN_POINTS: usize = 2;
+/// Most points a file may hold.
+pub const MAX_POINTS: usize = 10_000;
 
 /// Parses CSV text; `name` (a path) is used in error messages. Whitespace around cells, CRLF line
 /// ends, a UTF-8 byte-order mark and blank lines are tolerated.
@@ -102,6 +112,9 @@ pub fn parse(text: &str, name: &str) -> Result<Vec<CalPoint>, PointsError> {
         let line_no = i + 1;
         if line.trim().is_empty() {
             continue;
+        }
+        if out.len() == MAX_POINTS {
+            return Err(PointsError::TooMany { path: name.to_string(), line: line_no });
         }
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         if cells.len() != 2 {
@@ -195,5 +208,12 @@ mod tests {
         assert!(e.starts_with("m.csv:2: expected 2 cells"), "{e}");
         let e = parse("", "m.csv").unwrap_err().to_string();
         assert!(e.contains("expected the header"), "{e}");
+        let many = format!("{HEADER}\n{}", "1,2\n".repeat(MAX_POINTS + 1));
+        let e = parse(&many, "m.csv").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!("m.csv:{}: expected at most {MAX_POINTS} points; is this a calibration CSV?", MAX_POINTS + 2)
+        );
+        assert_eq!(parse(&format!("{HEADER}\n{}", "1,2\n".repeat(MAX_POINTS)), "m.csv").unwrap().len(), MAX_POINTS);
     }
 }

@@ -79,16 +79,28 @@ pub fn report(kind: ModelKind, points: &[CalPoint], mirror_radius_px: f64) -> Re
     })
 }
 
-/// Leave-one-out RMSE: each point predicted by the model fitted to the others.
+/// Up to this many points the cross-validation leaves one point out at a time; beyond it,
+/// one of [`CV_FOLDS`] interleaved folds: the figure stays a held-out error while the cost
+/// stays `CV_FOLDS` fits instead of one per point (a CSV of 400 marks would take 400).
+pub const LOO_MAX_POINTS: usize = 64;
+/// Folds of the cross-validation beyond [`LOO_MAX_POINTS`].
+pub const CV_FOLDS: usize = 32;
+
+/// Cross-validated RMSE: each point predicted by the model fitted without it (leave-one-out
+/// up to [`LOO_MAX_POINTS`], else without its fold).
 fn loo_rmse(kind: ModelKind, points: &[CalPoint]) -> Option<f64> {
     if points.len() <= kind.parameters() {
         return None;
     }
+    let folds = if points.len() <= LOO_MAX_POINTS { points.len() } else { CV_FOLDS };
     let mut ss = 0.0;
-    for i in 0..points.len() {
-        let rest: Vec<CalPoint> = points.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
+    for fold in 0..folds {
+        let rest: Vec<CalPoint> =
+            points.iter().enumerate().filter(|(k, _)| k % folds != fold).map(|(_, p)| *p).collect();
         let m = fit::fit(kind, &rest).ok()?;
-        ss += (m.distance_cm(points[i].radius_px) - points[i].distance_cm).powi(2);
+        for p in points.iter().skip(fold).step_by(folds) {
+            ss += (m.distance_cm(p.radius_px) - p.distance_cm).powi(2);
+        }
     }
     let v = (ss / points.len() as f64).sqrt();
     v.is_finite().then_some(v)
@@ -170,6 +182,30 @@ mod tests {
         assert_eq!(r.range_px, [110.0, 275.0]);
         assert!(r.extrapolates(300.0) && r.extrapolates(100.0) && !r.extrapolates(200.0));
         assert!((r.edge_cm - 1.7 * (0.01323f64 * 384.0).exp()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn many_points_are_cross_validated_in_folds_that_agree_with_leaving_one_out() {
+        // 400 marks with ±0.5 cm of deterministic noise: folds estimate the held-out error as
+        // leaving each point out does, at 32 fits instead of 400.
+        let pts: Vec<CalPoint> = (0..400)
+            .map(|i| {
+                let r = 60.0 + 0.7 * f64::from(i);
+                let noise = 0.5 * ((f64::from(i) * 12.9898).sin() * 43758.5453).fract();
+                CalPoint { radius_px: r, distance_cm: 1.7 * (0.01323 * r).exp() + noise }
+            })
+            .collect();
+        let folded = loo_rmse(ModelKind::Exp, &pts).unwrap();
+        let mut ss = 0.0;
+        for i in 0..pts.len() {
+            let rest: Vec<CalPoint> = pts.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
+            let m = fit::fit(ModelKind::Exp, &rest).unwrap();
+            ss += (m.distance_cm(pts[i].radius_px) - pts[i].distance_cm).powi(2);
+        }
+        let exact = (ss / pts.len() as f64).sqrt();
+        assert!((folded - exact).abs() < 0.02 * exact, "folds {folded} vs leave-one-out {exact}");
+        // A line cannot follow an exponential: its held-out error says so.
+        assert!(loo_rmse(ModelKind::Poly(1), &pts).unwrap() > 5.0 * folded);
     }
 
     #[test]

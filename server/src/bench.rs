@@ -26,6 +26,14 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Steps the pipeline `frames` times over `inputs` in turn (after 20 warm-up runs).
 pub fn bench_vision(pipeline: &mut Pipeline, inputs: &[FrameInput], frames: usize) -> BenchReport {
+    // On the pool, as the frame loop runs.
+    let par = pipeline.parallel();
+    let mut report = None;
+    par.install(&mut || report = Some(bench_vision_here(pipeline, inputs, frames)));
+    report.unwrap_or_else(|| bench_vision_here(pipeline, inputs, frames))
+}
+
+fn bench_vision_here(pipeline: &mut Pipeline, inputs: &[FrameInput], frames: usize) -> BenchReport {
     for i in 0..20 {
         std::hint::black_box(pipeline.step(&inputs[i % inputs.len()]));
     }
@@ -42,7 +50,7 @@ pub fn bench_vision(pipeline: &mut Pipeline, inputs: &[FrameInput], frames: usiz
     let total_ms_min = totals.iter().copied().fold(f64::INFINITY, f64::min);
     BenchReport {
         frames,
-        threads: 1,
+        threads: pipeline.threads(),
         stages_ms_median: stages.into_iter().map(|(k, mut v)| (k, median(&mut v))).collect(),
         total_ms_median: median(&mut totals),
         total_ms_min,
@@ -81,8 +89,22 @@ pub fn bench_end_to_end(
     config: &std::sync::Arc<crate::config::Config>,
     pictures: &[crate::frame::EncodedImage],
     frames: usize,
+    parallel: std::sync::Arc<dyn crate::parallel::Parallel>,
 ) -> Result<EndToEndReport, String> {
     let mut pipeline = Pipeline::new(config.clone(), 1).map_err(|e| e.to_string())?;
+    pipeline.set_parallel(parallel.clone());
+    // On the pool, as the frame loop runs.
+    let mut result = None;
+    parallel.install(&mut || result = Some(end_to_end_here(config, &mut pipeline, pictures, frames)));
+    result.unwrap_or_else(|| end_to_end_here(config, &mut pipeline, pictures, frames))
+}
+
+fn end_to_end_here(
+    config: &std::sync::Arc<crate::config::Config>,
+    pipeline: &mut Pipeline,
+    pictures: &[crate::frame::EncodedImage],
+    frames: usize,
+) -> Result<EndToEndReport, String> {
     let quality = config.stream.jpeg_quality;
     let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let (mut totals, mut encodes) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
@@ -121,7 +143,7 @@ pub fn bench_end_to_end(
     }
     Ok(EndToEndReport {
         frames,
-        threads: 1,
+        threads: pipeline.threads(),
         fps: if wall.is_zero() { 0.0 } else { frames as f64 / wall.as_secs_f64() },
         total_ms_median: median(&mut totals.clone()),
         total_ms_p95: percentile(&mut totals, 0.95),

@@ -448,8 +448,18 @@ impl Core {
     /// Starts the loop recording from its first frame with `recorder`, if given.
     pub fn start_recording(
         config: Arc<ConfigStore>,
+        source: Box<dyn FrameSource>,
+        recorder: Option<Recorder>,
+    ) -> std::io::Result<Self> {
+        Self::start_with(config, source, recorder, Arc::new(crate::parallel::Serial))
+    }
+
+    /// As [`Core::start_recording`], the vision split over `parallel` (the pool made at start).
+    pub fn start_with(
+        config: Arc<ConfigStore>,
         mut source: Box<dyn FrameSource>,
         recorder: Option<Recorder>,
+        parallel: Arc<dyn crate::parallel::Parallel>,
     ) -> std::io::Result<Self> {
         let (tx, rx) = watch::channel(None);
         let (commands, inbox) = std::sync::mpsc::channel();
@@ -473,9 +483,19 @@ impl Core {
         };
         tracing::info!("camera: {}", source.describe());
         let thread = std::thread::Builder::new().name("omicam-frames".into()).spawn(move || {
-            frame_loop(&store, &mut source, &out, &inbox, &stop_flag, &pause_flag);
-            // The file's summary is written as the loop ends, not when the last handle goes.
-            out.recording.stop();
+            let pool = parallel.clone();
+            let mut body = Some(move || {
+                frame_loop(&store, &mut source, &out, &inbox, &stop_flag, &pause_flag, &parallel);
+                // The file's summary is written as the loop ends, not when the last handle goes.
+                out.recording.stop();
+            });
+            // The whole loop runs on the pool (this thread waits), so the vision's splits are
+            // work handed to a thread that is already running, not a wake-up per frame.
+            pool.install(&mut || {
+                if let Some(mut run) = body.take() {
+                    run()
+                }
+            });
         })?;
         Ok(Self {
             handle: CoreHandle {
@@ -634,7 +654,12 @@ impl Pacing {
 
 /// Puts the store's config in force when its generation changed (building the pipeline the
 /// first time); only validated configs reach the store, so a failure keeps the previous one.
-fn follow_config(store: &ConfigStore, pipeline: &mut Option<Pipeline>, generation: &mut u64) {
+fn follow_config(
+    store: &ConfigStore,
+    pipeline: &mut Option<Pipeline>,
+    generation: &mut u64,
+    parallel: &Arc<dyn crate::parallel::Parallel>,
+) {
     let g = store.generation();
     if g == *generation && pipeline.is_some() {
         return;
@@ -642,7 +667,10 @@ fn follow_config(store: &ConfigStore, pipeline: &mut Option<Pipeline>, generatio
     let cfg = store.get();
     let result = match pipeline.as_mut() {
         Some(p) => p.set_config(cfg, g),
-        None => Pipeline::new(cfg, g).map(|p| *pipeline = Some(p)),
+        None => Pipeline::new(cfg, g).map(|mut p| {
+            p.set_parallel(parallel.clone());
+            *pipeline = Some(p)
+        }),
     };
     if let Err(e) = result {
         tracing::error!("config generation {g} not applied: {e}");
@@ -718,6 +746,7 @@ fn frame_loop(
     inbox: &std::sync::mpsc::Receiver<CoreCommand>,
     stop: &AtomicBool,
     paused: &AtomicBool,
+    parallel: &Arc<dyn crate::parallel::Parallel>,
 ) {
     let mut pacing = Pacing::new(source.fps());
     let mut pipeline: Option<Pipeline> = None;
@@ -774,7 +803,7 @@ fn frame_loop(
             pending.pause_replies.clear();
         }
         let started = Instant::now();
-        follow_config(store, &mut pipeline, &mut generation);
+        follow_config(store, &mut pipeline, &mut generation, parallel);
         camera.follow(&store.get(), generation, source.as_mut());
         let Some(p) = pipeline.as_mut() else {
             pacing.rest();

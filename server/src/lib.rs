@@ -27,6 +27,9 @@ pub mod record;
 pub mod source;
 pub mod token;
 pub mod watch;
+pub mod workers;
 
-pub use omicam_core::{atomic_file, calibrate, config, coords, exposure, field, frame, jpeg, localise, rng, vision};
+pub use omicam_core::{
+    atomic_file, calibrate, config, coords, exposure, field, frame, jpeg, localise, parallel, rng, vision,
+};
 pub use omicam_world as world;

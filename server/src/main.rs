@@ -51,6 +51,10 @@ enum Command {
         robot_link: Option<omicam::link::LinkTarget>,
         #[command(flatten)]
         record: cli::serve::RecordArgs,
+        /// Threads the vision is split over (a pool made at start: bands of rows, then classes),
+        /// 1 to 16. One leaves the robot's other cores to its other software.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
     },
     /// Inspect recordings: `info FILE` (duration, frames, topics, events, config changes),
     /// `export-rrd IN.mcap OUT.rrd` (a Rerun file, made by Rerun's converter).
@@ -158,7 +162,8 @@ enum Command {
         /// Timed runs after 20 warm-up runs.
         #[arg(long, default_value_t = 300)]
         frames: usize,
-        /// Worker threads (this build's pipeline runs on one).
+        /// Threads the vision is split over (bands of rows, then classes), 1 to 16; the results
+        /// are the same as on one.
         #[arg(long, default_value_t = 1)]
         threads: usize,
         /// The whole frame, from the camera's JPEG bytes to the published message: decode, the
@@ -425,8 +430,8 @@ fn run(cli: Cli) -> Result<()> {
             let pose = cli::render::parse_pose(&pose)?;
             cli::calibrate_lines::run(config.as_deref(), &source, pose, json)
         }
-        Command::Serve { config, source, listen, fps, token, robot_link, record } => {
-            cli::serve::run(config, &source, listen, fps, token, robot_link, &record)
+        Command::Serve { config, source, listen, fps, token, robot_link, record, threads } => {
+            cli::serve::run(config, &source, listen, fps, token, robot_link, &record, threads)
         }
         Command::Recording { command: cli::recording::RecordingCommand::Info { file, json } } => {
             cli::recording::info(&file, json)

@@ -471,9 +471,27 @@ fn bench_end_to_end_reports_every_stage_of_the_frame() {
     let (median, p95, fps) = (median.expect("median"), p95.expect("p95"), fps.expect("fps"));
     assert!(median > 0.0 && p95 >= median && fps > 0.0, "{v}");
     assert!(v["stream_encode_ms_median"].as_f64().is_some_and(|ms| ms > 0.0), "{v}");
+    // Two threads run the same frame; a count out of range is refused by name.
     let out = Command::new(BIN)
-        .args(["bench", "--source", "synthetic", "--end-to-end", "--threads", "2"])
+        .args([
+            "bench",
+            "--source",
+            "synthetic:centre-still",
+            "--end-to-end",
+            "--frames",
+            "5",
+            "--threads",
+            "2",
+            "--json",
+        ])
         .output()
         .expect("runs");
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads 2"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["threads"].as_u64(), Some(2), "{v}");
+    let out = Command::new(BIN)
+        .args(["bench", "--source", "synthetic", "--end-to-end", "--threads", "0"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads 0: expected 1 to 16"));
 }

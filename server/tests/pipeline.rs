@@ -67,7 +67,13 @@ fn inputs(scene: &Scene, threads: usize) -> Vec<FrameInput> {
 /// Steps a fresh pipeline through `inputs`, with the ball's boxes narrowed from frame
 /// [`EDIT_AT`]; returns each frame's fingerprint.
 fn run(cfg: &Config, edited: &Config, inputs: &[FrameInput]) -> Vec<(u64, String)> {
+    run_on(cfg, edited, inputs, 1)
+}
+
+/// As [`run`], the vision split over a pool of `threads`.
+fn run_on(cfg: &Config, edited: &Config, inputs: &[FrameInput], threads: usize) -> Vec<(u64, String)> {
     let mut p = Pipeline::new(Arc::new(cfg.clone()), 1).expect("pipeline");
+    p.set_parallel(omicam::workers::lend(threads).expect("a pool"));
     inputs
         .iter()
         .map(|input| {
@@ -104,6 +110,26 @@ fn the_same_inputs_give_the_same_frames_on_one_or_two_threads_across_a_config_ch
     assert!(a.iter().filter(|(_, f)| f.contains("\"pose\":{")).count() > 90, "localised in most frames");
     assert!(a.iter().all(|(g, _)| *g == 1 || *g == 2), "generations 1 and 2 only");
     assert_eq!(a.iter().position(|(g, _)| *g == 2), Some(EDIT_AT as usize - 1), "the edit from frame {EDIT_AT}");
+}
+
+#[test]
+fn the_vision_split_over_two_or_three_threads_gives_the_same_frames_bit_for_bit() {
+    let scene = Scene::load("match-like").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    // A class with a downscale, so a second group of tables runs on the half-size image too.
+    cfg.vision.classes[1].downscale = 0.5;
+    let mut edited = cfg.clone();
+    edited.vision.classes[0].boxes[0].max[0] -= 5.0;
+    let frames = inputs(&scene, 2);
+    let one = run_on(&cfg, &edited, &frames, 1);
+    for threads in [2, 3] {
+        let split = run_on(&cfg, &edited, &frames, threads);
+        for (n, (a, b)) in one.iter().zip(&split).enumerate() {
+            assert_eq!(a, b, "frame {}: 1 vs {threads} vision threads", n + 1);
+        }
+    }
+    assert!(one.iter().filter(|(_, f)| f.contains("\"pose\":{")).count() > 90, "localised in most frames");
 }
 
 #[test]

@@ -20,6 +20,7 @@ pub mod field;
 pub mod frame;
 pub mod jpeg;
 pub mod localise;
+pub mod parallel;
 pub mod pipeline;
 pub mod rng;
 pub mod vision;

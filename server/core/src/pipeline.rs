@@ -15,6 +15,7 @@ use crate::coords::{OdometryDelta, Pose};
 use crate::field::FieldModel;
 use crate::frame::{CropRect, EncodedImage, RgbImage};
 use crate::localise::{Motion, Step, Tracker, TrackerParams};
+use crate::parallel::{Parallel, Serial};
 use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, VisionOutput, VisionParams};
 
 /// Everything one step takes: the picture and what the robot reported since the last one.
@@ -127,6 +128,7 @@ pub struct Pipeline {
     tracker_built_for: TrackerInputs,
     last_localisation: Option<Step>,
     field: Option<FieldModel>,
+    parallel: Arc<dyn Parallel>,
 }
 
 impl Pipeline {
@@ -153,7 +155,16 @@ impl Pipeline {
         let vision = Vision::new(&params)?;
         let inputs = TrackerInputs::of(&config, &params, TrackerParams::from(&config.localisation));
         let tracker = build_tracker(&config, &params, &inputs.tracker, field.as_ref(), None);
-        Ok(Self { config, generation, vision, tracker, tracker_built_for: inputs, last_localisation: None, field })
+        Ok(Self {
+            config,
+            generation,
+            vision,
+            tracker,
+            tracker_built_for: inputs,
+            last_localisation: None,
+            field,
+            parallel: Arc::new(Serial),
+        })
     }
 
     /// Puts a config in force from the next step, rebuilding only the stages whose parameters
@@ -198,10 +209,34 @@ impl Pipeline {
         self.tracker.as_ref()
     }
 
+    /// Lends the pipeline threads to split its vision over (the caller's pool); results are the
+    /// same as without.
+    pub fn set_parallel(&mut self, parallel: Arc<dyn Parallel>) {
+        self.parallel = parallel;
+    }
+
+    /// What the vision is split over.
+    pub fn parallel(&self) -> Arc<dyn Parallel> {
+        self.parallel.clone()
+    }
+
+    /// How many threads the vision is split over.
+    pub fn threads(&self) -> usize {
+        self.parallel.threads()
+    }
+
     /// Runs every stage on one frame.
     pub fn step(&mut self, input: &FrameInput) -> ProcessedFrame {
+        let par = self.parallel.clone();
+        let mut out = None;
+        // On the pool, so the splits inside are cheap.
+        par.install(&mut || out = Some(self.step_here(input, &*par)));
+        out.unwrap_or_else(|| self.step_here(input, &Serial))
+    }
+
+    fn step_here(&mut self, input: &FrameInput, par: &dyn Parallel) -> ProcessedFrame {
         let started = Instant::now();
-        let mut vision = self.vision.process(&input.image);
+        let mut vision = self.vision.process_on(&input.image, par);
         let keep = input.repeat && input.placed.is_none() && !input.relocalise && self.last_localisation.is_some();
         let localisation = if keep {
             self.last_localisation.clone()

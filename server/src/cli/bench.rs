@@ -7,19 +7,18 @@ use omicam::source::{self, SourceSpec};
 
 /// `omicam bench`: the vision pipeline stepped over eight frames of `source`, per stage.
 pub fn vision(source: &str, config: Option<&std::path::Path>, frames: usize, threads: usize, json: bool) -> Result<()> {
-    if threads != 1 {
-        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
-    }
+    let parallel = omicam::workers::lend(threads).map_err(anyhow::Error::msg)?;
     let cfg = super::load_config(config)?;
     let spec: SourceSpec = source.parse()?;
     let mut src = source::open(&spec, None)?;
     let inputs: Vec<_> = (1..=8).map(|n| src.next_input(n)).collect::<Result<_, _>>()?;
     let mut pipeline = Pipeline::vision_only(&cfg)?;
+    pipeline.set_parallel(parallel);
     let report = omicam::bench::bench_vision(&mut pipeline, &inputs, frames.max(1));
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        println!("{} frames from {}, {} thread", report.frames, src.describe(), report.threads);
+        println!("{} frames from {}, {} thread(s)", report.frames, src.describe(), report.threads);
         for (stage, ms) in &report.stages_ms_median {
             println!("  {stage:<10} {ms:>8.3} ms median");
         }
@@ -38,9 +37,7 @@ pub fn end_to_end(
     threads: usize,
     json: bool,
 ) -> Result<()> {
-    if threads != 1 {
-        anyhow::bail!("--threads {threads}: this build's pipeline runs on one thread; use --threads 1");
-    }
+    let parallel = omicam::workers::lend(threads).map_err(anyhow::Error::msg)?;
     let cfg = std::sync::Arc::new(super::load_config(config)?);
     let spec: SourceSpec = source.parse()?;
     let mut src = source::open(&spec, None)?;
@@ -67,12 +64,13 @@ pub fn end_to_end(
             break;
         }
     }
-    let report = omicam::bench::bench_end_to_end(&cfg, &pictures, frames.max(1)).map_err(anyhow::Error::msg)?;
+    let report =
+        omicam::bench::bench_end_to_end(&cfg, &pictures, frames.max(1), parallel).map_err(anyhow::Error::msg)?;
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "{} frames of {} pictures from {}, end to end, {} thread",
+            "{} frames of {} pictures from {}, end to end, {} thread(s)",
             report.frames,
             pictures.len(),
             src.describe(),

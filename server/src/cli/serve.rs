@@ -53,6 +53,7 @@ pub struct RecordArgs {
 
 /// Serves `source` with the config at `config` (or the shipped one, or a replay's recorded
 /// one) on `listen`.
+#[allow(clippy::too_many_arguments)] // one per flag of `omicam serve`, as clap parsed them
 pub fn run(
     config: Option<PathBuf>,
     source: &str,
@@ -61,7 +62,9 @@ pub fn run(
     token: Option<String>,
     robot_link: Option<omicam::link::LinkTarget>,
     record: &RecordArgs,
+    threads: usize,
 ) -> Result<()> {
+    let parallel = omicam::workers::lend(threads).map_err(anyhow::Error::msg)?;
     let spec: SourceSpec = source.parse()?;
     let (src, recorded): (Box<dyn source::FrameSource>, _) = match &spec {
         SourceSpec::Replay(path) => {
@@ -145,7 +148,7 @@ pub fn run(
         Some(p) => p.parent().unwrap_or(std::path::Path::new(".")).join("recordings"),
         None => PathBuf::from("recordings"),
     });
-    let core = Core::start_recording(Arc::new(ConfigStore::with_editor(cfg, editor)), src, recorder)
+    let core = Core::start_with(Arc::new(ConfigStore::with_editor(cfg, editor)), src, recorder, parallel)
         .context("cannot start the frame loop")?;
     core.handle().recording.set_dir(record_dir);
     let link = match robot_link {

@@ -23,6 +23,11 @@ use crate::frame::{EncodedImage, ImageFormat};
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// A record longer than this is not one the writer makes: the file is damaged there.
+/// MCAP's attachment op code. mcap's parser slices an attachment's body before checking its
+/// length, so a short one panics (found by fuzzing); recordings of ours hold none, and another
+/// tool's are not ours to read, so they are skipped unread.
+const OP_ATTACHMENT: u8 = 0x09;
+
 const MAX_RECORD_BYTES: u64 = 1 << 30;
 
 /// A chunk that inflates to more than this is not one a writer makes (ours aim at 1 MiB; one
@@ -78,7 +83,9 @@ fn chunk_records<'a>(
             return Err(format!("a record of {len} bytes runs past the chunk's end"));
         };
         let (record, next) = body.split_at(len);
-        records.push(mcap::parse_record(head[0], record).map_err(|e| e.to_string())?);
+        if head[0] != OP_ATTACHMENT {
+            records.push(mcap::parse_record(head[0], record).map_err(|e| e.to_string())?);
+        }
         rest = next;
     }
     Ok(records)
@@ -201,6 +208,10 @@ impl Recording {
             }
             let mut body = vec![0u8; len as usize];
             r.read_exact(&mut body).map_err(io)?;
+            if op == OP_ATTACHMENT {
+                pos += 9 + len;
+                continue;
+            }
             let record = match mcap::parse_record(op, &body) {
                 Ok(rec) => rec,
                 Err(e) => {
@@ -438,6 +449,23 @@ mod tests {
             compression: compression.into(),
             compressed_size: 0,
         }
+    }
+
+    #[test]
+    fn a_short_attachment_is_skipped_not_a_panic() {
+        // Found by the `recording` fuzz target: magic, then an attachment record whose body is
+        // shorter than its own header says, which mcap's parser sliced past.
+        let bytes: [u8; 56] = [
+            0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x09, 0x26, 0, 0, 0, 0, 0, 0, 0, 0x73, 0x73, 0x73, 0x73,
+            0x73, 0, 0, 0, 0x1a, 0x4e, 0xea, 0xbe, 0x3c, 0x01, 0, 0, 0, 0, 0, 0, 0x06, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x73,
+            0x69, 0x65, 0x72, 0x72, 0x5e, 0x14, 0, 0,
+        ];
+        let path = std::env::temp_dir().join(format!("omicam-attachment-{}.mcap", std::process::id()));
+        std::fs::write(&path, bytes).unwrap();
+        let opened = Recording::open(&path);
+        std::fs::remove_file(&path).ok();
+        let index = opened.expect("a recording with no frames, cut short, opens");
+        assert!(index.frames.is_empty());
     }
 
     #[test]

@@ -7,10 +7,12 @@
 //! definition; a pixel then costs one more lookup. A class is its include boxes minus its
 //! exclude boxes.
 
+use std::ops::Range;
 use std::sync::OnceLock;
 
 use super::colour::ColourSpace;
 use crate::frame::{Mask, RgbImage};
+use crate::parallel::{Parallel, Serial, balanced_split};
 use crate::vision::preprocess::RowSpans;
 
 /// A box in a class's colour space, inclusive; for HSV a hue `min` above `max` wraps through 0.
@@ -313,32 +315,91 @@ impl ClassTable {
 
     /// Classifies the pixels inside `spans` into one mask per class, sized like the image.
     pub fn classify(&self, image: &RgbImage, spans: &RowSpans, out: &mut Vec<Mask>) {
+        self.classify_on(image, spans, out, &Serial);
+    }
+
+    /// As [`ClassTable::classify`], the rows split into bands of about equal pixel count run
+    /// through `par` (each band writes its own rows of every mask, so the masks are the same).
+    pub fn classify_on(&self, image: &RgbImage, spans: &RowSpans, out: &mut Vec<Mask>, par: &dyn Parallel) {
         out.resize_with(self.class_in.len(), || Mask::new(0, 0));
         let (w, h) = (image.width as usize, image.height as usize);
+        // Masks of the last frame are cleared, by each band its own rows; new ones come zeroed.
+        let mut clear = false;
         for m in out.iter_mut() {
             if m.width as usize != w || m.height as usize != h {
                 *m = Mask::new(image.width, image.height);
             } else {
-                m.data.fill(0);
+                clear = true;
             }
         }
-        match &self.small {
-            Some(small) => classify_small(small, image, spans, out),
-            None => self.classify_general(image, spans, out),
-        }
+        let bands: Vec<&mut [u8]> = out.iter_mut().map(|m| m.data.as_mut_slice()).collect();
+        let depth = par.threads().next_power_of_two().trailing_zeros();
+        self.classify_bands(image, spans, 0..h, bands, par, depth, clear);
     }
 
-    fn classify_general(&self, image: &RgbImage, spans: &RowSpans, out: &mut [Mask]) {
+    /// Classifies `rows` into `out` (each class's mask from `rows.start`), halving the band
+    /// `depth` times.
+    #[allow(clippy::too_many_arguments)] // one band: what to read, where to write, how far to split
+    fn classify_bands(
+        &self,
+        image: &RgbImage,
+        spans: &RowSpans,
+        rows: Range<usize>,
+        mut out: Vec<&mut [u8]>,
+        par: &dyn Parallel,
+        depth: u32,
+        clear: bool,
+    ) {
+        if depth == 0 || rows.len() < 2 {
+            if clear {
+                for band in out.iter_mut() {
+                    band.fill(0);
+                }
+            }
+            match &self.small {
+                Some(small) => classify_small(small, image, spans, rows, &mut out),
+                None => self.classify_general(image, spans, rows, &mut out),
+            }
+            return;
+        }
+        let weights: Vec<u64> =
+            rows.clone().map(|y| spans.row(y).iter().map(|&(a, b)| u64::from(b - a)).sum()).collect();
+        let mid = rows.start + balanced_split(&weights);
         let w = image.width as usize;
-        for y in 0..image.height as usize {
+        let (mut top, mut bottom) = (Vec::with_capacity(out.len()), Vec::with_capacity(out.len()));
+        for band in out.drain(..) {
+            let (a, b) = band.split_at_mut((mid - rows.start) * w);
+            top.push(a);
+            bottom.push(b);
+        }
+        let (mut top, mut bottom) = (Some(top), Some(bottom));
+        let (upper, lower) = (rows.start..mid, mid..rows.end);
+        par.join(
+            &mut || {
+                if let Some(t) = top.take() {
+                    self.classify_bands(image, spans, upper.clone(), t, par, depth - 1, clear);
+                }
+            },
+            &mut || {
+                if let Some(b) = bottom.take() {
+                    self.classify_bands(image, spans, lower.clone(), b, par, depth - 1, clear);
+                }
+            },
+        );
+    }
+
+    fn classify_general(&self, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+        let w = image.width as usize;
+        for y in rows.clone() {
             let row = &image.data[y * w * 3..(y + 1) * w * 3];
+            let base = (y - rows.start) * w;
             for &(x0, x1) in spans.row(y) {
                 let (x0, x1) = (x0 as usize, x1 as usize);
                 for (i, p) in row[x0 * 3..x1 * 3].chunks_exact(3).enumerate() {
                     let mut rest = self.classes_of([p[0], p[1], p[2]]);
                     while rest != 0 {
                         let k = rest.trailing_zeros() as usize;
-                        out[k].data[y * w + x0 + i] = 255;
+                        out[k][base + x0 + i] = 255;
                         rest &= rest - 1;
                     }
                 }
@@ -380,14 +441,14 @@ impl SmallTables {
     }
 }
 
-fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, out: &mut [Mask]) {
+fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
     let [tr, tg, tb] = &t.channel;
     let w = image.width as usize;
-    for y in 0..image.height as usize {
+    for y in rows.clone() {
         let row = &image.data[y * w * 3..(y + 1) * w * 3];
         for &(x0, x1) in spans.row(y) {
             let (x0, x1) = (x0 as usize, x1 as usize);
-            let base = y * w + x0;
+            let base = (y - rows.start) * w + x0;
             for (i, p) in row[x0 * 3..x1 * 3].chunks_exact(3).enumerate() {
                 let boxes = tr[p[0] as usize] & tg[p[1] as usize] & tb[p[2] as usize];
                 // Most pixels (grass) are in no box: one test and on.
@@ -402,7 +463,7 @@ fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, out: &mut
                 }
                 while rest != 0 {
                     let k = rest.trailing_zeros() as usize;
-                    if let Some(px) = out.get_mut(k).and_then(|m| m.data.get_mut(base + i)) {
+                    if let Some(px) = out.get_mut(k).and_then(|m| m.get_mut(base + i)) {
                         *px = 255;
                     }
                     rest &= rest - 1;
@@ -521,6 +582,26 @@ mod tests {
                     }
                 }
             }
+            // Split into 2 to 8 bands (run in turn here): the same masks, byte for byte.
+            for bands in [2, 3, 8] {
+                let mut split = vec![Mask::new(1, 1); 1];
+                table.classify_on(&img, &spans, &mut split, &Bands(bands));
+                prop_assert_eq!(&split, &out, "{} bands", bands);
+            }
+        }
+    }
+
+    /// Claims `n` threads so the band split runs, and runs the halves in turn (the second
+    /// first): the split's logic tested without threads.
+    struct Bands(usize);
+
+    impl Parallel for Bands {
+        fn threads(&self) -> usize {
+            self.0
+        }
+        fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+            b();
+            a();
         }
     }
 

@@ -22,6 +22,7 @@ pub use preprocess::RowSpans;
 
 use crate::coords;
 use crate::frame::{CropRect, Mask, RgbImage, scaled_dims, source_index};
+use crate::parallel::{Parallel, Serial, balanced_split};
 
 /// One detected object candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -245,6 +246,12 @@ impl Vision {
 
     /// Runs every stage on one camera frame.
     pub fn process(&mut self, frame: &RgbImage) -> VisionOutput {
+        self.process_on(frame, &Serial)
+    }
+
+    /// As [`Vision::process`], classifying bands of rows and finding each class's blobs at once
+    /// through `par`; the output is the same bit for bit.
+    pub fn process_on(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
         let mut timings = Vec::with_capacity(5);
         let mut t = Instant::now();
         let mut lap = |stage: &'static str, timings: &mut Vec<StageTime>| {
@@ -277,7 +284,7 @@ impl Vision {
             let mut out = Vec::new();
             // One pass for the whole group, then the robot disc cleared from the classes that
             // mask it: cheaper than a second pass over the frame.
-            g.table.classify(img, spans, &mut out);
+            g.table.classify_on(img, spans, &mut out, par);
             for (&id, mut m) in g.class_ids.iter().zip(out) {
                 if let Some(robot) = robot
                     && self.cfg.classes[id].robot_mask
@@ -293,18 +300,40 @@ impl Vision {
             }
         }
         lap("classify", &mut timings);
-        let mut detections = Vec::new();
-        for (id, class) in self.cfg.classes.iter().enumerate() {
-            if !class.blobs {
-                continue;
+        // Each class's blobs are independent: the classes split in two of about equal mask area.
+        let wanted: Vec<usize> = (0..self.cfg.classes.len()).filter(|&id| self.cfg.classes[id].blobs).collect();
+        let mut found: Vec<Vec<Blob>> = vec![Vec::new(); self.cfg.classes.len()];
+        {
+            let classes = &self.cfg.classes;
+            let masks = &masks;
+            let blobs_of = |id: usize| {
+                let class = &classes[id];
+                let s = class.downscale;
+                // Threshold in the class's own pixels, so min_area_px always means crop pixels.
+                let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
+                let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
+                let blobs = merge_nearby(find_blobs(&masks[id], min_area), class.merge_within_px * s);
+                blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect::<Vec<_>>()
+            };
+            let run = |ids: &[usize]| ids.iter().map(|&id| (id, blobs_of(id))).collect::<Vec<_>>();
+            let parts: Vec<(usize, Vec<Blob>)> = if par.threads() > 1 && wanted.len() > 1 {
+                let area: Vec<u64> = wanted.iter().map(|&id| masks[id].data.len() as u64).collect();
+                let (a, b) = wanted.split_at(balanced_split(&area));
+                let (mut ra, mut rb) = (Vec::new(), Vec::new());
+                par.join(&mut || ra = run(a), &mut || rb = run(b));
+                ra.into_iter().chain(rb).collect()
+            } else {
+                run(&wanted)
+            };
+            for (id, blobs) in parts {
+                found[id] = blobs;
             }
-            let s = class.downscale;
-            // Threshold in the class's own pixels, so min_area_px always means crop pixels.
-            let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
-            let blobs = merge_nearby(find_blobs(&masks[id], min_area), class.merge_within_px * s);
-            let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
-            for (rank, b) in blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).enumerate() {
-                detections.push(self.detection(id as u32, &class.name, rank as u32, &b, s, &masks[id]));
+        }
+        let mut detections = Vec::new();
+        for (id, blobs) in found.iter().enumerate() {
+            let class = &self.cfg.classes[id];
+            for (rank, b) in blobs.iter().enumerate() {
+                detections.push(self.detection(id as u32, &class.name, rank as u32, b, class.downscale, &masks[id]));
             }
         }
         lap("blobs", &mut timings);

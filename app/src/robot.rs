@@ -53,6 +53,8 @@ pub struct RobotScreen {
     pub capture_message: Option<(bool, String)>,
     /// The last check of the frame set (shown in its own window until closed).
     pub set_report: Option<Result<pb::FrameSetReport, String>>,
+    /// The set report's thumbnails as textures, made when first drawn.
+    set_thumbnails: Option<Vec<Option<egui::TextureHandle>>>,
     /// The first frame localised from the last placement or relocalisation the robot took.
     pub placed_at: Option<u64>,
     /// The recording under review, when this robot is the app's replay server.
@@ -138,6 +140,7 @@ impl RobotScreen {
             frame_set: "venue".into(),
             capture_message: None,
             set_report: None,
+            set_thumbnails: None,
             placed_at: None,
             review: None,
             a_view: None,
@@ -341,6 +344,7 @@ impl RobotScreen {
                 });
             } else if req.check_set == Some(r.tag) {
                 req.check_set = None;
+                self.set_thumbnails = None;
                 self.set_report = Some(match r.body {
                     Body::FrameSetReport(report) => Ok(report),
                     Body::Error(e) => Err(refused(&e)),
@@ -902,7 +906,23 @@ impl RobotScreen {
     /// shows.
     fn set_report_window(&mut self, ctx: &egui::Context) {
         let Some(report) = &self.set_report else { return };
+        if let (Ok(r), None) = (report, &self.set_thumbnails) {
+            let textures = r
+                .frames
+                .iter()
+                .map(|f| {
+                    let img = omicam::jpeg::default_codec().decode(&f.thumbnail).ok()?;
+                    let size = [img.width as usize, img.height as usize];
+                    let colour = egui::ColorImage::from_rgb(size, &img.data);
+                    Some(ctx.load_texture(format!("set-{}", f.file), colour, egui::TextureOptions::LINEAR))
+                })
+                .collect();
+            self.set_thumbnails = Some(textures);
+        }
         let mut open = true;
+        let mut show: Option<String> = None;
+        let can_show = self.session.as_ref().is_some_and(|s| s.can_control);
+        let thumbnails = self.set_thumbnails.as_deref().unwrap_or(&[]);
         egui::Window::new(format!("Frame set {}", self.frame_set)).open(&mut open).show(ctx, |ui| match report {
             Err(e) => {
                 ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
@@ -910,7 +930,50 @@ impl RobotScreen {
             Ok(r) => {
                 let all = r.frames.iter().filter(|f| f.ball && f.yellow_goal && f.blue_goal).count();
                 ui.label(format!("{} frames; ball and both goals found in {all}", r.frames.len()));
+                ui.label(
+                    RichText::new(
+                        "Click a frame to pause the robot on it: sample, fit and edit on it, then Check set again",
+                    )
+                    .weak()
+                    .small(),
+                );
                 let mark = |b: bool| if b { "yes" } else { "NO" };
+                let bad = Color32::from_rgb(255, 110, 90);
+                egui::ScrollArea::horizontal().id_salt("set strip").show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        for (k, f) in r.frames.iter().enumerate() {
+                            ui.vertical(|ui| {
+                                let clicked = match thumbnails.get(k).and_then(Option::as_ref) {
+                                    Some(t) => ui
+                                        .add_enabled(
+                                            can_show,
+                                            egui::Button::image(egui::Image::new(t).max_width(160.0)),
+                                        )
+                                        .on_hover_text(format!("Show {} on the robot", f.file))
+                                        .clicked(),
+                                    None => ui.add_enabled(can_show, egui::Button::new(&f.file)).clicked(),
+                                };
+                                if clicked {
+                                    show = Some(f.file.clone());
+                                }
+                                ui.label(RichText::new(&f.file).small());
+                                let all_found = f.ball && f.yellow_goal && f.blue_goal;
+                                let text = format!(
+                                    "ball {} · yellow {} · blue {}",
+                                    mark(f.ball),
+                                    mark(f.yellow_goal),
+                                    mark(f.blue_goal)
+                                );
+                                ui.label(if all_found {
+                                    RichText::new(text).small()
+                                } else {
+                                    RichText::new(text).small().color(bad)
+                                });
+                            });
+                        }
+                    });
+                });
+                ui.separator();
                 egui::Grid::new("set report").striped(true).show(ui, |ui| {
                     ui.strong("frame");
                     ui.strong("ball");
@@ -931,7 +994,11 @@ impl RobotScreen {
                 });
             }
         });
+        if let (Some(file), Some(s)) = (show, self.session.as_mut()) {
+            s.show_set_frame(self.frame_set.trim(), &file);
+        }
         if !open {
+            self.set_thumbnails = None;
             self.set_report = None;
         }
     }

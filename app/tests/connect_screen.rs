@@ -179,4 +179,15 @@ fn capture_saves_the_camera_frame_to_a_set_on_the_robot() {
     assert!(report.frames[0].ball, "{report:?}");
     h.run_steps(2);
     assert!(h.query_by_label_contains("ball and both goals found in").is_some(), "the report's window is up");
+    // Its thumbnail strip: clicking the frame pauses the robot on it, and the app samples it.
+    let file = report.frames[0].file.clone();
+    h.get_by_label(&format!("Show {file} on the robot")).click();
+    h.step();
+    step_until(&mut h, "the robot paused on the set frame", |app| {
+        robot_screen(app).session.as_ref().is_some_and(|s| s.paused && s.held_frame.is_some_and(|f| f > 0))
+    });
+    let held = robot_screen(h.state()).session.as_ref().and_then(|s| s.held_frame).expect("held");
+    step_until(&mut h, "the set frame on screen", |app| robot_screen(app).camera.frame_number() >= held);
+    h.run_steps(2);
+    assert!(h.query_by_label_contains(&format!("Showing {file}")).is_some(), "the notice names the frame");
 }

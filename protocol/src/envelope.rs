@@ -29,6 +29,7 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::CaptureFrame(_)) => "CaptureFrame",
         Some(Body::CaptureReply(_)) => "CaptureReply",
         Some(Body::CheckFrameSet(_)) => "CheckFrameSet",
+        Some(Body::ShowSetFrame(_)) => "ShowSetFrame",
         Some(Body::FrameSetReport(_)) => "FrameSetReport",
         Some(Body::DiffProfiles(_)) => "DiffProfiles",
         Some(Body::ProfileDiff(_)) => "ProfileDiff",

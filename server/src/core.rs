@@ -226,6 +226,14 @@ pub enum CoreCommand {
         /// Receives the result.
         reply: tokio::sync::oneshot::Sender<Result<(std::path::PathBuf, u64, u32), String>>,
     },
+    /// Hold `image` as the paused frame (a frame of a frame set), processed as a new camera
+    /// frame; the reply is its frame number.
+    Show {
+        /// The picture.
+        image: crate::frame::RgbImage,
+        /// Receives the frame number it was processed as.
+        reply: tokio::sync::oneshot::Sender<u64>,
+    },
     /// Motion reported by the robot since its previous report.
     Odometry {
         /// Robot-relative motion.
@@ -540,6 +548,9 @@ struct Pending {
     pause_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
     replay: Vec<(pb::replay_control::Op, ReplayReply)>,
     captures: Vec<(std::path::PathBuf, CaptureReply)>,
+    /// A set frame to hold, newest asked for, and who asked (answered once it is published).
+    show: Option<crate::frame::RgbImage>,
+    show_replies: Vec<tokio::sync::oneshot::Sender<u64>>,
 }
 
 type CaptureReply = tokio::sync::oneshot::Sender<Result<(std::path::PathBuf, u64, u32), String>>;
@@ -566,6 +577,10 @@ impl Pending {
                 CoreCommand::Paused { reply } => self.pause_replies.push(reply),
                 CoreCommand::Replay { op, reply } => self.replay.push((op, reply)),
                 CoreCommand::Capture { dir, reply } => self.captures.push((dir, reply)),
+                CoreCommand::Show { image, reply } => {
+                    self.show = Some(image);
+                    self.show_replies.push(reply);
+                }
                 CoreCommand::Odometry { delta, imu_heading_deg } => {
                     self.odometry = Some(self.odometry.map_or(delta, |d| d.then(&delta)));
                     if imu_heading_deg.is_some() {
@@ -785,6 +800,14 @@ fn frame_loop(
                 }
             }
         }
+        // A set frame to show is held as a new picture: processed below, not as a repeat.
+        let showing = match pending.show.take() {
+            Some(image) => {
+                held = Some(FrameInput::new(image, frame_number, now_us()));
+                true
+            }
+            None => false,
+        };
         let moved = !replay_replies.is_empty();
         if is_paused && !moved {
             // Every frame processed before the pause is published by now: the last is held.
@@ -793,7 +816,7 @@ fn frame_loop(
             }
             // A placement while paused is answered by re-processing the held frame too.
             let placing = !pending.replies.is_empty();
-            if held.is_none() || (store.generation() == generation && !placing) {
+            if held.is_none() || (store.generation() == generation && !placing && !showing) {
                 pacing.rest();
                 continue;
             }
@@ -812,9 +835,13 @@ fn frame_loop(
         let mut input = match held.take() {
             // The held picture again (moved, not copied): the same instant, so the robot has not
             // moved. It is held again once stepped.
-            Some(h) if is_paused && !moved => {
-                FrameInput { frame_number: frame_number + 1, repeat: true, odometry: None, imu_heading_deg: None, ..h }
-            }
+            Some(h) if is_paused && !moved => FrameInput {
+                frame_number: frame_number + 1,
+                repeat: !showing,
+                odometry: None,
+                imu_heading_deg: None,
+                ..h
+            },
             kept => {
                 held = kept;
                 let was_failing = camera_errors > 0;
@@ -915,6 +942,11 @@ fn frame_loop(
         out.tx.send_replace(Some(frame.clone()));
         for reply in replay_replies.drain(..) {
             let _ = reply.send(Ok((frame_number, frame.replay.unwrap_or_default())));
+        }
+        if showing {
+            for reply in pending.show_replies.drain(..) {
+                let _ = reply.send(frame_number);
+            }
         }
         pacing.wait(source.period());
     }

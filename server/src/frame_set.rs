@@ -6,6 +6,30 @@ use omicam_protocol::pb;
 use crate::config::{ClassRole, Config};
 use crate::core::{FrameInput, Pipeline};
 
+/// Width of a set frame's thumbnail, pixels.
+pub const THUMBNAIL_WIDTH: u32 = 160;
+
+/// A small JPEG of `view` (empty when it cannot be encoded: a thumbnail is not worth failing a
+/// check for).
+fn thumbnail(view: &crate::frame::RgbImage) -> Vec<u8> {
+    let small = view.downscale_nearest(f64::from(THUMBNAIL_WIDTH) / f64::from(view.width.max(1)));
+    crate::jpeg::default_codec().encode(&small, 70).unwrap_or_default()
+}
+
+/// The frames of the set in `dir` (its `.jpg` files, in name order), at most `limit`; `None`
+/// when there is no such directory.
+pub fn files(dir: &std::path::Path, limit: usize) -> Option<Vec<std::path::PathBuf>> {
+    let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "jpg"))
+        .collect();
+    files.sort();
+    files.truncate(limit);
+    Some(files)
+}
+
 /// The vision with `cfg` on each of `files`: every class's mask pixels and whether a ball and
 /// each goal were found. A file that does not decode is an error naming it.
 pub fn check(cfg: &Config, files: &[std::path::PathBuf]) -> Result<Vec<pb::FrameCheck>, String> {
@@ -35,6 +59,7 @@ pub fn check(cfg: &Config, files: &[std::path::PathBuf]) -> Result<Vec<pb::Frame
                 ball: found(ball),
                 yellow_goal: found(yellow),
                 blue_goal: found(blue),
+                thumbnail: thumbnail(&out.view),
             })
         })
         .collect()

@@ -54,6 +54,7 @@ enum Pending {
     Reload,
     Revert,
     Pause(bool),
+    ShowSetFrame(String),
     ListProfiles,
     SaveProfile(String),
     LoadProfile(String),
@@ -301,6 +302,13 @@ impl Session {
         self.send(Body::SetPaused(pb::SetPaused { paused }), Pending::Pause(paused));
     }
 
+    /// Pauses the robot on a frame of one of its frame sets (needs the token): masks, sampling
+    /// and edits then work on that picture; resuming goes back to the camera.
+    pub fn show_set_frame(&mut self, set: &str, file: &str) {
+        let body = Body::ShowSetFrame(pb::ShowSetFrame { set: set.into(), file: file.into() });
+        self.send(body, Pending::ShowSetFrame(file.to_string()));
+    }
+
     /// Asks for the robot's venue profiles.
     pub fn list_profiles(&mut self) {
         self.send(Body::ListProfiles(pb::ListProfiles {}), Pending::ListProfiles);
@@ -409,6 +417,7 @@ impl Session {
                 Pending::Reload => "Reload refused",
                 Pending::Revert => "Revert failed",
                 Pending::Pause(_) => "Pause refused",
+                Pending::ShowSetFrame(_) => "Showing the set frame was refused",
                 Pending::ListProfiles | Pending::Diff(..) => "Profiles",
                 Pending::SaveProfile(_) => "Saving the profile failed",
                 Pending::LoadProfile(_) => "Loading the profile was refused",
@@ -471,6 +480,14 @@ impl Session {
             (Pending::Pause(p), Body::Ack(a)) => {
                 self.paused = p;
                 self.held_frame = p.then_some(a.held_frame);
+            }
+            (Pending::ShowSetFrame(file), Body::Ack(a)) => {
+                self.paused = true;
+                self.held_frame = Some(a.held_frame);
+                self.notice = Some(Notice::info(format!(
+                    "Showing {file} (paused on frame {}): sample and edit on it; Resume goes back to the camera",
+                    a.held_frame
+                )));
             }
             (Pending::ListProfiles, Body::ProfileList(l)) => self.profiles = l.names,
             (Pending::SaveProfile(name), Body::Ack(_)) => {

@@ -38,6 +38,8 @@ pub enum Action {
     Capture(String),
     /// Run the vision in force on every frame of a frame set.
     CheckSet(String),
+    /// Pause the robot on one frame of a frame set.
+    ShowSet(String, String),
 }
 
 /// Parses `get [KEY] | set KEY=VALUE... | save | reload | revert | pause | resume | profile ... | capture SET`.
@@ -84,8 +86,12 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
             [set] => Ok(Action::CheckSet(set.to_string())),
             _ => bail!("expected `check-set SET`: the frame set to run the vision in force on"),
         },
+        "show-set" => match rest.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+            [set, file] => Ok(Action::ShowSet(set.to_string(), file.to_string())),
+            _ => bail!("expected `show-set SET FILE`: the frame (as check-set names it) to pause the robot on"),
+        },
         other => bail!(
-            "unknown command `{other}`: expected get, set, save, reload, revert, pause, resume, profile, capture or check-set"
+            "unknown command `{other}`: expected get, set, save, reload, revert, pause, resume, profile, capture, check-set or show-set"
         ),
     }
 }
@@ -108,6 +114,7 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
         Action::ProfileDiff(a, b) => Body::DiffProfiles(pb::DiffProfiles { a: a.clone(), b: b.clone() }),
         Action::Capture(set) => Body::CaptureFrame(pb::CaptureFrame { set: set.clone() }),
         Action::CheckSet(set) => Body::CheckFrameSet(pb::CheckFrameSet { set: set.clone() }),
+        Action::ShowSet(set, file) => Body::ShowSetFrame(pb::ShowSetFrame { set: set.clone(), file: file.clone() }),
         Action::ProfileApply(file) => {
             let toml = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             Body::ApplySections(pb::ApplySections { toml, origin: file.display().to_string() })

@@ -80,6 +80,7 @@ pub enum Change {
     CaptureFrame(pb::CaptureFrame),
     /// Runs the vision on every frame of a frame set.
     CheckFrameSet(pb::CheckFrameSet),
+    ShowSetFrame(pb::ShowSetFrame),
 }
 
 impl Change {
@@ -112,6 +113,7 @@ impl Change {
             Change::ReplayControl(_) => "ReplayControl",
             Change::CaptureFrame(_) => "CaptureFrame",
             Change::CheckFrameSet(_) => "CheckFrameSet",
+            Change::ShowSetFrame(_) => "ShowSetFrame",
         }
     }
 }
@@ -141,6 +143,7 @@ impl Request {
             Body::ApplySections(a) => Request::Change(Change::ApplySections(a)),
             Body::CaptureFrame(c) => Request::Change(Change::CaptureFrame(c)),
             Body::CheckFrameSet(c) => Request::Change(Change::CheckFrameSet(c)),
+            Body::ShowSetFrame(c) => Request::Change(Change::ShowSetFrame(c)),
             Body::SetPose(p) => Request::Change(Change::SetPose(p)),
             Body::Relocalise(_) => Request::Change(Change::Relocalise),
             Body::Odometry(o) => Request::Change(Change::Odometry(o)),
@@ -291,6 +294,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
         Change::ReplayControl(r) => replay_control(core, r).await,
         Change::CaptureFrame(c) => capture_frame(core, &c.set).await,
         Change::CheckFrameSet(c) => check_frame_set(core, &c.set).await,
+        Change::ShowSetFrame(c) => show_set_frame(core, &c.set, &c.file).await,
     }
 }
 
@@ -506,17 +510,10 @@ async fn check_frame_set(core: &CoreHandle, set: &str) -> Body {
         Ok(d) => d,
         Err(p) => return invalid("CheckFrameSet refused", vec![p]),
     };
-    let mut files: Vec<std::path::PathBuf> = match std::fs::read_dir(&dir) {
-        Ok(r) => {
-            r.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "jpg")).collect()
-        }
-        Err(_) => {
-            let reason = format!("no frame set `{set}` on the robot (capture frames into it first)");
-            return invalid("CheckFrameSet refused", vec![problem("set", reason)]);
-        }
+    let Some(files) = crate::frame_set::files(&dir, MAX_SET_FRAMES) else {
+        let reason = format!("no frame set `{set}` on the robot (capture frames into it first)");
+        return invalid("CheckFrameSet refused", vec![problem("set", reason)]);
     };
-    files.sort();
-    files.truncate(MAX_SET_FRAMES);
     let cfg = core.config.get();
     // The vision on a whole set takes a core for a while: one such job at a time, as cost maps.
     let Ok(_permit) = core.costmaps.clone().acquire_owned().await else {
@@ -526,6 +523,37 @@ async fn check_frame_set(core: &CoreHandle, set: &str) -> Body {
         Ok(Ok(frames)) => Body::FrameSetReport(pb::FrameSetReport { frames }),
         Ok(Err(why)) => error_body(pb::ErrorCode::Internal, format!("CheckFrameSet failed: {why}")),
         Err(_) => internal("the set check did not finish"),
+    }
+}
+
+async fn show_set_frame(core: &CoreHandle, set: &str, file: &str) -> Body {
+    let dir = match frame_set_dir(core, set) {
+        Ok(d) => d,
+        Err(p) => return invalid("ShowSetFrame refused", vec![p]),
+    };
+    let Some(files) = crate::frame_set::files(&dir, usize::MAX) else {
+        let reason = format!("no frame set `{set}` on the robot (capture frames into it first)");
+        return invalid("ShowSetFrame refused", vec![problem("set", reason)]);
+    };
+    // Only a file the set lists: a name is never joined to a path as it came.
+    let Some(path) = files.into_iter().find(|p| p.file_name().is_some_and(|n| n.to_string_lossy() == file)) else {
+        let reason = format!("`{}`: not a frame of set `{set}`", super::admission::loggable(file));
+        return invalid("ShowSetFrame refused", vec![problem("file", reason)]);
+    };
+    let image = match tokio::task::spawn_blocking(move || crate::source::decode_image_file(&path)).await {
+        Ok(Ok(image)) => image,
+        Ok(Err(e)) => return error_body(pb::ErrorCode::Internal, format!("ShowSetFrame failed: {e}")),
+        Err(_) => return internal("the decode did not finish"),
+    };
+    core.paused.store(true, std::sync::atomic::Ordering::Release);
+    let (reply, shown) = tokio::sync::oneshot::channel();
+    if core.commands.send(CoreCommand::Show { image, reply }).is_err() {
+        return internal("the frame loop has stopped");
+    }
+    match tokio::time::timeout(Duration::from_secs(5), shown).await {
+        Ok(Ok(frame)) => Body::Ack(pb::Ack { effective_frame: frame, held_frame: frame, arrived_after_frame: 0 }),
+        Ok(Err(_)) => internal("the frame loop resumed before it showed the frame"),
+        Err(_) => internal("the frame loop did not show the frame within 5 s"),
     }
 }
 

@@ -250,11 +250,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     robot_screen_mut(h.state_mut()).config_view.filter = "vision".into();
     h.run_steps(3);
     h.render()?.save(out.join("config.png"))?;
+    robot_screen_mut(h.state_mut()).tab = Tab::Camera;
+    h.run_steps(3);
+    h.render()?.save(out.join("camera-settings.png"))?;
     calibration(&out)?;
     field(&out)?;
     replay(&out)?;
     println!(
-        "wrote {}/connect.png, camera.png, threshold.png, config.png, calibration.png, field.png, replay.png and replay-ab.png",
+        "wrote {}/connect.png, camera.png, threshold.png, config.png, camera-settings.png, calibration.png, field.png, replay.png and replay-ab.png",
         out.display()
     );
     Ok(())

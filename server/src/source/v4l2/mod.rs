@@ -440,6 +440,68 @@ mod tests {
     }
 
     #[test]
+    fn a_uvc_cameras_control_list_costs_a_frame_a_few_kilobytes() {
+        // The twenty controls a common UVC camera (a C920's) lists, as each frame carries them.
+        let names = [
+            "Brightness",
+            "Contrast",
+            "Saturation",
+            "White Balance, Automatic",
+            "Gain",
+            "Power Line Frequency",
+            "White Balance Temperature",
+            "Sharpness",
+            "Backlight Compensation",
+            "Auto Exposure",
+            "Exposure Time, Absolute",
+            "Exposure, Dynamic Framerate",
+            "Pan, Absolute",
+            "Tilt, Absolute",
+            "Focus, Absolute",
+            "Focus, Automatic Continuous",
+            "Zoom, Absolute",
+            "Hue",
+            "Gamma",
+            "LED1 Mode",
+        ];
+        let source_controls: Vec<ControlInfo> = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| ControlInfo {
+                key: control_key(n),
+                name: n.to_string(),
+                menu: if i % 5 == 0 {
+                    vec![(0, "Disabled".into()), (1, "50 Hz".into()), (2, "60 Hz".into())]
+                } else {
+                    vec![]
+                },
+                ..control(n, 0x0098_0900 + i as u32, -64, 10_000, 128)
+            })
+            .collect();
+        let state = omicam_protocol::pb::CameraState {
+            controls: source_controls
+                .iter()
+                .map(|c| omicam_protocol::pb::CameraControl {
+                    key: c.key.clone(),
+                    name: c.name.clone(),
+                    kind: c.kind.into(),
+                    min: c.min,
+                    max: c.max,
+                    step: c.step,
+                    default_value: c.default,
+                    value: c.default,
+                    inactive: c.inactive,
+                    menu_values: c.menu.iter().map(|(v, _)| *v).collect(),
+                    menu_names: c.menu.iter().map(|(_, n)| n.clone()).collect(),
+                })
+                .collect(),
+            ..Default::default()
+        };
+        let bytes = prost::Message::encoded_len(&state);
+        assert!((1000..2500).contains(&bytes), "{bytes} bytes a frame for 20 controls");
+    }
+
+    #[test]
     fn named_controls_follow_the_mapped_ones() {
         let c = CameraControls { named: vec![("power_line_frequency".into(), 1)], ..Default::default() };
         assert_eq!(plan_controls(&c, &uvc()).last(), Some(&("power_line_frequency".to_string(), 1)));

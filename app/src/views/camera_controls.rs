@@ -12,8 +12,6 @@ use crate::tuning::{Session, problems_text};
 /// UI state of the Camera tab.
 #[derive(Default)]
 pub struct CameraControlsView {
-    /// The device's controls as the newest frame listed them.
-    controls: Vec<pb::CameraControl>,
     next_gesture: u64,
     drag_gesture: Option<u64>,
     message: Option<String>,
@@ -27,7 +25,6 @@ impl CameraControlsView {
     pub fn ui(&mut self, ui: &mut egui::Ui, s: &mut Session, state: Option<&pb::CameraState>) {
         let default_state = pb::CameraState::default();
         let st = state.unwrap_or(&default_state);
-        self.controls.clone_from(&st.controls);
         self.status_ui(ui, st);
         ui.separator();
         let mut edit: Option<(Edit, bool)> = None;
@@ -184,7 +181,7 @@ impl CameraControlsView {
     fn device_ui(&mut self, ui: &mut egui::Ui, s: &Session, st: &pb::CameraState, edit: &mut Option<(Edit, bool)>) {
         ui.label(RichText::new("Device controls").strong())
             .on_hover_text("The camera's own controls, set through camera.controls (omicam cameras lists them)");
-        if self.controls.is_empty() {
+        if st.controls.is_empty() {
             let what = if st.source.is_empty() { "this source" } else { st.source.as_str() };
             ui.label(
                 RichText::new(format!(
@@ -195,9 +192,8 @@ impl CameraControlsView {
             return;
         }
         let set = s.config().camera.controls.clone();
-        let controls = self.controls.clone();
         egui::Grid::new("device controls").num_columns(3).striped(true).show(ui, |ui| {
-            for c in controls.iter().filter(|c| c.kind != "button") {
+            for c in st.controls.iter().filter(|c| c.kind != "button") {
                 let configured = set.get(&c.key).copied();
                 let mut v = configured.unwrap_or(c.value);
                 let label = ui.label(if configured.is_some() {

@@ -66,7 +66,8 @@ pub struct EndToEndReport {
     pub threads: usize,
     /// Frames per second of wall time over the timed frames.
     pub fps: f64,
-    /// Median milliseconds for the whole frame.
+    /// Median milliseconds of the frame loop's time per frame, from asking for the frame to its
+    /// message: the decode included on one thread; with decodes ahead, only the wait for it.
     pub total_ms_median: f64,
     /// 95th percentile of the whole frame.
     pub total_ms_p95: f64,
@@ -84,7 +85,8 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 }
 
 /// Steps the whole frame `frames` times over `pictures` in turn (after 20 warm-up frames): decode,
-/// the pipeline with localisation, and the frame message, as the frame loop does per frame.
+/// the pipeline with localisation, and the frame message, as the frame loop does per frame, the
+/// decodes ahead on the pool with two threads or more.
 pub fn bench_end_to_end(
     config: &std::sync::Arc<crate::config::Config>,
     pictures: &[crate::frame::EncodedImage],
@@ -93,44 +95,62 @@ pub fn bench_end_to_end(
 ) -> Result<EndToEndReport, String> {
     let mut pipeline = Pipeline::new(config.clone(), 1).map_err(|e| e.to_string())?;
     pipeline.set_parallel(parallel.clone());
+    let mut source =
+        crate::source::PictureLoop::new(pictures.to_vec(), "the benchmark's pictures").map_err(|e| e.to_string())?;
+    let mut ahead = crate::source::DecodeAhead::new(parallel.clone());
     // On the pool, as the frame loop runs.
     let mut result = None;
-    parallel.install(&mut || result = Some(end_to_end_here(config, &mut pipeline, pictures, frames)));
-    result.unwrap_or_else(|| end_to_end_here(config, &mut pipeline, pictures, frames))
+    parallel.install(&mut || result = Some(end_to_end_here(&mut pipeline, &mut source, &mut ahead, frames)));
+    let (mut report, views) =
+        result.unwrap_or_else(|| end_to_end_here(&mut pipeline, &mut source, &mut ahead, frames))?;
+    // A client's encode runs on its own task, off the frame's path: timed apart, on views the
+    // frames made.
+    let mut encodes = Vec::with_capacity(views.len());
+    for view in &views {
+        let t = std::time::Instant::now();
+        let jpeg = crate::jpeg::default_codec().encode(view, config.stream.jpeg_quality).map_err(|e| e.to_string())?;
+        encodes.push(t.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(jpeg);
+    }
+    report.stream_encode_ms_median = median(&mut encodes);
+    Ok(report)
 }
 
+/// Views kept for timing the stream's encode afterwards.
+const ENCODE_SAMPLES: usize = 50;
+
 fn end_to_end_here(
-    config: &std::sync::Arc<crate::config::Config>,
     pipeline: &mut Pipeline,
-    pictures: &[crate::frame::EncodedImage],
+    source: &mut crate::source::PictureLoop,
+    ahead: &mut crate::source::DecodeAhead,
     frames: usize,
-) -> Result<EndToEndReport, String> {
-    let quality = config.stream.jpeg_quality;
+) -> Result<(EndToEndReport, Vec<crate::frame::RgbImage>), String> {
     let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    let (mut totals, mut encodes) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
-    let mut wall = std::time::Duration::ZERO;
+    let mut totals = Vec::with_capacity(frames);
+    let mut views = Vec::with_capacity(ENCODE_SAMPLES);
+    let every = (frames / ENCODE_SAMPLES).max(1);
+    let mut timed_from = std::time::Instant::now();
     for i in 0..frames + 20 {
-        let picture = &pictures[i % pictures.len()];
+        if i == 20 {
+            timed_from = std::time::Instant::now();
+        }
         let t0 = std::time::Instant::now();
-        let image = crate::source::decode_recorded(picture).map_err(|e| e.to_string())?;
-        let decoded = t0.elapsed();
-        let input = FrameInput { encoded: Some(picture.clone()), ..FrameInput::new(image, i as u64 + 1, 0) };
+        let input = ahead.next_input(source, i as u64 + 1).map_err(|e| e.to_string())?;
+        // The decode's own time, on whichever thread ran it. The frame's time is the loop's, from
+        // asking for the frame to its message: with decodes ahead, what it waited for its decode
+        // instead of the whole decode.
+        let decoded = ahead.last_decode();
         let frame = pipeline.step(&input);
         let stepped = t0.elapsed();
         let published = crate::core::PublishedFrame::offline(frame);
         let msg = std::hint::black_box(crate::frame_message::frame_message(&published));
         let total = t0.elapsed();
-        let t1 = std::time::Instant::now();
-        let jpeg = crate::jpeg::default_codec().encode(&published.vision.view, quality).map_err(|e| e.to_string())?;
-        std::hint::black_box(jpeg);
-        let encode = t1.elapsed();
+        drop(msg);
         if i < 20 {
             continue;
         }
-        wall += total;
         let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
         totals.push(ms(total));
-        encodes.push(ms(encode));
         stages.entry("decode".into()).or_default().push(ms(decoded));
         for s in &published.vision.timings {
             stages.entry(s.stage.to_string()).or_default().push(f64::from(s.elapsed_us) / 1e3);
@@ -139,15 +159,19 @@ fn end_to_end_here(
             stages.entry("localise".into()).or_default().push(l.time_us as f64 / 1e3);
         }
         stages.entry("message".into()).or_default().push(ms(total - stepped));
-        drop(msg);
+        if (i - 20) % every == 0 && views.len() < ENCODE_SAMPLES {
+            views.push(published.frame.vision.view.clone());
+        }
     }
-    Ok(EndToEndReport {
+    let wall = timed_from.elapsed();
+    let report = EndToEndReport {
         frames,
         threads: pipeline.threads(),
         fps: if wall.is_zero() { 0.0 } else { frames as f64 / wall.as_secs_f64() },
         total_ms_median: median(&mut totals.clone()),
         total_ms_p95: percentile(&mut totals, 0.95),
         stages_ms_median: stages.into_iter().map(|(k, mut v)| (k, median(&mut v))).collect(),
-        stream_encode_ms_median: median(&mut encodes),
-    })
+        stream_encode_ms_median: 0.0,
+    };
+    Ok((report, views))
 }

@@ -694,8 +694,14 @@ fn follow_config(
 }
 
 /// Captures the next camera frame; `None` (after a rest) when the camera failed.
-fn capture(source: &mut dyn FrameSource, frame_number: u64, errors: &mut u32, pacing: &Pacing) -> Option<FrameInput> {
-    match source.next_input(frame_number) {
+fn capture(
+    source: &mut dyn FrameSource,
+    ahead: &mut crate::source::DecodeAhead,
+    frame_number: u64,
+    errors: &mut u32,
+    pacing: &Pacing,
+) -> Option<FrameInput> {
+    match ahead.next_input(source, frame_number) {
         Ok(input) => {
             *errors = 0;
             Some(input)
@@ -778,6 +784,8 @@ fn frame_loop(
     let mut last_good: Option<(u64, Arc<Config>)> = None;
     let mut clamp_warned: Option<u64> = None;
     let mut camera = crate::camera_control::CameraDriver::default();
+    // With two threads or more, a file's next frames are decoded while this one is stepped.
+    let mut ahead = crate::source::DecodeAhead::new(parallel.clone());
     while !stop.load(Ordering::Acquire) {
         let is_paused = paused.load(Ordering::Acquire);
         pending.take(inbox);
@@ -789,6 +797,8 @@ fn frame_loop(
         }
         // A replay moved (seek, step) shows the frame it lands on, paused or not.
         for (op, reply) in pending.replay.drain(..) {
+            // Frames decoded ahead are from where the source was.
+            ahead.clear();
             match source.control(&op) {
                 // Speed and looping change what comes next, not the frame on show.
                 Ok(()) if matches!(op, pb::replay_control::Op::Speed(_) | pb::replay_control::Op::Looping(_)) => {
@@ -847,7 +857,7 @@ fn frame_loop(
                 let was_failing = camera_errors > 0;
                 // A source that panics (a driver bug) is a camera error, not the end of the loop.
                 let captured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    capture(source.as_mut(), frame_number + 1, &mut camera_errors, &pacing)
+                    capture(source.as_mut(), &mut ahead, frame_number + 1, &mut camera_errors, &pacing)
                 }))
                 .unwrap_or_else(|panic| {
                     camera_errors += 1;
@@ -869,6 +879,7 @@ fn frame_loop(
                         // A source that was not there at start, opened now: it plays from here.
                         if let Some(opened) = source.replacement() {
                             *source = opened;
+                            ahead.clear();
                             pacing = Pacing::new(source.fps());
                             camera.reapply(source.as_mut(), &store.get());
                         }

@@ -42,6 +42,15 @@ impl Parallel for Workers {
     fn install(&self, f: &mut (dyn FnMut() + Send)) {
         self.pool.install(f);
     }
+
+    fn spawn(&self, job: Box<dyn FnOnce() + Send + 'static>) {
+        self.pool.spawn(job);
+    }
+
+    fn help(&self) -> bool {
+        // Runs a job of the pool this thread belongs to; a thread outside every pool has none.
+        self.pool.current_thread_index().is_some() && matches!(rayon::yield_now(), Some(rayon::Yield::Executed))
+    }
 }
 
 #[cfg(test)]

@@ -133,6 +133,36 @@ fn the_vision_split_over_two_or_three_threads_gives_the_same_frames_bit_for_bit(
 }
 
 #[test]
+fn the_crop_read_in_place_gives_what_the_same_crop_copied_out_first_gives() {
+    let scene = Scene::load("match-like").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    cfg.localisation.enabled = false;
+    cfg.vision.classes[1].downscale = 0.5;
+    let frames = inputs(&scene, 2);
+    let crop = cfg.vision.crop;
+    for flips in [(false, false), (true, false), (true, true)] {
+        let mut cfg = cfg.clone();
+        (cfg.vision.flip_horizontal, cfg.vision.flip_vertical) = flips;
+        // The oracle: the crop copied out of the frame first, then processed whole.
+        let mut whole = cfg.clone();
+        whole.vision.crop = omicam::frame::CropRect { x: 0, y: 0, ..crop };
+        let mut shared = Pipeline::new(Arc::new(cfg), 1).expect("pipeline");
+        shared.set_parallel(omicam::workers::lend(2).expect("a pool"));
+        let mut copied = Pipeline::new(Arc::new(whole), 1).expect("pipeline");
+        for input in frames.iter().step_by(10) {
+            let a = shared.step(input);
+            let b = copied.step(&FrameInput::new(input.image.crop(crop), input.frame_number, input.capture_us));
+            let n = input.frame_number;
+            assert!(a.vision.view == b.vision.view, "{flips:?} frame {n}: the view");
+            assert!(a.vision.masks == b.vision.masks, "{flips:?} frame {n}: the masks");
+            assert_eq!(a.vision.detections, b.vision.detections, "{flips:?} frame {n}: the detections");
+            assert!(!a.vision.detections.is_empty(), "{flips:?} frame {n}: something was found");
+        }
+    }
+}
+
+#[test]
 fn an_edited_pipeline_that_reuses_unchanged_colour_tables_matches_a_fresh_compile() {
     let scene = Scene::load("match-like").expect("scene");
     let mut cfg = Config::default();

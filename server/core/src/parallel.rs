@@ -13,6 +13,16 @@ pub trait Parallel: Send + Sync {
     fn install(&self, f: &mut (dyn FnMut() + Send)) {
         f()
     }
+    /// Starts `job` on a thread of the pool and returns at once; without a pool it runs here,
+    /// before this returns.
+    fn spawn(&self, job: Box<dyn FnOnce() + Send + 'static>) {
+        job()
+    }
+    /// Runs one job started with [`Parallel::spawn`] that no thread has taken yet, on this
+    /// thread (called from the pool while waiting for a result): whether there was one.
+    fn help(&self) -> bool {
+        false
+    }
 }
 
 /// No threads: both halves on the caller's, in order.

@@ -21,8 +21,8 @@ use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, Vi
 /// Everything one step takes: the picture and what the robot reported since the last one.
 #[derive(Debug, Clone)]
 pub struct FrameInput {
-    /// The camera frame, decoded.
-    pub image: RgbImage,
+    /// The camera frame, decoded; shared with the frame's view, which is a crop of it.
+    pub image: Arc<RgbImage>,
     /// The camera's own compressed bytes of `image`, when it delivered compressed ones: not
     /// used by the step, carried for recordings (which keep them instead of re-encoding).
     pub encoded: Option<EncodedImage>,
@@ -49,7 +49,7 @@ impl FrameInput {
     /// A fresh camera frame with nothing else reported.
     pub fn new(image: RgbImage, frame_number: u64, capture_us: u64) -> Self {
         Self {
-            image,
+            image: Arc::new(image),
             encoded: None,
             frame_number,
             capture_us,

@@ -191,7 +191,8 @@ impl Default for RecordOptions {
 /// the writer thread compresses losslessly.
 enum Picture {
     Encoded(EncodedImage),
-    Raw(RgbImage),
+    /// Shared with the frame, not copied on the frame's thread.
+    Raw(std::sync::Arc<RgbImage>),
 }
 
 /// Work for the writer thread.

@@ -93,7 +93,7 @@ pub fn rerun(
     let total = recording.frames.len() as u64;
     let mut cmp = Comparison { out: out.map(Path::to_path_buf), ..Default::default() };
     let mut pose_diffs = Vec::new();
-    let mut last_image: Option<RgbImage> = None;
+    let mut last_image: Option<std::sync::Arc<RgbImage>> = None;
     let mut pending_motion: Option<OdometryDelta> = None;
     let mut next_config = 1usize;
     let started = Instant::now();
@@ -130,7 +130,7 @@ pub fn rerun(
                 crate::source::decode_recorded(e).map_err(|e| format(format!("frame {}: {e}", rf.frame_number)))?
             }
             None if rec.repeat => match &last_image {
-                Some(i) => i.clone(),
+                Some(i) => RgbImage::clone(i),
                 None => continue,
             },
             None => {

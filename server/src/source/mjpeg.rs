@@ -70,6 +70,13 @@ impl FrameSource for MjpegFileSource {
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
         self.last.clone()
     }
+    fn next_encoded(&mut self) -> Option<super::Undecoded> {
+        let (a, b) = self.frames[self.next];
+        self.next = (self.next + 1) % self.frames.len();
+        let picture = crate::frame::EncodedImage::sniff(self.data[a..b].to_vec().into())?;
+        self.last = Some(picture.clone());
+        Some(super::Undecoded { picture, origin: self.path.clone() })
+    }
     fn fps(&self) -> f64 {
         self.fps
     }

@@ -1,6 +1,8 @@
 //! Frame sources: where camera frames come from (synthetic camera, still images, MJPEG files).
 
+mod ahead;
 mod mjpeg;
+mod pictures;
 mod replay;
 mod still;
 mod synthetic;
@@ -10,7 +12,9 @@ mod waiting;
 use std::path::PathBuf;
 use std::str::FromStr;
 
+pub use ahead::DecodeAhead;
 pub use mjpeg::{MjpegFileSource, split_jpegs};
+pub use pictures::PictureLoop;
 pub use replay::{ReplaySource, SPEEDS, decode as decode_recorded};
 pub use still::{DirSource, ImageSource, decode_image_file};
 pub use synthetic::SyntheticCamera;
@@ -139,6 +143,15 @@ impl Default for CameraControls {
     }
 }
 
+/// A frame's compressed bytes, handed out before they are decoded.
+#[derive(Debug, Clone)]
+pub struct Undecoded {
+    /// The bytes.
+    pub picture: crate::frame::EncodedImage,
+    /// The file they came from, for errors.
+    pub origin: PathBuf,
+}
+
 /// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
 pub trait FrameSource: Send {
     /// The next frame (a looped source wraps around).
@@ -179,6 +192,12 @@ pub trait FrameSource: Send {
     }
     /// The camera's own compressed bytes of the frame last returned, when it delivers them.
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
+        None
+    }
+    /// The next frame's compressed bytes, not decoded, when the source holds them ready (a file
+    /// in memory) so that they may be decoded ahead of their turn ([`DecodeAhead`]); `None` for
+    /// a source whose next frame has to be waited for (a camera) or needs no decode.
+    fn next_encoded(&mut self) -> Option<Undecoded> {
         None
     }
     /// The source to use from now on in place of this one, when this one stands in for a

@@ -142,7 +142,7 @@ impl ReplaySource {
 
 impl FrameSource for ReplaySource {
     fn next_frame(&mut self) -> Result<RgbImage, SourceError> {
-        Ok(self.next_input(0)?.image)
+        Ok(std::sync::Arc::unwrap_or_clone(self.next_input(0)?.image))
     }
 
     fn next_input(&mut self, frame_number: u64) -> Result<FrameInput, SourceError> {

@@ -21,7 +21,8 @@ use crate::vision::{ClassRole, ClassifyError, DewarpModel, StageTime, Vision, Vi
 /// Everything one step takes: the picture and what the robot reported since the last one.
 #[derive(Debug, Clone)]
 pub struct FrameInput {
-    /// The camera frame, decoded; shared with the frame's view, which is a crop of it.
+    /// The camera frame, decoded; shared, not copied, by what keeps it (the frame a paused robot
+    /// holds, a recording's writer).
     pub image: Arc<RgbImage>,
     /// The camera's own compressed bytes of `image`, when it delivered compressed ones: not
     /// used by the step, carried for recordings (which keep them instead of re-encoding).

@@ -49,8 +49,13 @@ pub struct FrameInput {
 impl FrameInput {
     /// A fresh camera frame with nothing else reported.
     pub fn new(image: RgbImage, frame_number: u64, capture_us: u64) -> Self {
+        Self::shared(Arc::new(image), frame_number, capture_us)
+    }
+
+    /// As [`FrameInput::new`], on a picture that something else holds too (a repeated frame's).
+    pub fn shared(image: Arc<RgbImage>, frame_number: u64, capture_us: u64) -> Self {
         Self {
-            image: Arc::new(image),
+            image,
             encoded: None,
             frame_number,
             capture_us,

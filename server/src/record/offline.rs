@@ -93,7 +93,7 @@ pub fn rerun(
     let total = recording.frames.len() as u64;
     let mut cmp = Comparison { out: out.map(Path::to_path_buf), ..Default::default() };
     let mut pose_diffs = Vec::new();
-    let mut last_image: Option<std::sync::Arc<RgbImage>> = None;
+    let mut last_image: Option<Arc<RgbImage>> = None;
     let mut pending_motion: Option<OdometryDelta> = None;
     let mut next_config = 1usize;
     let started = Instant::now();
@@ -125,12 +125,13 @@ pub fn rerun(
             Some(at) => Some(recording.image(at)?),
             None => None,
         };
+        // A repeat shares the picture before it: no copy.
         let image = match &encoded {
-            Some(e) => {
-                crate::source::decode_recorded(e).map_err(|e| format(format!("frame {}: {e}", rf.frame_number)))?
-            }
+            Some(e) => Arc::new(
+                crate::source::decode_recorded(e).map_err(|e| format(format!("frame {}: {e}", rf.frame_number)))?,
+            ),
             None if rec.repeat => match &last_image {
-                Some(i) => RgbImage::clone(i),
+                Some(i) => i.clone(),
                 None => continue,
             },
             None => {
@@ -146,7 +147,7 @@ pub fn rerun(
             placed: rec.placed.as_ref().map(super::pose_of),
             repeat: rec.repeat,
             relocalise: rec.relocalise,
-            ..FrameInput::new(image, rf.frame_number, rf.capture_us)
+            ..FrameInput::shared(image, rf.frame_number, rf.capture_us)
         };
         let t0 = Instant::now();
         let mut frame = pipeline.step(&input);

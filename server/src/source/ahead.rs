@@ -24,9 +24,9 @@ impl Decoding {
     fn run(&self) {
         let started = Instant::now();
         // A decoder panic is this frame's error: on the pool it would abort the process.
-        let decoded = std::panic::catch_unwind(|| super::decode_recorded(&self.picture.picture))
-            .unwrap_or_else(|_| Err("the decoder panicked".into()))
-            .map_err(|reason| SourceError::Decode { path: self.picture.origin.clone(), reason });
+        let decoded = std::panic::catch_unwind(|| self.picture.decode()).unwrap_or_else(|_| {
+            Err(SourceError::Decode { path: self.picture.origin.clone(), reason: "the decoder panicked".into() })
+        });
         *self.result.lock().unwrap_or_else(PoisonError::into_inner) = Some((decoded, started.elapsed()));
         self.done.notify_all();
     }
@@ -93,20 +93,23 @@ impl DecodeAhead {
     /// Waits for `job`, running the pool's waiting decodes meanwhile.
     fn wait(&self, job: &Decoding) -> (Result<RgbImage, SourceError>, Duration) {
         loop {
-            if let Some(done) = job.result.lock().unwrap_or_else(PoisonError::into_inner).take() {
-                return done;
-            }
-            if self.parallel.help() {
-                continue;
-            }
             let mut slot = job.result.lock().unwrap_or_else(PoisonError::into_inner);
-            // Checked again under the lock the decoder sets it under: no wake-up is missed.
-            while slot.is_none() {
-                slot = job.done.wait(slot).unwrap_or_else(PoisonError::into_inner);
-            }
             if let Some(done) = slot.take() {
                 return done;
             }
+            drop(slot);
+            if !self.parallel.help() {
+                break;
+            }
+        }
+        // Nothing left to run here: sleep until the decoder sets the result (checked under the
+        // lock it sets it under, so no wake-up is missed).
+        let mut slot = job.result.lock().unwrap_or_else(PoisonError::into_inner);
+        loop {
+            if let Some(done) = slot.take() {
+                return done;
+            }
+            slot = job.done.wait(slot).unwrap_or_else(PoisonError::into_inner);
         }
     }
 }

@@ -2,7 +2,6 @@
 
 use std::path::{Path, PathBuf};
 
-use super::still::decode_image_bytes;
 use super::{FrameSource, SourceError};
 use crate::frame::RgbImage;
 
@@ -60,12 +59,11 @@ impl MjpegFileSource {
 
 impl FrameSource for MjpegFileSource {
     fn next_frame(&mut self) -> Result<RgbImage, SourceError> {
-        let (a, b) = self.frames[self.next];
-        self.next = (self.next + 1) % self.frames.len();
-        let bytes = &self.data[a..b];
-        let image = decode_image_bytes(bytes, &self.path)?;
-        self.last = crate::frame::EncodedImage::sniff(bytes.into());
-        Ok(image)
+        let next = self.next_encoded().ok_or_else(|| SourceError::Decode {
+            path: self.path.clone(),
+            reason: "a frame that does not start as a JPEG".into(),
+        })?;
+        next.decode()
     }
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
         self.last.clone()

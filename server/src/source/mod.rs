@@ -152,6 +152,13 @@ pub struct Undecoded {
     pub origin: PathBuf,
 }
 
+impl Undecoded {
+    /// The picture, decoded; an error names the file.
+    pub fn decode(&self) -> Result<RgbImage, SourceError> {
+        decode_recorded(&self.picture).map_err(|reason| SourceError::Decode { path: self.origin.clone(), reason })
+    }
+}
+
 /// A camera: yields frames, paced by the frame loop at [`FrameSource::fps`].
 pub trait FrameSource: Send {
     /// The next frame (a looped source wraps around).

@@ -28,7 +28,7 @@ impl PictureLoop {
 impl FrameSource for PictureLoop {
     fn next_frame(&mut self) -> Result<RgbImage, SourceError> {
         let Some(next) = self.next_encoded() else { return Err(SourceError::Empty(self.origin.clone())) };
-        super::decode_recorded(&next.picture).map_err(|reason| SourceError::Decode { path: next.origin, reason })
+        next.decode()
     }
     fn next_encoded(&mut self) -> Option<Undecoded> {
         let picture = self.pictures[self.next].clone();

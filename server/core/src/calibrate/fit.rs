@@ -149,6 +149,17 @@ pub fn coefficients(model: &DewarpModel) -> Vec<f64> {
 
 /// Fits one family to the points.
 pub fn fit(kind: ModelKind, points: &[CalPoint]) -> Result<DewarpModel, FitError> {
+    fit_from(kind, points, None)
+}
+
+/// Fits like [`fit`], starting the iterative families from `near`, a fit of the same family to
+/// nearly the same points (cross-validation refits without a few of them): their start scans
+/// are skipped, and a start that fails falls back to the scans.
+pub fn refit(kind: ModelKind, points: &[CalPoint], near: &DewarpModel) -> Result<DewarpModel, FitError> {
+    fit_from(kind, points, Some(near))
+}
+
+fn fit_from(kind: ModelKind, points: &[CalPoint], near: Option<&DewarpModel>) -> Result<DewarpModel, FitError> {
     let name = kind.to_string();
     if points.len() < kind.parameters() {
         return Err(FitError::TooFewPoints { model: name, needed: kind.parameters(), got: points.len() });
@@ -170,9 +181,24 @@ pub fn fit(kind: ModelKind, points: &[CalPoint]) -> Result<DewarpModel, FitError
     }
     let model = match kind {
         ModelKind::Poly(d) => fit_poly(usize::from(d), points).ok_or_else(|| no_fit(&name, "rank deficient"))?,
-        ModelKind::Exp => fit_exp(points).ok_or_else(|| no_fit(&name, "no positive scale"))?,
-        ModelKind::ExpOffset => fit_exp_offset(points).ok_or_else(|| no_fit(&name, "no usable start"))?,
-        ModelKind::Tan => fit_tan(points).ok_or_else(|| no_fit(&name, "no a2 keeps a2*r below pi/2"))?,
+        ModelKind::Exp => match near {
+            Some(&DewarpModel::Exp { a, b }) => lm_exp(points, [a, b]),
+            _ => None,
+        }
+        .or_else(|| fit_exp(points))
+        .ok_or_else(|| no_fit(&name, "no positive scale"))?,
+        ModelKind::ExpOffset => match near {
+            Some(&DewarpModel::ExpOffset { a, b, c }) => lm_exp_offset(points, [a, b, c]),
+            _ => None,
+        }
+        .or_else(|| fit_exp_offset(points))
+        .ok_or_else(|| no_fit(&name, "no usable start"))?,
+        ModelKind::Tan => match near {
+            Some(&DewarpModel::Tan { a1, a2 }) => lm_tan(points, [a1, a2]),
+            _ => None,
+        }
+        .or_else(|| fit_tan(points))
+        .ok_or_else(|| no_fit(&name, "no a2 keeps a2*r below pi/2"))?,
         ModelKind::Spline => {
             fit_spline(points).map_err(|reason| FitError::BadPoints { model: name.clone(), reason })?
         }
@@ -247,7 +273,11 @@ fn log_linear(points: &[CalPoint], c: f64) -> Option<(f64, f64)> {
 
 fn fit_exp(points: &[CalPoint]) -> Option<DewarpModel> {
     let (a0, b0) = log_linear(points, 0.0).unwrap_or((1.0, 0.0));
-    let res = levenberg_marquardt(&[a0, b0], points.len(), 200, |p, r, j| {
+    lm_exp(points, [a0, b0])
+}
+
+fn lm_exp(points: &[CalPoint], start: [f64; 2]) -> Option<DewarpModel> {
+    let res = levenberg_marquardt(&start, points.len(), 200, |p, r, j| {
         for (i, q) in points.iter().enumerate() {
             let e = (p[1] * q.radius_px).exp();
             r[i] = p[0] * e - q.distance_cm;
@@ -281,6 +311,10 @@ fn fit_exp_offset(points: &[CalPoint]) -> Option<DewarpModel> {
         }
     }
     let (start, _) = best?;
+    lm_exp_offset(points, start)
+}
+
+fn lm_exp_offset(points: &[CalPoint], start: [f64; 3]) -> Option<DewarpModel> {
     let res = levenberg_marquardt(&start, points.len(), 500, |p, r, j| {
         for (i, q) in points.iter().enumerate() {
             let e = (p[1] * q.radius_px).exp();
@@ -322,19 +356,30 @@ fn fit_tan(points: &[CalPoint]) -> Option<DewarpModel> {
         }
     }
     let (start, _) = start?;
-    let res = levenberg_marquardt(&start, points.len(), 500, |p, r, j| {
-        if !(p[1] > 0.0 && p[1] * rmax < TAN_LIMIT) {
+    lm_tan(points, start)
+}
+
+/// Levenberg-Marquardt for `tan` in `(s, a2)` with `s = a1 a2`, the slope at the centre: where
+/// a line fits the points best, `a1 -> inf, a2 -> 0` is a curved valley in `(a1, a2)` that the
+/// solver creeps along for hundreds of steps, and a straight one in `(s, a2)`.
+fn lm_tan(points: &[CalPoint], start: [f64; 2]) -> Option<DewarpModel> {
+    let rmax = points.iter().fold(0.0f64, |m, p| m.max(p.radius_px.abs())).max(1e-9);
+    let res = levenberg_marquardt(&[start[0] * start[1], start[1]], points.len(), 500, |p, r, j| {
+        let (s, a2) = (p[0], p[1]);
+        if !(a2 > 0.0 && a2 * rmax < TAN_LIMIT) {
             return false;
         }
         for (i, q) in points.iter().enumerate() {
-            let t = (p[1] * q.radius_px).tan();
-            r[i] = p[0] * t - q.distance_cm;
-            j[2 * i] = t;
-            j[2 * i + 1] = p[0] * q.radius_px * (1.0 + t * t);
+            let t = (a2 * q.radius_px).tan();
+            r[i] = s * t / a2 - q.distance_cm;
+            j[2 * i] = t / a2;
+            j[2 * i + 1] = s * (q.radius_px * (1.0 + t * t) * a2 - t) / (a2 * a2);
         }
         true
     })?;
-    Some(DewarpModel::Tan { a1: res.params[0], a2: res.params[1] })
+    let (s, a2) = (res.params[0], res.params[1]);
+    let a1 = s / a2;
+    (a1.is_finite() && a2.is_finite()).then_some(DewarpModel::Tan { a1, a2 })
 }
 
 fn fit_spline(points: &[CalPoint]) -> Result<DewarpModel, String> {
@@ -447,6 +492,42 @@ mod tests {
         let DewarpModel::Tan { a1, a2 } = m else { panic!("{m:?}") };
         assert!((a2 - 0.0045).abs() < 2e-5 && (a1 - 12.0).abs() < 0.2, "a1 {a1} a2 {a2}");
         assert!(a2 * 320.0 < std::f64::consts::FRAC_PI_2);
+        // Points on a line: the best tan is the line's limit, a2 -> 0 with a1 a2 the slope.
+        let line = |r: f64| 0.4 * r + 0.0;
+        let pts = samples(line, 20, 60.0, 320.0, 0.0, 6);
+        let m = fit(ModelKind::Tan, &pts).unwrap();
+        assert!(max_error(&m, line, 60.0, 320.0) < 0.05, "{m:?}");
+    }
+
+    #[test]
+    fn a_refit_from_the_full_fit_finds_what_a_fit_from_scratch_does() {
+        // Cross-validation refits each family without one point, starting from the fit to all
+        // of them; the warm start must land on the same optimum as the start scans.
+        type Curve = fn(f64) -> f64;
+        let cases: [(ModelKind, Curve); 3] = [
+            (ModelKind::Exp, |r| 1.7 * (0.01323 * r).exp()),
+            (ModelKind::ExpOffset, |r| 4.0 * (0.011 * r).exp() - 12.0),
+            (ModelKind::Tan, |r| 12.0 * (0.0045 * r).tan()),
+        ];
+        for (seed, (kind, f)) in cases.into_iter().enumerate() {
+            let pts = samples(f, 20, 60.0, 300.0, 0.2, 10 + seed as u64);
+            let full = fit(kind, &pts).unwrap();
+            for left_out in [0, 7, 19] {
+                let rest: Vec<CalPoint> =
+                    pts.iter().enumerate().filter(|(k, _)| *k != left_out).map(|(_, p)| *p).collect();
+                let cold = fit(kind, &rest).unwrap();
+                let warm = refit(kind, &rest, &full).unwrap();
+                let gap = max_error(&warm, |r| cold.distance_cm(r), 60.0, 300.0);
+                assert!(gap < 1e-6, "{kind} without point {left_out}: warm {warm:?} vs cold {cold:?}");
+            }
+        }
+        // A start of another family, or one the solver cannot use, falls back to the scans.
+        let pts = samples(|r| 12.0 * (0.0045 * r).tan(), 20, 60.0, 300.0, 0.0, 20);
+        let cold = fit(ModelKind::Tan, &pts).unwrap();
+        let beyond_pole = DewarpModel::Tan { a1: 1.0, a2: 1.0 };
+        for near in [DewarpModel::Exp { a: 1.0, b: 0.01 }, beyond_pole] {
+            assert_eq!(refit(ModelKind::Tan, &pts, &near).unwrap(), cold);
+        }
     }
 
     #[test]

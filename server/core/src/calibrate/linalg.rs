@@ -77,6 +77,11 @@ pub fn solve_square(m: &[f64], v: &[f64], n: usize) -> Option<Vec<f64>> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// Steps over which [`levenberg_marquardt`] measures progress.
+pub const STALL_ITERATIONS: usize = 10;
+/// Fraction of the cost that [`STALL_ITERATIONS`] steps must take off to go on.
+pub const STALL_REDUCTION: f64 = 1e-9;
+
 /// What Levenberg-Marquardt ended with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LmResult {
@@ -92,7 +97,10 @@ pub struct LmResult {
 /// scaling (parameters of very different sizes, like `a` and `b` of `a exp(b r)`, then step
 /// alike). `eval(p, r, j)` fills the residuals `r` and, row-major, their Jacobian `j`
 /// (`residuals` x `p.len()`), and returns false where `p` is not allowed (a step there is
-/// refused as if it made things worse).
+/// refused as if it made things worse). It stops when a step no longer changes the parameters
+/// or the cost, or when [`STALL_ITERATIONS`] steps together took less than [`STALL_REDUCTION`]
+/// of the cost: in a valley with no floor (`tan` on points a line fits best) it would otherwise
+/// creep on until `max_iterations`.
 pub fn levenberg_marquardt(
     start: &[f64],
     residuals: usize,
@@ -113,8 +121,17 @@ pub fn levenberg_marquardt(
     let mut lambda = 1e-3;
     let (mut r_try, mut j_try) = (vec![0.0; residuals], vec![0.0; residuals * n]);
     let mut iterations = 0;
+    // The cost before each of the last STALL_ITERATIONS steps, oldest first.
+    let mut recent = std::collections::VecDeque::with_capacity(STALL_ITERATIONS);
     while iterations < max_iterations {
         iterations += 1;
+        if recent.len() == STALL_ITERATIONS {
+            let before: f64 = recent.pop_front().unwrap_or(cost);
+            if before - cost <= STALL_REDUCTION * before {
+                break;
+            }
+        }
+        recent.push_back(cost);
         let mut jtj = vec![0.0; n * n];
         let mut jtr = vec![0.0; n];
         for i in 0..residuals {
@@ -186,6 +203,22 @@ mod tests {
         let x = least_squares(&a, &b, 4, 2).unwrap();
         assert!((x[0] - 2.0).abs() < 1e-12 && (x[1] - 3.0).abs() < 1e-12, "{x:?}");
         assert!(least_squares(&[1.0, 1.0, 2.0, 2.0], &[1.0, 2.0], 2, 2).is_none(), "rank deficient");
+    }
+
+    #[test]
+    fn lm_stops_where_steps_no_longer_take_anything_off() {
+        // A curved valley with no floor: r = [10 (p1 - p0^2), 1 + exp(-10 p0)]. Along p1 = p0^2
+        // the cost falls towards 1 for ever, by less each step.
+        let res = levenberg_marquardt(&[1.0, 1.0], 2, 5000, |p, r, j| {
+            r[0] = 10.0 * (p[1] - p[0] * p[0]);
+            r[1] = 1.0 + (-10.0 * p[0]).exp();
+            j.copy_from_slice(&[-20.0 * p[0], 10.0, -10.0 * (-10.0 * p[0]).exp(), 0.0]);
+            true
+        })
+        .unwrap();
+        // Without the stall test it creeps on for 1,751 steps to take off the last 2e-8.
+        assert!(res.iterations < 1000, "{res:?}");
+        assert!(res.cost < 1.0 + 1e-7, "{res:?}");
     }
 
     #[test]

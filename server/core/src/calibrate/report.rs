@@ -58,7 +58,7 @@ pub fn report(kind: ModelKind, points: &[CalPoint], mirror_radius_px: f64) -> Re
     let mean = points.iter().map(|p| p.distance_cm).sum::<f64>() / n;
     let ss_tot: f64 = points.iter().map(|p| (p.distance_cm - mean).powi(2)).sum();
     let ss_res: f64 = residuals.iter().map(|r| r * r).sum();
-    let loo = loo_rmse(kind, points);
+    let loo = loo_rmse(kind, points, &dewarp);
     let (lo, hi) = points
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.radius_px), hi.max(p.radius_px)));
@@ -87,8 +87,9 @@ pub const LOO_MAX_POINTS: usize = 64;
 pub const CV_FOLDS: usize = 32;
 
 /// Cross-validated RMSE: each point predicted by the model fitted without it (leave-one-out
-/// up to [`LOO_MAX_POINTS`], else without its fold).
-fn loo_rmse(kind: ModelKind, points: &[CalPoint]) -> Option<f64> {
+/// up to [`LOO_MAX_POINTS`], else without its fold), each refit starting from `full`, the fit to
+/// all of them.
+fn loo_rmse(kind: ModelKind, points: &[CalPoint], full: &DewarpModel) -> Option<f64> {
     if points.len() <= kind.parameters() {
         return None;
     }
@@ -97,7 +98,7 @@ fn loo_rmse(kind: ModelKind, points: &[CalPoint]) -> Option<f64> {
     for fold in 0..folds {
         let rest: Vec<CalPoint> =
             points.iter().enumerate().filter(|(k, _)| k % folds != fold).map(|(_, p)| *p).collect();
-        let m = fit::fit(kind, &rest).ok()?;
+        let m = fit::refit(kind, &rest, full).ok()?;
         for p in points.iter().skip(fold).step_by(folds) {
             ss += (m.distance_cm(p.radius_px) - p.distance_cm).powi(2);
         }
@@ -195,7 +196,8 @@ mod tests {
                 CalPoint { radius_px: r, distance_cm: 1.7 * (0.01323 * r).exp() + noise }
             })
             .collect();
-        let folded = loo_rmse(ModelKind::Exp, &pts).unwrap();
+        let full = fit::fit(ModelKind::Exp, &pts).unwrap();
+        let folded = loo_rmse(ModelKind::Exp, &pts, &full).unwrap();
         let mut ss = 0.0;
         for i in 0..pts.len() {
             let rest: Vec<CalPoint> = pts.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
@@ -205,7 +207,8 @@ mod tests {
         let exact = (ss / pts.len() as f64).sqrt();
         assert!((folded - exact).abs() < 0.02 * exact, "folds {folded} vs leave-one-out {exact}");
         // A line cannot follow an exponential: its held-out error says so.
-        assert!(loo_rmse(ModelKind::Poly(1), &pts).unwrap() > 5.0 * folded);
+        let line = fit::fit(ModelKind::Poly(1), &pts).unwrap();
+        assert!(loo_rmse(ModelKind::Poly(1), &pts, &line).unwrap() > 5.0 * folded);
     }
 
     #[test]

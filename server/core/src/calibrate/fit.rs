@@ -2,7 +2,7 @@
 //! basis, `exp`, `exp_offset` and `tan` by Levenberg-Marquardt, and a monotone spline through
 //! the points.
 
-use super::linalg::{least_squares, levenberg_marquardt};
+use super::linalg::{least_squares, least_squares_loo, levenberg_marquardt};
 use super::points::CalPoint;
 use crate::vision::DewarpModel;
 
@@ -215,6 +215,26 @@ fn no_fit(model: &str, reason: &str) -> FitError {
 /// powers of `r`: raw pixel powers up to 270^7 make the Vandermonde matrix useless, scaled ones
 /// are well conditioned.
 fn fit_poly(d: usize, points: &[CalPoint]) -> Option<DewarpModel> {
+    let (a, m, s) = scaled_basis(d, points);
+    let b: Vec<f64> = points.iter().map(|p| p.distance_cm).collect();
+    let beta = least_squares(&a, &b, points.len(), d + 1)?;
+    Some(DewarpModel::Polynomial { coefficients: scaled_to_raw(&beta, m, s) })
+}
+
+/// Each point's leave-one-out residual for the degree-`d` fit, cm (what the fit to every other
+/// point predicts, less its distance), from one factorisation: a polynomial is linear in its
+/// coefficients. `None` if the fit fails or some point's refit would.
+pub fn poly_loo_residuals(d: usize, points: &[CalPoint]) -> Option<Vec<f64>> {
+    let (a, _, _) = scaled_basis(d, points);
+    let b: Vec<f64> = points.iter().map(|p| p.distance_cm).collect();
+    let (_, loo) = least_squares_loo(&a, &b, points.len(), d + 1)?;
+    // The sign of a residual of the fit (data less fit), turned to fit less data as refits give.
+    loo.into_iter().map(|e| e.map(|e| -e)).collect()
+}
+
+/// The degree-`d` Vandermonde matrix of the points' radii mapped to [-1, 1], and the mapping's
+/// centre and half-width.
+fn scaled_basis(d: usize, points: &[CalPoint]) -> (Vec<f64>, f64, f64) {
     let (lo, hi) = points
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.radius_px), hi.max(p.radius_px)));
@@ -230,9 +250,7 @@ fn fit_poly(d: usize, points: &[CalPoint]) -> Option<DewarpModel> {
             v *= t;
         }
     }
-    let b: Vec<f64> = points.iter().map(|p| p.distance_cm).collect();
-    let beta = least_squares(&a, &b, points.len(), cols)?;
-    Some(DewarpModel::Polynomial { coefficients: scaled_to_raw(&beta, m, s) })
+    (a, m, s)
 }
 
 /// Raw power coefficients of `sum beta_k ((r - m) / s)^k`, lowest first.

@@ -7,6 +7,37 @@
 /// QR works on `a` itself rather than on `a^T a`, so the condition number is not squared: a
 /// degree-7 fit on a basis scaled to [-1, 1] keeps about 12 significant digits.
 pub fn least_squares(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<Vec<f64>> {
+    householder(a, b, rows, cols).map(|(x, _)| x)
+}
+
+/// As [`least_squares`], with each row's leave-one-out residual: `b_i` less the fit to every
+/// other row at row `i`. For a linear fit that is `r_i / (1 - h_ii)`, `h` the hat matrix (its
+/// diagonal read off `R`), so one factorisation serves every row instead of one refit each;
+/// `None` for a row without which `a` is rank deficient (`h_ii = 1`: no other row says anything
+/// about the direction it alone fixes).
+pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<(Vec<f64>, Vec<Option<f64>>)> {
+    let (x, r) = householder(a, b, rows, cols)?;
+    let mut z = vec![0.0; cols];
+    let loo = (0..rows)
+        .map(|i| {
+            let row = &a[i * cols..(i + 1) * cols];
+            // R^T z = a_i, then h_ii = |z|^2.
+            for k in 0..cols {
+                let s: f64 = (0..k).map(|j| r[j * cols + k] * z[j]).sum();
+                z[k] = (row[k] - s) / r[k * cols + k];
+            }
+            let h: f64 = z.iter().map(|v| v * v).sum();
+            let residual = b[i] - row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>();
+            let e = residual / (1.0 - h);
+            (1.0 - h > 1e-9 && e.is_finite()).then_some(e)
+        })
+        .collect();
+    Some((x, loo))
+}
+
+/// Householder QR of `a`, solved for `b`: the solution and `R` (in the upper triangle of a
+/// `rows` x `cols` row-major matrix).
+fn householder(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<(Vec<f64>, Vec<f64>)> {
     if rows < cols || a.len() != rows * cols || b.len() != rows {
         return None;
     }
@@ -43,7 +74,7 @@ pub fn least_squares(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<V
         let s: f64 = (k + 1..cols).map(|j| a[k * cols + j] * x[j]).sum();
         x[k] = (b[k] - s) / a[k * cols + k];
     }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    x.iter().all(|v| v.is_finite()).then_some((x, a))
 }
 
 /// Solves the square system `m x = v` by Gaussian elimination with partial pivoting.

@@ -93,6 +93,14 @@ fn loo_rmse(kind: ModelKind, points: &[CalPoint], full: &DewarpModel) -> Option<
     if points.len() <= kind.parameters() {
         return None;
     }
+    if let ModelKind::Poly(d) = kind
+        && points.len() <= LOO_MAX_POINTS
+    {
+        // Leaving each point out of a linear fit needs no refit.
+        let residuals = fit::poly_loo_residuals(usize::from(d), points)?;
+        let v = (residuals.iter().map(|e| e * e).sum::<f64>() / points.len() as f64).sqrt();
+        return v.is_finite().then_some(v);
+    }
     let folds = if points.len() <= LOO_MAX_POINTS { points.len() } else { CV_FOLDS };
     let mut ss = 0.0;
     for fold in 0..folds {
@@ -209,6 +217,54 @@ mod tests {
         // A line cannot follow an exponential: its held-out error says so.
         let line = fit::fit(ModelKind::Poly(1), &pts).unwrap();
         assert!(loo_rmse(ModelKind::Poly(1), &pts, &line).unwrap() > 5.0 * folded);
+    }
+
+    /// Leave-one-out by refitting without each point, the definition.
+    fn loo_by_refits(kind: ModelKind, points: &[CalPoint]) -> Option<f64> {
+        let mut ss = 0.0;
+        for i in 0..points.len() {
+            let rest: Vec<CalPoint> = points.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
+            let m = fit::fit(kind, &rest).ok()?;
+            ss += (m.distance_cm(points[i].radius_px) - points[i].distance_cm).powi(2);
+        }
+        Some((ss / points.len() as f64).sqrt())
+    }
+
+    proptest::proptest! {
+        /// A polynomial's leave-one-out figure from one factorisation is what refitting without
+        /// each point gives.
+        #[test]
+        fn polynomial_leave_one_out_without_refits_matches_refitting(
+            degree in 1u8..=5,
+            extra in 1usize..30,
+            seed in 0u64..1000,
+            noise in 0.0f64..3.0,
+        ) {
+            let mut rng = crate::rng::Rng::new(seed, 3);
+            let n = usize::from(degree) + 1 + extra;
+            let points: Vec<CalPoint> = (0..n)
+                .map(|_| {
+                    let r = 80.0 + 220.0 * rng.uniform();
+                    CalPoint { radius_px: r, distance_cm: 1.7 * (0.01323 * r).exp() + noise * rng.gauss() }
+                })
+                .collect();
+            let kind = ModelKind::Poly(degree);
+            let full = fit::fit(kind, &points).unwrap();
+            let fast = loo_rmse(kind, &points, &full).unwrap();
+            let slow = loo_by_refits(kind, &points).unwrap();
+            proptest::prop_assert!((fast - slow).abs() <= 1e-6 * slow.max(1.0), "{fast} vs {slow}");
+        }
+    }
+
+    #[test]
+    fn a_point_that_alone_fixes_a_direction_has_no_leave_one_out_figure() {
+        // Three points at two radii: a parabola without the lone one is undetermined.
+        let pts = [(100.0, 10.0), (100.0, 10.5), (150.0, 20.0), (200.0, 40.0)]
+            .map(|(r, d)| CalPoint { radius_px: r, distance_cm: d });
+        let full = fit::fit(ModelKind::Poly(2), &pts).unwrap();
+        assert_eq!(loo_rmse(ModelKind::Poly(2), &pts, &full), None);
+        assert_eq!(loo_by_refits(ModelKind::Poly(2), &pts), None);
+        assert!(loo_rmse(ModelKind::Poly(1), &pts, &fit::fit(ModelKind::Poly(1), &pts).unwrap()).is_some());
     }
 
     #[test]

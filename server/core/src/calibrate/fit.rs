@@ -223,13 +223,25 @@ fn fit_poly(d: usize, points: &[CalPoint]) -> Option<DewarpModel> {
 
 /// Each point's leave-one-out residual for the degree-`d` fit, cm (what the fit to every other
 /// point predicts, less its distance), from one factorisation: a polynomial is linear in its
-/// coefficients. `None` if the fit fails or some point's refit would.
+/// coefficients. A point the others barely determine is refitted without (see
+/// [`least_squares_loo`]). `None` if the fit fails or some point's refit does.
 pub fn poly_loo_residuals(d: usize, points: &[CalPoint]) -> Option<Vec<f64>> {
     let (a, _, _) = scaled_basis(d, points);
     let b: Vec<f64> = points.iter().map(|p| p.distance_cm).collect();
     let (_, loo) = least_squares_loo(&a, &b, points.len(), d + 1)?;
-    // The sign of a residual of the fit (data less fit), turned to fit less data as refits give.
-    loo.into_iter().map(|e| e.map(|e| -e)).collect()
+    let kind = ModelKind::Poly(u8::try_from(d).ok()?);
+    loo.into_iter()
+        .enumerate()
+        .map(|(i, e)| match e {
+            // Data less fit, turned to fit less data as a refit gives it.
+            Some(e) => Some(-e),
+            None => {
+                let rest: Vec<CalPoint> = points.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, p)| *p).collect();
+                let m = fit(kind, &rest).ok()?;
+                Some(m.distance_cm(points[i].radius_px) - points[i].distance_cm)
+            }
+        })
+        .collect()
 }
 
 /// The degree-`d` Vandermonde matrix of the points' radii mapped to [-1, 1], and the mapping's

@@ -12,9 +12,9 @@ pub fn least_squares(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<V
 
 /// As [`least_squares`], with each row's leave-one-out residual: `b_i` less the fit to every
 /// other row at row `i`. For a linear fit that is `r_i / (1 - h_ii)`, `h` the hat matrix (its
-/// diagonal read off `R`), so one factorisation serves every row instead of one refit each;
-/// `None` for a row without which `a` is rank deficient (`h_ii = 1`: no other row says anything
-/// about the direction it alone fixes).
+/// diagonal read off `R`), so one factorisation serves every row instead of one refit each.
+/// `None` for a row the others barely determine (`1 - h_ii` below [`LOO_MIN_LEVERAGE_GAP`]):
+/// there both `r_i` and `1 - h_ii` are mostly rounding, and the caller refits without it.
 pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<(Vec<f64>, Vec<Option<f64>>)> {
     let (x, r) = householder(a, b, rows, cols)?;
     let mut z = vec![0.0; cols];
@@ -29,11 +29,14 @@ pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Opti
             let h: f64 = z.iter().map(|v| v * v).sum();
             let residual = b[i] - row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>();
             let e = residual / (1.0 - h);
-            (1.0 - h > 1e-9 && e.is_finite()).then_some(e)
+            (1.0 - h > LOO_MIN_LEVERAGE_GAP && e.is_finite()).then_some(e)
         })
         .collect();
     Some((x, loo))
 }
+
+/// Smallest `1 - h_ii` for which [`least_squares_loo`] divides rather than leaving the row to a refit.
+pub const LOO_MIN_LEVERAGE_GAP: f64 = 1e-6;
 
 /// Householder QR of `a`, solved for `b`: the solution and `R` (in the upper triangle of a
 /// `rows` x `cols` row-major matrix).

@@ -235,7 +235,7 @@ mod tests {
         /// each point gives.
         #[test]
         fn polynomial_leave_one_out_without_refits_matches_refitting(
-            degree in 1u8..=5,
+            degree in 1u8..=7,
             extra in 1usize..30,
             seed in 0u64..1000,
             noise in 0.0f64..3.0,
@@ -254,6 +254,24 @@ mod tests {
             let slow = loo_by_refits(kind, &points).unwrap();
             proptest::prop_assert!((fast - slow).abs() <= 1e-6 * slow.max(1.0), "{fast} vs {slow}");
         }
+    }
+
+    #[test]
+    fn points_the_others_barely_determine_are_refitted_without() {
+        // Found by the property above: seven points for a quintic, two of them close together,
+        // leave 1 - h_ii near rounding for some; those are refitted, as the definition says.
+        let mut rng = crate::rng::Rng::new(874, 3);
+        let points: Vec<CalPoint> = (0..7)
+            .map(|_| {
+                let r = 80.0 + 220.0 * rng.uniform();
+                CalPoint { radius_px: r, distance_cm: 1.7 * (0.01323 * r).exp() }
+            })
+            .collect();
+        let kind = ModelKind::Poly(5);
+        let full = fit::fit(kind, &points).unwrap();
+        let fast = loo_rmse(kind, &points, &full).unwrap();
+        let slow = loo_by_refits(kind, &points).unwrap();
+        assert!((fast - slow).abs() <= 1e-6 * slow.max(1.0), "{fast} vs {slow}");
     }
 
     #[test]

@@ -193,7 +193,7 @@ fn field_point(px: [f64; 2], centre: [f64; 2], d: impl Fn(f64) -> f64, pose: &Po
 fn run_distance(run: &LineRun, centre: [f64; 2], d: &impl Fn(f64) -> f64, pose: &Pose, map: &DistanceMap) -> f64 {
     let a = field_point(run.inner, centre, d, pose);
     let b = field_point(run.outer, centre, d, pose);
-    map.sample([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]).distance_cm
+    map.distance([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])])
 }
 
 /// Huber loss as a residual whose square is the loss.

@@ -86,9 +86,20 @@ impl DistanceMap {
         (i < self.nodes[0] && j < self.nodes[1]).then(|| f64::from(self.values[j * self.nodes[0] + i][0]))
     }
 
-    /// Bilinear distance and gradient at a field point; beyond the board the distance grows by
-    /// the distance to the board (so the localiser is pushed back onto the field).
-    pub fn sample(&self, p: [f64; 2]) -> DistanceSample {
+    /// [`DistanceMap::sample`]'s distance alone, the same bits, without the gradient: what a cost
+    /// (the solver's, the global search's, the cost map's) reads at every point.
+    pub fn distance(&self, p: [f64; 2]) -> f64 {
+        let (c, [i, j], [tx, ty]) = self.cell(p);
+        let n = self.nodes[0];
+        let (v00, v10) = (self.values[j * n + i][0], self.values[j * n + i + 1][0]);
+        let (v01, v11) = (self.values[(j + 1) * n + i][0], self.values[(j + 1) * n + i + 1][0]);
+        let a = f64::from(v00) * (1.0 - tx) + f64::from(v10) * tx;
+        let b = f64::from(v01) * (1.0 - tx) + f64::from(v11) * tx;
+        a * (1.0 - ty) + b * ty + (p[0] - c[0]).hypot(p[1] - c[1])
+    }
+
+    /// The point clamped to the grid, the node below and left of it, and where in that cell it is.
+    fn cell(&self, p: [f64; 2]) -> ([f64; 2], [usize; 2], [f64; 2]) {
         let res = self.resolution_cm;
         let max =
             [self.origin[0] + (self.nodes[0] - 1) as f64 * res, self.origin[1] + (self.nodes[1] - 1) as f64 * res];
@@ -97,7 +108,13 @@ impl DistanceMap {
         let fy = (c[1] - self.origin[1]) / res;
         let i = (fx.floor() as usize).min(self.nodes[0].saturating_sub(2));
         let j = (fy.floor() as usize).min(self.nodes[1].saturating_sub(2));
-        let (tx, ty) = (fx - i as f64, fy - j as f64);
+        (c, [i, j], [fx - i as f64, fy - j as f64])
+    }
+
+    /// Bilinear distance and gradient at a field point; beyond the board the distance grows by
+    /// the distance to the board (so the localiser is pushed back onto the field).
+    pub fn sample(&self, p: [f64; 2]) -> DistanceSample {
+        let (c, [i, j], [tx, ty]) = self.cell(p);
         let n = self.nodes[0];
         let v00 = self.values[j * n + i];
         let v10 = self.values[j * n + i + 1];
@@ -157,6 +174,12 @@ mod tests {
             // A distance function is 1-Lipschitz, so interpolating between nodes 1 cm apart can
             // be off by at most the distance to the nearest node.
             prop_assert!((m.sample([x, y]).distance_cm - exact).abs() <= 0.71, "{} vs {}", m.sample([x, y]).distance_cm, exact);
+        }
+
+        #[test]
+        fn the_distance_alone_is_the_samples_to_the_bit(x in -200.0f64..200.0, y in -150.0f64..150.0) {
+            let (_, m) = map();
+            prop_assert_eq!(m.distance([x, y]).to_bits(), m.sample([x, y]).distance_cm.to_bits());
         }
     }
 }

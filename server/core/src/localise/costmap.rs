@@ -102,11 +102,8 @@ impl CostModel {
             let y = centre[1] + (j as f64 - half_cells as f64) * step_cm;
             for i in 0..side {
                 let x = centre[0] + (i as f64 - half_cells as f64) * step_cm;
-                let c = rotated
-                    .iter()
-                    .map(|r| self.loss.value(self.map.sample([x + r[0], y + r[1]]).distance_cm))
-                    .sum::<f64>()
-                    / n;
+                let c =
+                    rotated.iter().map(|r| self.loss.value(self.map.distance([x + r[0], y + r[1]]))).sum::<f64>() / n;
                 if c < best.0 {
                     best = (c, [x, y]);
                 }

@@ -126,7 +126,7 @@ pub struct Solution {
 /// The robust cost of `points` placed at `pose` (summed over the points; the solution reports
 /// it per point).
 pub fn cost(map: &DistanceMap, loss: Loss, points: &[LinePoint], pose: &Pose) -> f64 {
-    points.iter().map(|p| loss.value(map.sample(pose.field_from_robot(p.xy_cm)).distance_cm)).sum()
+    points.iter().map(|p| loss.value(map.distance(pose.field_from_robot(p.xy_cm)))).sum()
 }
 
 /// Refines `estimate`, which may be well off, so the points fall on the field's lines: the
@@ -248,8 +248,7 @@ pub fn solve(map: &DistanceMap, points: &[LinePoint], estimate: Pose, cfg: &Solv
             }
         }
     }
-    let inliers =
-        points.iter().filter(|p| map.sample(pose.field_from_robot(p.xy_cm)).distance_cm <= cfg.inlier_cm).count();
+    let inliers = points.iter().filter(|p| map.distance(pose.field_from_robot(p.xy_cm)) <= cfg.inlier_cm).count();
     let dof = n.saturating_sub(dims).max(1) as f64;
     let sigma2: f64 = points
         .iter()

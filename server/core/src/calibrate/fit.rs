@@ -228,7 +228,7 @@ fn fit_poly(d: usize, points: &[CalPoint]) -> Option<DewarpModel> {
 pub fn poly_loo_residuals(d: usize, points: &[CalPoint]) -> Option<Vec<f64>> {
     let (a, _, _) = scaled_basis(d, points);
     let b: Vec<f64> = points.iter().map(|p| p.distance_cm).collect();
-    let (_, loo) = least_squares_loo(&a, &b, points.len(), d + 1)?;
+    let loo = least_squares_loo(&a, &b, points.len(), d + 1)?;
     let kind = ModelKind::Poly(u8::try_from(d).ok()?);
     loo.into_iter()
         .enumerate()

@@ -10,12 +10,12 @@ pub fn least_squares(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<V
     householder(a, b, rows, cols).map(|(x, _)| x)
 }
 
-/// As [`least_squares`], with each row's leave-one-out residual: `b_i` less the fit to every
-/// other row at row `i`. For a linear fit that is `r_i / (1 - h_ii)`, `h` the hat matrix (its
+/// Each row's leave-one-out residual of [`least_squares`]: `b_i` less the fit to every other row
+/// at row `i`. For a linear fit that is `r_i / (1 - h_ii)`, `h` the hat matrix (its
 /// diagonal read off `R`), so one factorisation serves every row instead of one refit each.
 /// `None` for a row the others barely determine (`1 - h_ii` below [`LOO_MIN_LEVERAGE_GAP`]):
 /// there both `r_i` and `1 - h_ii` are mostly rounding, and the caller refits without it.
-pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<(Vec<f64>, Vec<Option<f64>>)> {
+pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Option<Vec<Option<f64>>> {
     let (x, r) = householder(a, b, rows, cols)?;
     let mut z = vec![0.0; cols];
     let loo = (0..rows)
@@ -32,7 +32,7 @@ pub fn least_squares_loo(a: &[f64], b: &[f64], rows: usize, cols: usize) -> Opti
             (1.0 - h > LOO_MIN_LEVERAGE_GAP && e.is_finite()).then_some(e)
         })
         .collect();
-    Some((x, loo))
+    Some(loo)
 }
 
 /// Smallest `1 - h_ii` for which [`least_squares_loo`] divides rather than leaving the row to a refit.

@@ -35,8 +35,8 @@ bin="$CARGO_TARGET_DIR/$(rustc -vV | sed -n 's/^host: //p')/release"
 for t in "${targets[@]}"; do
   mkdir -p "corpus/$t" "artifacts/$t"
   echo "fuzz: $t (${budget[*]})"
-  # 2 GiB resident (and 1 GiB in one allocation, which libFuzzer checks only under a sanitizer:
-  # without one, an allocation that fails outright still crashes, and is found).
+  # 2 GiB resident, and 1 GiB in one allocation (which libFuzzer checks only under a sanitizer:
+  # the targets' own heap, `LimitedHeap`, enforces it here).
   "$bin/$t" "corpus/$t" "seeds/$t" -artifact_prefix="artifacts/$t/" "${budget[@]}" \
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=10 -print_final_stats=1 2>"artifacts/$t.log" ||
     { tail -40 "artifacts/$t.log"; echo "fuzz: $t failed: see fuzz/artifacts/$t/" >&2; exit 1; }

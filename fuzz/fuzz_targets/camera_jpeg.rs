@@ -3,6 +3,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
+// Linked for its heap, which stops the run on an allocation over 1 GiB.
+use omicron_fuzz as _;
 
 fuzz_target!(|data: &[u8]| {
     for (start, end) in omicam::source::split_jpegs(data).into_iter().take(4) {

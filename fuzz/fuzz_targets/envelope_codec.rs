@@ -4,6 +4,8 @@
 
 use bytes::BytesMut;
 use libfuzzer_sys::fuzz_target;
+// Linked for its heap, which stops the run on an allocation over 1 GiB.
+use omicron_fuzz as _;
 use omicam_protocol::EnvelopeCodec;
 use omicam_protocol::pb::envelope::Body;
 use tokio_util::codec::Decoder;

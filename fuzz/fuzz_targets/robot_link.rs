@@ -4,6 +4,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
+// Linked for its heap, which stops the run on an allocation over 1 GiB.
+use omicron_fuzz as _;
 use omicam::link::{Deframer, MAX_PAYLOAD, odometry_of};
 use omicam_protocol::link::ControllerReport;
 use prost::Message;

@@ -1,7 +1,9 @@
 //! What the fuzz targets share: running an accepted config's vision once, so "accepted" always
-//! means "the frame loop survives it".
+//! means "the frame loop survives it", and a heap that stops the run on an oversized allocation.
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::RefCell;
+use std::io::Write;
 use std::sync::{Arc, OnceLock};
 
 use omicam::config::Config;
@@ -61,3 +63,69 @@ pub fn scratch(kind: &str) -> std::path::PathBuf {
     }
     root.join(format!("{prefix}{}", std::process::id()))
 }
+
+/// The largest one allocation a target may ask for: 1 GiB, `fuzz/run.sh`'s `-malloc_limit_mb`.
+pub const MAX_ONE_ALLOCATION: usize = 1 << 30;
+
+/// The system heap, except that a request over [`MAX_ONE_ALLOCATION`] aborts the run, so the
+/// input is saved as a crash. libFuzzer's own `-malloc_limit_mb` works only under a sanitizer,
+/// and these targets run without one: a reader that reserved gigabytes it never touched would
+/// otherwise pass, since the resident-memory limit sees only pages written.
+pub struct LimitedHeap;
+
+/// Says which request was refused and aborts, formatting the size by hand: the formatting
+/// machinery may allocate, and this runs inside the allocator.
+fn refuse(size: usize) -> ! {
+    let mut digits = [0u8; 20];
+    let mut at = digits.len();
+    let mut rest = size;
+    loop {
+        at -= 1;
+        digits[at] = b'0' + (rest % 10) as u8;
+        rest /= 10;
+        if rest == 0 {
+            break;
+        }
+    }
+    let mut err = std::io::stderr().lock();
+    let _ = err.write_all(b"omicron-fuzz: one allocation of ");
+    let _ = err.write_all(&digits[at..]);
+    let _ = err.write_all(b" bytes, over the 1 GiB limit\n");
+    std::process::abort()
+}
+
+// SAFETY: every call goes to `System` with the arguments it came with; only a request over the
+// limit is stopped, before it reaches the system heap.
+unsafe impl GlobalAlloc for LimitedHeap {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if layout.size() > MAX_ONE_ALLOCATION {
+            refuse(layout.size());
+        }
+        // SAFETY: the caller upholds `alloc`'s contract, passed on unchanged.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        if layout.size() > MAX_ONE_ALLOCATION {
+            refuse(layout.size());
+        }
+        // SAFETY: as `alloc`.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from this heap, which is `System`'s.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if new_size > MAX_ONE_ALLOCATION {
+            refuse(new_size);
+        }
+        // SAFETY: as `dealloc`, and the caller upholds `realloc`'s contract.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static HEAP: LimitedHeap = LimitedHeap;

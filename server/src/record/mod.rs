@@ -9,6 +9,7 @@
 mod cut;
 mod events;
 mod offline;
+mod parse;
 mod reader;
 mod rerun_cli;
 #[cfg(feature = "rerun")]

@@ -22,12 +22,12 @@ use crate::frame::{EncodedImage, ImageFormat};
 /// MCAP's magic number, at both ends of a complete file.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
-/// A record longer than this is not one the writer makes: the file is damaged there.
 /// MCAP's attachment op code. mcap's parser slices an attachment's body before checking its
 /// length, so a short one panics (found by fuzzing); recordings of ours hold none, and another
 /// tool's are not ours to read, so they are skipped unread.
 const OP_ATTACHMENT: u8 = 0x09;
 
+/// A record longer than this is not one the writer makes: the file is damaged there.
 const MAX_RECORD_BYTES: u64 = 1 << 30;
 
 /// A chunk that inflates to more than this is not one a writer makes (ours aim at 1 MiB; one
@@ -84,7 +84,7 @@ fn chunk_records<'a>(
         };
         let (record, next) = body.split_at(len);
         if head[0] != OP_ATTACHMENT {
-            records.push(mcap::parse_record(head[0], record).map_err(|e| e.to_string())?);
+            records.push(super::parse::record(head[0], record)?);
         }
         rest = next;
     }
@@ -212,7 +212,7 @@ impl Recording {
                 pos += 9 + len;
                 continue;
             }
-            let record = match mcap::parse_record(op, &body) {
+            let record = match super::parse::record(op, &body) {
                 Ok(rec) => rec,
                 Err(e) => {
                     tail = cut(format!("the record at byte {pos} is damaged: {e}"));
@@ -289,8 +289,10 @@ impl Recording {
             f.seek(SeekFrom::Start(loc.offset)).map_err(io)?;
             f.read_exact(&mut body).map_err(io)?;
         }
-        let mcap = |error| RecordError::Mcap { path: path.clone(), error };
-        let Record::Chunk { header, data } = mcap::parse_record(mcap::records::op::CHUNK, &body).map_err(mcap)? else {
+        let chunk_format = |e: String| format(format!("chunk {}: {e}", at.chunk));
+        let Record::Chunk { header, data } =
+            super::parse::record(mcap::records::op::CHUNK, &body).map_err(chunk_format)?
+        else {
             return Err(format(format!("chunk {} is not a chunk", at.chunk)));
         };
         let mut inflated = Vec::new();
@@ -465,6 +467,27 @@ mod tests {
         let opened = Recording::open(&path);
         std::fs::remove_file(&path).ok();
         let index = opened.expect("a recording with no frames, cut short, opens");
+        assert!(index.frames.is_empty());
+    }
+
+    #[test]
+    fn a_header_claiming_a_4_gib_string_opens_as_a_cut_file() {
+        // Found by the `recording` fuzz target once its heap refused requests over 1 GiB: mcap's
+        // parser reserved the 4 GiB this 20-byte header record's profile string claims.
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend([0x01, 0x14, 0, 0, 0, 0, 0, 0, 0, 0xfe, 0xff, 0xff, 0xff]);
+        bytes.extend(b"0.1\0\0\0\xff\xff\xff\x16\0\xba\xdb\xf5\x5c\x7e");
+        let path = std::env::temp_dir().join(format!("omicam-long-string-{}.mcap", std::process::id()));
+        std::fs::write(&path, &bytes).unwrap();
+        let opened = Recording::open(&path);
+        std::fs::remove_file(&path).ok();
+        let index = opened.expect("a damaged recording opens up to the damage");
+        let tail = index.tail.expect("the damage is reported");
+        assert!(
+            tail.reason.contains("byte 8 is damaged: a string at byte 0 claims 4294967294 bytes"),
+            "{}",
+            tail.reason
+        );
         assert!(index.frames.is_empty());
     }
 

@@ -263,6 +263,8 @@ pub struct CoreHandle {
     /// One cost map at a time for all clients: each takes up to tens of milliseconds of a core
     /// the frame loop needs.
     pub costmaps: Arc<tokio::sync::Semaphore>,
+    /// The compute that clients without the token may take with cost maps, all of them together.
+    pub watcher_compute: Arc<crate::net::ComputeBudget>,
     /// The robot link's state, written by the link and read into every published frame.
     pub link: crate::link::LinkSlot,
 }
@@ -515,6 +517,7 @@ impl Core {
                 evidence,
                 recording,
                 costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
+                watcher_compute: Arc::new(crate::net::ComputeBudget::for_watchers()),
                 link,
             },
             stop,

@@ -286,3 +286,43 @@ async fn a_flood_of_requests_is_answered_at_the_sustained_rate_and_others_are_no
     let least = Duration::from_secs_f64(300.0 / omicam::net::REQUESTS_PER_S);
     assert!(started.elapsed() >= least - Duration::from_millis(100), "{n} answered in {:?}", started.elapsed());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn watchers_get_cost_maps_within_a_share_of_a_core_and_the_owner_always() {
+    let _serial = serial().await;
+    let server = server(|_| {});
+    let mut watcher = try_connect(server.addr(), "").await.expect("a watcher connects");
+    let mut f = watcher.next_frame().await.expect("a frame");
+    while f.localisation.as_ref().is_none_or(|l| l.pose.is_none()) {
+        f = watcher.next_frame().await.expect("a frame");
+    }
+    // The largest cost map, back to back, as a watcher hogging a core would ask.
+    let largest = || Body::GetCostmap(pb::GetCostmap { window_cm: 100.0, step_cm: 1.0, ..Default::default() });
+    let (mut maps, mut refusal) = (0, None);
+    for _ in 0..200 {
+        match watcher.request(largest()).await.expect("an answer") {
+            Body::Costmap(m) => {
+                assert_eq!(m.side, 201);
+                maps += 1;
+            }
+            Body::Error(e) => {
+                refusal = Some(e);
+                break;
+            }
+            other => panic!("expected a cost map or a refusal, got {}", omicam_protocol::body_name(Some(&other))),
+        }
+    }
+    let refusal = refusal.expect("a watcher asking back to back is refused within 200 cost maps");
+    assert!(maps >= 1, "the burst allows a cost map first");
+    assert!(
+        refusal.message.contains("without the token take at most 10 % of a core")
+            && refusal.message.contains("try again in"),
+        "{}",
+        refusal.message
+    );
+    // The owner's are not limited, and the watcher is refused, not disconnected.
+    let mut owner = try_connect(server.addr(), TOKEN).await.expect("the owner connects");
+    assert!(matches!(owner.request(largest()).await.expect("an answer"), Body::Costmap(_)));
+    assert!(matches!(watcher.request(largest()).await.expect("an answer"), Body::Error(_)));
+    assert!(watcher.next_frame().await.is_ok(), "the watcher still streams");
+}

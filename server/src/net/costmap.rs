@@ -15,8 +15,9 @@ pub const DEFAULT_WINDOW_CM: f32 = 50.0;
 /// Default cell spacing, cm.
 pub const DEFAULT_STEP_CM: f32 = 1.0;
 
-/// Computes a cost map off the runtime, one at a time across all clients.
-pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
+/// Computes a cost map off the runtime, one at a time across all clients; those without the
+/// token within their shared [`crate::net::ComputeBudget`].
+pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap, with_token: bool) -> Body {
     let held = if g.frame_number == 0 {
         core.frames.borrow().as_ref().and_then(|f| {
             let step = f.localisation.clone()?;
@@ -60,6 +61,17 @@ pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
     let heading = g.heading_deg.map_or(centre.heading_deg, f64::from);
     let window = if g.window_cm == 0.0 { DEFAULT_WINDOW_CM } else { g.window_cm };
     let step_cm = if g.step_cm == 0.0 { DEFAULT_STEP_CM } else { g.step_cm };
+    if !with_token && let Err(wait) = core.watcher_compute.admit() {
+        let share = crate::net::WATCHER_CORE_SHARE * 100.0;
+        return error_body(
+            pb::ErrorCode::BadRequest,
+            format!(
+                "cost maps for clients without the token take at most {share:.0} % of a core in all, so the \
+                 robot's vision keeps its cores: try again in {:.1} s, or connect with the token",
+                wait.as_secs_f64()
+            ),
+        );
+    }
     let Ok(Ok(_permit)) = tokio::time::timeout(Duration::from_secs(2), core.costmaps.acquire()).await else {
         return error_body(pb::ErrorCode::BadRequest, "another cost map is being computed: try again".into());
     };
@@ -72,6 +84,9 @@ pub async fn costmap(core: &CoreHandle, g: pb::GetCostmap) -> Body {
     let Ok((grid, took, points)) = tokio::task::spawn_blocking(job).await else {
         return internal("the cost map did not finish (the server is shutting down)");
     };
+    if !with_token {
+        core.watcher_compute.spend(took);
+    }
     match grid {
         Ok(g) => Body::Costmap(pb::Costmap {
             frame_number,

@@ -208,7 +208,7 @@ pub enum Outcome {
 pub async fn respond(body: Option<Body>, authorised: Option<&Authorised>, cx: &Context<'_>) -> (Body, Outcome) {
     let change = match Request::sort(body) {
         Err(message) => return (error_body(pb::ErrorCode::BadRequest, message), Outcome::Answered),
-        Ok(Request::Read(r)) => return (read(r, cx).await, Outcome::Answered),
+        Ok(Request::Read(r)) => return (read(r, authorised.is_some(), cx).await, Outcome::Answered),
         Ok(Request::Change(change)) => change,
     };
     let Some(authorised) = authorised else {
@@ -229,8 +229,8 @@ pub async fn respond(body: Option<Body>, authorised: Option<&Authorised>, cx: &C
     (self::change(change, authorised, cx).await, outcome)
 }
 
-/// Answers a request that leaves the robot as it is.
-pub async fn read(request: Read, cx: &Context<'_>) -> Body {
+/// Answers a request that leaves the robot as it is, from a client with the token or without.
+pub async fn read(request: Read, with_token: bool, cx: &Context<'_>) -> Body {
     let core = cx.core;
     match request {
         Read::GetConfig(g) => get_config(core, &g.key),
@@ -244,7 +244,7 @@ pub async fn read(request: Read, cx: &Context<'_>) -> Body {
             Err(e) => edit_error(e),
         },
         Read::Ping(p) => Body::Pong(pb::Pong { client_time_us: p.client_time_us, server_time_us: now_us() }),
-        Read::GetCostmap(g) => super::costmap::costmap(core, g).await,
+        Read::GetCostmap(g) => super::costmap::costmap(core, g, with_token).await,
         Read::GetField => super::costmap::field(core),
         Read::SetStreamSettings(s) => {
             let current = cx.params.borrow().clone();

@@ -1,0 +1,90 @@
+//! The compute that clients without the token may take with heavy reads (cost maps), shared by
+//! all of them: a burst now and then, a tenth of a core sustained. A watcher needs no token, so
+//! on a venue network anyone may be one: two clients asking for cost maps back to back took a
+//! core, and cut the frame loop of a two-core machine by a fifth.
+
+use std::sync::{Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+/// Compute the watchers together may take sustained, seconds per second.
+pub const WATCHER_CORE_SHARE: f64 = 0.1;
+/// Compute the watchers may take at once, seconds: a few cost maps in a row.
+pub const WATCHER_BURST_S: f64 = 1.0;
+
+/// A bucket of compute time, refilled at a share of one core.
+#[derive(Debug)]
+pub struct ComputeBudget {
+    share: f64,
+    burst_s: f64,
+    state: Mutex<(f64, Instant)>,
+}
+
+impl ComputeBudget {
+    /// A full bucket of `burst_s` seconds, refilled at `share` seconds a second.
+    pub fn new(share: f64, burst_s: f64) -> Self {
+        Self { share, burst_s, state: Mutex::new((burst_s, Instant::now())) }
+    }
+
+    /// The watchers' budget: [`WATCHER_CORE_SHARE`], [`WATCHER_BURST_S`].
+    pub fn for_watchers() -> Self {
+        Self::new(WATCHER_CORE_SHARE, WATCHER_BURST_S)
+    }
+
+    /// Whether work may start now; if not, how long until it may.
+    pub fn admit(&self) -> Result<(), Duration> {
+        self.admit_at(Instant::now())
+    }
+
+    /// Takes `took` of compute from the bucket (it may go below empty: a job's cost is known
+    /// only once it ran, and what it overdrew is waited out).
+    pub fn spend(&self, took: Duration) {
+        self.spend_at(took, Instant::now());
+    }
+
+    fn refilled(&self, now: Instant) -> std::sync::MutexGuard<'_, (f64, Instant)> {
+        let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        let elapsed = now.saturating_duration_since(state.1).as_secs_f64();
+        state.0 = (state.0 + elapsed * self.share).min(self.burst_s);
+        state.1 = now.max(state.1);
+        state
+    }
+
+    fn admit_at(&self, now: Instant) -> Result<(), Duration> {
+        let balance = self.refilled(now).0;
+        if balance > 0.0 { Ok(()) } else { Err(Duration::from_secs_f64(-balance / self.share)) }
+    }
+
+    fn spend_at(&self, took: Duration, now: Instant) {
+        self.refilled(now).0 -= took.as_secs_f64();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_burst_then_the_sustained_share() {
+        let start = Instant::now();
+        let budget = ComputeBudget::new(0.1, 1.0);
+        // Five jobs of 0.3 s: the first four start (the fourth overdraws), the fifth waits.
+        for _ in 0..4 {
+            assert!(budget.admit_at(start).is_ok());
+            budget.spend_at(Duration::from_millis(300), start);
+        }
+        let wait = budget.admit_at(start).unwrap_err();
+        assert!((wait.as_secs_f64() - 2.0).abs() < 1e-9, "{wait:?}");
+        // 0.2 s overdrawn refills in 2 s at a tenth of a core; then one job at a time, each paid
+        // for by ten times its length.
+        assert!(budget.admit_at(start + Duration::from_millis(1999)).is_err());
+        let t = start + Duration::from_millis(2001);
+        assert!(budget.admit_at(t).is_ok());
+        budget.spend_at(Duration::from_millis(100), t);
+        assert!(budget.admit_at(t + Duration::from_millis(990)).is_err());
+        assert!(budget.admit_at(t + Duration::from_millis(1010)).is_ok());
+        // It never holds more than the burst, however long it was idle.
+        let later = t + Duration::from_secs(3600);
+        budget.spend_at(Duration::from_millis(1000), later);
+        assert!(budget.admit_at(later).is_err());
+    }
+}

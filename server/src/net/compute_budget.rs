@@ -1,7 +1,9 @@
-//! The compute that clients without the token may take with heavy reads (cost maps), shared by
-//! all of them: a burst now and then, a tenth of a core sustained. A watcher needs no token, so
-//! on a venue network anyone may be one: two clients asking for cost maps back to back took a
-//! core, and cut the frame loop of a two-core machine by a fifth.
+//! The compute that clients without the token may take, shared by all of them: with cost maps a
+//! burst now and then and a tenth of a core sustained; with their streams' encodes a quarter of
+//! a core. A watcher needs no token, so on a venue network anyone may be one: two clients asking
+//! for cost maps back to back took a core and cut the frame loop of a two-core machine by a
+//! fifth, and eight watchers each with stream settings of its own (so each frame is encoded
+//! eight times) halved it.
 
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -10,6 +12,12 @@ use std::time::{Duration, Instant};
 pub const WATCHER_CORE_SHARE: f64 = 0.1;
 /// Compute the watchers may take at once, seconds: a few cost maps in a row.
 pub const WATCHER_BURST_S: f64 = 1.0;
+
+/// Compute the watchers' streams together may take in encodes, seconds per second: one stream
+/// at the default settings (which all watchers at them share) takes about a tenth of a core.
+pub const WATCHER_STREAM_SHARE: f64 = 0.25;
+/// Encode time the watchers' streams may take at once, seconds.
+pub const WATCHER_STREAM_BURST_S: f64 = 0.5;
 
 /// A bucket of compute time, refilled at a share of one core.
 #[derive(Debug)]
@@ -25,9 +33,15 @@ impl ComputeBudget {
         Self { share, burst_s, state: Mutex::new((burst_s, Instant::now())) }
     }
 
-    /// The watchers' budget: [`WATCHER_CORE_SHARE`], [`WATCHER_BURST_S`].
+    /// The watchers' budget for cost maps: [`WATCHER_CORE_SHARE`], [`WATCHER_BURST_S`].
     pub fn for_watchers() -> Self {
         Self::new(WATCHER_CORE_SHARE, WATCHER_BURST_S)
+    }
+
+    /// The watchers' budget for their streams' encodes: [`WATCHER_STREAM_SHARE`],
+    /// [`WATCHER_STREAM_BURST_S`].
+    pub fn for_watcher_streams() -> Self {
+        Self::new(WATCHER_STREAM_SHARE, WATCHER_STREAM_BURST_S)
     }
 
     /// Whether work may start now; if not, how long until it may.

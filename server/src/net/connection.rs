@@ -40,7 +40,6 @@ pub enum ConnectionError {
 }
 
 /// Shared by all connections of one server.
-#[derive(Default)]
 pub struct Shared {
     /// Encoded payloads shared across clients.
     pub cache: EncodeCache,
@@ -48,6 +47,19 @@ pub struct Shared {
     pub admission: Arc<super::admission::Admission>,
     /// Token that state-changing requests need.
     pub token: String,
+    /// The encode time the streams of clients without the token may take, all together.
+    pub watcher_encodes: super::ComputeBudget,
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Self {
+            cache: EncodeCache::default(),
+            admission: Arc::default(),
+            token: String::new(),
+            watcher_encodes: super::ComputeBudget::for_watcher_streams(),
+        }
+    }
 }
 
 fn error_env(request_id: u64, code: pb::ErrorCode, message: String) -> Envelope {
@@ -93,9 +105,10 @@ pub async fn serve_client(
     let (reply_tx, reply_rx) = mpsc::channel::<Envelope>(32);
     let (params_tx, params_rx) = watch::channel(client.params.clone());
     let reader_shutdown = shutdown.child_token();
+    let with_token = client.authorised.is_some();
     let reader =
         tokio::spawn(answer_requests(source, reply_tx, params_tx, core.clone(), client, peer, reader_shutdown.clone()));
-    let result = stream_frames(sink, reply_rx, params_rx, &core, &shared, &shutdown).await;
+    let result = stream_frames(sink, reply_rx, params_rx, &core, &shared, with_token, &shutdown).await;
     reader_shutdown.cancel();
     let reader_result = reader.await.unwrap_or(Ok(()));
     result.and(reader_result)
@@ -269,6 +282,7 @@ async fn stream_frames(
     mut params: watch::Receiver<StreamParams>,
     core: &CoreHandle,
     shared: &Arc<Shared>,
+    with_token: bool,
     shutdown: &CancellationToken,
 ) -> Result<(), ConnectionError> {
     let mut frames = core.frames.clone();
@@ -289,7 +303,7 @@ async fn stream_frames(
                 let Some(frame) = frames.borrow_and_update().clone() else { continue };
                 let params = params.borrow_and_update().clone();
                 if out.pacer.admit(Instant::now(), params.max_fps) {
-                    out.send(&mut sink, &frame, &params, shared).await?;
+                    out.send(&mut sink, &frame, &params, shared, with_token).await?;
                 }
             },
             // A frame held back by the rate limit goes out when its turn comes, unless a newer
@@ -300,7 +314,7 @@ async fn stream_frames(
                 let Some(frame) = frames.borrow_and_update().clone() else { continue };
                 let params = params.borrow_and_update().clone();
                 if out.last_sent != Some(frame.frame_number) && out.pacer.admit(Instant::now(), params.max_fps) {
-                    out.send(&mut sink, &frame, &params, shared).await?;
+                    out.send(&mut sink, &frame, &params, shared, with_token).await?;
                 }
             }
         }
@@ -317,6 +331,21 @@ struct FrameOut {
 }
 
 impl FrameOut {
+    /// Whether a frame may be encoded for this client now: always with the token; without it,
+    /// while the watchers' encode budget lasts, else frames wait until it refills.
+    fn within_budget(&mut self, budget: &super::ComputeBudget, with_token: bool, now: Instant) -> bool {
+        if with_token {
+            return true;
+        }
+        match budget.admit() {
+            Ok(()) => true,
+            Err(wait) => {
+                self.pacer.wait_until(now + wait);
+                false
+            }
+        }
+    }
+
     /// Encodes `frame` for this client (off the runtime) and sends it with its link stats.
     async fn send<S>(
         &mut self,
@@ -324,20 +353,29 @@ impl FrameOut {
         frame: &Arc<PublishedFrame>,
         params: &StreamParams,
         shared: &Arc<Shared>,
+        with_token: bool,
     ) -> Result<(), ConnectionError>
     where
         S: futures_util::Sink<Envelope, Error = omicam_protocol::CodecError> + Unpin,
     {
+        if !self.within_budget(&shared.watcher_encodes, with_token, Instant::now()) {
+            return Ok(());
+        }
         if let Some(n) = self.last_sent {
             self.dropped += frame.frame_number.saturating_sub(n + 1);
         }
         let (shared_enc, encode_params, encode_frame_ref) = (shared.clone(), params.clone(), frame.clone());
-        let Ok(mut msg) =
-            tokio::task::spawn_blocking(move || encode_frame(&encode_frame_ref, &encode_params, &shared_enc.cache))
-                .await
-        else {
+        let encode = move || {
+            let started = Instant::now();
+            (encode_frame(&encode_frame_ref, &encode_params, &shared_enc.cache), started.elapsed())
+        };
+        let Ok((mut msg, took)) = tokio::task::spawn_blocking(encode).await else {
             return Ok(()); // the runtime is shutting down
         };
+        if !with_token {
+            // A payload another client's settings already encoded costs microseconds here.
+            shared.watcher_encodes.spend(took);
+        }
         let now = Instant::now();
         while self.sent_window.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
             self.sent_window.pop_front();
@@ -366,5 +404,27 @@ where
     match tokio::time::timeout(STALL_TIMEOUT, sink.send(env)).await {
         Err(_) => Err(ConnectionError::Stalled(STALL_TIMEOUT)),
         Ok(r) => Ok(r?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_watcher_past_the_encode_budget_waits_for_it_and_the_owner_never_does() {
+        let budget = super::super::ComputeBudget::new(0.25, 0.5);
+        let now = Instant::now();
+        let mut watcher = FrameOut::default();
+        assert!(watcher.within_budget(&budget, false, now));
+        // Eight watchers' encodes of 100 ms each: 0.3 s past the burst, 1.2 s to refill.
+        budget.spend(Duration::from_millis(800));
+        assert!(!watcher.within_budget(&budget, false, now));
+        let until = watcher.pacer.deferred().expect("the watcher's frames wait");
+        let wait = until.duration_since(now).as_secs_f64();
+        assert!((1.1..=1.2).contains(&wait), "waits {wait} s");
+        let mut owner = FrameOut::default();
+        assert!(owner.within_budget(&budget, true, now));
+        assert!(owner.pacer.deferred().is_none());
     }
 }

@@ -14,7 +14,9 @@ mod server;
 pub use admission::{
     CONTROL_BYTES, HANDSHAKE_BUDGET, PRE_HELLO_BYTES, REQUEST_BURST, REQUESTS_PER_S, WATCHER_BYTES, loggable,
 };
-pub use compute_budget::{ComputeBudget, WATCHER_BURST_S, WATCHER_CORE_SHARE};
+pub use compute_budget::{
+    ComputeBudget, WATCHER_BURST_S, WATCHER_CORE_SHARE, WATCHER_STREAM_BURST_S, WATCHER_STREAM_SHARE,
+};
 pub use connection::ConnectionError;
 pub use costmap::{DEFAULT_STEP_CM, DEFAULT_WINDOW_CM};
 pub use encode::{EncodeCache, StreamParams, encode_frame};

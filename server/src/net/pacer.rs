@@ -39,6 +39,12 @@ impl Pacer {
         self.waiting
     }
 
+    /// Holds frames back until `until` (the watchers' encode budget is spent): the newest then
+    /// goes, as a frame deferred by the rate.
+    pub(super) fn wait_until(&mut self, until: Instant) {
+        self.waiting = Some(self.waiting.map_or(until, |w| w.max(until)));
+    }
+
     /// The waiting frame's turn has come.
     pub(super) fn resume(&mut self) {
         self.waiting = None;

@@ -166,25 +166,18 @@ pub const REQUEST_BURST: f64 = 400.0;
 /// A token bucket per connection: past the burst, requests are read no faster than
 /// [`REQUESTS_PER_S`], so a flood slows its sender (its own socket fills) and no one else.
 #[derive(Debug)]
-pub struct RequestRate {
-    tokens: f64,
-    at: Instant,
-}
+pub struct RequestRate(super::compute_budget::Bucket);
 
 impl Default for RequestRate {
     fn default() -> Self {
-        Self { tokens: REQUEST_BURST, at: Instant::now() }
+        Self(super::compute_budget::Bucket::new(REQUESTS_PER_S, REQUEST_BURST))
     }
 }
 
 impl RequestRate {
     /// How long to wait before answering the next request (zero while within the budget).
     pub fn take(&mut self) -> Duration {
-        let now = Instant::now();
-        self.tokens = (self.tokens + now.duration_since(self.at).as_secs_f64() * REQUESTS_PER_S).min(REQUEST_BURST);
-        self.at = now;
-        self.tokens -= 1.0;
-        if self.tokens >= 0.0 { Duration::ZERO } else { Duration::from_secs_f64(-self.tokens / REQUESTS_PER_S) }
+        self.0.spend(1.0, Instant::now())
     }
 }
 

@@ -19,18 +19,53 @@ pub const WATCHER_STREAM_SHARE: f64 = 0.25;
 /// Encode time the watchers' streams may take at once, seconds.
 pub const WATCHER_STREAM_BURST_S: f64 = 0.5;
 
-/// A bucket of compute time, refilled at a share of one core.
+/// A token bucket: a balance refilled at `rate` a second up to `burst`, which spending may take
+/// below zero; the debt is then waited out.
+#[derive(Debug)]
+pub struct Bucket {
+    rate: f64,
+    burst: f64,
+    balance: f64,
+    at: Instant,
+}
+
+impl Bucket {
+    /// A full bucket.
+    pub fn new(rate: f64, burst: f64) -> Self {
+        Self { rate, burst, balance: burst, at: Instant::now() }
+    }
+
+    /// The balance at `now`, after the refill since it was last read.
+    pub fn balance(&mut self, now: Instant) -> f64 {
+        self.balance =
+            (self.balance + now.saturating_duration_since(self.at).as_secs_f64() * self.rate).min(self.burst);
+        self.at = now.max(self.at);
+        self.balance
+    }
+
+    /// Takes `amount` at `now`; how long until the balance is back above zero (zero if it is).
+    pub fn spend(&mut self, amount: f64, now: Instant) -> Duration {
+        let left = self.balance(now) - amount;
+        self.balance = left;
+        Self::wait_for(left, self.rate)
+    }
+
+    /// How long a balance of `balance` takes to refill above zero at `rate`.
+    fn wait_for(balance: f64, rate: f64) -> Duration {
+        if balance >= 0.0 { Duration::ZERO } else { Duration::from_secs_f64(-balance / rate) }
+    }
+}
+
+/// A bucket of compute time shared by connections, refilled at a share of one core.
 #[derive(Debug)]
 pub struct ComputeBudget {
-    share: f64,
-    burst_s: f64,
-    state: Mutex<(f64, Instant)>,
+    bucket: Mutex<Bucket>,
 }
 
 impl ComputeBudget {
     /// A full bucket of `burst_s` seconds, refilled at `share` seconds a second.
     pub fn new(share: f64, burst_s: f64) -> Self {
-        Self { share, burst_s, state: Mutex::new((burst_s, Instant::now())) }
+        Self { bucket: Mutex::new(Bucket::new(share, burst_s)) }
     }
 
     /// The watchers' budget for cost maps: [`WATCHER_CORE_SHARE`], [`WATCHER_BURST_S`].
@@ -55,21 +90,14 @@ impl ComputeBudget {
         self.spend_at(took, Instant::now());
     }
 
-    fn refilled(&self, now: Instant) -> std::sync::MutexGuard<'_, (f64, Instant)> {
-        let mut state = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-        let elapsed = now.saturating_duration_since(state.1).as_secs_f64();
-        state.0 = (state.0 + elapsed * self.share).min(self.burst_s);
-        state.1 = now.max(state.1);
-        state
-    }
-
     fn admit_at(&self, now: Instant) -> Result<(), Duration> {
-        let balance = self.refilled(now).0;
-        if balance > 0.0 { Ok(()) } else { Err(Duration::from_secs_f64(-balance / self.share)) }
+        let mut bucket = self.bucket.lock().unwrap_or_else(PoisonError::into_inner);
+        let balance = bucket.balance(now);
+        if balance > 0.0 { Ok(()) } else { Err(Bucket::wait_for(balance, bucket.rate).max(Duration::from_millis(1))) }
     }
 
     fn spend_at(&self, took: Duration, now: Instant) {
-        self.refilled(now).0 -= took.as_secs_f64();
+        let _ = self.bucket.lock().unwrap_or_else(PoisonError::into_inner).spend(took.as_secs_f64(), now);
     }
 }
 

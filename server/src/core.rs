@@ -517,7 +517,7 @@ impl Core {
                 evidence,
                 recording,
                 costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
-                watcher_compute: Arc::new(crate::net::ComputeBudget::for_watchers()),
+                watcher_compute: Arc::new(crate::net::ComputeBudget::for_watcher_cost_maps()),
                 link,
             },
             stop,

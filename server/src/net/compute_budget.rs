@@ -2,8 +2,8 @@
 //! burst now and then and a tenth of a core sustained; with their streams' encodes a quarter of
 //! a core. A watcher needs no token, so on a venue network anyone may be one: two clients asking
 //! for cost maps back to back took a core and cut the frame loop of a two-core machine by a
-//! fifth, and eight watchers each with stream settings of its own (so each frame is encoded
-//! eight times) halved it.
+//! fifth, and seven watchers each with stream settings of its own (so each frame is encoded
+//! seven times) halved it.
 
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -69,7 +69,7 @@ impl ComputeBudget {
     }
 
     /// The watchers' budget for cost maps: [`WATCHER_CORE_SHARE`], [`WATCHER_BURST_S`].
-    pub fn for_watchers() -> Self {
+    pub fn for_watcher_cost_maps() -> Self {
         Self::new(WATCHER_CORE_SHARE, WATCHER_BURST_S)
     }
 

@@ -296,8 +296,11 @@ async fn watchers_get_cost_maps_within_a_share_of_a_core_and_the_owner_always() 
     while f.localisation.as_ref().is_none_or(|l| l.pose.is_none()) {
         f = watcher.next_frame().await.expect("a frame");
     }
-    // The largest cost map, back to back, as a watcher hogging a core would ask.
-    let largest = || Body::GetCostmap(pb::GetCostmap { window_cm: 100.0, step_cm: 1.0, ..Default::default() });
+    // The largest cost map, back to back, as a watcher hogging a core would ask; of a frame
+    // known to be localised (the newest one may be between fixes), held for 10 s.
+    let frame_number = f.frame_number;
+    let largest =
+        || Body::GetCostmap(pb::GetCostmap { frame_number, window_cm: 100.0, step_cm: 1.0, ..Default::default() });
     let (mut maps, mut refusal) = (0, None);
     for _ in 0..200 {
         match watcher.request(largest()).await.expect("an answer") {
@@ -320,9 +323,10 @@ async fn watchers_get_cost_maps_within_a_share_of_a_core_and_the_owner_always() 
         "{}",
         refusal.message
     );
-    // The owner's are not limited, and the watcher is refused, not disconnected.
+    // The owner's are not limited, and the watcher was refused, not disconnected.
     let mut owner = try_connect(server.addr(), TOKEN).await.expect("the owner connects");
     assert!(matches!(owner.request(largest()).await.expect("an answer"), Body::Costmap(_)));
-    assert!(matches!(watcher.request(largest()).await.expect("an answer"), Body::Error(_)));
+    // (Whether the watcher's next is refused depends on how long the owner's took: the budget
+    // refills meanwhile.)
     assert!(watcher.next_frame().await.is_ok(), "the watcher still streams");
 }

@@ -47,6 +47,21 @@ fn bench(c: &mut Criterion) {
             });
         });
     });
+    // The same, with the pool's other thread kept awake through it, as the vision does.
+    g.bench_function("joined on the pool, after 300 µs alone, kept awake", |b| {
+        pool.install(&mut || {
+            b.iter(|| {
+                let mut out = 0;
+                pool.awake(&mut || {
+                    let lone = work(gap);
+                    let (mut x, mut y) = (0, 0);
+                    pool.join(&mut || x = work(n), &mut || y = work(n));
+                    out = lone ^ x ^ y;
+                });
+                out
+            });
+        });
+    });
     g.finish();
 }
 

@@ -13,6 +13,12 @@ pub trait Parallel: Send + Sync {
     fn install(&self, f: &mut (dyn FnMut() + Send)) {
         f()
     }
+    /// Runs `f` (on the pool) with the pool's other threads kept awake until it returns, taking
+    /// work as it comes: for a short stretch with several splits, whose halves would otherwise
+    /// wait for a sleeping thread to wake.
+    fn awake(&self, f: &mut (dyn FnMut() + Send)) {
+        self.install(f)
+    }
     /// Starts `job` on a thread of the pool and returns at once; without a pool it runs here,
     /// before this returns.
     fn spawn(&self, job: Box<dyn FnOnce() + Send + 'static>) {

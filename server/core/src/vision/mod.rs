@@ -252,6 +252,13 @@ impl Vision {
     /// As [`Vision::process`], classifying bands of rows and finding each class's blobs at once
     /// through `par`; the output is the same bit for bit.
     pub fn process_on(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
+        let mut out = None;
+        // Its splits come 0.1-0.3 ms apart, long enough for an idle thread to fall asleep.
+        par.awake(&mut || out = Some(self.process_here(frame, par)));
+        out.unwrap_or_else(|| self.process_here(frame, &Serial))
+    }
+
+    fn process_here(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
         let mut timings = Vec::with_capacity(5);
         let mut t = Instant::now();
         let mut lap = |stage: &'static str, timings: &mut Vec<StageTime>| {

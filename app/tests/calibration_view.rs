@@ -1,7 +1,7 @@
 //! The mirror calibration view driven through egui_kittest against a real in-process omicam
 //! server playing the rendered `tape` scene, whose true mirror is known.
 
-mod common;
+use crate::common;
 
 use common::{Robot, TOKEN, robot_screen, robot_screen_mut, settle, step_until};
 use egui::{Modifiers, Pos2};

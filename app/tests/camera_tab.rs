@@ -2,7 +2,7 @@
 //! on the synthetic camera, whose exposure and white balance are modelled: what the tab sets
 //! is what the server's config and frame stats end with.
 
-mod common;
+use crate::common;
 
 use common::{Robot, TOKEN, robot_screen, step_until};
 use egui_kittest::kittest::Queryable;

@@ -1,6 +1,6 @@
 //! The app driven through egui_kittest against real servers on loopback ports.
 
-mod common;
+use crate::common;
 
 use std::net::SocketAddr;
 

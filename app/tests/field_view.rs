@@ -2,7 +2,7 @@
 //! drawn where their servers say they are; placing one by dragging it; the cost heatmap; a robot
 //! that goes away.
 
-mod common;
+use crate::common;
 
 use common::{Robot, TOKEN, drag, step_until};
 use egui_kittest::Harness;

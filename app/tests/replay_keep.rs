@@ -3,7 +3,7 @@
 //! marked part saved as a recording of its own. On a recording of `kidnap` made by the server's
 //! recorder, laid out as on a robot: `ROBOT/recordings/game.mcap` beside `ROBOT/profiles/`.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! server's own recorder, opened in the app (an embedded replay server plays it), stepped,
 //! jumped through by event, re-run with a changed ball threshold (A/B), and opened cut short.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

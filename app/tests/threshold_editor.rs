@@ -1,7 +1,7 @@
 //! The threshold editor and config view driven through egui_kittest against a real in-process
 //! omicam server on a loopback port; every assertion reads the config the server ends with.
 
-mod common;
+use crate::common;
 
 use common::{Robot, TOKEN, click_at, drag, pause, raw_pixel, robot_screen, settle, step_until};
 use egui::Modifiers;

@@ -3,11 +3,20 @@
 //! them. Whatever is accepted runs a frame.
 #![no_main]
 
+use std::sync::OnceLock;
+
 use libfuzzer_sys::fuzz_target;
 use omicam::config::Config;
 use omicam::config_edit::ConfigEditor;
 
 const SHIPPED: &str = include_str!("../../assets/omicam.toml");
+
+/// The shipped config's editor, opened once and cloned per input: opening it (two TOML parses)
+/// was a fifth of the run, and every input starts from the same file anyway.
+fn shipped() -> Option<&'static ConfigEditor> {
+    static SHIPPED_EDITOR: OnceLock<Option<ConfigEditor>> = OnceLock::new();
+    SHIPPED_EDITOR.get_or_init(|| ConfigEditor::new(SHIPPED, None).ok()).as_ref()
+}
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };
@@ -19,7 +28,7 @@ fuzz_target!(|data: &[u8]| {
         }
         return;
     }
-    let Ok(mut editor) = ConfigEditor::new(SHIPPED, None) else { return };
+    let Some(mut editor) = shipped().cloned() else { return };
     let edits: Vec<(String, String)> = text
         .lines()
         .filter_map(|l| l.split_once('='))

@@ -1,6 +1,6 @@
 //! What the app's kittest tests share: a real omicam server editing a real config file, an app
 //! connected to it, and stepping the UI while the network runs on its own threads.
-#![allow(dead_code)] // each test binary uses its own part
+#![allow(dead_code)] // not every part is used yet
 
 use std::net::SocketAddr;
 use std::sync::Arc;

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Runs every fuzz target for a while: `fuzz/run.sh SECONDS` (each), or `fuzz/run.sh --runs N`
-# (executions each); targets may be named after the budget. New inputs go to fuzz/corpus/TARGET,
+# (executions each); targets may be named after the budget. `--no-trace-compares` first builds
+# without libFuzzer's comparison tracing, in a target dir of its own: for long runs of the
+# numeric targets (`calibration_csv`, `config`), whose tight loops it slows 2-3x. New inputs go to fuzz/corpus/TARGET,
 # crashes to fuzz/artifacts/TARGET; the run fails on the first crash, hang or allocation over
 # the limits. Needs a nightly toolchain and cargo-fuzz; without a nightly it says so and exits 0.
 set -euo pipefail
@@ -15,6 +17,14 @@ if ! command -v cargo-fuzz >/dev/null 2>&1; then
   cargo install -q --locked cargo-fuzz || { echo "fuzz: cannot install cargo-fuzz (is crates.io reachable?)" >&2; exit 1; }
 fi
 
+build_flags=()
+target_dir_suffix=fuzz
+if [ "${1:-}" = "--no-trace-compares" ]; then
+  build_flags=(--no-trace-compares)
+  target_dir_suffix=fuzz-fast
+  shift
+fi
+
 budget=(-max_total_time=30)
 case "${1:-}" in
   --runs) budget=(-runs="$2"); shift 2 ;;
@@ -26,10 +36,10 @@ if [ "${#targets[@]}" -eq 0 ]; then
 fi
 
 # A target dir of its own: nightly and sanitizer flags must not invalidate the stable build's.
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/omicron-target}/fuzz"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/omicron-target}/$target_dir_suffix"
 # Without a sanitizer: Rust's own checks (bounds, overflow with debug assertions, which cargo
 # fuzz turns on) catch what an address sanitizer would in safe code, at three times the rate.
-cargo +nightly fuzz build -s none --debug-assertions
+cargo +nightly fuzz build -s none --debug-assertions "${build_flags[@]}"
 bin="$CARGO_TARGET_DIR/$(rustc -vV | sed -n 's/^host: //p')/release"
 
 for t in "${targets[@]}"; do

@@ -58,7 +58,15 @@ impl JpegCodec for PureRustJpeg {
             .set_max_width(MAX_DECODE_SIDE)
             .set_max_height(MAX_DECODE_SIDE);
         let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
-        let pixels = dec.decode().map_err(|e| JpegError::Decode(e.to_string()))?;
+        // zune-jpeg 0.5.15 overflows `dc_prediction * qt_table[0]` on crafted tables: a wrap in
+        // release builds, a panic where overflow is checked. Any panic of it is this stream's error,
+        // not the frame thread's end: its state is local and dropped with the decoder.
+        let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dec.decode())).map_err(|panic| {
+            let what =
+                panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+            JpegError::Decode(format!("the decoder panicked on this stream: {}", what.unwrap_or_default()))
+        })?;
+        let pixels = decoded.map_err(|e| JpegError::Decode(e.to_string()))?;
         let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
         RgbImage::from_raw(w as u32, h as u32, pixels)
             .ok_or_else(|| JpegError::Decode(format!("decoder returned a buffer that is not {w}x{h} RGB")))
@@ -141,6 +149,20 @@ pub fn psnr(a: &RgbImage, b: &RgbImage) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The `camera_jpeg` fuzz target's find: quantisation and DC codes that overflow zune-jpeg's
+    /// dequantisation. Checked arithmetic (this build) panicked the caller; now it is an error.
+    #[test]
+    fn a_stream_that_overflows_the_pure_rust_decoder_is_an_error_not_a_panic() {
+        let stream = include_bytes!("../testdata/zune_dc_overflow.jpg");
+        let result = PureRustJpeg.decode(stream);
+        if cfg!(debug_assertions) {
+            assert!(matches!(&result, Err(JpegError::Decode(m)) if m.contains("panicked")), "{result:?}");
+        }
+        // The next stream decodes as ever.
+        let jpeg = PureRustJpeg.encode(&card(64, 48), 90).expect("encodes");
+        assert_eq!(PureRustJpeg.decode(&jpeg).expect("decodes").width, 64);
+    }
 
     /// A smooth test card with edges, like a camera frame (pure noise is not JPEG's domain).
     fn card(w: u32, h: u32) -> RgbImage {

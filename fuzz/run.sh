@@ -2,9 +2,9 @@
 # Runs every fuzz target for a while: `fuzz/run.sh SECONDS` (each), or `fuzz/run.sh --runs N`
 # (executions each); targets may be named after the budget. `--no-trace-compares` first builds
 # without libFuzzer's comparison tracing, in a target dir of its own: for long runs of the
-# numeric targets (`calibration_csv`, `config`), whose tight loops it slows 2-7x. New inputs go to fuzz/corpus/TARGET,
-# crashes to fuzz/artifacts/TARGET; the run fails on the first crash, hang or allocation over
-# the limits. Needs a nightly toolchain and cargo-fuzz; without a nightly it says so and exits 0.
+# numeric targets (`calibration_csv`, `config`), whose tight loops it slows 2-7x. New inputs go
+# to fuzz/corpus/TARGET, crashes to fuzz/artifacts/TARGET; the run fails on the first crash, hang
+# or allocation over the limits. Needs a nightly toolchain and cargo-fuzz; without a nightly it says so and exits 0.
 set -euo pipefail
 cd "$(dirname "$0")"
 

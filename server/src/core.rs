@@ -745,15 +745,6 @@ fn capture_to(dir: &std::path::Path, input: &FrameInput) -> Result<(std::path::P
     Ok((path, input.frame_number, count(dir) as u32))
 }
 
-/// What a caught panic said.
-fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
-    panic
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "a panic without a message".into())
-}
-
 /// Where the loop's frames go.
 struct Outputs {
     tx: watch::Sender<Option<Arc<PublishedFrame>>>,
@@ -864,7 +855,7 @@ fn frame_loop(
                 }))
                 .unwrap_or_else(|panic| {
                     camera_errors += 1;
-                    tracing::error!("the camera source panicked: {}", panic_text(&panic));
+                    tracing::error!("the camera source panicked: {}", omicam_core::panic_text(&*panic));
                     std::thread::sleep(pacing.period);
                     None
                 });
@@ -903,7 +894,7 @@ fn frame_loop(
             Err(panic) => {
                 // Supervised: the step's state may be broken, so the pipeline is rebuilt, and
                 // the config goes back to the last one that ran a frame.
-                let why = panic_text(&panic);
+                let why = omicam_core::panic_text(&*panic);
                 pipeline = None;
                 let note = match last_good.as_ref().filter(|(g, _)| *g != generation) {
                     // The editor goes back too, so a Save cannot write the config that broke it.

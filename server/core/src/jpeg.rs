@@ -62,9 +62,7 @@ impl JpegCodec for PureRustJpeg {
         // release builds, a panic where overflow is checked. Any panic of it is this stream's error,
         // not the frame thread's end: its state is local and dropped with the decoder.
         let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dec.decode())).map_err(|panic| {
-            let what =
-                panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
-            JpegError::Decode(format!("the decoder panicked on this stream: {}", what.unwrap_or_default()))
+            JpegError::Decode(format!("the decoder panicked on this stream: {}", crate::panic_text(&*panic)))
         })?;
         let pixels = decoded.map_err(|e| JpegError::Decode(e.to_string()))?;
         let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;

@@ -24,3 +24,12 @@ pub mod parallel;
 pub mod pipeline;
 pub mod rng;
 pub mod vision;
+
+/// What a caught panic said, for a log line or an error.
+pub fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
+}

@@ -87,6 +87,29 @@ struct Shared {
     link: LinkStats,
     replies: Vec<Reply>,
     clock: ClockSync,
+    events: std::collections::VecDeque<pb::EventRecord>,
+}
+
+/// The server's events a connection keeps, newest last.
+const KEPT_EVENTS: usize = 16;
+
+/// What the user must see of `events` (newest last): a camera loss the camera has not come back
+/// from, a recording stopped by an error before any recording started since, or a failed step
+/// when it is the newest event.
+pub fn alert(events: &std::collections::VecDeque<pb::EventRecord>) -> Option<&pb::EventRecord> {
+    use omicam::record::kind;
+    let (mut camera_back, mut recording_again) = (false, false);
+    for (age, e) in events.iter().rev().enumerate() {
+        match e.kind.as_str() {
+            kind::CAMERA_BACK => camera_back = true,
+            kind::RECORDING_STARTED => recording_again = true,
+            kind::CAMERA_LOST if !camera_back => return Some(e),
+            kind::RECORDING_STOPPED if !recording_again && !e.message.is_empty() => return Some(e),
+            kind::STEP_FAILED if age == 0 => return Some(e),
+            _ => {}
+        }
+    }
+    None
 }
 
 /// Requests the UI can make.
@@ -129,6 +152,7 @@ impl Connection {
             link: LinkStats::default(),
             replies: Vec::new(),
             clock: ClockSync::default(),
+            events: Default::default(),
         }));
         let (tx, rx) = mpsc::channel(16);
         let task_shared = shared.clone();
@@ -174,6 +198,12 @@ impl Connection {
     /// Queues a request; false if the connection is gone or its queue is full.
     pub fn send(&self, cmd: Command) -> bool {
         self.commands.try_send(cmd).is_ok()
+    }
+
+    /// The server's last few events (newest last) and the one to alert the user to, if any.
+    pub fn events(&self) -> (Vec<pb::EventRecord>, Option<pb::EventRecord>) {
+        let s = lock(&self.shared);
+        (s.events.iter().cloned().collect(), alert(&s.events).cloned())
     }
 
     /// Replies that arrived since the last call, in arrival order.
@@ -252,6 +282,16 @@ async fn run(
                         // Newest wins: if decoding lags, the older undecoded frame is dropped
                         // here instead of piling up in the socket as latency.
                         raw_tx.send_replace(Some(f));
+                    }
+                    Some(Body::Event(e)) => {
+                        tracing::info!("server event {} at frame {}: {}", e.kind, e.frame_number, e.message);
+                        let mut s = lock(shared);
+                        s.events.push_back(e);
+                        while s.events.len() > KEPT_EVENTS {
+                            s.events.pop_front();
+                        }
+                        drop(s);
+                        repaint();
                     }
                     Some(Body::Pong(p)) if !tags.contains_key(&env.request_id) => {
                         lock(shared).clock.add(p.client_time_us, p.server_time_us, now_us());
@@ -346,4 +386,36 @@ pub fn decode_frame(f: pb::Frame, colours: &[(u32, Color32)], clock: &ClockSync)
         capture_us: f.capture_timestamp_us,
         config_generation: f.config_generation,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn event(kind: &str, message: &str) -> pb::EventRecord {
+        pb::EventRecord { kind: kind.into(), message: message.into(), ..Default::default() }
+    }
+
+    #[test]
+    fn a_camera_loss_alerts_until_the_camera_is_back_and_a_clean_stop_never_does() {
+        let mut events: std::collections::VecDeque<_> = [event("config_saved", "omicam.toml")].into();
+        assert!(alert(&events).is_none());
+        events.push_back(event("camera_lost", "reading frames/0001.jpg: No such file"));
+        events.push_back(event("config_saved", "omicam.toml"));
+        assert_eq!(alert(&events).map(|e| e.message.as_str()), Some("reading frames/0001.jpg: No such file"));
+        events.push_back(event("camera_back", "3 images"));
+        assert!(alert(&events).is_none(), "the camera came back");
+        events.push_back(event("recording_stopped", ""));
+        assert!(alert(&events).is_none(), "stopped by the user");
+        events.push_back(event("recording_stopped", "recording r.mcap: No space left on device"));
+        assert_eq!(alert(&events).map(|e| e.kind.as_str()), Some("recording_stopped"));
+        events.push_back(event("step_failed", "index out of bounds; reverted"));
+        assert_eq!(alert(&events).map(|e| e.kind.as_str()), Some("step_failed"));
+        events.push_back(event("recording_started", "s.mcap"));
+        assert!(alert(&events).is_none(), "a new recording runs, and the failed step was not the last event");
+        events.push_back(event("camera_lost", "the camera source panicked: driver"));
+        events.push_back(event("camera_back", "v4l2"));
+        events.push_back(event("camera_lost", "timeout"));
+        assert_eq!(alert(&events).map(|e| e.message.as_str()), Some("timeout"), "the newest loss counts");
+    }
 }

@@ -897,6 +897,15 @@ impl RobotScreen {
                     ui.separator();
                     ui.label(RichText::new("unsaved changes").color(Color32::from_rgb(255, 190, 60)));
                 }
+                let (events, alert) = conn.events();
+                if let Some(a) = alert {
+                    ui.separator();
+                    let text = format!("{}: {}", a.kind.replace('_', " "), a.message);
+                    let recent: Vec<String> =
+                        events.iter().map(|e| format!("frame {}: {} {}", e.frame_number, e.kind, e.message)).collect();
+                    ui.label(RichText::new(text).color(Color32::from_rgb(255, 110, 90)))
+                        .on_hover_text(format!("The robot's last events:\n{}", recent.join("\n")));
+                }
             });
         });
     }

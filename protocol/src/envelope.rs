@@ -47,5 +47,6 @@ pub fn body_name(body: Option<&Body>) -> &'static str {
         Some(Body::GetField(_)) => "GetField",
         Some(Body::FieldReply(_)) => "FieldReply",
         Some(Body::Relocalise(_)) => "Relocalise",
+        Some(Body::Event(_)) => "Event",
     }
 }

@@ -153,9 +153,19 @@ impl Client {
 
     /// The next frame, skipping other messages.
     pub async fn next_frame(&mut self) -> Result<pb::Frame, ClientError> {
+        self.next_frame_with_events(|_| {}).await
+    }
+
+    /// The next frame; the server's events that come before it go to `on_event`.
+    pub async fn next_frame_with_events(
+        &mut self,
+        mut on_event: impl FnMut(pb::EventRecord),
+    ) -> Result<pb::Frame, ClientError> {
         loop {
-            if let Some(Body::Frame(f)) = self.next_message().await?.body {
-                return Ok(f);
+            match self.next_message().await?.body {
+                Some(Body::Frame(f)) => return Ok(f),
+                Some(Body::Event(e)) => on_event(e),
+                _ => {}
             }
         }
     }

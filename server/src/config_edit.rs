@@ -23,7 +23,7 @@ pub enum EditError {
     /// Writing the file failed; the old file is intact.
     #[error("cannot save {path}: {error}")]
     Write {
-        /// Config file.
+        /// The file that could not be written: the config or its `.bak`.
         path: PathBuf,
         /// OS error.
         error: std::io::Error,
@@ -280,15 +280,18 @@ impl ConfigEditor {
     /// Writes the running config to its file atomically, keeping the previous file as `.bak`.
     pub fn save(&mut self) -> Result<PathBuf, EditError> {
         let path = self.path.clone().ok_or(EditError::NoFile)?;
-        let write_err = |error| EditError::Write { path: path.clone(), error };
+        fn write_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> EditError + '_ {
+            move |error| EditError::Write { path: path.to_path_buf(), error }
+        }
         if path.exists() {
             let mut backup = path.clone().into_os_string();
             backup.push(".bak");
+            let backup = PathBuf::from(backup);
             // Atomic too: a save killed half way leaves the old backup or the new one, whole.
-            let old = std::fs::read(&path).map_err(write_err)?;
-            crate::atomic_file::write(std::path::Path::new(&backup), &old).map_err(write_err)?;
+            let old = std::fs::read(&path).map_err(write_err(&path))?;
+            crate::atomic_file::write(&backup, &old).map_err(write_err(&backup))?;
         }
-        crate::atomic_file::write(&path, self.current.to_string().as_bytes()).map_err(write_err)?;
+        crate::atomic_file::write(&path, self.current.to_string().as_bytes()).map_err(write_err(&path))?;
         self.saved = self.current.clone();
         Ok(path)
     }

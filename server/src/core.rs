@@ -260,6 +260,8 @@ pub struct CoreHandle {
     pub evidence: RecentEvidence,
     /// The recording in progress, fed by the frame loop.
     pub recording: RecordingSlot,
+    /// The server's events, for the recording and every connected client.
+    pub events: Events,
     /// One cost map at a time for all clients: each takes up to tens of milliseconds of a core
     /// the frame loop needs.
     pub costmaps: Arc<tokio::sync::Semaphore>,
@@ -332,26 +334,69 @@ impl RecordingSlot {
         g.recorder.as_ref().map(Recorder::state).or_else(|| g.last.clone())
     }
 
-    /// Records an event (a config save) in the recording in progress.
-    pub fn event(&self, kind: &str, frame_number: u64, message: String) {
+    /// Records an event in the recording in progress.
+    fn event(&self, event: &pb::EventRecord) {
         if let Some(r) = self.lock().recorder.as_mut() {
-            r.event(kind, frame_number, now_us(), message);
+            r.event(&event.kind, event.frame_number, event.time_us, event.message.clone());
         }
     }
 
-    /// Records a step; returns the recording's state for the frame's stats.
-    fn record(&self, input: &FrameInput, frame: &PublishedFrame, config: &Arc<Config>) -> Option<pb::RecordingState> {
+    /// Records a step; returns the recording's state for the frame's stats, and whether an
+    /// error stopped the recording at this step.
+    fn record(
+        &self,
+        input: &FrameInput,
+        frame: &PublishedFrame,
+        config: &Arc<Config>,
+    ) -> (Option<pb::RecordingState>, bool) {
         let mut g = self.lock();
         let inner = &mut *g;
-        let Some(r) = inner.recorder.as_mut() else { return inner.last.clone() };
+        let Some(r) = inner.recorder.as_mut() else { return (inner.last.clone(), false) };
         r.record(input, frame, config);
         let state = r.state();
-        if !state.active {
+        let failed = !state.active;
+        if failed {
             // Stopped by an error: keep its state on show and let it go.
             inner.last = Some(state.clone());
             inner.recorder = None;
         }
-        Some(state)
+        (Some(state), failed)
+    }
+}
+
+/// Live events a client keeps unread before it misses the oldest: a camera that fails and comes
+/// back every frame must not queue without bound for a stalled client.
+const LIVE_EVENTS: usize = 64;
+
+/// The server's events (the camera lost and back, a step that failed, a save, a recording
+/// stopped by an error): written into the recording in progress and sent to every client.
+#[derive(Clone)]
+pub struct Events {
+    recording: RecordingSlot,
+    live: tokio::sync::broadcast::Sender<pb::EventRecord>,
+}
+
+impl Events {
+    fn new(recording: RecordingSlot) -> Self {
+        Self { recording, live: tokio::sync::broadcast::channel(LIVE_EVENTS).0 }
+    }
+
+    /// Reports an event at a frame, now, to the recording and the clients.
+    pub fn emit(&self, kind: &str, frame_number: u64, message: String) {
+        let event = pb::EventRecord { kind: kind.into(), frame_number, time_us: now_us(), message };
+        self.recording.event(&event);
+        // No client connected is not an error.
+        let _ = self.live.send(event);
+    }
+
+    /// Reports an event to the clients only (one the recording writes itself).
+    pub fn tell(&self, kind: &str, frame_number: u64, message: String) {
+        let _ = self.live.send(pb::EventRecord { kind: kind.into(), frame_number, time_us: now_us(), message });
+    }
+
+    /// Events from now on, for one client.
+    pub fn subscribe(&self) -> tokio::sync::broadcast::Receiver<pb::EventRecord> {
+        self.live.subscribe()
     }
 }
 
@@ -484,11 +529,13 @@ impl Core {
             let _ = recording.start(r);
         }
         let link = crate::link::LinkSlot::default();
+        let events = Events::new(recording.clone());
         let out = Outputs {
             tx,
             recent: recent.clone(),
             evidence: evidence.clone(),
             recording: recording.clone(),
+            events: events.clone(),
             link: link.clone(),
         };
         tracing::info!("camera: {}", source.describe());
@@ -516,6 +563,7 @@ impl Core {
                 recent,
                 evidence,
                 recording,
+                events,
                 costmaps: Arc::new(tokio::sync::Semaphore::new(1)),
                 watcher_compute: Arc::new(crate::net::ComputeBudget::for_watcher_cost_maps()),
                 link,
@@ -696,22 +744,23 @@ fn follow_config(
     *generation = g;
 }
 
-/// Captures the next camera frame; `None` (after a rest) when the camera failed.
+/// Captures the next camera frame; after a rest, `Err(None)` when a replay has ended and
+/// `Err(Some(why))` when the camera failed.
 fn capture(
     source: &mut dyn FrameSource,
     ahead: &mut crate::source::DecodeAhead,
     frame_number: u64,
     errors: &mut u32,
     pacing: &Pacing,
-) -> Option<FrameInput> {
+) -> Result<FrameInput, Option<String>> {
     match ahead.next_input(source, frame_number) {
         Ok(input) => {
             *errors = 0;
-            Some(input)
+            Ok(input)
         }
         Err(crate::source::SourceError::Ended) => {
             std::thread::sleep(pacing.period.min(Duration::from_millis(20)));
-            None
+            Err(None)
         }
         Err(e) => {
             *errors += 1;
@@ -719,7 +768,7 @@ fn capture(
                 tracing::warn!("camera frame failed ({errors} in a row): {e}");
             }
             std::thread::sleep(pacing.period);
-            None
+            Err(Some(e.to_string()))
         }
     }
 }
@@ -751,6 +800,7 @@ struct Outputs {
     recent: RecentFrames,
     evidence: RecentEvidence,
     recording: RecordingSlot,
+    events: Events,
     link: crate::link::LinkSlot,
 }
 
@@ -855,20 +905,21 @@ fn frame_loop(
                 }))
                 .unwrap_or_else(|panic| {
                     camera_errors += 1;
-                    tracing::error!("the camera source panicked: {}", omicam_core::panic_text(&*panic));
+                    let why = format!("the camera source panicked: {}", omicam_core::panic_text(&*panic));
+                    tracing::error!("{why}");
                     std::thread::sleep(pacing.period);
-                    None
+                    Err(Some(why))
                 });
                 match captured {
-                    Some(input) => {
+                    Ok(input) => {
                         if was_failing {
-                            out.recording.event(kind::CAMERA_BACK, frame_number + 1, source.describe());
+                            out.events.emit(kind::CAMERA_BACK, frame_number + 1, source.describe());
                         }
                         input
                     }
-                    None => {
-                        if camera_errors == 1 {
-                            out.recording.event(kind::CAMERA_LOST, frame_number, "the camera failed".into());
+                    Err(why) => {
+                        if let Some(why) = why.filter(|_| camera_errors == 1) {
+                            out.events.emit(kind::CAMERA_LOST, frame_number, why);
                         }
                         // A source that was not there at start, opened now: it plays from here.
                         if let Some(opened) = source.replacement() {
@@ -907,7 +958,7 @@ fn frame_loop(
                     None => "rebuilding the pipeline".to_string(),
                 };
                 tracing::error!("frame {frame_number}: the pipeline step panicked ({why}); {note}");
-                out.recording.event(kind::STEP_FAILED, frame_number, format!("{why}; {note}"));
+                out.events.emit(kind::STEP_FAILED, frame_number, format!("{why}; {note}"));
                 held = None;
                 continue;
             }
@@ -939,7 +990,11 @@ fn frame_loop(
             link: out.link.get(),
             camera: Some(camera_state),
         };
-        published.recording = out.recording.record(&input, &published, p.config());
+        let (recording, failed) = out.recording.record(&input, &published, p.config());
+        if let Some(error) = recording.as_ref().filter(|_| failed).map(|r| r.error.clone()) {
+            out.events.emit(kind::RECORDING_STOPPED, frame_number, error);
+        }
+        published.recording = recording;
         held = Some(input);
         let frame = Arc::new(published);
         out.recent.push(frame.clone());

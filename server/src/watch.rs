@@ -66,17 +66,22 @@ pub fn verify_frame(f: &pb::Frame) -> Result<(), WatchError> {
     Ok(())
 }
 
-/// Receives `frames` frames (after one warm-up frame), calling `each` per frame, and summarises.
+/// Receives `frames` frames (after one warm-up frame), calling `each` per frame and `on_event`
+/// per server event, and summarises.
 pub async fn watch(
     client: &mut Client,
     frames: u64,
     gap: std::time::Duration,
     mut each: impl FnMut(&pb::Frame, f64),
+    mut on_event: impl FnMut(&pb::EventRecord),
 ) -> Result<WatchSummary, WatchError> {
-    let next = async |client: &mut Client| match tokio::time::timeout(gap, client.next_frame()).await {
-        Ok(f) => f.map_err(WatchError::from),
-        Err(_) => Err(WatchError::Stalled(gap)),
-    };
+    let mut next =
+        async |client: &mut Client| match tokio::time::timeout(gap, client.next_frame_with_events(|e| on_event(&e)))
+            .await
+        {
+            Ok(f) => f.map_err(WatchError::from),
+            Err(_) => Err(WatchError::Stalled(gap)),
+        };
     // The first frame may have waited in the socket since the handshake; do not time it.
     let first = next(client).await?;
     verify_frame(&first)?;

@@ -1,41 +1,9 @@
 //! The `omicam` binary end to end: `serve` on an ephemeral port, `watch` against it.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_omicam");
-
-struct Server(Child, String);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `omicam serve` on 127.0.0.1:0 and reads the bound address from its log.
-fn serve(extra: &[&str]) -> Server {
-    let mut child = Command::new(BIN)
-        .args(["serve", "--listen", "127.0.0.1:0"])
-        .args(extra)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("omicam starts");
-    let stderr = child.stderr.take().expect("stderr is piped");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(addr) = line.split("listening on ").nth(1) {
-                let _ = tx.send(addr.trim().to_string());
-            }
-        }
-    });
-    let addr = rx.recv_timeout(Duration::from_secs(20)).expect("server logs its address");
-    Server(child, addr)
-}
+use crate::support::{BIN, serve};
 
 #[test]
 fn watch_reports_full_resolution_frames_as_json() {
@@ -494,4 +462,36 @@ fn bench_end_to_end_reports_every_stage_of_the_frame() {
         .output()
         .expect("runs");
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads 0: expected 1 to 16"));
+}
+
+#[test]
+fn the_token_is_kept_in_its_file_and_never_logged() {
+    use std::io::{BufRead, BufReader};
+    let dir = temp_dir("token-log");
+    let config = dir.join("omicam.toml");
+    std::fs::write(&config, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
+    let mut child = Command::new(BIN)
+        .args(["serve", "--listen", "127.0.0.1:0", "--source", "synthetic:centre-still", "--config"])
+        .arg(&config)
+        .env_remove("OMICAM_TOKEN")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("omicam starts");
+    let mut log = Vec::new();
+    for line in BufReader::new(child.stderr.take().expect("piped")).lines().map_while(Result::ok) {
+        let listening = line.contains("listening on ");
+        log.push(line);
+        if listening {
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let token = std::fs::read_to_string(omicam::token::path_for(&config)).expect("the token file was made");
+    let token = token.trim();
+    assert!(token.len() >= 16, "{token}");
+    assert!(log.iter().any(|l| l.contains("omicam.token")), "the log says where it is: {log:?}");
+    assert!(log.iter().all(|l| !l.contains(token)), "the token is in the log: {log:?}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -136,6 +136,7 @@ fn replies_frames_and_handshakes_are_not_requests() {
                 | Body::FieldReply(_)
                 | Body::CaptureReply(_)
                 | Body::FrameSetReport(_)
+                | Body::Event(_)
         );
         match Request::sort(Some(body)) {
             Err(message) => {

@@ -254,7 +254,7 @@ async fn watching_a_stream_that_stops_returns_instead_of_waiting_forever() {
     s.core().paused.store(true, std::sync::atomic::Ordering::Release);
     let started = Instant::now();
     let gap = Duration::from_millis(800);
-    match omicam::watch::watch(&mut c, 1000, gap, |_, _| {}).await {
+    match omicam::watch::watch(&mut c, 1000, gap, |_, _| {}, |_| {}).await {
         Err(omicam::watch::WatchError::Stalled(d)) => assert_eq!(d, gap),
         other => panic!("expected Stalled, got {:?}", other.map(|s| s.frames)),
     }

@@ -110,17 +110,17 @@ pub fn run(
             Some(p) => {
                 let (t, created) = omicam::token::load_or_create(p)
                     .with_context(|| format!("cannot read or create {}", omicam::token::path_for(p).display()))?;
+                // The path, never the token: logs travel further than a 0600 file.
                 let where_ = omicam::token::path_for(p);
-                if created {
-                    tracing::info!("made a new control token {t}, stored in {} (mode 0600)", where_.display());
-                } else {
-                    tracing::info!("control token {t} (from {})", where_.display());
-                }
+                let made = if created { "made now, " } else { "" };
+                tracing::info!("control token in {} ({made}mode 0600)", where_.display());
                 t
             }
             None => {
                 let t = omicam::token::generate().context("cannot make a token")?;
-                tracing::info!("control token for this run: {t} (pass --config to keep one in a file)");
+                // Nowhere else to find it: on the terminal once, not in the log.
+                println!("control token for this run: {t} (pass --config to keep one in a file)");
+                tracing::info!("control token made for this run (printed on standard output, not logged)");
                 t
             }
         },

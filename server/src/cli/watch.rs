@@ -48,6 +48,9 @@ pub fn run(
                     latency_ms
                 );
             }
+        }, |e| {
+            // On stderr in both modes: `--json` keeps stdout to the summary.
+            eprintln!("event {} at frame {}: {}", e.kind, e.frame_number, e.message);
         })
         .await?;
         if json {

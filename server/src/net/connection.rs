@@ -274,8 +274,8 @@ async fn answer_requests(
     }
 }
 
-/// The writer: replies as they come, and the newest frame at the client's rate, until the
-/// client goes, the reader ends or the server stops.
+/// The writer: replies and the server's events as they come, and the newest frame at the
+/// client's rate, until the client goes, the reader ends or the server stops.
 async fn stream_frames(
     mut sink: SplitSink<Framed<TcpStream, EnvelopeCodec>, Envelope>,
     mut replies: mpsc::Receiver<Envelope>,
@@ -287,6 +287,7 @@ async fn stream_frames(
 ) -> Result<(), ConnectionError> {
     let mut frames = core.frames.clone();
     frames.mark_changed();
+    let mut events = core.events.subscribe();
     let mut out = FrameOut::default();
     loop {
         let deferred = out.pacer.deferred();
@@ -295,6 +296,12 @@ async fn stream_frames(
             reply = replies.recv() => match reply {
                 None => return Ok(()), // reader ended: client closed or sent garbage
                 Some(env) => send_with_timeout(&mut sink, env).await?,
+            },
+            event = events.recv() => match event {
+                Ok(e) => send_with_timeout(&mut sink, Envelope { request_id: 0, body: Some(Body::Event(e)) }).await?,
+                // A client too slow for its events misses the oldest, as it misses frames.
+                Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                Err(tokio::sync::broadcast::error::RecvError::Closed) => return Ok(()), // core stopped
             },
             changed = frames.changed() => {
                 if changed.is_err() {

@@ -165,6 +165,7 @@ impl Request {
             | Body::CaptureReply(_)
             | Body::FrameSetReport(_)
             | Body::Costmap(_)
+            | Body::Event(_)
             | Body::FieldReply(_)) => return Err(not_a_request(&b)),
         })
     }
@@ -271,7 +272,7 @@ pub async fn change(request: Change, _: &Authorised, cx: &Context<'_>) -> Body {
             let reply = edit_config(core, |e| e.save().map(|_| None)).await;
             if let Body::Ack(a) = &reply {
                 let path = core.config.read(|e| e.path().map(|p| p.display().to_string()).unwrap_or_default());
-                core.recording.event(crate::record::kind::CONFIG_SAVED, a.arrived_after_frame, path);
+                core.events.emit(crate::record::kind::CONFIG_SAVED, a.arrived_after_frame, path);
             }
             reply
         }
@@ -327,7 +328,11 @@ async fn start_recording(core: &CoreHandle, r: pb::StartRecording) -> Body {
     })
     .await;
     match started {
-        Ok(Ok(state)) => Body::RecordingReply(pb::RecordingReply { state }),
+        Ok(Ok(state)) => {
+            let path = state.as_ref().map(|s| s.path.clone()).unwrap_or_default();
+            core.events.tell(crate::record::kind::RECORDING_STARTED, 0, path);
+            Body::RecordingReply(pb::RecordingReply { state })
+        }
         Ok(Err(e)) => error_body(pb::ErrorCode::Internal, e),
         Err(_) => internal("the recording did not start (the server is shutting down)"),
     }

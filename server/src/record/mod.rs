@@ -72,7 +72,7 @@ pub enum RecordError {
         error: std::io::Error,
     },
     /// The MCAP writer or reader failed.
-    #[error("recording {path}: {error}")]
+    #[error("recording {path}: {}", mcap_reason(error))]
     Mcap {
         /// The recording.
         path: PathBuf,
@@ -87,6 +87,15 @@ pub enum RecordError {
         /// What was expected.
         reason: String,
     },
+}
+
+/// What the MCAP library's error says, with the OS's reason where it wraps one: its own text
+/// for an I/O error ("I/O error from writing...") leaves out which (a full disk, say).
+fn mcap_reason(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::Io(e) => e.to_string(),
+        other => other.to_string(),
+    }
 }
 
 /// Reads a typed game clock: `mm:ss.s`, `h:mm:ss`, `m:ss` or plain seconds.

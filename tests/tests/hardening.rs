@@ -209,7 +209,7 @@ async fn a_crop_that_runs_off_the_camera_frame_is_refused_by_key() {
     assert_eq!(s.core().config.get().vision.crop.x, 400);
 }
 
-/// A camera whose driver panics on one frame.
+/// A camera whose driver panics on one frame (late enough that a client is connected).
 struct PanicsOnce {
     inner: SyntheticCamera,
     frames: u64,
@@ -218,8 +218,8 @@ struct PanicsOnce {
 impl omicam::source::FrameSource for PanicsOnce {
     fn next_frame(&mut self) -> Result<omicam::frame::RgbImage, omicam::source::SourceError> {
         self.frames += 1;
-        if self.frames == 5 {
-            panic!("driver bug on frame 5");
+        if self.frames == 60 {
+            panic!("driver bug on frame 60");
         }
         self.inner.next_frame()
     }
@@ -239,10 +239,18 @@ async fn the_frame_loop_survives_a_panicking_camera() {
         .expect("server starts");
     let mut c = omicron_e2e::connect(s.addr()).await;
     let mut last = 0;
-    while last < 15 {
-        let f = tokio::time::timeout(Duration::from_secs(10), c.next_frame()).await.expect("frames keep coming");
+    let mut events = Vec::new();
+    while last < 70 {
+        let next = c.next_frame_with_events(|e| events.push(e));
+        let f = tokio::time::timeout(Duration::from_secs(10), next).await.expect("frames keep coming");
         last = f.expect("a frame").frame_number;
     }
+    // The client was told, with the reason, and told again when frames came back.
+    let kinds: Vec<(&str, &str)> = events.iter().map(|e| (e.kind.as_str(), e.message.as_str())).collect();
+    assert!(
+        matches!(kinds.as_slice(), [("camera_lost", lost), ("camera_back", _)] if lost.contains("driver bug on frame 60")),
+        "{kinds:?}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

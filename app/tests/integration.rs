@@ -8,4 +8,5 @@ mod connect_screen;
 mod field_view;
 mod replay_keep;
 mod replay_view;
+mod server_events;
 mod threshold_editor;

@@ -330,7 +330,8 @@ async fn start_recording(core: &CoreHandle, r: pb::StartRecording) -> Body {
     match started {
         Ok(Ok(state)) => {
             let path = state.as_ref().map(|s| s.path.clone()).unwrap_or_default();
-            core.events.tell(crate::record::kind::RECORDING_STARTED, 0, path);
+            let newest = core.frames.borrow().as_ref().map_or(0, |f| f.frame_number);
+            core.events.tell(crate::record::kind::RECORDING_STARTED, newest, path);
             Body::RecordingReply(pb::RecordingReply { state })
         }
         Ok(Err(e)) => error_body(pb::ErrorCode::Internal, e),

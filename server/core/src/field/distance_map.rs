@@ -95,7 +95,11 @@ impl DistanceMap {
         let (v01, v11) = (self.values[(j + 1) * n + i][0], self.values[(j + 1) * n + i + 1][0]);
         let a = f64::from(v00) * (1.0 - tx) + f64::from(v10) * tx;
         let b = f64::from(v01) * (1.0 - tx) + f64::from(v11) * tx;
-        a * (1.0 - ty) + b * ty + (p[0] - c[0]).hypot(p[1] - c[1])
+        // On the board (nearly every lookup) the clamp leaves the point where it was: skip the
+        // hypot, whose value there is exactly 0.
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        let beyond = if dx == 0.0 && dy == 0.0 { 0.0 } else { dx.hypot(dy) };
+        a * (1.0 - ty) + b * ty + beyond
     }
 
     /// The point clamped to the grid, the node below and left of it, and where in that cell it is.
@@ -106,8 +110,10 @@ impl DistanceMap {
         let c = [p[0].clamp(self.origin[0], max[0]), p[1].clamp(self.origin[1], max[1])];
         let fx = (c[0] - self.origin[0]) / res;
         let fy = (c[1] - self.origin[1]) / res;
-        let i = (fx.floor() as usize).min(self.nodes[0].saturating_sub(2));
-        let j = (fy.floor() as usize).min(self.nodes[1].saturating_sub(2));
+        // The clamp makes both at least 0, where truncating is the floor (and, unlike `floor`,
+        // needs no libm call on baseline x86-64).
+        let i = (fx as usize).min(self.nodes[0].saturating_sub(2));
+        let j = (fy as usize).min(self.nodes[1].saturating_sub(2));
         (c, [i, j], [fx - i as f64, fy - j as f64])
     }
 

@@ -96,14 +96,31 @@ impl CostModel {
         let (sin, cos) = heading_deg.to_radians().sin_cos();
         let rotated: Vec<[f64; 2]> =
             points.iter().map(|p| [cos * p.xy_cm[0] - sin * p.xy_cm[1], sin * p.xy_cm[0] + cos * p.xy_cm[1]]).collect();
+        let total = |x: f64, y: f64| match self.loss {
+            // The sum of the points' `c^2/2 ln(1 + d^2/c^2)` as the log of running products: one
+            // `ln` per hundred points or so, not one per point (it was half of a map's time). A
+            // product is logged before it passes 1e100, so none overflows whatever the distances.
+            Loss::Cauchy { c } => {
+                let (mut logs, mut product) = (0.0, 1.0);
+                for r in &rotated {
+                    let d = self.map.distance([x + r[0], y + r[1]]);
+                    product *= 1.0 + d * d / (c * c);
+                    if product > 1e100 {
+                        logs += product.ln();
+                        product = 1.0;
+                    }
+                }
+                0.5 * c * c * (logs + product.ln())
+            }
+            loss => rotated.iter().map(|r| loss.value(self.map.distance([x + r[0], y + r[1]]))).sum::<f64>(),
+        };
         let mut costs = Vec::with_capacity(side * side);
         let mut best = (f64::INFINITY, centre);
         for j in 0..side {
             let y = centre[1] + (j as f64 - half_cells as f64) * step_cm;
             for i in 0..side {
                 let x = centre[0] + (i as f64 - half_cells as f64) * step_cm;
-                let c =
-                    rotated.iter().map(|r| self.loss.value(self.map.distance([x + r[0], y + r[1]]))).sum::<f64>() / n;
+                let c = total(x, y) / n;
                 if c < best.0 {
                     best = (c, [x, y]);
                 }
@@ -167,6 +184,46 @@ mod tests {
         assert!((f64::from(g.costs[0]) - solver).abs() < 1e-4 * solver.max(1.0), "{} vs {solver}", g.costs[0]);
         // The corner cell, 20 cm off on both axes, costs far more than the minimum.
         assert!(f64::from(g.costs[0]) > 4.0 * g.min_cost + 0.5, "{} vs {}", g.costs[0], g.min_cost);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Every cell against the scalar sum of the loss per point, for either loss, with points
+        /// far off the board and scales small enough that the running products must be logged
+        /// part way.
+        #[test]
+        fn every_cell_is_the_mean_loss_of_its_points(
+            xy in proptest::collection::vec((-4000.0f64..4000.0, -4000.0f64..4000.0), 1..300),
+            c in 0.1f64..50.0,
+            cauchy: bool,
+            centre in (-300.0f64..300.0, -200.0f64..200.0),
+            heading in -180.0f64..180.0,
+        ) {
+            let field = FieldModel::preset("international").expect("preset");
+            let loss = if cauchy { Loss::Cauchy { c } } else { Loss::Lauer { c } };
+            let model =
+                CostModel { map: Arc::new(DistanceMap::build(&field, 2.0, 100.0)), field: Arc::new(field), loss };
+            let points: Vec<LinePoint> =
+                xy.iter().map(|&(x, y)| LinePoint { xy_cm: [x, y], ray: 0, radius_px: 10.0 }).collect();
+            let g = model.grid(&points, [centre.0, centre.1], heading, 6.0, 3.0).expect("grid");
+            let (sin, cos) = heading.to_radians().sin_cos();
+            for (k, &got) in g.costs.iter().enumerate() {
+                let x = centre.0 + ((k % g.side) as f64 - 2.0) * 3.0;
+                let y = centre.1 + ((k / g.side) as f64 - 2.0) * 3.0;
+                let want = points
+                    .iter()
+                    .map(|p| {
+                        let (px, py) = (p.xy_cm[0], p.xy_cm[1]);
+                        loss.value(model.map.distance([x + cos * px - sin * py, y + sin * px + cos * py]))
+                    })
+                    .sum::<f64>()
+                    / points.len() as f64;
+                proptest::prop_assert!(
+                    (f64::from(got) - want).abs() <= 1e-6 * want.abs().max(1e-3),
+                    "cell {k}: {got} vs {want}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -49,8 +49,9 @@ pub fn run(
                 );
             }
         }, |e| {
-            // On stderr in both modes: `--json` keeps stdout to the summary.
-            eprintln!("event {} at frame {}: {}", e.kind, e.frame_number, e.message);
+            // On stderr in both modes: `--json` keeps stdout to the summary. Escaped: the text is
+            // the server's, and a terminal obeys control characters.
+            eprintln!("event {} at frame {}: {}", e.kind.escape_debug(), e.frame_number, e.message.escape_debug());
         })
         .await?;
         if json {

@@ -8,7 +8,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Duration;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use omicam::client::Client;
 use omicam::config::DEFAULT_CONFIG_TOML;
@@ -101,6 +102,40 @@ fn a_frame_source_whose_files_vanish_is_reported_to_clients_and_streams_again_on
         assert!(back.frame_number > before.frame_number, "{back:?} after frame {}", before.frame_number);
         let after = streams(&mut c).await;
         assert!(after.frame_number >= back.frame_number);
+    });
+}
+
+#[test]
+fn a_recording_cut_short_under_its_replay_is_reported_to_clients_and_the_server_serves_on() {
+    use omicam::core::{ConfigStore, Core};
+    use omicam::record::{RecordOptions, Recorder};
+    let dir = temp_dir("replay-cut");
+    let path = dir.join("game.mcap");
+    {
+        let source = omicam::source::SyntheticCamera::open("centre-still", Some(60.0)).expect("scene");
+        let recorder = Recorder::start(&path, RecordOptions::default()).expect("recording starts");
+        let store = Arc::new(ConfigStore::new(omicam::config::Config::default()));
+        let core = Core::start_recording(store, Box::new(source), Some(recorder)).expect("core");
+        let rx = core.handle().frames;
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while rx.borrow().as_ref().is_none_or(|f| f.frame_number < 40) {
+            assert!(Instant::now() < deadline, "40 frames were not recorded within 60 s");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let spec = format!("replay:{}", path.display());
+    let server = serve(&["--source", &spec, "--fps", "20"]);
+    runtime().block_on(async {
+        let mut c = connect(&server.1, "").await;
+        streams(&mut c).await;
+        // Cut under the server to its first tenth (copied over, or a disk failing): a replay
+        // reads each picture from the file when it plays it.
+        let len = std::fs::metadata(&path).expect("recording").len();
+        std::fs::OpenOptions::new().write(true).open(&path).and_then(|f| f.set_len(len / 10)).expect("cut");
+        let lost = event(&mut c, "camera_lost", Duration::from_secs(20)).await;
+        assert!(lost.message.contains(&path.display().to_string()), "the event names the recording: {lost:?}");
+        let pong = c.request(Body::Ping(pb::Ping { client_time_us: 1 })).await.expect("answered");
+        assert!(matches!(pong, Body::Pong(_)), "{pong:?}");
     });
 }
 

@@ -3,7 +3,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::support::{BIN, serve};
+use crate::support::{BIN, serve, temp_dir};
 
 #[test]
 fn watch_reports_full_resolution_frames_as_json() {
@@ -131,15 +131,9 @@ fn a_camera_that_is_not_plugged_in_is_waited_for_and_a_wrong_one_is_named() {
     }
 }
 
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("omicam-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
-
 #[test]
 fn render_writes_a_frame_and_its_ground_truth() {
-    let dir = temp_dir("render");
+    let dir = temp_dir("cli-render");
     let (png, truth) = (dir.join("f.png"), dir.join("t.json"));
     let out = Command::new(BIN)
         .args(["render", "--scene", "match-like", "--frame", "120", "--out"])
@@ -194,7 +188,7 @@ fn render_writes_a_frame_and_its_ground_truth() {
 
 #[test]
 fn field_exports_a_ff_file_that_reads_back() {
-    let dir = temp_dir("field");
+    let dir = temp_dir("cli-field");
     let ff = dir.join("intl.ff");
     let out = Command::new(BIN).args(["field", "international", "--ff-out"]).arg(&ff).output().expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -222,7 +216,7 @@ fn serve_plays_a_named_scene() {
 
 #[test]
 fn localise_finds_a_rendered_pose_with_no_estimate() {
-    let dir = temp_dir("localise");
+    let dir = temp_dir("cli-localise");
     let png = dir.join("f.png");
     let out = Command::new(BIN)
         .args(["render", "--scene", "centre-still", "--pose", "-35,20,75", "--out"])
@@ -248,7 +242,7 @@ fn localise_finds_a_rendered_pose_with_no_estimate() {
 
 #[test]
 fn config_sets_saves_and_refuses_without_the_token() {
-    let dir = temp_dir("config-cli");
+    let dir = temp_dir("cli-config-cli");
     let path = dir.join("omicam.toml");
     std::fs::write(&path, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
     let path_s = path.display().to_string();
@@ -311,7 +305,7 @@ fn write_exp_points(dir: &std::path::Path) -> std::path::PathBuf {
 
 #[test]
 fn fit_dewarp_prints_the_fit_as_json_and_refuses_bad_files() {
-    let dir = temp_dir("fit-dewarp");
+    let dir = temp_dir("cli-fit-dewarp");
     let path = write_exp_points(&dir);
     let out = Command::new(BIN).args(["fit-dewarp", "--model", "exp", "--json"]).arg(&path).output().expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -353,7 +347,7 @@ fn fit_dewarp_prints_the_fit_as_json_and_refuses_bad_files() {
 
 #[test]
 fn fit_dewarp_applies_the_model_to_a_running_server_and_saves_it() {
-    let dir = temp_dir("fit-dewarp-apply");
+    let dir = temp_dir("cli-fit-dewarp-apply");
     let points = write_exp_points(&dir);
     let config = dir.join("omicam.toml");
     std::fs::write(&config, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
@@ -392,7 +386,7 @@ fn fit_dewarp_applies_the_model_to_a_running_server_and_saves_it() {
 
 #[test]
 fn calibrate_lines_recovers_a_miscalibrated_mirror_from_a_rendered_scene() {
-    let dir = temp_dir("calibrate-lines");
+    let dir = temp_dir("cli-calibrate-lines");
     // centre-still with a mirror the default config does not describe: other profile, centre
     // moved 3 px right and 2 px up.
     let scene = omicam::world::Scene::load("centre-still").expect("scene");
@@ -467,7 +461,7 @@ fn bench_end_to_end_reports_every_stage_of_the_frame() {
 #[test]
 fn the_token_is_kept_in_its_file_and_never_logged() {
     use std::io::{BufRead, BufReader};
-    let dir = temp_dir("token-log");
+    let dir = temp_dir("cli-token-log");
     let config = dir.join("omicam.toml");
     std::fs::write(&config, omicam::config::DEFAULT_CONFIG_TOML).expect("write config");
     let mut child = Command::new(BIN)

@@ -15,16 +15,9 @@ use omicam::client::Client;
 use omicam::config::DEFAULT_CONFIG_TOML;
 use omicam_protocol::pb::{self, envelope::Body};
 
-use crate::support::{BIN, Server, serve, spawn};
+use crate::support::{BIN, Server, serve, spawn, temp_dir};
 
 const TOKEN: &str = "faults-token";
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("omicam-faults-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
 
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime")
@@ -64,7 +57,7 @@ async fn streams(client: &mut Client) -> pb::Frame {
 #[test]
 fn a_frame_source_whose_files_vanish_is_reported_to_clients_and_streams_again_once_they_are_back() {
     use omicam::world::{Renderer, Scene, Scratch};
-    let frames = temp_dir("vanish").join("frames");
+    let frames = temp_dir("faults-vanish").join("frames");
     std::fs::create_dir_all(&frames).expect("frames dir");
     let scene = Scene::load("match-like").expect("scene");
     let renderer = Renderer::new(&scene, 1);
@@ -109,7 +102,7 @@ fn a_frame_source_whose_files_vanish_is_reported_to_clients_and_streams_again_on
 fn a_recording_cut_short_under_its_replay_is_reported_to_clients_and_the_server_serves_on() {
     use omicam::core::{ConfigStore, Core};
     use omicam::record::{RecordOptions, Recorder};
-    let dir = temp_dir("replay-cut");
+    let dir = temp_dir("faults-replay-cut");
     let path = dir.join("game.mcap");
     {
         let source = omicam::source::SyntheticCamera::open("centre-still", Some(60.0)).expect("scene");
@@ -200,7 +193,7 @@ fn a_save_to_a_full_disk_or_a_read_only_directory_is_refused_with_the_reason_and
         ("read-only", r#"mount -o remount,ro "$1""#, "Read-only file system"),
     ];
     for (case, then, reason) in cases {
-        let dir = temp_dir(case).join("robot");
+        let dir = temp_dir(&format!("faults-{case}")).join("robot");
         std::fs::create_dir_all(&dir).expect("mount point");
         let server = serve_on_tmpfs(&dir, 1024, then);
         runtime().block_on(async {
@@ -239,7 +232,7 @@ fn a_recording_that_fills_the_disk_stops_with_the_reason_keeps_what_it_wrote_and
     if !private_mounts() {
         return;
     }
-    let dir = temp_dir("record-full").join("robot");
+    let dir = temp_dir("faults-record-full").join("robot");
     std::fs::create_dir_all(&dir).expect("mount point");
     // 4 MiB: a second or two of every frame's picture.
     let server = serve_on_tmpfs(&dir, 4096, "");

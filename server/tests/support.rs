@@ -7,6 +7,14 @@ use std::time::Duration;
 /// The `omicam` binary cargo built for these tests.
 pub const BIN: &str = env!("CARGO_BIN_EXE_omicam");
 
+/// An empty directory of this test process's own under the system's temp dir.
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("omicam-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
 /// A running server process (killed when dropped) and its address.
 pub struct Server(pub Child, pub String);
 

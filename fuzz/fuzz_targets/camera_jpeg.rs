@@ -1,5 +1,6 @@
 //! A camera's bytes: an MJPEG stream split into JPEGs as `--source mjpeg:FILE` does, each
-//! decoded as the frame loop decodes camera frames.
+//! decoded as the frame loop decodes camera frames: for a crop (its corners from the input's
+//! last bytes), and whole.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -12,8 +13,13 @@ fuzz_target!(|data: &[u8]| {
     // the decoder (libfuzzer-sys aborts on those) is a crash.
     static DEFAULT_HOOK: std::sync::Once = std::sync::Once::new();
     DEFAULT_HOOK.call_once(|| drop(std::panic::take_hook()));
+    let tail = |k: usize| u32::from(data.len().checked_sub(k).map_or(0, |i| data[i]));
+    let crop = omicam::frame::CropRect { x: tail(1) * 4, y: tail(2) * 4, width: tail(3) * 8 + 1, height: tail(4) * 8 + 1 };
     for (start, end) in omicam::source::split_jpegs(data).into_iter().take(4) {
         if let Ok(img) = omicam::jpeg::default_codec().decode(&data[start..end]) {
+            assert_eq!(img.data.len(), img.width as usize * img.height as usize * 3);
+        }
+        if let Ok(img) = omicam::jpeg::decode_region(&data[start..end], crop) {
             assert_eq!(img.data.len(), img.width as usize * img.height as usize * 3);
         }
     }

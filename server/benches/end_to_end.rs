@@ -3,7 +3,8 @@
 //! the frame's message; beside it one client's stream JPEG of the view, which runs per client
 //! and off the frame's path. Eight frames of `match-like`, 1280x720, encoded once at quality 90
 //! as a camera would, on one thread and on two (the decodes ahead on the pool, as the frame loop
-//! does them). `omicam bench --end-to-end` prints the same per stage.
+//! does them), each JPEG decoded for the crop alone as the frame loop does. `omicam bench
+//! --end-to-end` prints the same per stage.
 
 use std::sync::Arc;
 
@@ -30,6 +31,8 @@ fn bench(c: &mut Criterion) {
         pipeline.set_parallel(parallel.clone());
         let mut source = PictureLoop::new(pictures.clone(), "match-like").expect("pictures");
         let mut ahead = DecodeAhead::new(parallel.clone());
+        // The crop alone decoded, as the frame loop does.
+        ahead.set_region(Some(config.vision.crop));
         let mut k = 0u64;
         let name = format!("frame/end to end (decode, vision, localise, message), 1280x720, {threads} thread(s)");
         c.bench_function(&name, |b| {

@@ -86,18 +86,21 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 
 /// Steps the whole frame `frames` times over `pictures` in turn (after 20 warm-up frames): decode,
 /// the pipeline with localisation, and the frame message, as the frame loop does per frame, the
-/// decodes ahead on the pool with two threads or more.
+/// decodes ahead on the pool with two threads or more; `crop_only`: each JPEG decoded for the
+/// crop alone, as the frame loop does, else whole.
 pub fn bench_end_to_end(
     config: &std::sync::Arc<crate::config::Config>,
     pictures: &[crate::frame::EncodedImage],
     frames: usize,
     parallel: std::sync::Arc<dyn crate::parallel::Parallel>,
+    crop_only: bool,
 ) -> Result<EndToEndReport, String> {
     let mut pipeline = Pipeline::new(config.clone(), 1).map_err(|e| e.to_string())?;
     pipeline.set_parallel(parallel.clone());
     let mut source =
         crate::source::PictureLoop::new(pictures.to_vec(), "the benchmark's pictures").map_err(|e| e.to_string())?;
     let mut ahead = crate::source::DecodeAhead::new(parallel.clone());
+    ahead.set_region(crop_only.then_some(config.vision.crop));
     // On the pool, as the frame loop runs.
     let mut result = None;
     parallel.install(&mut || result = Some(end_to_end_here(&mut pipeline, &mut source, &mut ahead, frames)));

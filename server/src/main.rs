@@ -171,6 +171,10 @@ enum Command {
         /// `total_ms_p95`, `stages_ms_median`, `stream_encode_ms_median`, `threads`.
         #[arg(long)]
         end_to_end: bool,
+        /// With `--end-to-end`: decode each JPEG whole, as before the decode of the crop alone,
+        /// to compare the two in one run.
+        #[arg(long)]
+        whole_decode: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -368,11 +372,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Detect { image, config, json, debug_out } => {
             cli::detect::run(&image, config.as_deref(), json, debug_out.as_deref())
         }
-        Command::Bench { source, config, frames, threads, end_to_end: false, json } => {
+        Command::Bench { source, config, frames, threads, end_to_end: false, json, .. } => {
             cli::bench::vision(&source, config.as_deref(), frames, threads, json)
         }
-        Command::Bench { source, config, frames, threads, end_to_end: true, json } => {
-            cli::bench::end_to_end(&source, config.as_deref(), frames, threads, json)
+        Command::Bench { source, config, frames, threads, end_to_end: true, whole_decode, json } => {
+            cli::bench::end_to_end(&source, config.as_deref(), frames, threads, whole_decode, json)
         }
         Command::Render { scene, frame, pose, out, truth, rays } => {
             let placement = match pose {

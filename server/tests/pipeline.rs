@@ -223,3 +223,48 @@ fn moving_the_line_role_to_another_class_rebuilds_the_localiser() {
     let on_goal = points(&p.step(&FrameInput { frame_number: 2, ..input }));
     assert!(on_goal < on_lines / 2, "line points now come from the blue goal's mask: {on_goal} vs {on_lines}");
 }
+
+/// `match-like` as a camera sends it: JPEGs at quality 90, kept with their bytes, decoded for
+/// `region` alone (`None`: whole) as the frame loop's decodes are.
+fn jpeg_inputs(scene: &Scene, region: Option<omicam::frame::CropRect>) -> Vec<FrameInput> {
+    inputs(scene, 2)
+        .into_iter()
+        .map(|input| {
+            let bytes = omicam::jpeg::default_codec().encode(&input.image, 90).expect("encodes");
+            let image = match region {
+                Some(r) => omicam::jpeg::decode_region(&bytes, r),
+                None => omicam::jpeg::default_codec().decode(&bytes),
+            }
+            .expect("decodes");
+            FrameInput {
+                encoded: Some(omicam::frame::EncodedImage {
+                    format: omicam::frame::ImageFormat::Jpeg,
+                    bytes: bytes.into(),
+                }),
+                decoded: region,
+                ..FrameInput { image: Arc::new(image), ..input }
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn decoding_the_crop_alone_gives_the_frames_a_whole_decode_gives_across_a_crop_edit() {
+    let scene = Scene::load("match-like").expect("scene");
+    let cfg = Config::default();
+    // From frame 50 the crop is wider and taller than the one the frames were decoded for, as
+    // after an edit with frames decoded ahead, or a held frame re-run: those are decoded again.
+    let mut edited = cfg.clone();
+    let c = cfg.vision.crop;
+    edited.vision.crop = omicam::frame::CropRect { x: c.x - 40, y: 0, width: c.width + 80, height: 720 };
+    edited.vision.mirror_centre_px = [cfg.vision.mirror_centre_px[0] + 40.0, cfg.vision.mirror_centre_px[1] + 6.0];
+    let whole = run(&cfg, &edited, &jpeg_inputs(&scene, None));
+    let part = run(&cfg, &edited, &jpeg_inputs(&scene, Some(c)));
+    assert_eq!(whole.len(), FRAMES as usize);
+    for (w, p) in whole.iter().zip(&part) {
+        assert_eq!(w, p);
+    }
+    // The region decode did leave the frame black outside the crop, so the test saw both paths.
+    let first = &jpeg_inputs(&scene, Some(c))[0];
+    assert_eq!(first.image.pixel(c.x - 1, 300), [0; 3]);
+}

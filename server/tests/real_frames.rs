@@ -87,3 +87,24 @@ fn frame5_cable_is_what_the_2020_thresholds_call_the_ball_and_checks_report_it()
         cable.centroid_px
     );
 }
+
+#[test]
+fn the_2020_frames_decoded_for_a_crop_alone_have_the_whole_decodes_pixels_in_it() {
+    let Some(data) = shared() else { return };
+    let mut seen = 0;
+    for entry in std::fs::read_dir(data.join("real")).expect("real frames") {
+        let path = entry.expect("entry").path();
+        let bytes = std::fs::read(&path).expect("readable");
+        let whole = omicam::jpeg::default_codec().decode(&bytes).expect("decodes");
+        // The 2020 crop on the full frames; a crop off centre on the ones saved cropped.
+        let crop = if whole.width == 1280 {
+            CropRect { x: 248, y: 6, width: 791, height: 711 }
+        } else {
+            CropRect { x: 101, y: 57, width: 500, height: 401 }
+        };
+        let part = omicam::jpeg::decode_region(&bytes, crop).expect("decodes");
+        assert_eq!(part.crop(crop).data, whole.crop(crop).data, "{}", path.display());
+        seen += 1;
+    }
+    assert_eq!(seen, 6);
+}

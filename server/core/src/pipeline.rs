@@ -27,6 +27,9 @@ pub struct FrameInput {
     /// The camera's own compressed bytes of `image`, when it delivered compressed ones: not
     /// used by the step, carried for recordings (which keep them instead of re-encoding).
     pub encoded: Option<EncodedImage>,
+    /// The part of `image` that was decoded when only a part was (a JPEG decoded for the crop
+    /// alone, [`crate::jpeg::decode_region`]): outside it the pixels are black. `None`: all.
+    pub decoded: Option<CropRect>,
     /// Sequential number from 1.
     pub frame_number: u64,
     /// Capture wall clock, µs since the Unix epoch.
@@ -57,6 +60,7 @@ impl FrameInput {
         Self {
             image,
             encoded: None,
+            decoded: None,
             frame_number,
             capture_us,
             odometry: None,
@@ -231,6 +235,20 @@ impl Pipeline {
         self.parallel.threads()
     }
 
+    /// The input's picture with every pixel of this config's crop: itself, unless it was decoded
+    /// for another crop (a frame decoded ahead of a crop edit, a held frame re-run after one);
+    /// then decoded again from its bytes for this one.
+    fn covering(&self, input: &FrameInput) -> Arc<RgbImage> {
+        let crop = self.config.vision.crop.clamped(input.image.width, input.image.height);
+        match (&input.decoded, &input.encoded) {
+            (Some(done), Some(bytes)) if !done.contains(&crop) && bytes.format == crate::frame::ImageFormat::Jpeg => {
+                // The bytes decoded once already; should they fail now, the part there is will do.
+                crate::jpeg::decode_region(&bytes.bytes, crop).map_or_else(|_| input.image.clone(), Arc::new)
+            }
+            _ => input.image.clone(),
+        }
+    }
+
     /// Runs every stage on one frame.
     pub fn step(&mut self, input: &FrameInput) -> ProcessedFrame {
         let par = self.parallel.clone();
@@ -242,7 +260,8 @@ impl Pipeline {
 
     fn step_here(&mut self, input: &FrameInput, par: &dyn Parallel) -> ProcessedFrame {
         let started = Instant::now();
-        let mut vision = self.vision.process_on(&input.image, par);
+        let image = self.covering(input);
+        let mut vision = self.vision.process_on(&image, par);
         let keep = input.repeat && input.placed.is_none() && !input.relocalise && self.last_localisation.is_some();
         let localisation = if keep {
             self.last_localisation.clone()

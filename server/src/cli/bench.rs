@@ -35,6 +35,7 @@ pub fn end_to_end(
     config: Option<&std::path::Path>,
     frames: usize,
     threads: usize,
+    whole_decode: bool,
     json: bool,
 ) -> Result<()> {
     let parallel = omicam::workers::lend(threads).map_err(anyhow::Error::msg)?;
@@ -64,8 +65,8 @@ pub fn end_to_end(
             break;
         }
     }
-    let report =
-        omicam::bench::bench_end_to_end(&cfg, &pictures, frames.max(1), parallel).map_err(anyhow::Error::msg)?;
+    let report = omicam::bench::bench_end_to_end(&cfg, &pictures, frames.max(1), parallel, !whole_decode)
+        .map_err(anyhow::Error::msg)?;
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

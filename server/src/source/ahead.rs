@@ -10,12 +10,14 @@ use std::time::{Duration, Instant};
 
 use super::{FrameSource, SourceError, Undecoded};
 use crate::core::FrameInput;
-use crate::frame::RgbImage;
+use crate::frame::{CropRect, RgbImage};
 use crate::parallel::Parallel;
 
 /// One frame being decoded on the pool.
 struct Decoding {
     picture: Undecoded,
+    /// The part decoded (a JPEG's crop); `None`: all of it.
+    region: Option<CropRect>,
     result: Mutex<Option<(Result<RgbImage, SourceError>, Duration)>>,
     done: Condvar,
 }
@@ -24,7 +26,7 @@ impl Decoding {
     fn run(&self) {
         let started = Instant::now();
         // A decoder panic is this frame's error: on the pool it would abort the process.
-        let decoded = std::panic::catch_unwind(|| self.picture.decode()).unwrap_or_else(|_| {
+        let decoded = std::panic::catch_unwind(|| self.picture.decode_for(self.region)).unwrap_or_else(|_| {
             Err(SourceError::Decode { path: self.picture.origin.clone(), reason: "the decoder panicked".into() })
         });
         *self.result.lock().unwrap_or_else(PoisonError::into_inner) = Some((decoded, started.elapsed()));
@@ -38,6 +40,7 @@ pub struct DecodeAhead {
     depth: usize,
     queue: VecDeque<Arc<Decoding>>,
     last_decode: Duration,
+    region: Option<CropRect>,
 }
 
 impl DecodeAhead {
@@ -46,7 +49,14 @@ impl DecodeAhead {
     pub fn new(parallel: Arc<dyn Parallel>) -> Self {
         let threads = parallel.threads();
         let depth = if threads >= 2 { threads } else { 0 };
-        Self { parallel, depth, queue: VecDeque::new(), last_decode: Duration::ZERO }
+        Self { parallel, depth, queue: VecDeque::new(), last_decode: Duration::ZERO, region: None }
+    }
+
+    /// Decodes only `region` of the JPEGs from now on (the crop: the pipeline reads nothing
+    /// else); `None`, the whole picture. A frame decoded before a change still carries the
+    /// region it was decoded for, and the pipeline decodes it again if its crop needs more.
+    pub fn set_region(&mut self, region: Option<CropRect>) {
+        self.region = region;
     }
 
     /// Frames decoded ahead of their turn at most.
@@ -56,25 +66,38 @@ impl DecodeAhead {
 
     /// The next frame of `source`, numbered `frame_number` and stamped now.
     pub fn next_input(&mut self, source: &mut dyn FrameSource, frame_number: u64) -> Result<FrameInput, SourceError> {
+        let capture_us = crate::core::now_us();
         if self.depth > 0 {
             while self.queue.len() <= self.depth {
                 let Some(picture) = source.next_encoded() else { break };
-                let job = Arc::new(Decoding { picture, result: Mutex::new(None), done: Condvar::new() });
+                let job =
+                    Arc::new(Decoding { picture, region: self.region, result: Mutex::new(None), done: Condvar::new() });
                 self.queue.push_back(job.clone());
                 self.parallel.spawn(Box::new(move || job.run()));
             }
         }
-        let Some(job) = self.queue.pop_front() else {
-            let started = Instant::now();
-            let input = source.next_input(frame_number);
-            self.last_decode = started.elapsed();
-            return input;
+        let job = match self.queue.pop_front() {
+            Some(job) => job,
+            // On one thread: decoded here, now, when the source holds its bytes.
+            None => match source.next_encoded() {
+                Some(picture) => {
+                    let job = Decoding { picture, region: self.region, result: Mutex::new(None), done: Condvar::new() };
+                    job.run();
+                    Arc::new(job)
+                }
+                None => {
+                    let started = Instant::now();
+                    let input = source.next_input(frame_number);
+                    self.last_decode = started.elapsed();
+                    return input;
+                }
+            },
         };
-        let capture_us = crate::core::now_us();
         let (decoded, took) = self.wait(&job);
         self.last_decode = took;
         Ok(FrameInput {
             encoded: Some(job.picture.picture.clone()),
+            decoded: job.region.filter(|_| job.picture.picture.format == crate::frame::ImageFormat::Jpeg),
             ..FrameInput::new(decoded?, frame_number, capture_us)
         })
     }

@@ -155,7 +155,18 @@ pub struct Undecoded {
 impl Undecoded {
     /// The picture, decoded; an error names the file.
     pub fn decode(&self) -> Result<RgbImage, SourceError> {
-        decode_recorded(&self.picture).map_err(|reason| SourceError::Decode { path: self.origin.clone(), reason })
+        self.decode_for(None)
+    }
+
+    /// The picture decoded for `region` alone when it is a JPEG (the rest black), else whole.
+    pub fn decode_for(&self, region: Option<crate::frame::CropRect>) -> Result<RgbImage, SourceError> {
+        let decoded = match region {
+            Some(r) if self.picture.format == crate::frame::ImageFormat::Jpeg => {
+                crate::jpeg::decode_region(&self.picture.bytes, r).map_err(|e| e.to_string())
+            }
+            _ => decode_recorded(&self.picture),
+        };
+        decoded.map_err(|reason| SourceError::Decode { path: self.origin.clone(), reason })
     }
 }
 

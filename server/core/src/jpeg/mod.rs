@@ -1,7 +1,13 @@
 //! JPEG encoding and decoding behind one trait, with a pure-Rust default and an optional
-//! libjpeg-turbo backend (cargo feature `turbojpeg`).
+//! libjpeg-turbo backend (cargo feature `turbojpeg`). Baseline streams, what cameras send, are
+//! decoded by our own decoder, which can decode a region only; the rest by `zune-jpeg`.
 
-use crate::frame::RgbImage;
+mod entropy;
+mod header;
+mod idct;
+mod scan;
+
+use crate::frame::{CropRect, RgbImage};
 
 /// Why an image could not be encoded or decoded.
 #[derive(Debug, thiserror::Error)]
@@ -28,7 +34,49 @@ pub trait JpegCodec: Send + Sync {
     fn decode(&self, bytes: &[u8]) -> Result<RgbImage, JpegError>;
 }
 
-/// Pure Rust: `jpeg-encoder` (with SIMD) to encode, `zune-jpeg` to decode. Needs no system library.
+/// Decodes the pixels of `region` of a JPEG into a picture of its full size; outside the region
+/// pixels are black, or decoded where the stream is not baseline (then it is decoded whole).
+/// Inside the region the pixels are those of [`PureRustJpeg`]'s whole decode, bit for bit.
+pub fn decode_region(bytes: &[u8], region: CropRect) -> Result<RgbImage, JpegError> {
+    match scan::decode(bytes, Some(region), MAX_DECODE_SIDE) {
+        Ok(image) => Ok(image),
+        Err(_) => decode_full(bytes),
+    }
+}
+
+/// Any JPEG, whole: baseline by our decoder, anything else (or anything it refuses) by zune-jpeg.
+fn decode_full(bytes: &[u8]) -> Result<RgbImage, JpegError> {
+    match scan::decode(bytes, None, MAX_DECODE_SIDE) {
+        Ok(image) => Ok(image),
+        Err(_) => decode_zune(bytes),
+    }
+}
+
+/// Any JPEG, whole, by zune-jpeg: the fallback, and the reference our decoder is checked against.
+pub fn decode_zune(bytes: &[u8]) -> Result<RgbImage, JpegError> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    // Sizes come from the file: bound them before the decoder allocates for them.
+    let opts = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::RGB)
+        .set_max_width(MAX_DECODE_SIDE)
+        .set_max_height(MAX_DECODE_SIDE);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
+    // zune-jpeg 0.5.15 overflows `dc_prediction * qt_table[0]` on crafted tables: a wrap in
+    // release builds, a panic where overflow is checked. Any panic of it is this stream's error,
+    // not the frame thread's end: its state is local and dropped with the decoder.
+    let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dec.decode())).map_err(|panic| {
+        JpegError::Decode(format!("the decoder panicked on this stream: {}", crate::panic_text(&*panic)))
+    })?;
+    let pixels = decoded.map_err(|e| JpegError::Decode(e.to_string()))?;
+    let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
+    RgbImage::from_raw(w as u32, h as u32, pixels)
+        .ok_or_else(|| JpegError::Decode(format!("decoder returned a buffer that is not {w}x{h} RGB")))
+}
+
+/// Pure Rust: `jpeg-encoder` (with SIMD) to encode; our baseline decoder, with `zune-jpeg` for
+/// other streams, to decode. Needs no system library.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct PureRustJpeg;
 
@@ -49,25 +97,7 @@ impl JpegCodec for PureRustJpeg {
     }
 
     fn decode(&self, bytes: &[u8]) -> Result<RgbImage, JpegError> {
-        use zune_jpeg::zune_core::bytestream::ZCursor;
-        use zune_jpeg::zune_core::colorspace::ColorSpace;
-        use zune_jpeg::zune_core::options::DecoderOptions;
-        // Sizes come from the file: bound them before the decoder allocates for them.
-        let opts = DecoderOptions::default()
-            .jpeg_set_out_colorspace(ColorSpace::RGB)
-            .set_max_width(MAX_DECODE_SIDE)
-            .set_max_height(MAX_DECODE_SIDE);
-        let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), opts);
-        // zune-jpeg 0.5.15 overflows `dc_prediction * qt_table[0]` on crafted tables: a wrap in
-        // release builds, a panic where overflow is checked. Any panic of it is this stream's error,
-        // not the frame thread's end: its state is local and dropped with the decoder.
-        let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dec.decode())).map_err(|panic| {
-            JpegError::Decode(format!("the decoder panicked on this stream: {}", crate::panic_text(&*panic)))
-        })?;
-        let pixels = decoded.map_err(|e| JpegError::Decode(e.to_string()))?;
-        let (w, h) = dec.dimensions().ok_or_else(|| JpegError::Decode("no dimensions after decode".into()))?;
-        RgbImage::from_raw(w as u32, h as u32, pixels)
-            .ok_or_else(|| JpegError::Decode(format!("decoder returned a buffer that is not {w}x{h} RGB")))
+        decode_full(bytes)
     }
 }
 
@@ -150,13 +180,16 @@ mod tests {
 
     /// The `camera_jpeg` fuzz target's find: quantisation and DC codes that overflow zune-jpeg's
     /// dequantisation. Checked arithmetic (this build) panicked the caller; now it is an error.
+    /// Our baseline decoder wraps instead, and decodes it to noise.
     #[test]
     fn a_stream_that_overflows_the_pure_rust_decoder_is_an_error_not_a_panic() {
-        let stream = include_bytes!("../testdata/zune_dc_overflow.jpg");
-        let result = PureRustJpeg.decode(stream);
+        let stream = include_bytes!("../../testdata/zune_dc_overflow.jpg");
+        let result = decode_zune(stream);
         if cfg!(debug_assertions) {
             assert!(matches!(&result, Err(JpegError::Decode(m)) if m.contains("panicked")), "{result:?}");
         }
+        let ours = PureRustJpeg.decode(stream);
+        assert!(ours.is_ok() || matches!(ours, Err(JpegError::Decode(_))), "{ours:?}");
         // The next stream decodes as ever.
         let jpeg = PureRustJpeg.encode(&card(64, 48), 90).expect("encodes");
         assert_eq!(PureRustJpeg.decode(&jpeg).expect("decodes").width, 64);

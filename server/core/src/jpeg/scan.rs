@@ -1,0 +1,333 @@
+//! The baseline scan, MCU row by MCU row: every block is entropy-decoded (the bit stream has to
+//! be read through), but only the blocks of a wanted region are transformed, upsampled and
+//! converted to RGB, each MCU row while its samples are still in cache.
+
+use super::entropy::BitReader;
+use super::header::{self, BaselineError, Header};
+use super::idct;
+use crate::frame::{CropRect, RgbImage};
+
+/// Pixel bounds `[x0, x1) x [y0, y1)` of the region, within the picture.
+#[derive(Debug, Clone, Copy)]
+struct Bounds {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+/// One component's samples for the MCU row being decoded: the region's columns only.
+struct Plane {
+    samples: Vec<u8>,
+    stride: usize,
+}
+
+/// Decodes `bytes`; with a `region`, only its pixels are written (the rest are black) and no MCU
+/// row below it is read. Pixels inside the region are identical to a whole decode's.
+pub fn decode(bytes: &[u8], region: Option<CropRect>, max_side: usize) -> Result<RgbImage, BaselineError> {
+    let h = header::read(bytes, max_side)?;
+    let (w, ht) = (h.width, h.height);
+    let bounds = match region {
+        None => Bounds { x0: 0, y0: 0, x1: w, y1: ht },
+        Some(r) => {
+            let x0 = (r.x as usize).min(w);
+            let y0 = (r.y as usize).min(ht);
+            Bounds { x0, y0, x1: (x0 + r.width as usize).min(w), y1: (y0 + r.height as usize).min(ht) }
+        }
+    };
+    let mut image = RgbImage::new(w as u32, ht as u32);
+    if bounds.x0 < bounds.x1 && bounds.y0 < bounds.y1 {
+        scan(&h, bytes, bounds, &mut image).map_err(BaselineError::Corrupt)?;
+    }
+    Ok(image)
+}
+
+fn scan(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Result<(), String> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: `scan_avx2` needs only AVX2, which this CPU was just seen to have.
+        return unsafe { scan_avx2(h, bytes, b, image) };
+    }
+    scan_body(h, bytes, b, image)
+}
+
+/// The scan compiled for AVX2: the transforms' 32-bit multiplies of eight lanes are one
+/// instruction there, and a dozen without SSE4.1, which baseline x86-64 lacks.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn scan_avx2(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Result<(), String> {
+    scan_body(h, bytes, b, image)
+}
+
+#[inline(always)]
+fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Result<(), String> {
+    let (hmax, vmax) = (h.components[0].h, h.components[0].v);
+    let (mcu_w, mcu_h) = (8 * hmax, 8 * vmax);
+    let mcus_x = h.width.div_ceil(mcu_w);
+    let (c0, c1) = (b.x0 / mcu_w, b.x1.div_ceil(mcu_w));
+    let (r0, r1) = (b.y0 / mcu_h, b.y1.div_ceil(mcu_h));
+    let mut planes: Vec<Plane> = h
+        .components
+        .iter()
+        .map(|c| {
+            let stride = (c1 - c0) * c.h * 8;
+            Plane { samples: vec![0; stride * c.v * 8], stride }
+        })
+        .collect();
+    let tables: Vec<_> = h
+        .components
+        .iter()
+        .map(|c| (h.dc[c.td].as_ref(), h.ac[c.ta].as_ref(), &h.quant[c.tq]))
+        .map(|(dc, ac, q)| Ok((dc.ok_or("no DC table")?, ac.ok_or("no AC table")?, q)))
+        .collect::<Result<_, String>>()?;
+    let mut reader = BitReader::new(bytes, h.scan_start);
+    let mut predictions = vec![0i32; h.components.len()];
+    let mut coefficients = [0i32; 64];
+    let mut mcu = 0usize;
+    let mut rows = RowBuffers::new((c1 - c0) * mcu_w);
+    for row in 0..r1 {
+        for col in 0..mcus_x {
+            if h.restart_interval > 0 && mcu > 0 && mcu.is_multiple_of(h.restart_interval) {
+                reader.restart()?;
+                predictions.iter_mut().for_each(|p| *p = 0);
+            }
+            mcu += 1;
+            let wanted = row >= r0 && (c0..c1).contains(&col);
+            for (ci, c) in h.components.iter().enumerate() {
+                let (dc, ac, quant) = tables[ci];
+                for by in 0..c.v {
+                    for bx in 0..c.h {
+                        let last = reader
+                            .block(dc, ac, quant, &mut predictions[ci], &mut coefficients)
+                            .map_err(String::from)?;
+                        if wanted {
+                            let plane = &mut planes[ci];
+                            let at = by * 8 * plane.stride + ((col - c0) * c.h + bx) * 8;
+                            if last > 0 {
+                                // The first ten zig-zag positions are the top-left 4x4.
+                                idct::idct(&coefficients, &mut plane.samples[at..], plane.stride, last < 10);
+                            } else {
+                                let v = idct::dc_only(coefficients[0]);
+                                for r in 0..8 {
+                                    plane.samples[at + r * plane.stride..][..8].fill(v);
+                                }
+                            }
+                        }
+                        coefficients = [0; 64];
+                    }
+                }
+            }
+        }
+        if row >= r0 {
+            let y_from = (row * mcu_h).max(b.y0);
+            let y_to = ((row + 1) * mcu_h).min(b.y1);
+            for y in y_from..y_to {
+                rows.convert(h, &planes, y - row * mcu_h, c0 * mcu_w, b, image, y);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A row's chroma, upsampled to the luma's width.
+struct RowBuffers {
+    cb: Vec<u8>,
+    cr: Vec<u8>,
+}
+
+impl RowBuffers {
+    fn new(width: usize) -> Self {
+        RowBuffers { cb: vec![0; width], cr: vec![0; width] }
+    }
+
+    /// Writes picture row `y` (row `local_y` of the MCU row) from the planes.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn convert(
+        &mut self,
+        h: &Header,
+        planes: &[Plane],
+        local_y: usize,
+        band_x0: usize,
+        b: Bounds,
+        image: &mut RgbImage,
+        y: usize,
+    ) {
+        let (lx0, lx1) = (b.x0 - band_x0, b.x1 - band_x0);
+        let width = image.width as usize;
+        let out = &mut image.data[(y * width + b.x0) * 3..(y * width + b.x1) * 3];
+        let luma = &planes[0].samples[local_y * planes[0].stride..][lx0..lx1];
+        if planes.len() == 1 {
+            for (px, &l) in out.chunks_exact_mut(3).zip(luma) {
+                px.fill(l);
+            }
+            return;
+        }
+        let (hs, vs) = (h.components[0].h, h.components[0].v);
+        for (dst, plane) in [(&mut self.cb, &planes[1]), (&mut self.cr, &planes[2])] {
+            let src = &plane.samples[(local_y / vs) * plane.stride..][..plane.stride];
+            if hs == 1 {
+                dst[..plane.stride].copy_from_slice(src);
+            } else {
+                for (pair, &s) in dst.chunks_exact_mut(2).zip(src) {
+                    pair.fill(s);
+                }
+            }
+        }
+        ycbcr_to_rgb(luma, &self.cb[lx0..lx1], &self.cr[lx0..lx1], out);
+    }
+}
+
+/// JFIF's YCbCr to RGB in 16-bit fixed point, rounded; a plain loop over pixels, which the
+/// compiler vectorises.
+#[inline(always)]
+fn ycbcr_to_rgb(y: &[u8], cb: &[u8], cr: &[u8], out: &mut [u8]) {
+    const R_CR: i32 = 91_881; // 1.402 << 16
+    const G_CB: i32 = -22_554; // -0.344136 << 16
+    const G_CR: i32 = -46_802; // -0.714136 << 16
+    const B_CB: i32 = 116_130; // 1.772 << 16
+    const HALF: i32 = 1 << 15;
+    let n = y.len().min(cb.len()).min(cr.len()).min(out.len() / 3);
+    let (y, cb, cr, out) = (&y[..n], &cb[..n], &cr[..n], &mut out[..n * 3]);
+    for (i, px) in out.chunks_exact_mut(3).enumerate() {
+        let (l, b, r) = (i32::from(y[i]), i32::from(cb[i]) - 128, i32::from(cr[i]) - 128);
+        px[0] = (l + ((R_CR * r + HALF) >> 16)).clamp(0, 255) as u8;
+        px[1] = (l + ((G_CB * b + G_CR * r + HALF) >> 16)).clamp(0, 255) as u8;
+        px[2] = (l + ((B_CB * b + HALF) >> 16)).clamp(0, 255) as u8;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jpeg::{JpegCodec, PureRustJpeg, decode_zune, psnr};
+    use jpeg_encoder::{ColorType, Encoder, SamplingFactor};
+
+    /// A camera-like picture: smooth gradients, hard-edged colour patches and fine texture.
+    fn scene(w: u32, h: u32) -> RgbImage {
+        let mut img = RgbImage::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let i = ((y * w + x) * 3) as usize;
+                let patch = ((x / 37) + (y / 29)) % 3;
+                let texture = ((x * 7 + y * 13) % 5) as u8;
+                img.data[i] = if patch == 0 { 230 } else { (x * 200 / w) as u8 + texture };
+                img.data[i + 1] = if patch == 1 { 190 } else { 40 + texture };
+                img.data[i + 2] = (y * 255 / h) as u8 / if patch == 2 { 1 } else { 3 };
+            }
+        }
+        img
+    }
+
+    fn encode(img: &RgbImage, sampling: SamplingFactor, restart: u16, colour: ColorType) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut enc = Encoder::new(&mut out, 88);
+        enc.set_sampling_factor(sampling);
+        enc.set_restart_interval(restart);
+        let grey: Vec<u8>;
+        let data = if matches!(colour, ColorType::Luma) {
+            grey = img.data.chunks_exact(3).map(|p| p[1]).collect();
+            &grey[..]
+        } else {
+            &img.data[..]
+        };
+        enc.encode(data, img.width as u16, img.height as u16, colour).expect("encodes");
+        out
+    }
+
+    const SAMPLINGS: [SamplingFactor; 4] =
+        [SamplingFactor::R_4_2_0, SamplingFactor::R_4_2_2, SamplingFactor::R_4_4_0, SamplingFactor::R_4_4_4];
+
+    #[test]
+    fn a_region_is_the_whole_decodes_pixels_and_black_around() {
+        let img = scene(203, 117);
+        let mut rng = crate::rng::Rng::new(7, 3);
+        for (s, sampling) in SAMPLINGS.into_iter().enumerate() {
+            for restart in [0, 3] {
+                let bytes = encode(&img, sampling, restart, ColorType::Rgb);
+                let whole = decode(&bytes, None, 8192).expect("baseline");
+                for _ in 0..25 {
+                    let x = rng.range(0.0, 203.0) as u32;
+                    let y = rng.range(0.0, 117.0) as u32;
+                    let r = CropRect {
+                        x,
+                        y,
+                        width: rng.range(1.0, 230.0 - f64::from(x)) as u32,
+                        height: rng.range(1.0, 130.0 - f64::from(y)) as u32,
+                    };
+                    let part = decode(&bytes, Some(r), 8192).expect("baseline");
+                    for py in 0..117 {
+                        for px in 0..203 {
+                            let inside = px >= r.x && px < r.x + r.width && py >= r.y && py < r.y + r.height;
+                            let want = if inside { whole.pixel(px, py) } else { [0; 3] };
+                            assert_eq!(part.pixel(px, py), want, "sampling {s}, restart {restart}, {r:?} at {px},{py}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_whole_decode_is_as_faithful_as_zune_jpeg() {
+        let img = scene(640, 480);
+        for (s, sampling) in SAMPLINGS.into_iter().enumerate() {
+            for restart in [0, 7] {
+                let bytes = encode(&img, sampling, restart, ColorType::Rgb);
+                let ours = decode(&bytes, None, 8192).expect("baseline");
+                let zune = decode_zune(&bytes).expect("zune decodes");
+                let (to_zune, ours_err, zune_err) = (psnr(&ours, &zune), psnr(&ours, &img), psnr(&zune, &img));
+                // The same transform: without subsampling only the colour rounding differs.
+                // With it, zune-jpeg interpolates the chroma and we replicate it, which loses
+                // under a decibel on this card's hard colour edges.
+                if s == 3 {
+                    assert!(to_zune > 60.0, "4:4:4, restart {restart}: {to_zune:.1} dB against zune-jpeg");
+                }
+                assert!(
+                    ours_err > zune_err - 1.5,
+                    "sampling {s}, restart {restart}: {ours_err:.1} dB to the original, zune-jpeg {zune_err:.1}"
+                );
+            }
+        }
+        let grey = encode(&img, SamplingFactor::R_4_4_4, 0, ColorType::Luma);
+        let ours = decode(&grey, None, 8192).expect("baseline grey");
+        let zune = decode_zune(&grey).expect("zune decodes grey");
+        assert!(psnr(&ours, &zune) > 50.0, "grey: {:.1} dB", psnr(&ours, &zune));
+    }
+
+    #[test]
+    fn streams_it_does_not_read_go_to_the_full_decoder() {
+        let img = scene(160, 96);
+        let mut progressive = Vec::new();
+        let mut enc = Encoder::new(&mut progressive, 85);
+        enc.set_progressive(true);
+        enc.encode(&img.data, 160, 96, ColorType::Rgb).expect("encodes");
+        assert!(matches!(decode(&progressive, None, 8192), Err(BaselineError::Unsupported(_))));
+        let r = CropRect { x: 10, y: 10, width: 50, height: 40 };
+        let via = crate::jpeg::decode_region(&progressive, r).expect("decoded whole instead");
+        assert!(psnr(&via, &decode_zune(&progressive).expect("zune")).is_infinite());
+        let odd = encode(&img, SamplingFactor::R_4_1_1, 0, ColorType::Rgb);
+        assert!(matches!(decode(&odd, None, 8192), Err(BaselineError::Unsupported(_))));
+        assert_eq!(PureRustJpeg.decode(&odd).expect("zune decodes 4:1:1").width, 160);
+    }
+
+    #[test]
+    fn cut_or_damaged_streams_never_panic() {
+        let bytes = encode(&scene(96, 64), SamplingFactor::R_4_2_0, 2, ColorType::Rgb);
+        let mut rng = crate::rng::Rng::new(11, 5);
+        for cut in (0..bytes.len()).step_by(7) {
+            let _ = decode(&bytes[..cut], None, 8192);
+        }
+        for _ in 0..400 {
+            let mut b = bytes.clone();
+            for _ in 0..rng.range(1.0, 6.0) as usize {
+                let at = rng.range(0.0, b.len() as f64) as usize;
+                b[at] = rng.range(0.0, 256.0) as u8;
+            }
+            let r = CropRect { x: 5, y: 3, width: 60, height: 40 };
+            let _ = decode(&b, Some(r), 8192);
+            let _ = decode(&b, None, 8192);
+        }
+    }
+}

@@ -34,6 +34,11 @@ impl HuffmanTable {
             let n = usize::from(counts[len - 1]);
             delta[len] = k as i32 - code as i32;
             for _ in 0..n {
+                // More codes of this length than fit: a broken table, refused before it is
+                // written past its end (the `camera_jpeg` fuzz target's first find).
+                if code >= (1 << len) {
+                    return Err(format!("a Huffman table with more codes of {len} bits than fit"));
+                }
                 if len <= FAST_BITS as usize {
                     let shift = FAST_BITS as usize - len;
                     let first = (code as usize) << shift;
@@ -43,9 +48,6 @@ impl HuffmanTable {
                 }
                 code += 1;
                 k += 1;
-            }
-            if code > (1 << len) {
-                return Err(format!("a Huffman table with more codes of {len} bits than fit"));
             }
             max_code[len] = code << (16 - len);
             code <<= 1;
@@ -297,4 +299,27 @@ impl<'a> BitReader<'a> {
 #[inline(always)]
 fn clamp_coefficient(c: i32) -> i32 {
     c.clamp(-32768, 32767)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_table_with_more_codes_than_its_lengths_hold_is_refused() {
+        // Three codes of one bit, and 600 of 9 bits, cannot exist.
+        let mut counts = [0u8; 16];
+        counts[0] = 3;
+        assert!(HuffmanTable::new(&counts, &[1, 2, 3], false).is_err());
+        let mut counts = [0u8; 16];
+        counts[8] = 255;
+        counts[7] = 255;
+        counts[6] = 255;
+        let symbols = vec![0u8; 765];
+        assert!(HuffmanTable::new(&counts, &symbols, true).is_err());
+        // A full one-bit table (two codes) is fine.
+        let mut counts = [0u8; 16];
+        counts[0] = 2;
+        assert!(HuffmanTable::new(&counts, &[0, 1], true).is_ok());
+    }
 }

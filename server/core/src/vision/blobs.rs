@@ -58,10 +58,16 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 /// Index of the first non-zero byte at or after `from`. Masks are mostly empty, so zero bytes
-/// are skipped eight at a time.
+/// are skipped 32 at a time (an OR of the run, which the compiler vectorises), then eight.
 #[inline]
 fn next_set(row: &[u8], from: usize) -> Option<usize> {
     let mut x = from;
+    while let Some(chunk) = row.get(x..x + 32) {
+        if chunk.iter().fold(0u8, |a, &b| a | b) != 0 {
+            break;
+        }
+        x += 32;
+    }
     while x + 8 <= row.len() {
         let word = u64::from_le_bytes([
             row[x],

@@ -289,6 +289,9 @@ impl ClassTable {
             let mut t = SmallTables::new(&channel, &class_in, &class_ex);
             t.cube = cube.clone().filter(|_| cube_pre != 0);
             t.cube_pre = cube_pre;
+            if t.cube.is_some() {
+                t.ranges = None;
+            }
             t
         });
         Ok(Self { channel, class_in, class_ex, cube_classes, cube, small })
@@ -357,6 +360,7 @@ impl ClassTable {
                 }
             }
             match &self.small {
+                Some(SmallTables { ranges: Some(ranges), .. }) => ranges.classify(image, spans, rows, &mut out),
                 Some(small) => classify_small(small, image, spans, rows, &mut out),
                 None => self.classify_general(image, spans, rows, &mut out),
             }
@@ -418,6 +422,8 @@ struct SmallTables {
     cube: Option<std::sync::Arc<Vec<u16>>>,
     /// Box bits that stand for cube classes' bounding boxes.
     cube_pre: u8,
+    /// The boxes as byte ranges when every class is RGB boxes: the vectorised path.
+    ranges: Option<super::box_ranges::BoxRanges>,
 }
 
 impl SmallTables {
@@ -437,7 +443,8 @@ impl SmallTables {
                 }
             }
         }
-        Self { channel: small, classes_of_boxes, cube: None, cube_pre: 0 }
+        let ranges = super::box_ranges::BoxRanges::from_tables(&small, class_in, class_ex);
+        Self { channel: small, classes_of_boxes, cube: None, cube_pre: 0, ranges }
     }
 }
 
@@ -606,6 +613,56 @@ mod tests {
     }
 
     /// RGB classes are exact on every colour, not only the cube: exhaustive over all 16.7 M.
+    fn arb_rgb_class() -> impl Strategy<Value = ClassDef> {
+        (
+            proptest::collection::vec(arb_box(ColourSpace::Rgb), 1..4),
+            proptest::collection::vec(arb_box(ColourSpace::Rgb), 0..2),
+        )
+            .prop_map(|(boxes, exclude)| ClassDef {
+                name: "c".into(),
+                space: ColourSpace::Rgb,
+                boxes,
+                exclude,
+                samples: Vec::new(),
+                sample_radius: 0.0,
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// RGB classes take the vectorised box ranges, which write exactly the pixels the byte
+        /// tables (`classes_of`) put in each class: 32-pixel runs and the ragged ends of spans
+        /// (two classes of at most four boxes each: the 8 box bits of the fast path).
+        #[test]
+        fn box_ranges_match_the_byte_tables(classes in proptest::collection::vec(arb_rgb_class(), 1..3), seed in any::<u32>()) {
+            let table = ClassTable::compile(&classes).unwrap();
+            prop_assert!(table.small.as_ref().is_some_and(|s| s.ranges.is_some()), "RGB boxes take the ranges");
+            let (w, h) = (203u32, 29u32);
+            let mut s = seed | 1;
+            // Colours near the boxes' corners as well as anywhere, so both sides of each edge are seen.
+            let corners: Vec<u8> = classes.iter().flat_map(|c| c.boxes.iter().chain(&c.exclude)).flat_map(|b| {
+                b.min.iter().chain(&b.max).flat_map(|&v| [v.floor() as u8, v.ceil().min(255.0) as u8, (v as u8).saturating_add(1)])
+            }).collect();
+            let data = (0..w * h * 3).map(|_| {
+                s ^= s << 13; s ^= s >> 17; s ^= s << 5;
+                if s % 3 == 0 { corners[(s as usize >> 8) % corners.len()] } else { (s >> 24) as u8 }
+            }).collect();
+            let img = RgbImage::from_raw(w, h, data).unwrap();
+            let spans = RowSpans::annulus(w, h, [101.0, 14.0], 140.0, 9.0);
+            let mut out = Vec::new();
+            table.classify(&img, &spans, &mut out);
+            for y in 0..h {
+                for x in 0..w {
+                    let inside = spans.row(y as usize).iter().any(|&(a, b)| x >= a && x < b);
+                    let bits = if inside { table.classes_of(img.pixel(x, y)) } else { 0 };
+                    for (k, m) in out.iter().enumerate() {
+                        prop_assert_eq!(m.data[(y * w + x) as usize] != 0, bits >> k & 1 == 1, "class {} at {},{}", k, x, y);
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn rgb_classes_are_exact_everywhere() {
         let classes = vec![

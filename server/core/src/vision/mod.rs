@@ -7,6 +7,7 @@
 //! one pass with one table.
 
 mod blobs;
+mod box_ranges;
 mod classify;
 mod colour;
 mod dewarp;

@@ -888,6 +888,7 @@ fn frame_loop(
         };
         // The pipeline reads the crop alone: a JPEG's MCUs outside it are not transformed.
         ahead.set_region(Some(p.config().vision.crop));
+        source.set_decode_region(Some(p.config().vision.crop));
         let mut input = match held.take() {
             // The held picture again (moved, not copied): the same instant, so the robot has not
             // moved. It is held again once stepped.

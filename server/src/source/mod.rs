@@ -208,6 +208,12 @@ pub trait FrameSource: Send {
     fn device_controls(&self) -> Vec<omicam_protocol::pb::CameraControl> {
         Vec::new()
     }
+    /// Decodes only `region` of its JPEG frames from now on (the crop: the pipeline reads nothing
+    /// else), for a source that decodes its frames itself (a camera); its inputs name the part
+    /// in `decoded`. Sources whose bytes are decoded by [`DecodeAhead`] need nothing.
+    fn set_decode_region(&mut self, region: Option<crate::frame::CropRect>) {
+        let _ = region;
+    }
     /// The camera's own compressed bytes of the frame last returned, when it delivers them.
     fn encoded(&self) -> Option<crate::frame::EncodedImage> {
         None

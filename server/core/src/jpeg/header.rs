@@ -222,6 +222,15 @@ fn read_scan(h: &mut Header, body: &[u8], quant_set: &[bool; 4]) -> Result<(), B
         )));
     }
     let spec = body.get(1..1 + 2 * n).ok_or_else(|| corrupt("a scan header cut short"))?;
+    // A stream with no Huffman tables at all is a camera's MJPEG frame: the standard's tables.
+    if h.dc.iter().chain(&h.ac).all(Option::is_none) {
+        use super::standard_tables::{CHROMA_AC, CHROMA_DC, LUMA_AC, LUMA_DC};
+        let table = |(counts, symbols): ([u8; 16], &[u8]), ac| HuffmanTable::new(&counts, symbols, ac).map_err(corrupt);
+        h.dc[0] = Some(table(LUMA_DC, false)?);
+        h.dc[1] = Some(table(CHROMA_DC, false)?);
+        h.ac[0] = Some(table(LUMA_AC, true)?);
+        h.ac[1] = Some(table(CHROMA_AC, true)?);
+    }
     for (i, s) in spec.chunks_exact(2).enumerate() {
         let c = &mut h.components[i];
         if c.id != s[0] {

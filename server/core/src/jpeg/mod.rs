@@ -6,6 +6,7 @@ mod entropy;
 mod header;
 mod idct;
 mod scan;
+mod standard_tables;
 
 use crate::frame::{CropRect, RgbImage};
 

@@ -297,6 +297,26 @@ mod tests {
     }
 
     #[test]
+    fn a_camera_frame_without_huffman_tables_decodes_with_the_standards() {
+        // jpeg-encoder writes the standard tables; a USB camera's MJPEG frame leaves them out.
+        let bytes = encode(&scene(120, 64), SamplingFactor::R_4_2_0, 0, ColorType::Rgb);
+        let mut stripped = bytes[..2].to_vec();
+        let mut at = 2;
+        while at + 4 <= bytes.len() && bytes[at] == 0xFF && bytes[at + 1] != 0xDA {
+            let len = usize::from(u16::from_be_bytes([bytes[at + 2], bytes[at + 3]]));
+            if bytes[at + 1] != 0xC4 {
+                stripped.extend_from_slice(&bytes[at..at + 2 + len]);
+            }
+            at += 2 + len;
+        }
+        stripped.extend_from_slice(&bytes[at..]);
+        assert!(stripped.len() < bytes.len() - 400, "the four tables were taken out");
+        let with = decode(&bytes, None, 8192).expect("with tables");
+        let without = decode(&stripped, None, 8192).expect("without tables");
+        assert_eq!(with.data, without.data);
+    }
+
+    #[test]
     fn streams_it_does_not_read_go_to_the_full_decoder() {
         let img = scene(160, 96);
         let mut progressive = Vec::new();

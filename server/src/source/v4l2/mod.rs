@@ -34,6 +34,10 @@ pub struct V4l2Source {
     fps: f64,
     controls: Vec<ControlInfo>,
     last: Option<EncodedImage>,
+    /// The part of its MJPEG frames to decode (the crop); `None`: all.
+    region: Option<crate::frame::CropRect>,
+    /// The part of the frame last returned that was decoded.
+    decoded: Option<crate::frame::CropRect>,
     last_monotonic_us: Option<i64>,
     stalls: u32,
     lost: Option<(Instant, String)>,
@@ -160,6 +164,8 @@ impl V4l2Source {
             fps,
             controls,
             last: None,
+            region: None,
+            decoded: None,
             last_monotonic_us: None,
             stalls: 0,
             lost: None,
@@ -178,12 +184,20 @@ impl V4l2Source {
         let path = &self.spec.path;
         match self.spec.format {
             PixelFormat::Mjpeg => {
-                let image = super::still::decode_image_bytes(&bytes, path)?;
-                self.last = EncodedImage::sniff(bytes.into());
+                let start = format!("{:02X?}", &bytes[..bytes.len().min(4)]);
+                let picture = EncodedImage::sniff(bytes.into()).ok_or_else(|| SourceError::Decode {
+                    path: path.clone(),
+                    reason: format!("an MJPEG frame that is not a JPEG (it starts {start}, not FF D8)"),
+                })?;
+                let undecoded = super::Undecoded { picture, origin: path.clone() };
+                let image = undecoded.decode_for(self.region)?;
+                self.decoded = self.region;
+                self.last = Some(undecoded.picture);
                 Ok(image)
             }
             PixelFormat::Yuyv => {
                 self.last = None;
+                self.decoded = None;
                 let (w, h) = (self.format.width, self.format.height);
                 yuyv_to_rgb(&bytes, w, h, self.format.bytesperline as usize).ok_or_else(|| SourceError::Decode {
                     path: path.clone(),
@@ -241,8 +255,13 @@ impl FrameSource for V4l2Source {
         };
         Ok(crate::core::FrameInput {
             encoded: self.encoded(),
+            decoded: self.decoded,
             ..crate::core::FrameInput::new(image, frame_number, capture_us)
         })
+    }
+
+    fn set_decode_region(&mut self, region: Option<crate::frame::CropRect>) {
+        self.region = region;
     }
 
     fn fps(&self) -> f64 {

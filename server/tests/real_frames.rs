@@ -39,7 +39,7 @@ fn best<'a>(dets: &'a [Detection], class: &str) -> &'a Detection {
 }
 
 #[test]
-fn frame8_matches_opencv_within_a_pixel_for_the_ball_and_two_for_goals() {
+fn frame8_matches_opencv_to_the_pixel_for_the_ball_and_yellow_goal_and_within_two_for_blue() {
     let Some(data) = shared() else { return };
     let cfg = config_2020(&data);
     let frame = omicam::source::decode_image_file(&data.join("real/frame8.jpg")).unwrap();
@@ -48,11 +48,13 @@ fn frame8_matches_opencv_within_a_pixel_for_the_ball_and_two_for_goals() {
     let ball = best(&out.detections, "ball");
     let dist = |d: &Detection, x: f64, y: f64| (d.centroid_px[0] - x).hypot(d.centroid_px[1] - y);
     // OpenCV 5.1 reference: area 3670, centroid (591.71, 354.52).
-    assert!(dist(ball, 591.71, 354.52) < 1.0, "ball at {:?}", ball.centroid_px);
-    assert!((i64::from(ball.area_px) - 3670).abs() <= 40, "ball area {}", ball.area_px);
+    // Our decoder interpolates chroma as libjpeg does, so the ball comes out as OpenCV's to the
+    // pixel (zune-jpeg's decode gave 3699 px, 0.1 px off).
+    assert!(dist(ball, 591.71, 354.52) < 0.05, "ball at {:?}", ball.centroid_px);
+    assert!((i64::from(ball.area_px) - 3670).abs() <= 2, "ball area {}", ball.area_px);
     let yellow = best(&out.detections, "yellow_goal");
     let blue = best(&out.detections, "blue_goal");
-    assert!(dist(yellow, 88.47, 329.63) < 2.0, "yellow at {:?}", yellow.centroid_px);
+    assert!(dist(yellow, 88.47, 329.63) < 0.05, "yellow at {:?}", yellow.centroid_px);
     assert!(dist(blue, 678.17, 348.75) < 2.0, "blue at {:?}", blue.centroid_px);
 }
 

@@ -16,10 +16,23 @@ struct Bounds {
     y1: usize,
 }
 
-/// One component's samples for the MCU row being decoded: the region's columns only.
+/// One component's samples for the last few MCU rows decoded (a ring of `slots` MCU rows), the
+/// region's MCU columns only (with one more each side when the chroma is interpolated).
 struct Plane {
     samples: Vec<u8>,
     stride: usize,
+    /// Sample rows per MCU row.
+    band_rows: usize,
+    slots: usize,
+}
+
+impl Plane {
+    /// Sample row `row` of the picture (it must be in the ring), from the band's first column.
+    #[inline(always)]
+    fn row(&self, row: usize) -> &[u8] {
+        let at = ((row / self.band_rows) % self.slots * self.band_rows + row % self.band_rows) * self.stride;
+        &self.samples[at..at + self.stride]
+    }
 }
 
 /// Decodes `bytes`; with a `region`, only its pixels are written (the rest are black) and no MCU
@@ -65,14 +78,24 @@ fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Resul
     let (hmax, vmax) = (h.components[0].h, h.components[0].v);
     let (mcu_w, mcu_h) = (8 * hmax, 8 * vmax);
     let mcus_x = h.width.div_ceil(mcu_w);
+    let mcus_y = h.height.div_ceil(mcu_h);
+    // Interpolated chroma reads a sample beyond the region each way it is subsampled: one more
+    // MCU column each side, one more MCU row above and below, transformed but not output.
+    let (wide, tall) = (h.components.len() == 3 && hmax == 2, h.components.len() == 3 && vmax == 2);
     let (c0, c1) = (b.x0 / mcu_w, b.x1.div_ceil(mcu_w));
+    let (c0, c1) = if wide { (c0.saturating_sub(1), (c1 + 1).min(mcus_x)) } else { (c0, c1) };
     let (r0, r1) = (b.y0 / mcu_h, b.y1.div_ceil(mcu_h));
+    let last_row = if tall { (r1 + 1).min(mcus_y) } else { r1 };
     let mut planes: Vec<Plane> = h
         .components
         .iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(i, c)| {
             let stride = (c1 - c0) * c.h * 8;
-            Plane { samples: vec![0; stride * c.v * 8], stride }
+            // An MCU row is output once the next is decoded: two in the ring, three for the
+            // chroma, whose rows above and below are read too.
+            let slots = if i == 0 { 2 } else { 3 };
+            Plane { samples: vec![0; stride * c.v * 8 * slots], stride, band_rows: c.v * 8, slots }
         })
         .collect();
     let tables: Vec<_> = h
@@ -85,15 +108,16 @@ fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Resul
     let mut predictions = vec![0i32; h.components.len()];
     let mut coefficients = [0i32; 64];
     let mut mcu = 0usize;
-    let mut rows = RowBuffers::new((c1 - c0) * mcu_w);
-    for row in 0..r1 {
+    let mut rows = RowBuffers::new(h, b, c0 * 8);
+    let first_decoded = if tall { r0.saturating_sub(1) } else { r0 };
+    for row in 0..last_row {
         for col in 0..mcus_x {
             if h.restart_interval > 0 && mcu > 0 && mcu.is_multiple_of(h.restart_interval) {
                 reader.restart()?;
                 predictions.iter_mut().for_each(|p| *p = 0);
             }
             mcu += 1;
-            let wanted = row >= r0 && (c0..c1).contains(&col);
+            let wanted = row >= first_decoded && (c0..c1).contains(&col);
             for (ci, c) in h.components.iter().enumerate() {
                 let (dc, ac, quant) = tables[ci];
                 for by in 0..c.v {
@@ -103,7 +127,8 @@ fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Resul
                             .map_err(String::from)?;
                         if wanted {
                             let plane = &mut planes[ci];
-                            let at = by * 8 * plane.stride + ((col - c0) * c.h + bx) * 8;
+                            let slot = row % plane.slots * plane.band_rows;
+                            let at = (slot + by * 8) * plane.stride + ((col - c0) * c.h + bx) * 8;
                             if last > 0 {
                                 // The first ten zig-zag positions are the top-left 4x4.
                                 idct::idct(&coefficients, &mut plane.samples[at..], plane.stride, last < 10);
@@ -119,45 +144,64 @@ fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Resul
                 }
             }
         }
-        if row >= r0 {
-            let y_from = (row * mcu_h).max(b.y0);
-            let y_to = ((row + 1) * mcu_h).min(b.y1);
-            for y in y_from..y_to {
-                rows.convert(h, &planes, y - row * mcu_h, c0 * mcu_w, b, image, y);
+        // The MCU row before this one has its chroma rows below it now.
+        let done = if tall { row.checked_sub(1) } else { Some(row) };
+        if let Some(m) = done.filter(|m| (r0..r1).contains(m)) {
+            for y in (m * mcu_h).max(b.y0)..((m + 1) * mcu_h).min(b.y1) {
+                rows.convert(h, &planes, b, image, y);
             }
+        }
+    }
+    // The last MCU row, when no row below it was decoded (the picture's last).
+    if tall && last_row == r1 && r1 > r0 {
+        let m = r1 - 1;
+        for y in (m * mcu_h).max(b.y0)..((m + 1) * mcu_h).min(b.y1) {
+            rows.convert(h, &planes, b, image, y);
         }
     }
     Ok(())
 }
 
-/// A row's chroma, upsampled to the luma's width.
+/// A row's chroma, upsampled to the luma's width as libjpeg's "fancy" upsampling does: each
+/// output sample is 3/4 of its nearer chroma sample and 1/4 of the next nearer, each way the
+/// chroma is subsampled (9/16, 3/16, 3/16, 1/16 in 4:2:0), the edge samples repeated.
 struct RowBuffers {
     cb: Vec<u8>,
     cr: Vec<u8>,
+    /// Vertical sums (`3 * nearer + farther`, at most 1020) of the chroma row's columns in use,
+    /// padded; 16 bits, so twice as many go in a vector.
+    sums: Vec<i16>,
+    /// The upsampled pairs of those columns.
+    pairs: Vec<u8>,
+    /// The chroma's first column in the planes.
+    band_cx0: usize,
+    /// Chroma columns and rows of the picture (samples beyond are repeats of the last).
+    chroma_w: usize,
+    chroma_h: usize,
 }
 
 impl RowBuffers {
-    fn new(width: usize) -> Self {
-        RowBuffers { cb: vec![0; width], cr: vec![0; width] }
+    fn new(h: &Header, b: Bounds, band_cx0: usize) -> Self {
+        let (hs, vs) = (h.components[0].h, h.components[0].v);
+        let n = b.x1 - b.x0;
+        RowBuffers {
+            cb: vec![0; n],
+            cr: vec![0; n],
+            sums: Vec::new(),
+            pairs: Vec::new(),
+            band_cx0,
+            chroma_w: h.width.div_ceil(hs),
+            chroma_h: h.height.div_ceil(vs),
+        }
     }
 
-    /// Writes picture row `y` (row `local_y` of the MCU row) from the planes.
-    #[allow(clippy::too_many_arguments)]
+    /// Writes picture row `y` of the region from the planes.
     #[inline(always)]
-    fn convert(
-        &mut self,
-        h: &Header,
-        planes: &[Plane],
-        local_y: usize,
-        band_x0: usize,
-        b: Bounds,
-        image: &mut RgbImage,
-        y: usize,
-    ) {
-        let (lx0, lx1) = (b.x0 - band_x0, b.x1 - band_x0);
+    fn convert(&mut self, h: &Header, planes: &[Plane], b: Bounds, image: &mut RgbImage, y: usize) {
         let width = image.width as usize;
         let out = &mut image.data[(y * width + b.x0) * 3..(y * width + b.x1) * 3];
-        let luma = &planes[0].samples[local_y * planes[0].stride..][lx0..lx1];
+        let band_x0 = self.band_cx0 * h.components[0].h;
+        let luma = &planes[0].row(y)[b.x0 - band_x0..b.x1 - band_x0];
         if planes.len() == 1 {
             for (px, &l) in out.chunks_exact_mut(3).zip(luma) {
                 px.fill(l);
@@ -165,17 +209,62 @@ impl RowBuffers {
             return;
         }
         let (hs, vs) = (h.components[0].h, h.components[0].v);
-        for (dst, plane) in [(&mut self.cb, &planes[1]), (&mut self.cr, &planes[2])] {
-            let src = &plane.samples[(local_y / vs) * plane.stride..][..plane.stride];
-            if hs == 1 {
-                dst[..plane.stride].copy_from_slice(src);
-            } else {
-                for (pair, &s) in dst.chunks_exact_mut(2).zip(src) {
-                    pair.fill(s);
+        let (cy, other) = if vs == 2 {
+            let cy = y / 2;
+            let other = if y.is_multiple_of(2) { cy.saturating_sub(1) } else { (cy + 1).min(self.chroma_h - 1) };
+            (cy, other)
+        } else {
+            (y, y)
+        };
+        // The chroma columns whose samples the region's pixels are made from.
+        let (cxa, cxb) = (b.x0 / hs, (b.x1 - 1) / hs);
+        let (cb, cr) = (&mut self.cb, &mut self.cr);
+        for (dst, plane) in [(cb, &planes[1]), (cr, &planes[2])] {
+            let (near, far) = (plane.row(cy), plane.row(other));
+            let local = |cx: usize| cx - self.band_cx0;
+            // Vertical sums, 3/4 near and 1/4 far (the sample x4 when not subsampled), padded
+            // with each side's neighbour column, or the edge column repeated at the picture's
+            // edge. Plain loops over the row, which vectorise.
+            let left = if hs == 2 && cxa > 0 { cxa - 1 } else { cxa };
+            let right = if hs == 2 && cxb + 1 < self.chroma_w { cxb + 1 } else { cxb };
+            let columns = cxb - cxa + 1;
+            self.sums.resize(columns + 2, 0);
+            let sum = |n: u8, f: u8| 3 * i16::from(n) + i16::from(f);
+            self.sums[0] = sum(near[local(left)], far[local(left)]);
+            self.sums[columns + 1] = sum(near[local(right)], far[local(right)]);
+            let (n, f) = (&near[local(cxa)..=local(cxb)], &far[local(cxa)..=local(cxb)]);
+            for ((s, &n), &f) in self.sums[1..=columns].iter_mut().zip(n).zip(f) {
+                *s = sum(n, f);
+            }
+            let sums = &self.sums[..];
+            let count = b.x1 - b.x0;
+            match (hs, vs) {
+                (2, _) => {
+                    // 4:2:2 sums are 4x the sample: the same rounding as 4:2:0's, scaled.
+                    let (even, odd) = if vs == 2 { (8, 7) } else { (4, 8) };
+                    let skip = b.x0 - 2 * cxa;
+                    self.pairs.resize(2 * columns, 0);
+                    for (pair, w) in self.pairs.chunks_exact_mut(2).zip(sums.windows(3)) {
+                        let this = 3 * w[1];
+                        pair[0] = ((this + w[0] + even) >> 4) as u8;
+                        pair[1] = ((this + w[2] + odd) >> 4) as u8;
+                    }
+                    dst[..count].copy_from_slice(&self.pairs[skip..skip + count]);
+                }
+                (_, 2) => {
+                    let bias = if y.is_multiple_of(2) { 1 } else { 2 };
+                    for (d, &s) in dst[..count].iter_mut().zip(&sums[1..]) {
+                        *d = ((s + bias) >> 2) as u8;
+                    }
+                }
+                _ => {
+                    for (d, &s) in dst[..count].iter_mut().zip(&sums[1..]) {
+                        *d = (s >> 2) as u8;
+                    }
                 }
             }
         }
-        ycbcr_to_rgb(luma, &self.cb[lx0..lx1], &self.cr[lx0..lx1], out);
+        ycbcr_to_rgb(luma, &self.cb, &self.cr, out);
     }
 }
 
@@ -278,15 +367,12 @@ mod tests {
                 let ours = decode(&bytes, None, 8192).expect("baseline");
                 let zune = decode_zune(&bytes).expect("zune decodes");
                 let (to_zune, ours_err, zune_err) = (psnr(&ours, &zune), psnr(&ours, &img), psnr(&zune, &img));
-                // The same transform: without subsampling only the colour rounding differs.
-                // With it, zune-jpeg interpolates the chroma and we replicate it, which loses
-                // under a decibel on this card's hard colour edges.
-                if s == 3 {
-                    assert!(to_zune > 60.0, "4:4:4, restart {restart}: {to_zune:.1} dB against zune-jpeg");
-                }
+                // The same transform and the same interpolation of subsampled chroma: only
+                // roundings differ (73 dB without subsampling, 53-58 dB with).
+                assert!(to_zune > 50.0, "sampling {s}, restart {restart}: {to_zune:.1} dB against zune-jpeg");
                 assert!(
-                    ours_err > zune_err - 1.5,
-                    "sampling {s}, restart {restart}: {ours_err:.1} dB to the original, zune-jpeg {zune_err:.1}"
+                    ours_err > zune_err - 0.1,
+                    "sampling {s}, restart {restart}: {ours_err:.2} dB to the original, zune-jpeg {zune_err:.2}"
                 );
             }
         }
@@ -294,6 +380,22 @@ mod tests {
         let ours = decode(&grey, None, 8192).expect("baseline grey");
         let zune = decode_zune(&grey).expect("zune decodes grey");
         assert!(psnr(&ours, &zune) > 50.0, "grey: {:.1} dB", psnr(&ours, &zune));
+    }
+
+    /// libjpeg-turbo decodes with libjpeg's own integer transform (13-bit constants against our
+    /// 12) and the same interpolation and colour conversion: 67-70 dB apart, 3 levels at most.
+    #[cfg(feature = "turbojpeg")]
+    #[test]
+    fn the_whole_decode_is_within_roundings_of_libjpeg_turbo() {
+        let img = scene(640, 480);
+        for (s, sampling) in SAMPLINGS.into_iter().enumerate() {
+            let bytes = encode(&img, sampling, 0, ColorType::Rgb);
+            let ours = decode(&bytes, None, 8192).expect("baseline");
+            let turbo = crate::jpeg::TurboJpeg.decode(&bytes).expect("libjpeg-turbo decodes");
+            let worst = ours.data.iter().zip(&turbo.data).map(|(&a, &b)| a.abs_diff(b)).max().unwrap_or(0);
+            let p = psnr(&ours, &turbo);
+            assert!(p > 60.0 && worst <= 3, "sampling {s}: {p:.1} dB, worst {worst} against libjpeg-turbo");
+        }
     }
 
     #[test]

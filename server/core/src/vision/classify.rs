@@ -578,17 +578,7 @@ mod tests {
             let data = (0..w * h * 3).map(|_| { s ^= s << 13; s ^= s >> 17; s ^= s << 5; (s >> 24) as u8 }).collect();
             let img = RgbImage::from_raw(w, h, data).unwrap();
             let spans = RowSpans::annulus(w, h, [18.0, 11.0], 14.0, 3.0);
-            let mut out = Vec::new();
-            table.classify(&img, &spans, &mut out);
-            for y in 0..h {
-                for x in 0..w {
-                    let inside = spans.row(y as usize).iter().any(|&(a, b)| x >= a && x < b);
-                    let bits = if inside { table.classes_of(img.pixel(x, y)) } else { 0 };
-                    for (k, m) in out.iter().enumerate() {
-                        prop_assert_eq!(m.data[(y * w + x) as usize] != 0, bits >> k & 1 == 1);
-                    }
-                }
-            }
+            let out = classified_as_classes_of(&table, &img, &spans)?;
             // Split into 2 to 8 bands (run in turn here): the same masks, byte for byte.
             for bands in [2, 3, 8] {
                 let mut split = vec![Mask::new(1, 1); 1];
@@ -613,6 +603,28 @@ mod tests {
     }
 
     /// RGB classes are exact on every colour, not only the cube: exhaustive over all 16.7 M.
+    /// Classifies `img` with `table` and checks every mask byte against `classes_of` (nothing
+    /// outside the spans); returns the masks.
+    fn classified_as_classes_of(
+        table: &ClassTable,
+        img: &RgbImage,
+        spans: &RowSpans,
+    ) -> Result<Vec<Mask>, TestCaseError> {
+        let mut out = Vec::new();
+        table.classify(img, spans, &mut out);
+        for y in 0..img.height {
+            for x in 0..img.width {
+                let inside = spans.row(y as usize).iter().any(|&(a, b)| x >= a && x < b);
+                let bits = if inside { table.classes_of(img.pixel(x, y)) } else { 0 };
+                for (k, m) in out.iter().enumerate() {
+                    let at = (y * img.width + x) as usize;
+                    prop_assert_eq!(m.data[at] != 0, bits >> k & 1 == 1, "class {} at {},{}", k, x, y);
+                }
+            }
+        }
+        Ok(out)
+    }
+
     fn arb_rgb_class() -> impl Strategy<Value = ClassDef> {
         (
             proptest::collection::vec(arb_box(ColourSpace::Rgb), 1..4),
@@ -649,17 +661,7 @@ mod tests {
             }).collect();
             let img = RgbImage::from_raw(w, h, data).unwrap();
             let spans = RowSpans::annulus(w, h, [101.0, 14.0], 140.0, 9.0);
-            let mut out = Vec::new();
-            table.classify(&img, &spans, &mut out);
-            for y in 0..h {
-                for x in 0..w {
-                    let inside = spans.row(y as usize).iter().any(|&(a, b)| x >= a && x < b);
-                    let bits = if inside { table.classes_of(img.pixel(x, y)) } else { 0 };
-                    for (k, m) in out.iter().enumerate() {
-                        prop_assert_eq!(m.data[(y * w + x) as usize] != 0, bits >> k & 1 == 1, "class {} at {},{}", k, x, y);
-                    }
-                }
-            }
+            classified_as_classes_of(&table, &img, &spans)?;
         }
     }
 

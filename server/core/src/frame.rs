@@ -188,7 +188,9 @@ pub struct CropRect {
 impl CropRect {
     /// This rectangle intersected with an image of the given size (never empty: at least 1x1).
     pub fn clamped(self, width: u32, height: u32) -> CropRect {
-        CropRect::clamped_inner(self, width, height)
+        let x = self.x.min(width.saturating_sub(1));
+        let y = self.y.min(height.saturating_sub(1));
+        CropRect { x, y, width: self.width.min(width - x).max(1), height: self.height.min(height - y).max(1) }
     }
 
     /// Whether every pixel of `other` is in this rectangle.
@@ -197,12 +199,6 @@ impl CropRect {
             && other.y >= self.y
             && u64::from(other.x) + u64::from(other.width) <= u64::from(self.x) + u64::from(self.width)
             && u64::from(other.y) + u64::from(other.height) <= u64::from(self.y) + u64::from(self.height)
-    }
-
-    fn clamped_inner(self, width: u32, height: u32) -> CropRect {
-        let x = self.x.min(width.saturating_sub(1));
-        let y = self.y.min(height.saturating_sub(1));
-        CropRect { x, y, width: self.width.min(width - x).max(1), height: self.height.min(height - y).max(1) }
     }
 }
 

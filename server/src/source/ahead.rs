@@ -97,7 +97,7 @@ impl DecodeAhead {
         self.last_decode = took;
         Ok(FrameInput {
             encoded: Some(job.picture.picture.clone()),
-            decoded: job.region.filter(|_| job.picture.picture.format == crate::frame::ImageFormat::Jpeg),
+            decoded: job.picture.part_decoded(job.region),
             ..FrameInput::new(decoded?, frame_number, capture_us)
         })
     }

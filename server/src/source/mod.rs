@@ -160,13 +160,17 @@ impl Undecoded {
 
     /// The picture decoded for `region` alone when it is a JPEG (the rest black), else whole.
     pub fn decode_for(&self, region: Option<crate::frame::CropRect>) -> Result<RgbImage, SourceError> {
-        let decoded = match region {
-            Some(r) if self.picture.format == crate::frame::ImageFormat::Jpeg => {
-                crate::jpeg::decode_region(&self.picture.bytes, r).map_err(|e| e.to_string())
-            }
-            _ => decode_recorded(&self.picture),
+        let decoded = match self.part_decoded(region) {
+            Some(r) => crate::jpeg::decode_region(&self.picture.bytes, r).map_err(|e| e.to_string()),
+            None => decode_recorded(&self.picture),
         };
         decoded.map_err(|reason| SourceError::Decode { path: self.origin.clone(), reason })
+    }
+
+    /// The part [`Undecoded::decode_for`] decodes for `region`: the region for a JPEG; `None`
+    /// (all of it) for another format.
+    pub fn part_decoded(&self, region: Option<crate::frame::CropRect>) -> Option<crate::frame::CropRect> {
+        region.filter(|_| self.picture.format == crate::frame::ImageFormat::Jpeg)
     }
 }
 

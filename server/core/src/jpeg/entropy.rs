@@ -1,6 +1,7 @@
 //! Huffman decoding of a baseline scan: the bit reader (byte stuffing, markers, restarts) and
-//! one block's coefficients, dequantised. Most codes resolve in one table lookup of the next 9
-//! bits; an AC code with its value bits inside those 9 resolves to the coefficient at once.
+//! one block's coefficients, dequantised. Most codes resolve in one table lookup of the next
+//! `FAST_BITS` (10) bits; an AC code with its value bits inside those resolves to the
+//! coefficient at once.
 
 use super::header::ZIGZAG;
 
@@ -10,11 +11,11 @@ const FAST_SIZE: usize = 1 << FAST_BITS;
 /// A Huffman table, canonical codes of 1 to 16 bits.
 #[derive(Debug, Clone)]
 pub struct HuffmanTable {
-    /// Next 9 bits to `(length << 8) | symbol`; 0 where the code is longer.
+    /// Next `FAST_BITS` bits to `(length << 8) | symbol`; 0 where the code is longer.
     fast: Box<[u16; FAST_SIZE]>,
-    /// For AC tables: next 9 bits to `(value << 8) | (run << 4) | bits used`, 0 where not
-    /// resolvable in 9 bits (or an end of block, a zero run of 16).
-    fast_ac: Option<Box<[i16; FAST_SIZE]>>,
+    /// Read as an AC table: next `FAST_BITS` bits to `(value << 8) | (run << 4) | bits used`, 0
+    /// where not resolvable in them (or an end of block, a zero run of 16).
+    fast_ac: Box<[i16; FAST_SIZE]>,
     /// Largest code of each length, left-aligned in 16 bits (exclusive bound), for the slow path.
     max_code: [u32; 18],
     /// Index of each length's first symbol minus its first code.
@@ -24,7 +25,7 @@ pub struct HuffmanTable {
 
 impl HuffmanTable {
     /// Builds the table from the DHT counts per length and symbols.
-    pub fn new(counts: &[u8; 16], symbols: &[u8], ac: bool) -> Result<Self, String> {
+    pub fn new(counts: &[u8; 16], symbols: &[u8]) -> Result<Self, String> {
         let mut fast = Box::new([0u16; FAST_SIZE]);
         let mut max_code = [0u32; 18];
         let mut delta = [0i32; 17];
@@ -53,34 +54,33 @@ impl HuffmanTable {
             code <<= 1;
         }
         max_code[17] = u32::MAX;
-        let mut table = HuffmanTable { fast, fast_ac: None, max_code, delta, symbols: symbols.to_vec() };
-        if ac {
-            table.fast_ac = Some(table.build_fast_ac());
-        }
-        Ok(table)
+        let fast_ac = fast_ac(&fast);
+        Ok(HuffmanTable { fast, fast_ac, max_code, delta, symbols: symbols.to_vec() })
     }
+}
 
-    fn build_fast_ac(&self) -> Box<[i16; FAST_SIZE]> {
-        let mut out = Box::new([0i16; FAST_SIZE]);
-        for (bits, slot) in out.iter_mut().enumerate() {
-            let entry = self.fast[bits];
-            if entry == 0 {
-                continue;
-            }
-            let (len, rs) = (u32::from(entry >> 8), entry & 0xFF);
-            let (run, size) = (u32::from(rs >> 4), u32::from(rs & 15));
-            if size == 0 || len + size > FAST_BITS {
-                continue;
-            }
-            let raw = ((bits as u32) >> (FAST_BITS - len - size)) & ((1 << size) - 1);
-            let value = extend(raw, size);
-            // Values of up to 7 bits fit beside the run and length in an i16.
-            if (-128..128).contains(&value) {
-                *slot = ((value << 8) | ((run as i32) << 4) | (len + size) as i32) as i16;
-            }
+/// The AC lookup of a table's `fast` one (built for DC tables too, where it is never read: a
+/// kilobyte, against a branch per block).
+fn fast_ac(fast: &[u16; FAST_SIZE]) -> Box<[i16; FAST_SIZE]> {
+    let mut out = Box::new([0i16; FAST_SIZE]);
+    for (bits, slot) in out.iter_mut().enumerate() {
+        let entry = fast[bits];
+        if entry == 0 {
+            continue;
         }
-        out
+        let (len, rs) = (u32::from(entry >> 8), entry & 0xFF);
+        let (run, size) = (u32::from(rs >> 4), u32::from(rs & 15));
+        if size == 0 || len + size > FAST_BITS {
+            continue;
+        }
+        let raw = ((bits as u32) >> (FAST_BITS - len - size)) & ((1 << size) - 1);
+        let value = extend(raw, size);
+        // Values of up to 8 bits signed fit beside the run and length in an i16.
+        if (-128..128).contains(&value) {
+            *slot = ((value << 8) | ((run as i32) << 4) | (len + size) as i32) as i16;
+        }
     }
+    out
 }
 
 /// The JPEG sign extension: `size` bits of `raw` to a signed coefficient.
@@ -254,7 +254,7 @@ impl<'a> BitReader<'a> {
         }
         *prediction = prediction.wrapping_add(self.receive_extend(size));
         out[0] = clamp_coefficient(*prediction).wrapping_mul(quant[0]);
-        let fast_ac = ac.fast_ac.as_deref().ok_or("an AC table without its fast table")?;
+        let fast_ac = &ac.fast_ac;
         let mut k = 1usize;
         let mut last = 0;
         while k < 64 {
@@ -310,16 +310,16 @@ mod tests {
         // Three codes of one bit, and 600 of 9 bits, cannot exist.
         let mut counts = [0u8; 16];
         counts[0] = 3;
-        assert!(HuffmanTable::new(&counts, &[1, 2, 3], false).is_err());
+        assert!(HuffmanTable::new(&counts, &[1, 2, 3]).is_err());
         let mut counts = [0u8; 16];
         counts[8] = 255;
         counts[7] = 255;
         counts[6] = 255;
         let symbols = vec![0u8; 765];
-        assert!(HuffmanTable::new(&counts, &symbols, true).is_err());
+        assert!(HuffmanTable::new(&counts, &symbols).is_err());
         // A full one-bit table (two codes) is fine.
         let mut counts = [0u8; 16];
         counts[0] = 2;
-        assert!(HuffmanTable::new(&counts, &[0, 1], true).is_ok());
+        assert!(HuffmanTable::new(&counts, &[0, 1]).is_ok());
     }
 }

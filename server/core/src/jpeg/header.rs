@@ -97,12 +97,16 @@ pub fn read(bytes: &[u8], max_side: usize) -> Result<Header, BaselineError> {
             None => return Err(corrupt("the stream ends before its scan")),
         }
         let marker = bytes[at - 1];
+        // Markers with no length: TEM, RSTn and a repeated SOI.
+        if marker == 0x01 || (0xD0..=0xD8).contains(&marker) {
+            continue;
+        }
         let len = u16_at(bytes, at)?;
-        let body =
-            bytes.get(at + 2..at + len).ok_or_else(|| corrupt(format!("marker FF {marker:02X} runs past the end")))?;
         if len < 2 {
             return Err(corrupt(format!("marker FF {marker:02X} has length {len}")));
         }
+        let body =
+            bytes.get(at + 2..at + len).ok_or_else(|| corrupt(format!("marker FF {marker:02X} runs past the end")))?;
         match marker {
             0xC0 | 0xC1 => read_frame(&mut h, body, max_side)?,
             0xC2 | 0xC3 | 0xC5..=0xC7 | 0xC9..=0xCB | 0xCD..=0xCF => {
@@ -199,7 +203,7 @@ fn read_huffman(h: &mut Header, mut body: &[u8]) -> Result<(), BaselineError> {
             body.get(1..17).and_then(|c| c.try_into().ok()).ok_or_else(|| corrupt("a Huffman table cut short"))?;
         let total: usize = counts.iter().map(|&c| usize::from(c)).sum();
         let symbols = body.get(17..17 + total).ok_or_else(|| corrupt("a Huffman table's symbols cut short"))?;
-        let table = HuffmanTable::new(&counts, symbols, class == 1).map_err(corrupt)?;
+        let table = HuffmanTable::new(&counts, symbols).map_err(corrupt)?;
         if class == 0 {
             h.dc[id] = Some(table);
         } else {
@@ -225,11 +229,11 @@ fn read_scan(h: &mut Header, body: &[u8], quant_set: &[bool; 4]) -> Result<(), B
     // A stream with no Huffman tables at all is a camera's MJPEG frame: the standard's tables.
     if h.dc.iter().chain(&h.ac).all(Option::is_none) {
         use super::standard_tables::{CHROMA_AC, CHROMA_DC, LUMA_AC, LUMA_DC};
-        let table = |(counts, symbols): ([u8; 16], &[u8]), ac| HuffmanTable::new(&counts, symbols, ac).map_err(corrupt);
-        h.dc[0] = Some(table(LUMA_DC, false)?);
-        h.dc[1] = Some(table(CHROMA_DC, false)?);
-        h.ac[0] = Some(table(LUMA_AC, true)?);
-        h.ac[1] = Some(table(CHROMA_AC, true)?);
+        let table = |(counts, symbols): ([u8; 16], &[u8])| HuffmanTable::new(&counts, symbols).map_err(corrupt);
+        h.dc[0] = Some(table(LUMA_DC)?);
+        h.dc[1] = Some(table(CHROMA_DC)?);
+        h.ac[0] = Some(table(LUMA_AC)?);
+        h.ac[1] = Some(table(CHROMA_AC)?);
     }
     for (i, s) in spec.chunks_exact(2).enumerate() {
         let c = &mut h.components[i];

@@ -39,18 +39,14 @@ pub trait JpegCodec: Send + Sync {
 /// pixels are black, or decoded where the stream is not baseline (then it is decoded whole).
 /// Inside the region the pixels are those of [`PureRustJpeg`]'s whole decode, bit for bit.
 pub fn decode_region(bytes: &[u8], region: CropRect) -> Result<RgbImage, JpegError> {
-    match scan::decode(bytes, Some(region), MAX_DECODE_SIDE) {
-        Ok(image) => Ok(image),
-        Err(_) => decode_full(bytes),
-    }
+    // What our decoder refuses for a region it refuses whole too, at the same byte or before:
+    // straight to zune-jpeg.
+    scan::decode(bytes, Some(region), MAX_DECODE_SIDE).or_else(|_| decode_zune(bytes))
 }
 
 /// Any JPEG, whole: baseline by our decoder, anything else (or anything it refuses) by zune-jpeg.
 fn decode_full(bytes: &[u8]) -> Result<RgbImage, JpegError> {
-    match scan::decode(bytes, None, MAX_DECODE_SIDE) {
-        Ok(image) => Ok(image),
-        Err(_) => decode_zune(bytes),
-    }
+    scan::decode(bytes, None, MAX_DECODE_SIDE).or_else(|_| decode_zune(bytes))
 }
 
 /// Any JPEG, whole, by zune-jpeg: the fallback, and the reference our decoder is checked against.

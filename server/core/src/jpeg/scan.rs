@@ -147,17 +147,12 @@ fn scan_body(h: &Header, bytes: &[u8], b: Bounds, image: &mut RgbImage) -> Resul
         // The MCU row before this one has its chroma rows below it now.
         let done = if tall { row.checked_sub(1) } else { Some(row) };
         if let Some(m) = done.filter(|m| (r0..r1).contains(m)) {
-            for y in (m * mcu_h).max(b.y0)..((m + 1) * mcu_h).min(b.y1) {
-                rows.convert(h, &planes, b, image, y);
-            }
+            rows.convert_mcu_row(h, &planes, b, image, m);
         }
     }
     // The last MCU row, when no row below it was decoded (the picture's last).
     if tall && last_row == r1 && r1 > r0 {
-        let m = r1 - 1;
-        for y in (m * mcu_h).max(b.y0)..((m + 1) * mcu_h).min(b.y1) {
-            rows.convert(h, &planes, b, image, y);
-        }
+        rows.convert_mcu_row(h, &planes, b, image, r1 - 1);
     }
     Ok(())
 }
@@ -192,6 +187,15 @@ impl RowBuffers {
             band_cx0,
             chroma_w: h.width.div_ceil(hs),
             chroma_h: h.height.div_ceil(vs),
+        }
+    }
+
+    /// Writes the region's picture rows of MCU row `m` from the planes.
+    #[inline(always)]
+    fn convert_mcu_row(&mut self, h: &Header, planes: &[Plane], b: Bounds, image: &mut RgbImage, m: usize) {
+        let mcu_h = 8 * h.components[0].v;
+        for y in (m * mcu_h).max(b.y0)..((m + 1) * mcu_h).min(b.y1) {
+            self.convert(h, planes, b, image, y);
         }
     }
 
@@ -416,6 +420,16 @@ mod tests {
         let with = decode(&bytes, None, 8192).expect("with tables");
         let without = decode(&stripped, None, 8192).expect("without tables");
         assert_eq!(with.data, without.data);
+    }
+
+    #[test]
+    fn markers_without_a_length_before_the_scan_are_stepped_over() {
+        let bytes = encode(&scene(64, 48), SamplingFactor::R_4_2_0, 0, ColorType::Rgb);
+        // A TEM marker (FF 01) and fill bytes just after the start of image.
+        let mut with = bytes[..2].to_vec();
+        with.extend_from_slice(&[0xFF, 0x01, 0xFF, 0xFF]);
+        with.extend_from_slice(&bytes[2..]);
+        assert_eq!(decode(&with, None, 8192).expect("decodes").data, decode(&bytes, None, 8192).expect("decodes").data);
     }
 
     #[test]

@@ -184,14 +184,15 @@ impl V4l2Source {
         let path = &self.spec.path;
         match self.spec.format {
             PixelFormat::Mjpeg => {
-                let start = format!("{:02X?}", &bytes[..bytes.len().min(4)]);
-                let picture = EncodedImage::sniff(bytes.into()).ok_or_else(|| SourceError::Decode {
-                    path: path.clone(),
-                    reason: format!("an MJPEG frame that is not a JPEG (it starts {start}, not FF D8)"),
-                })?;
+                let Some(format) = crate::frame::ImageFormat::sniff(&bytes) else {
+                    let start = &bytes[..bytes.len().min(4)];
+                    let reason = format!("an MJPEG frame that is not a JPEG (it starts {start:02X?}, not FF D8)");
+                    return Err(SourceError::Decode { path: path.clone(), reason });
+                };
+                let picture = EncodedImage { format, bytes: bytes.into() };
                 let undecoded = super::Undecoded { picture, origin: path.clone() };
                 let image = undecoded.decode_for(self.region)?;
-                self.decoded = self.region;
+                self.decoded = undecoded.part_decoded(self.region);
                 self.last = Some(undecoded.picture);
                 Ok(image)
             }

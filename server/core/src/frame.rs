@@ -1,5 +1,8 @@
 //! Owned RGB images and their crop views: the data every stage passes along.
 
+use std::mem::MaybeUninit;
+use std::ops::Range;
+
 /// A camera frame as the camera delivered it, still compressed: kept so a recording stores the
 /// camera's own bytes and a replay decodes exactly what the robot decoded.
 #[derive(Clone, PartialEq, Eq)]
@@ -81,6 +84,11 @@ impl RgbImage {
         (data.len() == width as usize * height as usize * 3).then_some(Self { width, height, data })
     }
 
+    /// Each row's bytes, for the stages that read rows as [`RgbRows`].
+    pub fn row_refs(&self) -> Vec<&[u8]> {
+        self.data.chunks_exact((self.width as usize * 3).max(1)).collect()
+    }
+
     /// The RGB triple at (x, y); panics when out of bounds (callers iterate within size).
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
         let i = (y as usize * self.width as usize + x as usize) * 3;
@@ -99,6 +107,30 @@ impl RgbImage {
             data.extend_from_slice(&self.data[s..s + dst_stride]);
         }
         RgbImage { width: rect.width, height: rect.height, data }
+    }
+
+    /// Writes rows `rows` of the crop `rect` (already clamped to the image), mirrored as asked,
+    /// into `out` (room for exactly those rows), adding each row written to `written`: a band of
+    /// the crop made in place while other threads make the rest.
+    pub fn crop_rows_into<'a>(
+        &self,
+        rect: CropRect,
+        (horizontal, vertical): (bool, bool),
+        rows: Range<usize>,
+        out: &'a mut [MaybeUninit<u8>],
+        written: &mut Vec<&'a [u8]>,
+    ) {
+        let (h, stride) = (rect.height as usize, rect.width as usize * 3);
+        let src_stride = self.width as usize * 3;
+        for (y, dst) in rows.zip(out.chunks_exact_mut(stride.max(1))) {
+            let sy = rect.y as usize + if vertical { h - 1 - y } else { y };
+            let s = sy * src_stride + rect.x as usize * 3;
+            let row = dst.write_copy_of_slice(&self.data[s..s + stride]);
+            if horizontal {
+                row.as_chunks_mut::<3>().0.reverse();
+            }
+            written.push(row);
+        }
     }
 
     /// Mirrors the image in place: left-right when `horizontal`, top-bottom when `vertical`.
@@ -128,15 +160,9 @@ impl RgbImage {
     pub fn downscale_nearest(&self, factor: f64) -> RgbImage {
         let (w, h) = scaled_dims(self.width, self.height, factor);
         let mut out = RgbImage::new(w, h);
-        let xs: Vec<usize> = (0..w).map(|x| source_index(x, factor, self.width)).collect();
-        for y in 0..h {
-            let sy = source_index(y, factor, self.height);
-            let src = &self.data[sy * self.width as usize * 3..];
-            let dst = &mut out.data[y as usize * w as usize * 3..(y as usize + 1) * w as usize * 3];
-            for (x, &sx) in xs.iter().enumerate() {
-                dst[x * 3..x * 3 + 3].copy_from_slice(&src[sx * 3..sx * 3 + 3]);
-            }
-        }
+        let rows = self.row_refs();
+        let src = RgbRows { width: self.width as usize, first: 0, rows: &rows };
+        Downscale::new(self.width, self.height, factor).rows_into(src, 0..h as usize, &mut out.data);
         out
     }
 
@@ -166,9 +192,78 @@ pub fn scaled_dims(width: u32, height: u32, factor: f64) -> (u32, u32) {
     (d(width), d(height))
 }
 
+/// A nearest-neighbour downscale of images of one size by one factor: the source pixel of every
+/// output column and row, worked out once.
+#[derive(Debug, Clone)]
+pub struct Downscale {
+    factor: f64,
+    size: [u32; 2],
+    /// Source column of each output column.
+    xs: Vec<usize>,
+    /// Source row of each output row.
+    ys: Vec<usize>,
+}
+
+impl Downscale {
+    /// The downscale by `factor` of `width x height` images.
+    pub fn new(width: u32, height: u32, factor: f64) -> Self {
+        let (w, h) = scaled_dims(width, height, factor);
+        let xs = (0..w).map(|x| source_index(x, factor, width)).collect();
+        let ys = (0..h).map(|y| source_index(y, factor, height)).collect();
+        Self { factor, size: [width, height], xs, ys }
+    }
+
+    /// Whether it is the downscale by `factor` of `width x height` images.
+    pub fn is_for(&self, width: u32, height: u32, factor: f64) -> bool {
+        self.size == [width, height] && self.factor == factor
+    }
+
+    /// Writes output rows `rows` into `out` (room for exactly those rows), from `src`, which holds
+    /// the source rows they sample ([`Downscale::sampled_by`]).
+    pub fn rows_into(&self, src: RgbRows<'_>, rows: Range<usize>, out: &mut [u8]) {
+        let w = self.xs.len();
+        for (&sy, dst) in self.ys[rows].iter().zip(out.chunks_exact_mut((w * 3).max(1))) {
+            let (row, _) = src.row(sy).as_chunks::<3>();
+            let (dst, _) = dst.as_chunks_mut::<3>();
+            for (d, &sx) in dst.iter_mut().zip(&self.xs) {
+                *d = row[sx];
+            }
+        }
+    }
+
+    /// The output rows that sample the source rows `band`, when `band` ends the image or the next
+    /// band starts where it ends: the output's rows split as the source's are.
+    pub fn sampled_by(&self, band: Range<usize>) -> Range<usize> {
+        let end =
+            if band.end >= self.size[1] as usize { self.ys.len() } else { self.ys.partition_point(|&y| y < band.end) };
+        self.ys.partition_point(|&y| y < band.start).min(end)..end
+    }
+}
+
 /// Source pixel index of destination index `i` for a nearest-neighbour downscale by `factor`.
 pub fn source_index(i: u32, factor: f64, source_len: u32) -> usize {
     ((f64::from(i) / factor).floor() as usize).min(source_len as usize - 1)
+}
+
+/// Some rows of an RGB image, borrowed one slice a row: `rows[i]` is row `first + i`, of
+/// `width` pixels. What a stage reads when it works on a band of rows another stage is still
+/// writing the rest of.
+#[derive(Debug, Clone, Copy)]
+pub struct RgbRows<'a> {
+    /// Pixels a row.
+    pub width: usize,
+    /// The image row of `rows[0]`.
+    pub first: usize,
+    /// The rows, each `width * 3` bytes.
+    pub rows: &'a [&'a [u8]],
+}
+
+impl<'a> RgbRows<'a> {
+    /// Row `y` of the image (which must be one of these rows).
+    #[inline]
+    pub fn row(&self, y: usize) -> &'a [u8] {
+        self.rows[y - self.first]
+    }
 }
 
 /// A rectangle in source pixels: the part of the camera frame that the vision processes.
@@ -245,6 +340,42 @@ impl Mask {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_downscale_splits_its_rows_where_its_source_splits() {
+        for (height, factor) in [(711u32, 0.3), (720, 0.5), (100, 0.05), (7, 0.9), (1, 0.3), (64, 1.0 / 3.0)] {
+            let d = Downscale::new(5, height, factor);
+            let (_, out_h) = scaled_dims(5, height, factor);
+            let h = height as usize;
+            for cut in 0..=h {
+                let (a, b) = (d.sampled_by(0..cut), d.sampled_by(cut..h));
+                assert_eq!((a.start, a.end, b.end), (0, b.start, out_h as usize), "{height} {factor} cut {cut}");
+                for (rows, band) in [(a, 0..cut), (b, cut..h)] {
+                    assert!(rows.clone().all(|y| band.contains(&source_index(y as u32, factor, height))));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn crop_rows_written_in_bands_are_the_crop_flipped() {
+        let mut img = RgbImage::new(9, 7);
+        for (i, v) in img.data.iter_mut().enumerate() {
+            *v = (i * 7 % 251) as u8;
+        }
+        let rect = CropRect { x: 2, y: 1, width: 5, height: 4 };
+        for flips in [(false, false), (true, false), (false, true), (true, true)] {
+            let mut want = img.crop(rect);
+            want.flip(flips.0, flips.1);
+            let mut data: Vec<u8> = Vec::with_capacity(5 * 4 * 3);
+            let (top, bottom) = data.spare_capacity_mut()[..60].split_at_mut(15);
+            let mut rows = Vec::new();
+            img.crop_rows_into(rect, flips, 0..1, top, &mut rows);
+            img.crop_rows_into(rect, flips, 1..4, bottom, &mut rows);
+            let got: Vec<u8> = rows.concat();
+            assert_eq!(got, want.data, "{flips:?}");
+        }
+    }
 
     #[test]
     fn flips_mirror_the_image() {

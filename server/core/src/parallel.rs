@@ -45,6 +45,22 @@ impl Parallel for Serial {
     }
 }
 
+/// Claims `n` threads so that every split is made, and runs the halves in turn, the second
+/// first: a split's logic tested without threads.
+#[cfg(test)]
+pub(crate) struct InTurn(pub usize);
+
+#[cfg(test)]
+impl Parallel for InTurn {
+    fn threads(&self) -> usize {
+        self.0
+    }
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        b();
+        a();
+    }
+}
+
 /// Where to cut a list of items of these weights into two parts of about equal weight: the
 /// first part is `..cut`. Both parts are non-empty for two items or more; ties go to the middle.
 pub fn balanced_split(weights: &[u64]) -> usize {

@@ -5,7 +5,10 @@
 //! (overlap widened by one pixel for 8-connectivity). Statistics of a run have closed forms, so
 //! each run is visited once for labelling and once for accumulation; no label image is written.
 
+use std::ops::Range;
+
 use crate::frame::Mask;
+use crate::parallel::Parallel;
 
 /// One connected component.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,14 +96,90 @@ fn next_clear(row: &[u8], from: usize) -> usize {
     row[from..].iter().position(|&v| v == 0).map_or(row.len(), |off| from + off)
 }
 
-/// All components of `mask` with at least `min_area_px` pixels, largest first.
-pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
-    let (w, h) = (mask.width as usize, mask.height as usize);
+/// One component's sums over its pixels. All are integers, so two parts' sums add up to the
+/// whole's exactly, in any order: a mask labelled in bands gives the same statistics as whole.
+#[derive(Clone, Copy)]
+pub(super) struct Acc {
+    n: u64,
+    sx: u64,
+    sy: u64,
+    sxx: u64,
+    sxy: u64,
+    syy: u64,
+    min: [u32; 2],
+    max: [u32; 2],
+}
+
+impl Acc {
+    const EMPTY: Acc = Acc { n: 0, sx: 0, sy: 0, sxx: 0, sxy: 0, syy: 0, min: [u32::MAX; 2], max: [0; 2] };
+
+    /// Adds the run of pixels `x0..x1` of row `y`, by the closed forms of its sums.
+    fn add_run(&mut self, y: u32, x0: u32, x1: u32) {
+        let (yy, a, b) = (u64::from(y), u64::from(x0), u64::from(x1));
+        let n = b - a;
+        let sum_x = (a + b - 1) * n / 2;
+        // Sum of k^2 for k in 0..=m.
+        let squares = |m: u64| m * (m + 1) * (2 * m + 1) / 6;
+        let sum_xx = squares(b - 1) - if a > 0 { squares(a - 1) } else { 0 };
+        self.n += n;
+        self.sx += sum_x;
+        self.sy += yy * n;
+        self.sxx += sum_xx;
+        self.sxy += yy * sum_x;
+        self.syy += yy * yy * n;
+        self.min = [self.min[0].min(x0), self.min[1].min(y)];
+        self.max = [self.max[0].max(x1 - 1), self.max[1].max(y)];
+    }
+
+    /// Adds another part of the same component.
+    fn absorb(&mut self, o: &Acc) {
+        self.n += o.n;
+        self.sx += o.sx;
+        self.sy += o.sy;
+        self.sxx += o.sxx;
+        self.sxy += o.sxy;
+        self.syy += o.syy;
+        self.min = [self.min[0].min(o.min[0]), self.min[1].min(o.min[1])];
+        self.max = [self.max[0].max(o.max[0]), self.max[1].max(o.max[1])];
+    }
+
+    fn blob(&self) -> Blob {
+        let n = self.n as f64;
+        let (cx, cy) = (self.sx as f64 / n, self.sy as f64 / n);
+        Blob {
+            area_px: self.n as u32,
+            bbox: [self.min[0], self.min[1], self.max[0] - self.min[0] + 1, self.max[1] - self.min[1] + 1],
+            centroid: [cx, cy],
+            moments: [self.sxx as f64 / n - cx * cx, self.sxy as f64 / n - cx * cy, self.syy as f64 / n - cy * cy],
+        }
+    }
+}
+
+/// A run of a band's first or last row and the band's component it belongs to.
+#[derive(Clone, Copy)]
+struct Edge {
+    x0: u32,
+    x1: u32,
+    comp: u32,
+}
+
+/// A band of rows labelled on its own: each component's sums, in the order of its first run,
+/// and the runs of the band's first and last rows, to join it to the bands beside it.
+pub(super) struct Band {
+    pub(super) accs: Vec<Acc>,
+    first: Vec<Edge>,
+    last: Vec<Edge>,
+    rows: Range<usize>,
+}
+
+/// Labels a band of a mask's rows, `rows[i]` being row `first + i`, each run joined to the runs
+/// of the row above it in the band, and sums each component.
+pub(super) fn label_band(rows: &[&[u8]], first: usize) -> Band {
     let mut runs: Vec<Run> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     let mut prev_start = 0usize;
-    for y in 0..h {
-        let row = &mask.data[y * w..(y + 1) * w];
+    for (y, row) in (first..).zip(rows) {
+        let w = row.len();
         let row_start = runs.len();
         let mut x = 0usize;
         // The previous row's runs, scanned with a moving cursor since both rows are sorted by x.
@@ -112,72 +191,131 @@ pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
             }
             let x0 = x;
             x = next_clear(row, x);
-            let x1 = x;
             let label = parent.len() as u32;
             parent.push(label);
-            // 8-connected: a previous run [a, b) touches [x0, x1) if a <= x1 and b >= x0.
-            while cursor < row_start && (runs[cursor].x1 as usize) < x0 {
-                cursor += 1;
-            }
-            let mut k = cursor;
-            while k < row_start && runs[k].x0 as usize <= x1 {
-                union(&mut parent, label, runs[k].label);
-                k += 1;
-            }
-            runs.push(Run { y: y as u32, x0: x0 as u32, x1: x1 as u32, label });
+            let above = &runs[..row_start];
+            cursor = join_touching(&mut parent, above, cursor, label, x0 as u32, x as u32, |r| (r.x0, r.x1, r.label));
+            runs.push(Run { y: y as u32, x0: x0 as u32, x1: x as u32, label });
         }
         prev_start = row_start;
     }
-
-    #[derive(Clone, Copy, Default)]
-    struct Acc {
-        n: f64,
-        sx: f64,
-        sy: f64,
-        sxx: f64,
-        sxy: f64,
-        syy: f64,
-        min: [u32; 2],
-        max: [u32; 2],
-    }
-    let mut root_index = vec![u32::MAX; parent.len()];
+    let band = first..first + rows.len();
+    let mut comp_of_root = vec![u32::MAX; parent.len()];
     let mut accs: Vec<Acc> = Vec::new();
+    let (mut top, mut bottom) = (Vec::new(), Vec::new());
     for run in &runs {
         let r = find(&mut parent, run.label) as usize;
-        if root_index[r] == u32::MAX {
-            root_index[r] = accs.len() as u32;
-            accs.push(Acc { min: [u32::MAX; 2], ..Default::default() });
+        if comp_of_root[r] == u32::MAX {
+            comp_of_root[r] = accs.len() as u32;
+            accs.push(Acc::EMPTY);
         }
-        let a = &mut accs[root_index[r] as usize];
-        let n = f64::from(run.x1 - run.x0);
-        let (x0, x1) = (f64::from(run.x0), f64::from(run.x1 - 1));
-        let y = f64::from(run.y);
-        let sum_x = (x0 + x1) * n / 2.0;
-        // Sum of x^2 for x in x0..=x1.
-        let sq = |k: f64| k * (k + 1.0) * (2.0 * k + 1.0) / 6.0;
-        let sum_xx = sq(x1) - if x0 > 0.0 { sq(x0 - 1.0) } else { 0.0 };
-        a.n += n;
-        a.sx += sum_x;
-        a.sy += y * n;
-        a.sxx += sum_xx;
-        a.sxy += y * sum_x;
-        a.syy += y * y * n;
-        a.min = [a.min[0].min(run.x0), a.min[1].min(run.y)];
-        a.max = [a.max[0].max(run.x1 - 1), a.max[1].max(run.y)];
+        let comp = comp_of_root[r];
+        accs[comp as usize].add_run(run.y, run.x0, run.x1);
+        let edge = Edge { x0: run.x0, x1: run.x1, comp };
+        if run.y as usize == band.start {
+            top.push(edge);
+        }
+        if run.y as usize + 1 == band.end {
+            bottom.push(edge);
+        }
     }
-    let mut blobs: Vec<Blob> = accs
-        .into_iter()
-        .filter(|a| a.n >= f64::from(min_area_px))
-        .map(|a| {
-            let (cx, cy) = (a.sx / a.n, a.sy / a.n);
-            Blob {
-                area_px: a.n as u32,
-                bbox: [a.min[0], a.min[1], a.max[0] - a.min[0] + 1, a.max[1] - a.min[1] + 1],
-                centroid: [cx, cy],
-                moments: [a.sxx / a.n - cx * cx, a.sxy / a.n - cx * cy, a.syy / a.n - cy * cy],
-            }
-        })
-        .collect();
+    Band { accs, first: top, last: bottom, rows: band }
+}
+
+/// Unions `label` (a run `[x0, x1)`) with the runs of `above` (sorted by x) from `cursor` on
+/// that touch it, 8-connected: a run `[a, b)` touches it if `a <= x1` and `b >= x0`. Returns
+/// where the next run of the row, further right, starts looking.
+fn join_touching<T>(
+    parent: &mut [u32],
+    above: &[T],
+    mut cursor: usize,
+    label: u32,
+    x0: u32,
+    x1: u32,
+    of: impl Fn(&T) -> (u32, u32, u32),
+) -> usize {
+    while cursor < above.len() && of(&above[cursor]).1 < x0 {
+        cursor += 1;
+    }
+    let mut k = cursor;
+    while k < above.len() {
+        let (a, _, other) = of(&above[k]);
+        if a > x1 {
+            break;
+        }
+        union(parent, label, other);
+        k += 1;
+    }
+    cursor
+}
+
+/// The band of two, `bottom` starting on the row after `top` ends: components touching across
+/// the cut joined. Each comes out at its first part's place (the top's parts first), the order
+/// of their first runs, which is the order labelling the rows as one band gives.
+pub(super) fn stitch(top: Band, bottom: Band) -> Band {
+    let offset = top.accs.len() as u32;
+    let mut parent: Vec<u32> = (0..offset + bottom.accs.len() as u32).collect();
+    let mut cursor = 0;
+    for e in &bottom.first {
+        cursor = join_touching(&mut parent, &top.last, cursor, offset + e.comp, e.x0, e.x1, |a| (a.x0, a.x1, a.comp));
+    }
+    // A union keeps the lower index as the root, so each component's root is its first part,
+    // met first in this loop.
+    let mut slot = vec![u32::MAX; parent.len()];
+    let mut accs: Vec<Acc> = Vec::with_capacity(parent.len());
+    for (i, part) in top.accs.iter().chain(&bottom.accs).enumerate() {
+        let root = find(&mut parent, i as u32) as usize;
+        if slot[root] == u32::MAX {
+            slot[root] = accs.len() as u32;
+            accs.push(*part);
+        } else {
+            accs[slot[root] as usize].absorb(part);
+        }
+        slot[i] = slot[root];
+    }
+    let moved = |edges: Vec<Edge>, from: u32| -> Vec<Edge> {
+        edges.into_iter().map(|e| Edge { comp: slot[(from + e.comp) as usize], ..e }).collect()
+    };
+    // An empty band has no edge rows: the other's stand in.
+    let first = if top.rows.is_empty() { moved(bottom.first, offset) } else { moved(top.first, 0) };
+    let last = if bottom.rows.is_empty() { moved(top.last, 0) } else { moved(bottom.last, offset) };
+    Band { accs, first, last, rows: top.rows.start..bottom.rows.end.max(top.rows.end) }
+}
+
+/// As [`label_band`], the rows halved and the halves labelled at once through `par` when
+/// there are enough of them to pay for it.
+pub(super) fn label_band_on(rows: &[&[u8]], first: usize, par: &dyn Parallel) -> Band {
+    if par.threads() < 2 || rows.len() < 2 * MIN_STRIP_ROWS {
+        return label_band(rows, first);
+    }
+    let (upper, lower) = rows.split_at(rows.len() / 2);
+    let (mut top, mut bottom) = (None, None);
+    par.join(&mut || top = Some(label_band(upper, first)), &mut || {
+        bottom = Some(label_band(lower, first + upper.len()))
+    });
+    let top = top.unwrap_or_else(|| label_band(upper, first));
+    let bottom = bottom.unwrap_or_else(|| label_band(lower, first + upper.len()));
+    stitch(top, bottom)
+}
+
+/// Fewest rows a strip labelled on its own has: a split costs a few microseconds of handing
+/// over, worth it only for the work of tens of rows.
+const MIN_STRIP_ROWS: usize = 64;
+
+/// All components of `mask` with at least `min_area_px` pixels, largest first.
+pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
+    blobs_of(&label_band(&mask_rows(mask), 0).accs, min_area_px)
+}
+
+/// Each row of `mask`.
+fn mask_rows(mask: &Mask) -> Vec<&[u8]> {
+    if mask.width == 0 { Vec::new() } else { mask.data.chunks_exact(mask.width as usize).collect() }
+}
+
+/// The components of at least `min_area_px` pixels, largest first (then top to bottom, left
+/// to right, then in labelling order).
+pub(super) fn blobs_of(accs: &[Acc], min_area_px: u32) -> Vec<Blob> {
+    let mut blobs: Vec<Blob> = accs.iter().filter(|a| a.n >= u64::from(min_area_px)).map(Acc::blob).collect();
     blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px).then(a.bbox[1].cmp(&b.bbox[1])).then(a.bbox[0].cmp(&b.bbox[0])));
     blobs
 }
@@ -315,6 +453,50 @@ mod tests {
                 prop_assert!((g.2[0] - w.2[0]).abs() < 1e-9 && (g.2[1] - w.2[1]).abs() < 1e-9);
             }
         }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// Bands labelled apart and stitched, at every cut and at two cuts either way round,
+        /// give the components labelling the mask whole gives, in its order, bit for bit.
+        #[test]
+        fn bands_stitched_at_any_cut_equal_the_whole(mask in arb_mask()) {
+            let (all, h) = (mask_rows(&mask), mask.height as usize);
+            let band = |rows: Range<usize>| label_band(&all[rows.clone()], rows.start);
+            let blobs = |b: Band| b.accs.iter().map(Acc::blob).collect::<Vec<_>>();
+            let whole = blobs(band(0..h));
+            for cut in 0..=h {
+                prop_assert_eq!(&blobs(stitch(band(0..cut), band(cut..h))), &whole, "cut at {}", cut);
+            }
+            for (a, b) in [(h / 3, 2 * h / 3), (0, h / 2), (h / 2, h)] {
+                let left = stitch(stitch(band(0..a), band(a..b)), band(b..h));
+                let right = stitch(band(0..a), stitch(band(a..b), band(b..h)));
+                prop_assert_eq!(&blobs(left), &whole, "cuts at {} and {}", a, b);
+                prop_assert_eq!(&blobs(right), &whole, "cuts at {} and {}", a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn a_tall_mask_labelled_in_strips_at_once_equals_it_whole() {
+        // Rows enough for strips; blobs crossing the cut, and one touching it only diagonally.
+        let (w, h) = (90usize, 300usize);
+        let mut m = Mask::new(w as u32, h as u32);
+        for y in 0..h {
+            for x in 0..w {
+                let ring = ((x as f64 - 45.0).hypot(y as f64 - 150.0) - 30.0).abs() < 3.0;
+                let noise = (x * 7 + y * 13) % 11 == 0;
+                if ring || noise {
+                    m.data[y * w + x] = 255;
+                }
+            }
+        }
+        m.data[149 * w + 3] = 255;
+        m.data[150 * w + 4] = 255;
+        let want = find_blobs(&m, 1);
+        assert!(want.iter().any(|b| b.bbox[1] < 150 && b.bbox[1] + b.bbox[3] > 150), "a blob crosses the cut");
+        let got = blobs_of(&label_band_on(&mask_rows(&m), 0, &crate::parallel::InTurn(2)).accs, 1);
+        assert_eq!(got, want);
     }
 
     #[test]

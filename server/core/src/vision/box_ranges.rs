@@ -6,7 +6,7 @@
 
 use std::ops::Range;
 
-use crate::frame::RgbImage;
+use crate::frame::RgbRows;
 use crate::vision::preprocess::RowSpans;
 
 const LANES: usize = 32;
@@ -54,7 +54,7 @@ impl BoxRanges {
 
     /// Writes the masks' bytes (255 in a class, 0 not) for the pixels of `spans` in `rows`; `out`
     /// holds each class's mask from `rows.start`.
-    pub fn classify(&self, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+    pub fn classify(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             #[allow(unsafe_code)]
@@ -67,15 +67,15 @@ impl BoxRanges {
     /// Compiled for AVX2: 32 byte lanes an instruction instead of SSE2's 16.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn classify_avx2(&self, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+    fn classify_avx2(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
         self.classify_body(image, spans, rows, out);
     }
 
     #[inline(always)]
-    fn classify_body(&self, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
-        let w = image.width as usize;
+    fn classify_body(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+        let w = image.width;
         for y in rows.clone() {
-            let row = &image.data[y * w * 3..(y + 1) * w * 3];
+            let row = image.row(y);
             for &(x0, x1) in spans.row(y) {
                 let (x0, x1) = (x0 as usize, x1 as usize);
                 let base = (y - rows.start) * w + x0;

@@ -11,7 +11,7 @@ use std::ops::Range;
 use std::sync::OnceLock;
 
 use super::colour::ColourSpace;
-use crate::frame::{Mask, RgbImage};
+use crate::frame::{Mask, RgbImage, RgbRows};
 use crate::parallel::{Parallel, Serial, balanced_split};
 use crate::vision::preprocess::RowSpans;
 
@@ -337,7 +337,19 @@ impl ClassTable {
         }
         let bands: Vec<&mut [u8]> = out.iter_mut().map(|m| m.data.as_mut_slice()).collect();
         let depth = par.threads().next_power_of_two().trailing_zeros();
-        self.classify_bands(image, spans, 0..h, bands, par, depth, clear);
+        let rows = image.row_refs();
+        self.classify_bands(RgbRows { width: w, first: 0, rows: &rows }, spans, 0..h, bands, par, depth, clear);
+    }
+
+    /// Sets the masks' bytes of the pixels of `spans` in `rows` that are in each class (255) and
+    /// leaves the others: `out` holds each class's mask from `rows.start`, cleared beforehand,
+    /// and `image` holds at least those rows.
+    pub fn classify_rows(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+        match &self.small {
+            Some(SmallTables { ranges: Some(ranges), .. }) => ranges.classify(image, spans, rows, out),
+            Some(small) => classify_small(small, image, spans, rows, out),
+            None => self.classify_general(image, spans, rows, out),
+        }
     }
 
     /// Classifies `rows` into `out` (each class's mask from `rows.start`), halving the band
@@ -345,7 +357,7 @@ impl ClassTable {
     #[allow(clippy::too_many_arguments)] // one band: what to read, where to write, how far to split
     fn classify_bands(
         &self,
-        image: &RgbImage,
+        image: RgbRows<'_>,
         spans: &RowSpans,
         rows: Range<usize>,
         mut out: Vec<&mut [u8]>,
@@ -359,17 +371,13 @@ impl ClassTable {
                     band.fill(0);
                 }
             }
-            match &self.small {
-                Some(SmallTables { ranges: Some(ranges), .. }) => ranges.classify(image, spans, rows, &mut out),
-                Some(small) => classify_small(small, image, spans, rows, &mut out),
-                None => self.classify_general(image, spans, rows, &mut out),
-            }
+            self.classify_rows(image, spans, rows, &mut out);
             return;
         }
         let weights: Vec<u64> =
             rows.clone().map(|y| spans.row(y).iter().map(|&(a, b)| u64::from(b - a)).sum()).collect();
         let mid = rows.start + balanced_split(&weights);
-        let w = image.width as usize;
+        let w = image.width;
         let (mut top, mut bottom) = (Vec::with_capacity(out.len()), Vec::with_capacity(out.len()));
         for band in out.drain(..) {
             let (a, b) = band.split_at_mut((mid - rows.start) * w);
@@ -392,10 +400,10 @@ impl ClassTable {
         );
     }
 
-    fn classify_general(&self, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
-        let w = image.width as usize;
+    fn classify_general(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+        let w = image.width;
         for y in rows.clone() {
-            let row = &image.data[y * w * 3..(y + 1) * w * 3];
+            let row = image.row(y);
             let base = (y - rows.start) * w;
             for &(x0, x1) in spans.row(y) {
                 let (x0, x1) = (x0 as usize, x1 as usize);
@@ -448,11 +456,11 @@ impl SmallTables {
     }
 }
 
-fn classify_small(t: &SmallTables, image: &RgbImage, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
+fn classify_small(t: &SmallTables, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
     let [tr, tg, tb] = &t.channel;
-    let w = image.width as usize;
+    let w = image.width;
     for y in rows.clone() {
-        let row = &image.data[y * w * 3..(y + 1) * w * 3];
+        let row = image.row(y);
         for &(x0, x1) in spans.row(y) {
             let (x0, x1) = (x0 as usize, x1 as usize);
             let base = (y - rows.start) * w + x0;
@@ -582,23 +590,9 @@ mod tests {
             // Split into 2 to 8 bands (run in turn here): the same masks, byte for byte.
             for bands in [2, 3, 8] {
                 let mut split = vec![Mask::new(1, 1); 1];
-                table.classify_on(&img, &spans, &mut split, &Bands(bands));
+                table.classify_on(&img, &spans, &mut split, &crate::parallel::InTurn(bands));
                 prop_assert_eq!(&split, &out, "{} bands", bands);
             }
-        }
-    }
-
-    /// Claims `n` threads so the band split runs, and runs the halves in turn (the second
-    /// first): the split's logic tested without threads.
-    struct Bands(usize);
-
-    impl Parallel for Bands {
-        fn threads(&self) -> usize {
-            self.0
-        }
-        fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
-            b();
-            a();
         }
     }
 

@@ -6,6 +6,7 @@
 //! Classes that share a resolution and a robot-mask setting form a group that is classified in
 //! one pass with one table.
 
+mod band;
 mod blobs;
 mod box_ranges;
 mod classify;
@@ -22,8 +23,11 @@ pub use dewarp::DewarpModel;
 pub use preprocess::RowSpans;
 
 use crate::coords;
-use crate::frame::{CropRect, Mask, RgbImage, scaled_dims, source_index};
-use crate::parallel::{Parallel, Serial, balanced_split};
+use crate::frame::{CropRect, Downscale, Mask, RgbImage, scaled_dims, source_index};
+use crate::parallel::{Parallel, Serial};
+
+/// Fewest rows of the crop a band has: a split costs more than it saves below it.
+const MIN_BAND_ROWS: usize = 64;
 
 /// One detected object candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -80,6 +84,8 @@ struct Group {
     /// For the crop size they were built for: pixels classified, and (when only some classes
     /// of the group mask the robot) the robot disc to clear from those classes.
     spans: Option<([u32; 2], RowSpans, Option<RowSpans>)>,
+    /// For a downscaled group, which crop pixels its image samples, for that size.
+    sampling: Option<Downscale>,
 }
 
 /// What a class is to the stages after the vision: localisation reads the `line` class, the
@@ -212,6 +218,7 @@ impl Vision {
                     class_ids: vec![id],
                     table: ClassTable::compile(&[])?,
                     spans: None,
+                    sampling: None,
                 }),
             }
         }
@@ -250,8 +257,9 @@ impl Vision {
         self.process_on(frame, &Serial)
     }
 
-    /// As [`Vision::process`], classifying bands of rows and finding each class's blobs at once
-    /// through `par`; the output is the same bit for bit.
+    /// As [`Vision::process`], the crop's rows cut in a band a thread of `par`, each band taken
+    /// through the crop, downscales, classify and labelling at once (`band.rs`), and the bands'
+    /// components joined after; the output is the same bit for bit.
     pub fn process_on(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
         let mut out = None;
         // Its splits come 0.1-0.3 ms apart, long enough for an idle thread to fall asleep.
@@ -260,82 +268,42 @@ impl Vision {
     }
 
     fn process_here(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
-        let mut timings = Vec::with_capacity(5);
-        let mut t = Instant::now();
-        let mut lap = |stage: &'static str, timings: &mut Vec<StageTime>| {
-            let now = Instant::now();
-            timings.push(StageTime { stage, elapsed_us: now.duration_since(t).as_micros() as u32 });
-            t = now;
-        };
+        let started = Instant::now();
         let crop = self.cfg.crop.clamped(frame.width, frame.height);
-        let mut view = frame.crop(crop);
-        if self.cfg.flip_horizontal || self.cfg.flip_vertical {
-            view.flip(self.cfg.flip_horizontal, self.cfg.flip_vertical);
-        }
-        lap("crop", &mut timings);
-        let mut masks = vec![Mask::new(0, 0); self.cfg.classes.len()];
-        let mut downscaled: Option<(f64, RgbImage)> = None;
+        let h = crop.height as usize;
         for g in &mut self.groups {
-            let img = if g.scale == 1.0 {
-                &view
-            } else {
-                if downscaled.as_ref().is_none_or(|(s, _)| *s != g.scale) {
-                    downscaled = Some((g.scale, view.downscale_nearest(g.scale)));
-                }
-                match &downscaled {
-                    Some((_, img)) => img,
-                    None => unreachable!("downscaled image was just built"),
-                }
-            };
-            ensure_spans(g, &self.cfg, [view.width, view.height]);
-            let Some((_, spans, robot)) = &g.spans else { continue };
-            let mut out = Vec::new();
-            // One pass for the whole group, then the robot disc cleared from the classes that
-            // mask it: cheaper than a second pass over the frame.
-            g.table.classify_on(img, spans, &mut out, par);
-            for (&id, mut m) in g.class_ids.iter().zip(out) {
-                if let Some(robot) = robot
-                    && self.cfg.classes[id].robot_mask
-                {
-                    let w = m.width as usize;
-                    for y in 0..m.height as usize {
-                        for &(a, b) in robot.row(y) {
-                            m.data[y * w + a as usize..y * w + b as usize].fill(0);
-                        }
-                    }
-                }
-                masks[id] = m;
+            ensure_spans(g, &self.cfg, [crop.width, crop.height]);
+        }
+        let (cfg, groups) = (&self.cfg, &self.groups);
+        let mut outputs = band::Outputs::new(groups, cfg.classes.len(), crop);
+        let alloc_us = started.elapsed().as_micros() as u32;
+        // A band of rows a thread, each band a few dozen rows at least.
+        let n = par.threads().min(h / MIN_BAND_ROWS).max(1);
+        let cuts: Vec<usize> = (1..n).map(|i| i * h / n).collect();
+        let run = |out: band::BandOut<'_>| band::run(cfg, groups, frame, crop, out, par);
+        let bands = band::run_all(outputs.split(groups, &cuts), &run, par);
+        let (view, masks) = outputs.finish(&bands);
+        let t_blobs = Instant::now();
+        let mut labels: Vec<Vec<blobs::Band>> = (0..cfg.classes.len()).map(|_| Vec::new()).collect();
+        let mut elapsed_us = [0u32; 3];
+        for b in bands {
+            for (i, t) in b.elapsed_us.iter().enumerate() {
+                elapsed_us[i] = elapsed_us[i].max(*t);
+            }
+            for (id, l) in b.labels.into_iter().enumerate() {
+                labels[id].extend(l);
             }
         }
-        lap("classify", &mut timings);
-        // Each class's blobs are independent: the classes split in two of about equal mask area.
-        let wanted: Vec<usize> = (0..self.cfg.classes.len()).filter(|&id| self.cfg.classes[id].blobs).collect();
-        let mut found: Vec<Vec<Blob>> = vec![Vec::new(); self.cfg.classes.len()];
-        {
-            let classes = &self.cfg.classes;
-            let masks = &masks;
-            let blobs_of = |id: usize| {
-                let class = &classes[id];
-                let s = class.downscale;
-                // Threshold in the class's own pixels, so min_area_px always means crop pixels.
-                let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
-                let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
-                let blobs = merge_nearby(find_blobs(&masks[id], min_area), class.merge_within_px * s);
-                blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect::<Vec<_>>()
-            };
-            let run = |ids: &[usize]| ids.iter().map(|&id| (id, blobs_of(id))).collect::<Vec<_>>();
-            let parts: Vec<(usize, Vec<Blob>)> = if par.threads() > 1 && wanted.len() > 1 {
-                let area: Vec<u64> = wanted.iter().map(|&id| masks[id].data.len() as u64).collect();
-                let (a, b) = wanted.split_at(balanced_split(&area));
-                let (mut ra, mut rb) = (Vec::new(), Vec::new());
-                par.join(&mut || ra = run(a), &mut || rb = run(b));
-                ra.into_iter().chain(rb).collect()
-            } else {
-                run(&wanted)
-            };
-            for (id, blobs) in parts {
-                found[id] = blobs;
-            }
+        let mut found: Vec<Vec<Blob>> = vec![Vec::new(); cfg.classes.len()];
+        for (id, parts) in labels.into_iter().enumerate() {
+            let Some(whole) = parts.into_iter().reduce(blobs::stitch) else { continue };
+            let class = &cfg.classes[id];
+            let s = class.downscale;
+            // Threshold in the class's own pixels, so min_area_px always means crop pixels.
+            let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
+            let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
+            let blobs = merge_nearby(blobs::blobs_of(&whole.accs, min_area), class.merge_within_px * s);
+            found[id] = blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect();
         }
         let mut detections = Vec::new();
         for (id, blobs) in found.iter().enumerate() {
@@ -344,7 +312,14 @@ impl Vision {
                 detections.push(self.detection(id as u32, &class.name, rank as u32, b, class.downscale, &masks[id]));
             }
         }
-        lap("blobs", &mut timings);
+        // A stage's time is its slower band's, the allocations counted with the crop and what
+        // joins the bands with the blobs.
+        let joined = t_blobs.elapsed().as_micros() as u32;
+        let timings = vec![
+            StageTime { stage: "crop", elapsed_us: alloc_us + elapsed_us[0] },
+            StageTime { stage: "classify", elapsed_us: elapsed_us[1] },
+            StageTime { stage: "blobs", elapsed_us: elapsed_us[2] + joined },
+        ];
         VisionOutput { view, masks, detections, timings, crop }
     }
 
@@ -397,6 +372,8 @@ impl Vision {
 /// blob's box, padded by half a pixel to the pixels' edges.
 fn radial_extent(mask: &Mask, b: &Blob, scale: f64, centre: [f64; 2]) -> [f64; 2] {
     let [x0, y0, w, h] = b.bbox;
+    // Squared distances compared, one square root each at the end: a blob's box holds
+    // thousands of pixels.
     let (mut near, mut far) = (f64::INFINITY, 0.0f64);
     for y in y0..(y0 + h).min(mask.height) {
         let row = &mask.data[(y * mask.width) as usize..((y + 1) * mask.width) as usize];
@@ -404,14 +381,14 @@ fn radial_extent(mask: &Mask, b: &Blob, scale: f64, centre: [f64; 2]) -> [f64; 2
         for x in x0..(x0 + w).min(mask.width) {
             if row[x as usize] != 0 {
                 let cx = (f64::from(x) + 0.5) / scale - 0.5 - centre[0];
-                let r = cx.hypot(cy);
-                near = near.min(r);
-                far = far.max(r);
+                let r2 = cx * cx + cy * cy;
+                near = near.min(r2);
+                far = far.max(r2);
             }
         }
     }
     let pad = 0.5 / scale;
-    if near > far { [0.0, 0.0] } else { [(near - pad).max(0.0), far + pad] }
+    if near > far { [0.0, 0.0] } else { [(near.sqrt() - pad).max(0.0), far.sqrt() + pad] }
 }
 
 /// Builds a group's spans: the pixels it classifies (inside the mirror; outside the robot if
@@ -428,6 +405,10 @@ fn ensure_spans(g: &mut Group, cfg: &VisionParams, view_size: [u32; 2]) {
         let clear =
             (any && !all).then(|| region(g.scale, view_size, cfg.mirror_centre_px, robot.min(outer) + 1e-9, -1.0));
         g.spans = Some((view_size, spans, clear));
+    }
+    let [w, h] = view_size;
+    if g.scale != 1.0 && g.sampling.as_ref().is_none_or(|d| !d.is_for(w, h, g.scale)) {
+        g.sampling = Some(Downscale::new(w, h, g.scale));
     }
 }
 
@@ -461,4 +442,69 @@ fn region(scale: f64, view_size: [u32; 2], c: [f64; 2], outer: f64, inner: f64) 
         }
         spans
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parallel::InTurn;
+
+    /// A colour of class `k` alone, found on a grid of colours.
+    fn colour_of(params: &VisionParams, k: usize) -> [u8; 3] {
+        let defs: Vec<ClassDef> = params.classes.iter().map(|c| c.def.clone()).collect();
+        let table = ClassTable::compile(&defs).expect("compiles");
+        let grid = (0..=255u8).step_by(5);
+        grid.clone()
+            .flat_map(|r| grid.clone().flat_map(move |g| (0..=255u8).step_by(5).map(move |b| [r, g, b])))
+            .find(|&c| table.classes_of(c) == 1 << k)
+            .expect("a colour of the class alone")
+    }
+
+    #[test]
+    fn bands_at_once_give_what_one_pass_gives_bit_for_bit() {
+        let mut params = VisionParams::from(&crate::config::Config::default().vision);
+        // A downscaled group beside the full-size one, and a class masking the robot beside
+        // others that do not.
+        params.classes[1].downscale = 0.5;
+        params.classes[0].robot_mask = false;
+        params.classes[0].min_area_px = 1;
+        params.classes[0].max_candidates = 50;
+        let crop = params.crop;
+        let (w, h) = (crop.x + crop.width + 7, crop.y + crop.height + 5);
+        let colours: Vec<[u8; 3]> = (0..params.classes.len()).map(|k| colour_of(&params, k)).collect();
+        let mut frame = RgbImage::new(w, h);
+        let [cx, cy] = [crop.x as f64 + params.mirror_centre_px[0], crop.y as f64 + params.mirror_centre_px[1]];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let d = dx.hypot(dy);
+                // A ring and a disc across the middle row (where a two-band split cuts), a
+                // stripe for each other class, and specks.
+                let k = if (d - 0.5 * params.mirror_radius_px).abs() < 2.0
+                    || (dx - 0.7 * params.mirror_radius_px).hypot(dy) < 12.0
+                    || (x * 31 + y * 17) % 97 == 0
+                {
+                    Some(0)
+                } else if (x as i64 - y as i64).rem_euclid(90) < 4 {
+                    Some(1 + (x as usize / 90) % (params.classes.len() - 1))
+                } else {
+                    None
+                };
+                let i = (y * w + x) as usize * 3;
+                frame.data[i..i + 3].copy_from_slice(&k.map_or([10, 90, 20], |k| colours[k]));
+            }
+        }
+        for flips in [(false, false), (true, false), (false, true), (true, true)] {
+            (params.flip_horizontal, params.flip_vertical) = flips;
+            let mut vision = Vision::new(&params).expect("compiles");
+            let one = vision.process(&frame);
+            assert!(one.detections.iter().any(|d| d.class_id == 0 && d.area_px > 500), "{flips:?}: the ring");
+            for threads in [2, 3] {
+                let split = vision.process_on(&frame, &InTurn(threads));
+                assert!(split.view == one.view, "{flips:?} {threads}: the view");
+                assert!(split.masks == one.masks, "{flips:?} {threads}: the masks");
+                assert_eq!(split.detections, one.detections, "{flips:?} {threads}: the detections");
+            }
+        }
+    }
 }

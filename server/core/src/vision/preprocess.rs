@@ -72,6 +72,11 @@ impl RowSpans {
     pub fn width(&self) -> u32 {
         self.width
     }
+
+    /// Image height the spans were built for (a row each).
+    pub fn height(&self) -> u32 {
+        self.rows.len() as u32
+    }
 }
 
 #[cfg(test)]

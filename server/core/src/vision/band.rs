@@ -7,10 +7,10 @@
 
 use std::mem::MaybeUninit;
 use std::ops::Range;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use super::blobs::{Band, label_band_on};
-use super::{Group, VisionParams};
+use super::{Group, RowSpans, VisionParams};
 use crate::frame::{CropRect, Mask, RgbImage, RgbRows};
 use crate::parallel::Parallel;
 
@@ -59,6 +59,33 @@ fn group_rows(g: &Group, band: &Range<usize>) -> Range<usize> {
         Some(d) if g.scale != 1.0 => d.sampled_by(band.clone()),
         _ => band.clone(),
     }
+}
+
+/// Where to cut the crop's `height` rows into `n` bands of about equal work: the copy of a row
+/// and the classify of its pixels inside the mirror (of the full-size groups; a downscaled
+/// group's are a few percent of them), so the bands about the mirror's middle are the narrower.
+pub(super) fn balanced_cuts(groups: &[Group], width: u32, height: u32, n: usize) -> Vec<usize> {
+    let spans = groups.iter().filter(|g| g.scale == 1.0).filter_map(|g| g.spans.as_ref().map(|(_, s, _)| s));
+    let spans: Vec<&RowSpans> = spans.collect();
+    // A row's copy costs about what the classify of a quarter of its pixels does.
+    let weight = |y: usize| {
+        let classified: u64 = spans.iter().flat_map(|s| s.row(y)).map(|&(a, b)| u64::from(b - a)).sum();
+        u64::from(width) / 4 + classified
+    };
+    let weights: Vec<u64> = (0..height as usize).map(weight).collect();
+    let total: u64 = weights.iter().sum();
+    let mut cuts = Vec::with_capacity(n.saturating_sub(1));
+    let mut acc = 0u64;
+    for (y, w) in weights.iter().enumerate() {
+        if cuts.len() + 1 >= n {
+            break;
+        }
+        acc += w;
+        if acc * n as u64 >= total * (cuts.len() as u64 + 1) {
+            cuts.push(y + 1);
+        }
+    }
+    cuts
 }
 
 /// A group's image width (that of its masks).
@@ -170,8 +197,7 @@ pub(super) fn run(
     // A chunk's rows of a downscaled group: read by its classify alone, so never a whole image.
     let mut scratch: Vec<u8> = Vec::new();
     let mut outs: Vec<&mut [u8]> = Vec::with_capacity(cfg.classes.len());
-    let (mut crop_us, mut classify_us) = (0u32, 0u32);
-    let us = |a: Instant, b: Instant| b.duration_since(a).as_micros() as u32;
+    let (mut crop_time, mut classify_time) = (Duration::ZERO, Duration::ZERO);
     let mut at = band.start;
     while at < band.end {
         let chunk = at..(at + CHUNK_ROWS).min(band.end);
@@ -182,7 +208,7 @@ pub(super) fn run(
         frame.crop_rows_into(crop, flips, chunk.clone(), now, &mut view_rows);
         let full = RgbRows { width: crop.width as usize, first: band.start, rows: &view_rows };
         let t1 = Instant::now();
-        crop_us += us(t0, t1);
+        crop_time += t1 - t0;
         for g in groups {
             let Some((_, spans, robot)) = &g.spans else { continue };
             let w = group_width(g);
@@ -223,7 +249,7 @@ pub(super) fn run(
                 mask_rows[id].extend(m.chunks_exact(w.max(1)));
             }
         }
-        classify_us += us(t1, Instant::now());
+        classify_time += t1.elapsed();
     }
     let complete = view_rest.is_empty() && mask_rest.iter().all(|m| m.is_empty());
     let t2 = Instant::now();
@@ -234,7 +260,8 @@ pub(super) fn run(
             labels[id] = Some(label_band_on(&mask_rows[id], first, par));
         }
     }
-    BandResult { labels, elapsed_us: [crop_us, classify_us, us(t2, Instant::now())], of, index, complete }
+    let us = |d: Duration| d.as_micros() as u32;
+    BandResult { labels, elapsed_us: [us(crop_time), us(classify_time), us(t2.elapsed())], of, index, complete }
 }
 
 /// Runs every band, halves of the list at once through `par`; the results in band order.

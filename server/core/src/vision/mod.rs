@@ -29,6 +29,9 @@ use crate::parallel::{Parallel, Serial};
 /// Fewest rows of the crop a band has: a split costs more than it saves below it.
 const MIN_BAND_ROWS: usize = 64;
 
+/// Bands the crop's rows are cut into per thread of the pool.
+const BANDS_PER_THREAD: usize = 2;
+
 /// One detected object candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Detection {
@@ -277,9 +280,10 @@ impl Vision {
         let (cfg, groups) = (&self.cfg, &self.groups);
         let mut outputs = band::Outputs::new(groups, cfg.classes.len(), crop);
         let alloc_us = started.elapsed().as_micros() as u32;
-        // A band of rows a thread, each band a few dozen rows at least.
-        let n = par.threads().min(h / MIN_BAND_ROWS).max(1);
-        let cuts: Vec<usize> = (1..n).map(|i| i * h / n).collect();
+        // Bands of about equal work and a few dozen rows on average, two a thread: a thread
+        // slowed by other work on its core leaves its second band to one that has finished.
+        let n = if par.threads() > 1 { (par.threads() * BANDS_PER_THREAD).min(h / MIN_BAND_ROWS).max(1) } else { 1 };
+        let cuts = band::balanced_cuts(groups, crop.width, crop.height, n);
         let run = |out: band::BandOut<'_>| band::run(cfg, groups, frame, crop, out, par);
         let bands = band::run_all(outputs.split(groups, &cuts), &run, par);
         let (view, masks) = outputs.finish(&bands);

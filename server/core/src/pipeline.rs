@@ -323,3 +323,71 @@ fn build_tracker(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parallel::InTurn;
+    use crate::vision::{ClassDef, ClassTable};
+
+    // Here rather than in `vision/`, which takes its parameters and never the config schema.
+
+    /// A colour of class `k` alone, found on a grid of colours.
+    fn colour_of(params: &VisionParams, k: usize) -> [u8; 3] {
+        let defs: Vec<ClassDef> = params.classes.iter().map(|c| c.def.clone()).collect();
+        let table = ClassTable::compile(&defs).expect("compiles");
+        let grid = (0..=255u8).step_by(5);
+        grid.clone()
+            .flat_map(|r| grid.clone().flat_map(move |g| (0..=255u8).step_by(5).map(move |b| [r, g, b])))
+            .find(|&c| table.classes_of(c) == 1 << k)
+            .expect("a colour of the class alone")
+    }
+
+    #[test]
+    fn the_vision_in_bands_gives_what_one_pass_gives_bit_for_bit() {
+        let mut params = VisionParams::from(&Config::default().vision);
+        // A downscaled group beside the full-size one, and a class masking the robot beside
+        // others that do not.
+        params.classes[1].downscale = 0.5;
+        params.classes[0].robot_mask = false;
+        params.classes[0].min_area_px = 1;
+        params.classes[0].max_candidates = 50;
+        let crop = params.crop;
+        let (w, h) = (crop.x + crop.width + 7, crop.y + crop.height + 5);
+        let colours: Vec<[u8; 3]> = (0..params.classes.len()).map(|k| colour_of(&params, k)).collect();
+        let mut frame = RgbImage::new(w, h);
+        let [cx, cy] = [crop.x as f64 + params.mirror_centre_px[0], crop.y as f64 + params.mirror_centre_px[1]];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let d = dx.hypot(dy);
+                // A ring and a disc across the middle row (where a two-band split cuts), a
+                // stripe for each other class, and specks.
+                let k = if (d - 0.5 * params.mirror_radius_px).abs() < 2.0
+                    || (dx - 0.7 * params.mirror_radius_px).hypot(dy) < 12.0
+                    || (x * 31 + y * 17) % 97 == 0
+                {
+                    Some(0)
+                } else if (x as i64 - y as i64).rem_euclid(90) < 4 {
+                    Some(1 + (x as usize / 90) % (params.classes.len() - 1))
+                } else {
+                    None
+                };
+                let i = (y * w + x) as usize * 3;
+                frame.data[i..i + 3].copy_from_slice(&k.map_or([10, 90, 20], |k| colours[k]));
+            }
+        }
+        for flips in [(false, false), (true, false), (false, true), (true, true)] {
+            (params.flip_horizontal, params.flip_vertical) = flips;
+            let mut vision = Vision::new(&params).expect("compiles");
+            let one = vision.process(&frame);
+            assert!(one.detections.iter().any(|d| d.class_id == 0 && d.area_px > 500), "{flips:?}: the ring");
+            for threads in [2, 3] {
+                let split = vision.process_on(&frame, &InTurn(threads));
+                assert!(split.view == one.view, "{flips:?} {threads}: the view");
+                assert!(split.masks == one.masks, "{flips:?} {threads}: the masks");
+                assert_eq!(split.detections, one.detections, "{flips:?} {threads}: the detections");
+            }
+        }
+    }
+}

@@ -4,6 +4,8 @@
 //! Runs of set pixels are found per row and joined to the runs of the previous row they touch
 //! (overlap widened by one pixel for 8-connectivity). Statistics of a run have closed forms, so
 //! each run is visited once for labelling and once for accumulation; no label image is written.
+//! A mask's rows can be labelled in bands, each on its own thread, and the bands stitched along
+//! the cuts ([`stitch`]): the result is that of the whole mask, bit for bit.
 
 use std::ops::Range;
 

@@ -82,9 +82,36 @@ pub fn balanced_split(weights: &[u64]) -> usize {
     best.1
 }
 
+/// Where to cut a list of items of these weights into `n` parts of about equal weight: part `i`
+/// ends before the `i`-th cut (the last part runs to the end); fewer cuts when there are fewer
+/// items than parts.
+pub fn balanced_cuts(weights: &[u64], n: usize) -> Vec<usize> {
+    let total: u64 = weights.iter().sum();
+    let mut cuts = Vec::with_capacity(n.saturating_sub(1));
+    let mut acc = 0u64;
+    for (i, w) in weights.iter().enumerate() {
+        if cuts.len() + 1 >= n {
+            break;
+        }
+        acc += w;
+        if acc * n as u64 >= total * (cuts.len() as u64 + 1) {
+            cuts.push(i + 1);
+        }
+    }
+    cuts
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cuts_in_parts_of_equal_weight() {
+        assert_eq!(balanced_cuts(&[1; 8], 4), [2, 4, 6]);
+        assert_eq!(balanced_cuts(&[1, 1, 6, 1, 1, 6], 2), [3]);
+        assert_eq!(balanced_cuts(&[1; 8], 1), [] as [usize; 0]);
+        assert_eq!(balanced_cuts(&[1, 1], 4).len(), 2);
+    }
 
     #[test]
     fn splits_at_half_the_weight() {

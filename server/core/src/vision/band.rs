@@ -61,31 +61,18 @@ fn group_rows(g: &Group, band: &Range<usize>) -> Range<usize> {
     }
 }
 
-/// Where to cut the crop's `height` rows into `n` bands of about equal work: the copy of a row
-/// and the classify of its pixels inside the mirror (of the full-size groups; a downscaled
-/// group's are a few percent of them), so the bands about the mirror's middle are the narrower.
-pub(super) fn balanced_cuts(groups: &[Group], width: u32, height: u32, n: usize) -> Vec<usize> {
-    let spans = groups.iter().filter(|g| g.scale == 1.0).filter_map(|g| g.spans.as_ref().map(|(_, s, _)| s));
-    let spans: Vec<&RowSpans> = spans.collect();
+/// Each of the crop's `height` rows' work in a band: its copy and the classify of its pixels
+/// inside the mirror (of the full-size groups; a downscaled group's are a few percent of them),
+/// so bands of equal work about the mirror's middle are the narrower.
+pub(super) fn row_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> {
+    let spans: Vec<&RowSpans> =
+        groups.iter().filter(|g| g.scale == 1.0).filter_map(|g| g.spans.as_ref().map(|(_, s, _)| s)).collect();
     // A row's copy costs about what the classify of a quarter of its pixels does.
     let weight = |y: usize| {
         let classified: u64 = spans.iter().flat_map(|s| s.row(y)).map(|&(a, b)| u64::from(b - a)).sum();
         u64::from(width) / 4 + classified
     };
-    let weights: Vec<u64> = (0..height as usize).map(weight).collect();
-    let total: u64 = weights.iter().sum();
-    let mut cuts = Vec::with_capacity(n.saturating_sub(1));
-    let mut acc = 0u64;
-    for (y, w) in weights.iter().enumerate() {
-        if cuts.len() + 1 >= n {
-            break;
-        }
-        acc += w;
-        if acc * n as u64 >= total * (cuts.len() as u64 + 1) {
-            cuts.push(y + 1);
-        }
-    }
-    cuts
+    (0..height as usize).map(weight).collect()
 }
 
 /// A group's image width (that of its masks).

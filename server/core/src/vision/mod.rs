@@ -24,7 +24,7 @@ pub use preprocess::RowSpans;
 
 use crate::coords;
 use crate::frame::{CropRect, Downscale, Mask, RgbImage, scaled_dims, source_index};
-use crate::parallel::{Parallel, Serial};
+use crate::parallel::{Parallel, Serial, balanced_cuts};
 
 /// Fewest rows of the crop a band has: a split costs more than it saves below it.
 const MIN_BAND_ROWS: usize = 64;
@@ -189,11 +189,17 @@ impl VisionParams {
     }
 }
 
+/// The rows the crop is cut before into bands, keyed by the crop size and the band count.
+type BandCuts = (([u32; 2], usize), Vec<usize>);
+
 /// A config compiled for fast per-frame use.
 #[derive(Debug, Clone)]
 pub struct Vision {
     cfg: VisionParams,
     groups: Vec<Group>,
+    /// Where the crop's rows are cut into bands, for the crop size and band count they were
+    /// worked out for (the groups' spans, which weigh the rows, change only with them).
+    cuts: Option<BandCuts>,
 }
 
 impl Vision {
@@ -247,7 +253,7 @@ impl Vision {
                 }
             };
         }
-        Ok(Self { cfg, groups })
+        Ok(Self { cfg, groups, cuts: None })
     }
 
     /// The parameters it was compiled from.
@@ -283,9 +289,13 @@ impl Vision {
         // Bands of about equal work and a few dozen rows on average, two a thread: a thread
         // slowed by other work on its core leaves its second band to one that has finished.
         let n = if par.threads() > 1 { (par.threads() * BANDS_PER_THREAD).min(h / MIN_BAND_ROWS).max(1) } else { 1 };
-        let cuts = band::balanced_cuts(groups, crop.width, crop.height, n);
+        if self.cuts.as_ref().is_none_or(|(key, _)| *key != ([crop.width, crop.height], n)) {
+            let work = band::row_work(groups, crop.width, crop.height);
+            self.cuts = Some((([crop.width, crop.height], n), balanced_cuts(&work, n)));
+        }
+        let cuts = self.cuts.as_ref().map_or(&[][..], |(_, c)| c.as_slice());
         let run = |out: band::BandOut<'_>| band::run(cfg, groups, frame, crop, out, par);
-        let bands = band::run_all(outputs.split(groups, &cuts), &run, par);
+        let bands = band::run_all(outputs.split(groups, cuts), &run, par);
         let (view, masks) = outputs.finish(&bands);
         let t_blobs = Instant::now();
         let mut labels: Vec<Vec<blobs::Band>> = (0..cfg.classes.len()).map(|_| Vec::new()).collect();

@@ -61,6 +61,24 @@ impl Parallel for InTurn {
     }
 }
 
+/// Claims `n` threads and runs the second half of each split on a thread of its own, spawned
+/// for it: a split's logic tested with real races, without a pool.
+#[cfg(test)]
+pub(crate) struct Spawned(pub usize);
+
+#[cfg(test)]
+impl Parallel for Spawned {
+    fn threads(&self) -> usize {
+        self.0
+    }
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        std::thread::scope(|s| {
+            s.spawn(b);
+            a();
+        });
+    }
+}
+
 /// Where to cut a list of items of these weights into two parts of about equal weight: the
 /// first part is `..cut`. Both parts are non-empty for two items or more; ties go to the middle.
 pub fn balanced_split(weights: &[u64]) -> usize {

@@ -327,7 +327,7 @@ fn build_tracker(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::parallel::InTurn;
+    use crate::parallel::{InTurn, Parallel, Spawned};
     use crate::vision::{ClassDef, ClassTable};
 
     // Here rather than in `vision/`, which takes its parameters and never the config schema.
@@ -382,11 +382,23 @@ mod tests {
             let mut vision = Vision::new(&params).expect("compiles");
             let one = vision.process(&frame);
             assert!(one.detections.iter().any(|d| d.class_id == 0 && d.area_px > 500), "{flips:?}: the ring");
-            for threads in [2, 3] {
-                let split = vision.process_on(&frame, &InTurn(threads));
-                assert!(split.view == one.view, "{flips:?} {threads}: the view");
-                assert!(split.masks == one.masks, "{flips:?} {threads}: the masks");
-                assert_eq!(split.detections, one.detections, "{flips:?} {threads}: the detections");
+            // In turn (one worker takes the others' segments, going up them) and on threads
+            // racing for the chunks.
+            let pars: [(&str, &dyn Parallel); 5] = [
+                ("in turn", &InTurn(2)),
+                ("in turn", &InTurn(3)),
+                ("threads", &Spawned(2)),
+                ("threads", &Spawned(3)),
+                ("threads", &Spawned(4)),
+            ];
+            for (how, par) in pars {
+                let threads = par.threads();
+                for _ in 0..if how == "threads" { 5 } else { 1 } {
+                    let split = vision.process_on(&frame, par);
+                    assert!(split.view == one.view, "{flips:?} {how} {threads}: the view");
+                    assert!(split.masks == one.masks, "{flips:?} {how} {threads}: the masks");
+                    assert_eq!(split.detections, one.detections, "{flips:?} {how} {threads}: the detections");
+                }
             }
         }
     }

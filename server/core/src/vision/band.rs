@@ -1,70 +1,61 @@
-//! One band of the crop's rows through every per-pixel stage while its rows are still in cache:
-//! a few rows at a time, the crop's rows copied (and mirrored), each downscaled group's rows
-//! sampled from them, the masks' rows zeroed and every group classified into them, the robot's
-//! disc cleared from the classes that mask it; then each blob class's rows of the band labelled.
-//! A frame's bands run at once, each writing its own rows of the view and of every mask; what
-//! joins them, components that cross a cut, comes after.
+//! The crop's rows through every per-pixel stage a chunk of rows at a time, while its rows are
+//! still in cache: the crop's rows copied (and mirrored), each downscaled group's rows sampled
+//! from them, the masks' rows zeroed and every group classified into them, the robot's disc
+//! cleared from the classes that mask it, and each blob class's rows labelled.
+//!
+//! A frame's chunks are shared out as the threads take them ([`Chunks`]): each thread starts
+//! down its own segment of the rows, and one that runs out takes chunks from the bottom of the
+//! segment with the most left, going up. A thread slowed by other work on its core so costs the
+//! frame at most a chunk's time, not a band's. The rows each thread takes in a row form a band,
+//! labelled as it goes; what joins the bands, components that cross a cut, comes after.
 
 use std::mem::MaybeUninit;
 use std::ops::Range;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use super::blobs::{Band, label_band_on};
+use super::blobs::{Band, Labeller};
 use super::{Group, RowSpans, VisionParams};
 use crate::frame::{CropRect, Mask, RgbImage, RgbRows};
 use crate::parallel::Parallel;
 
-/// Rows of the crop taken through the crop, downscale and classify at a time: few enough that
-/// the downscale and the classify read them, and the classify writes the masks' rows, in the
-/// cache the crop and the zeroing left them in.
-const CHUNK_ROWS: usize = 16;
+/// Rows of the crop a chunk has: few enough that the downscale and the classify read them, and
+/// the labelling reads the masks' rows, in the cache the crop and the classify left them in;
+/// many enough that taking one costs little beside its work.
+pub(super) const CHUNK_ROWS: usize = 16;
 
-/// The frame's view and masks, allocated for the bands to write, each its own rows, once; not
-/// zeroed first, since every byte is written once by a band.
+/// The frame's view and masks, allocated for the chunks to write, each its own rows, once; not
+/// zeroed first, since every byte is written once by a chunk.
 pub(super) struct Outputs {
     crop: CropRect,
-    /// Parts the last split made.
-    parts: usize,
+    /// Chunks the split made.
+    chunks: usize,
     view: Vec<u8>,
     /// Per class: its mask and the mask's width and height.
     masks: Vec<(Vec<u8>, u32, u32)>,
 }
 
-/// What one band writes: its rows of the view and of each class's mask.
-pub(super) struct BandOut<'a> {
-    /// The outputs it is part of (their view's address) and which part.
-    of: usize,
+/// What one chunk writes: its rows of the view and of each class's mask.
+pub(super) struct ChunkOut<'a> {
     index: usize,
     rows: Range<usize>,
     view: &'a mut [MaybeUninit<u8>],
     masks: Vec<&'a mut [MaybeUninit<u8>]>,
 }
 
-/// What one band found, and how long its stages took; made only by [`run`], once the band's
-/// every row of the view and of the masks has been written.
-pub(super) struct BandResult {
-    /// Per class, the band's components (for a class that finds blobs).
-    pub labels: Vec<Option<Band>>,
-    /// Microseconds in the crop, the classify (with downscales and zeroing) and the labelling.
-    pub elapsed_us: [u32; 3],
-    /// The outputs and the part it wrote, and whether it wrote every byte of the part.
-    of: usize,
-    index: usize,
-    complete: bool,
-}
-
-/// The rows of a group's images (and masks) that sample the crop's rows `band`.
-fn group_rows(g: &Group, band: &Range<usize>) -> Range<usize> {
+/// The rows of a group's images (and masks) that sample the crop's rows `rows`.
+fn group_rows(g: &Group, rows: &Range<usize>) -> Range<usize> {
     match &g.sampling {
-        Some(d) if g.scale != 1.0 => d.sampled_by(band.clone()),
-        _ => band.clone(),
+        Some(d) if g.scale != 1.0 => d.sampled_by(rows.clone()),
+        _ => rows.clone(),
     }
 }
 
-/// Each of the crop's `height` rows' work in a band: its copy and the classify of its pixels
-/// inside the mirror (of the full-size groups; a downscaled group's are a few percent of them),
-/// so bands of equal work about the mirror's middle are the narrower.
-pub(super) fn row_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> {
+/// Each chunk's work: its rows' copy and the classify of their pixels inside the mirror (of the
+/// full-size groups; a downscaled group's are a few percent of them), so that segments of equal
+/// work about the mirror's middle are the shorter.
+pub(super) fn chunk_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> {
     let spans: Vec<&RowSpans> =
         groups.iter().filter(|g| g.scale == 1.0).filter_map(|g| g.spans.as_ref().map(|(_, s, _)| s)).collect();
     // A row's copy costs about what the classify of a quarter of its pixels does.
@@ -72,7 +63,8 @@ pub(super) fn row_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> {
         let classified: u64 = spans.iter().flat_map(|s| s.row(y)).map(|&(a, b)| u64::from(b - a)).sum();
         u64::from(width) / 4 + classified
     };
-    (0..height as usize).map(weight).collect()
+    let rows: Vec<usize> = (0..height as usize).collect();
+    rows.chunks(CHUNK_ROWS).map(|c| c.iter().map(|&y| weight(y)).sum()).collect()
 }
 
 /// A group's image width (that of its masks).
@@ -102,55 +94,49 @@ impl Outputs {
             })
             .collect();
         let view = Vec::with_capacity(crop.width as usize * crop.height as usize * 3);
-        Self { crop, parts: 0, view, masks }
+        Self { crop, chunks: 0, view, masks }
     }
 
-    /// The bands' parts of every output, the crop's rows cut before each of `cuts` (ascending).
-    pub fn split(&mut self, groups: &[Group], cuts: &[usize]) -> Vec<BandOut<'_>> {
+    /// Every chunk's part of every output, [`CHUNK_ROWS`] of the crop's rows a chunk.
+    pub fn split(&mut self, groups: &[Group]) -> Vec<ChunkOut<'_>> {
         let (w, h) = (self.crop.width as usize, self.crop.height as usize);
-        let of = self.view.as_ptr() as usize;
-        let starts: Vec<usize> = std::iter::once(0).chain(cuts.iter().map(|&c| c.min(h))).collect();
-        let ends: Vec<usize> = starts[1..].iter().copied().chain(std::iter::once(h)).collect();
         let widths: Vec<usize> = self.masks.iter().map(|(_, mw, _)| *mw as usize).collect();
-        self.parts = starts.len();
+        let group_of: Vec<Option<&Group>> =
+            (0..self.masks.len()).map(|id| groups.iter().find(|g| g.class_ids.contains(&id))).collect();
+        self.chunks = h.div_ceil(CHUNK_ROWS);
         let mut view_rest = &mut self.view.spare_capacity_mut()[..w * h * 3];
         let mut mask_rest: Vec<&mut [MaybeUninit<u8>]> = self
             .masks
             .iter_mut()
             .map(|(m, mw, mh)| &mut m.spare_capacity_mut()[..*mw as usize * *mh as usize])
             .collect();
-        let mut parts = Vec::with_capacity(starts.len());
-        for (index, (&start, &end)) in starts.iter().zip(&ends).enumerate() {
-            let rows = start..end.max(start);
+        let mut parts = Vec::with_capacity(self.chunks);
+        for index in 0..self.chunks {
+            let rows = index * CHUNK_ROWS..((index + 1) * CHUNK_ROWS).min(h);
             let (view, later) = std::mem::take(&mut view_rest).split_at_mut(rows.len() * w * 3);
             view_rest = later;
             let mut masks = Vec::with_capacity(mask_rest.len());
             for (id, rest) in mask_rest.iter_mut().enumerate() {
-                let taken = groups.iter().find(|g| g.class_ids.contains(&id)).map_or(0, |g| group_rows(g, &rows).len());
+                let taken = group_of[id].map_or(0, |g| group_rows(g, &rows).len());
                 let (part, later) = std::mem::take(rest).split_at_mut(taken * widths[id]);
                 *rest = later;
                 masks.push(part);
             }
-            parts.push(BandOut { of, index, rows, view, masks });
+            parts.push(ChunkOut { index, rows, view, masks });
         }
         parts
     }
 
-    /// The view and the masks, once every band of [`Outputs::split`] has written its parts
-    /// (`bands`: their results, in any order).
-    pub fn finish(mut self, bands: &[BandResult]) -> (RgbImage, Vec<Mask>) {
+    /// The view and the masks, once every chunk of [`Outputs::split`] has been written
+    /// (`written`: the chunks each worker wrote, in all).
+    pub fn finish(mut self, written: usize) -> (RgbImage, Vec<Mask>) {
+        assert_eq!(written, self.chunks, "chunks of the frame's outputs left unwritten");
         let len = self.crop.width as usize * self.crop.height as usize * 3;
-        let of = self.view.as_ptr() as usize;
-        let mut seen: Vec<usize> = bands.iter().filter(|b| b.of == of && b.complete).map(|b| b.index).collect();
-        seen.sort_unstable();
-        assert!(
-            seen.len() == self.parts && seen.iter().enumerate().all(|(i, &b)| i == b),
-            "a band left rows of the frame's outputs unwritten"
-        );
         // SAFETY: the parts of `split` cover the view's and each mask's first `len` bytes, and
-        // each part was written whole by its band (`complete`: `run` consumed every byte of it,
-        // each piece written as it was taken, the view's by `crop_rows_into`, the masks' by
-        // `zeroed`), as each part's result, all of them here, says.
+        // each part was written whole by the one worker that took it ([`Chunks::take`] hands
+        // each out once; `run_chunk` writes the view's part by `crop_rows_into`, every byte of
+        // a chunk's rows, and each mask's by `zeroed`), as the count of the chunks written, all
+        // of them, says.
         #[allow(unsafe_code)]
         unsafe {
             self.view.set_len(len);
@@ -164,115 +150,316 @@ impl Outputs {
     }
 }
 
-/// Runs the crop's rows of `out`'s band of `frame` through the per-pixel stages.
-pub(super) fn run(
-    cfg: &VisionParams,
-    groups: &[Group],
-    frame: &RgbImage,
-    crop: CropRect,
-    out: BandOut<'_>,
-    par: &dyn Parallel,
-) -> BandResult {
-    let BandOut { of, index, rows: band, view, masks } = out;
-    let stride = crop.width as usize * 3;
-    let flips = (cfg.flip_horizontal, cfg.flip_vertical);
-    let mut view_rest: &mut [MaybeUninit<u8>] = view;
-    let mut mask_rest: Vec<&mut [MaybeUninit<u8>]> = masks;
-    // The band's rows, written: the view's for the classify, each class's for the labelling.
-    let mut view_rows: Vec<&[u8]> = Vec::with_capacity(band.len());
-    let mut mask_rows: Vec<Vec<&[u8]>> = vec![Vec::new(); cfg.classes.len()];
-    // A chunk's rows of a downscaled group: read by its classify alone, so never a whole image.
-    let mut scratch: Vec<u8> = Vec::new();
-    let mut outs: Vec<&mut [u8]> = Vec::with_capacity(cfg.classes.len());
-    let (mut crop_time, mut classify_time) = (Duration::ZERO, Duration::ZERO);
-    let mut at = band.start;
-    while at < band.end {
-        let chunk = at..(at + CHUNK_ROWS).min(band.end);
-        at = chunk.end;
-        let t0 = Instant::now();
-        let (now, later) = std::mem::take(&mut view_rest).split_at_mut(chunk.len() * stride);
-        view_rest = later;
-        frame.crop_rows_into(crop, flips, chunk.clone(), now, &mut view_rows);
-        let full = RgbRows { width: crop.width as usize, first: band.start, rows: &view_rows };
-        let t1 = Instant::now();
-        crop_time += t1 - t0;
-        for g in groups {
-            let Some((_, spans, robot)) = &g.spans else { continue };
-            let w = group_width(g);
-            let rows = group_rows(g, &chunk);
-            let mut small_rows: [&[u8]; CHUNK_ROWS] = [&[]; CHUNK_ROWS];
-            let img = match g.sampling.as_ref().filter(|_| g.scale != 1.0) {
-                Some(sampling) => {
-                    scratch.resize(rows.len() * w * 3, 0);
-                    sampling.rows_into(full, rows.clone(), &mut scratch);
-                    for (r, row) in small_rows.iter_mut().zip(scratch.chunks_exact((w * 3).max(1))) {
-                        *r = row;
-                    }
-                    RgbRows { width: w, first: rows.start, rows: &small_rows[..rows.len()] }
-                }
-                None => full,
-            };
-            // The group's masks' rows of the chunk, zeroed, in class order (a group's ids ascend).
-            for &id in &g.class_ids {
-                let (now, later) = std::mem::take(&mut mask_rest[id]).split_at_mut(rows.len() * w);
-                mask_rest[id] = later;
-                outs.push(zeroed(now));
-            }
-            g.table.classify_rows(img, spans, rows.clone(), &mut outs);
-            // One pass for the whole group, then the robot disc cleared from the classes that
-            // mask it: cheaper than a second pass over the frame.
-            for (&id, m) in g.class_ids.iter().zip(outs.drain(..)) {
-                if let Some(robot) = robot
-                    && cfg.classes[id].robot_mask
-                {
-                    for y in rows.clone() {
-                        let row = (y - rows.start) * w;
-                        for &(a, b) in robot.row(y) {
-                            m[row + a as usize..row + b as usize].fill(0);
-                        }
-                    }
-                }
-                let m: &[u8] = m;
-                mask_rows[id].extend(m.chunks_exact(w.max(1)));
-            }
-        }
-        classify_time += t1.elapsed();
-    }
-    let complete = view_rest.is_empty() && mask_rest.iter().all(|m| m.is_empty());
-    let t2 = Instant::now();
-    let mut labels: Vec<Option<Band>> = (0..cfg.classes.len()).map(|_| None).collect();
-    for g in groups {
-        let first = group_rows(g, &band).start;
-        for &id in g.class_ids.iter().filter(|&&id| cfg.classes[id].blobs) {
-            labels[id] = Some(label_band_on(&mask_rows[id], first, par));
-        }
-    }
-    let us = |d: Duration| d.as_micros() as u32;
-    BandResult { labels, elapsed_us: [us(crop_time), us(classify_time), us(t2.elapsed())], of, index, complete }
+/// A frame's chunks, handed out once each: a segment's from its top to its owner, from its
+/// bottom to any worker that has run out of its own.
+pub(super) struct Chunks<'a> {
+    slots: Vec<Mutex<Option<ChunkOut<'a>>>>,
+    /// Per segment, the chunks not yet taken, `first << 32 | end`.
+    segments: Vec<AtomicU64>,
 }
 
-/// Runs every band, halves of the list at once through `par`; the results in band order.
-pub(super) fn run_all<'a>(
-    mut outs: Vec<BandOut<'a>>,
-    run: &(dyn Fn(BandOut<'a>) -> BandResult + Sync),
-    par: &dyn Parallel,
-) -> Vec<BandResult> {
-    if outs.len() < 2 {
-        return outs.into_iter().map(run).collect();
+/// Which way a worker goes through a segment.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Way {
+    Down,
+    Up,
+}
+
+impl<'a> Chunks<'a> {
+    /// The chunks of `parts`, in segments that start at 0 and at each of `cuts` (ascending).
+    pub fn new(parts: Vec<ChunkOut<'a>>, cuts: &[usize]) -> Self {
+        let n = parts.len();
+        let starts: Vec<usize> = std::iter::once(0).chain(cuts.iter().map(|&c| c.min(n))).collect();
+        let ends: Vec<usize> = starts[1..].iter().copied().chain(std::iter::once(n)).collect();
+        let segments =
+            starts.iter().zip(&ends).map(|(&a, &b)| AtomicU64::new((a as u64) << 32 | b.max(a) as u64)).collect();
+        Self { slots: parts.into_iter().map(|p| Mutex::new(Some(p))).collect(), segments }
     }
-    let upper: Vec<BandOut<'a>> = outs.drain(..outs.len() / 2).collect();
-    let (mut upper, mut lower) = (Some(upper), Some(outs));
+
+    /// Segments, one a worker.
+    pub fn segments(&self) -> usize {
+        self.segments.len()
+    }
+
+    /// Takes the next chunk of segment `s` from its top (`Down`) or its bottom.
+    fn take(&self, s: usize, way: Way) -> Option<ChunkOut<'a>> {
+        let seg = &self.segments[s];
+        let mut now = seg.load(Ordering::Acquire);
+        loop {
+            let (first, end) = (now >> 32, now & 0xffff_ffff);
+            if first >= end {
+                return None;
+            }
+            let (next, index) = match way {
+                Way::Down => ((first + 1) << 32 | end, first),
+                Way::Up => (first << 32 | (end - 1), end - 1),
+            };
+            match seg.compare_exchange_weak(now, next, Ordering::AcqRel, Ordering::Acquire) {
+                // The claim makes this worker the slot's only taker; a poisoned lock (a worker
+                // that panicked while holding it) still holds its chunk.
+                Ok(_) => return self.slots[index as usize].lock().unwrap_or_else(|e| e.into_inner()).take(),
+                Err(seen) => now = seen,
+            }
+        }
+    }
+
+    /// Worker `me`'s next chunk: down its own segment, then up the fullest of the others, each
+    /// to its end (`robbing`: the segment it is taking from, once its own is done), so that its
+    /// chunks form few bands; none once every chunk has been taken.
+    fn next(&self, me: usize, robbing: &mut Option<usize>) -> Option<(ChunkOut<'a>, Way)> {
+        if robbing.is_none()
+            && let Some(c) = self.take(me, Way::Down)
+        {
+            return Some((c, Way::Down));
+        }
+        loop {
+            if let Some(c) = robbing.and_then(|s| self.take(s, Way::Up)) {
+                return Some((c, Way::Up));
+            }
+            *robbing = Some(self.fullest()?);
+        }
+    }
+
+    /// The segment with the most chunks left, if any has one.
+    fn fullest(&self) -> Option<usize> {
+        let left = |s: &AtomicU64| {
+            let v = s.load(Ordering::Acquire);
+            (v & 0xffff_ffff).saturating_sub(v >> 32)
+        };
+        let (s, n) =
+            self.segments.iter().enumerate().map(|(i, s)| (i, left(s))).max_by_key(|&(i, n)| (n, usize::MAX - i))?;
+        (n > 0).then_some(s)
+    }
+}
+
+/// What one worker found, and how long its stages took.
+pub(super) struct WorkerResult {
+    /// Per class, the bands it labelled (for a class that finds blobs).
+    pub labels: Vec<Vec<Band>>,
+    /// Time in the crop, the classify (with downscales and zeroing) and the labelling.
+    pub elapsed: [Duration; 3],
+    /// Chunks it wrote every byte of, of their rows of the view and the masks.
+    pub written: usize,
+}
+
+/// The band a worker is labelling: the chunk it took last and which way it went.
+struct Current {
+    last: usize,
+    way: Way,
+    labellers: Vec<Option<Labeller>>,
+}
+
+/// What a worker reads: the frame, its crop and the compiled groups.
+pub(super) struct Frame<'a> {
+    pub cfg: &'a VisionParams,
+    pub groups: &'a [Group],
+    pub image: &'a RgbImage,
+    pub crop: CropRect,
+}
+
+/// Runs worker `me`: down its own segment, then up the fullest of the others, until no chunk is
+/// left.
+pub(super) fn work(f: &Frame<'_>, chunks: &Chunks<'_>, me: usize) -> WorkerResult {
+    let classes = f.cfg.classes.len();
+    let mut out =
+        WorkerResult { labels: (0..classes).map(|_| Vec::new()).collect(), elapsed: [Duration::ZERO; 3], written: 0 };
+    let mut current: Option<Current> = None;
+    let mut robbing = None;
+    let mut rows: Vec<&[u8]> = Vec::with_capacity(CHUNK_ROWS);
+    let mut scratch: Vec<u8> = Vec::new();
+    while let Some((chunk, way)) = chunks.next(me, &mut robbing) {
+        let next = match way {
+            Way::Down => chunk.index.checked_sub(1),
+            Way::Up => Some(chunk.index + 1),
+        };
+        if current.as_ref().is_none_or(|c| c.way != way || Some(c.last) != next) {
+            finish_band(f, current.take(), &mut out.labels);
+            current = Some(Current { last: chunk.index, way, labellers: (0..classes).map(|_| None).collect() });
+        }
+        if let Some(c) = current.as_mut() {
+            c.last = chunk.index;
+            let whole = run_chunk(f, chunk, way, &mut c.labellers, &mut rows, &mut scratch, &mut out.elapsed);
+            out.written += usize::from(whole);
+        }
+    }
+    finish_band(f, current, &mut out.labels);
+    out
+}
+
+/// The band's components, each class's band kept in `labels`.
+fn finish_band(f: &Frame<'_>, band: Option<Current>, labels: &mut [Vec<Band>]) {
+    let Some(band) = band else { return };
+    for (id, l) in band.labellers.into_iter().enumerate() {
+        let Some(l) = l else { continue };
+        let class = &f.cfg.classes[id];
+        let height = f.groups.iter().find(|g| g.class_ids.contains(&id)).and_then(|g| g.spans.as_ref());
+        let height = height.map_or(0, |(_, s, _)| s.height() as usize);
+        labels[id].push(l.finish(u64::from(min_area(class)), height));
+    }
+}
+
+/// A class's fewest pixels a blob has, in the class's own pixels, so that `min_area_px` always
+/// means crop pixels.
+pub(super) fn min_area(class: &super::ClassParams) -> u32 {
+    let s = class.downscale;
+    ((f64::from(class.min_area_px) * s * s).round() as u32).max(1)
+}
+
+/// One chunk through the crop, downscales, classify and labelling (rows fed the way the band
+/// grows): whether it wrote every byte of its parts of the outputs.
+#[allow(clippy::too_many_arguments)] // one chunk: what to read, where to write, the band it adds to
+fn run_chunk<'a>(
+    f: &Frame<'_>,
+    chunk: ChunkOut<'a>,
+    way: Way,
+    labellers: &mut [Option<Labeller>],
+    rows: &mut Vec<&'a [u8]>,
+    scratch: &mut Vec<u8>,
+    elapsed: &mut [Duration; 3],
+) -> bool {
+    let ChunkOut { rows: range, view, mut masks, .. } = chunk;
+    let cfg = f.cfg;
+    let flips = (cfg.flip_horizontal, cfg.flip_vertical);
+    let t0 = Instant::now();
+    rows.clear();
+    f.image.crop_rows_into(f.crop, flips, range.clone(), view, rows);
+    let full = RgbRows { width: f.crop.width as usize, first: range.start, rows };
+    let t1 = Instant::now();
+    let mut label_time = Duration::ZERO;
+    let mut outs: Vec<&mut [u8]> = Vec::with_capacity(cfg.classes.len());
+    for g in f.groups {
+        let Some((_, spans, robot)) = &g.spans else { continue };
+        let w = group_width(g);
+        let g_rows = group_rows(g, &range);
+        let mut small_rows: [&[u8]; CHUNK_ROWS] = [&[]; CHUNK_ROWS];
+        let img = match g.sampling.as_ref().filter(|_| g.scale != 1.0) {
+            Some(sampling) => {
+                scratch.resize(g_rows.len() * w * 3, 0);
+                sampling.rows_into(full, g_rows.clone(), scratch);
+                for (r, row) in small_rows.iter_mut().zip(scratch.chunks_exact((w * 3).max(1))) {
+                    *r = row;
+                }
+                RgbRows { width: w, first: g_rows.start, rows: &small_rows[..g_rows.len()] }
+            }
+            None => full,
+        };
+        // The group's masks' rows of the chunk, zeroed, in class order (a group's ids ascend).
+        for &id in &g.class_ids {
+            outs.push(zeroed(std::mem::take(&mut masks[id])));
+        }
+        g.table.classify_rows(img, spans, g_rows.clone(), &mut outs);
+        // One pass for the whole group, then the robot disc cleared from the classes that
+        // mask it: cheaper than a second pass over the frame.
+        for (&id, m) in g.class_ids.iter().zip(outs.drain(..)) {
+            if let Some(robot) = robot
+                && cfg.classes[id].robot_mask
+            {
+                for y in g_rows.clone() {
+                    let row = (y - g_rows.start) * w;
+                    for &(a, b) in robot.row(y) {
+                        m[row + a as usize..row + b as usize].fill(0);
+                    }
+                }
+            }
+            if cfg.classes[id].blobs && w > 0 {
+                let t = Instant::now();
+                let l = labellers[id].get_or_insert_with(Labeller::new);
+                let mut feed = |(i, row): (usize, &[u8])| l.push_row(g_rows.start + i, row);
+                match way {
+                    Way::Down => m.chunks_exact(w).enumerate().for_each(&mut feed),
+                    Way::Up => m.chunks_exact(w).enumerate().rev().for_each(&mut feed),
+                }
+                label_time += t.elapsed();
+            }
+        }
+    }
+    elapsed[0] += t1 - t0;
+    elapsed[1] += t1.elapsed() - label_time;
+    elapsed[2] += label_time;
+    // The view's part went whole to the crop; each mask's part, once taken, is left empty.
+    masks.iter().all(|m| m.is_empty())
+}
+
+/// Runs workers `ids` at once, halves of the list through `par`; the results in worker order.
+pub(super) fn run_workers(
+    ids: Range<usize>,
+    work: &(dyn Fn(usize) -> WorkerResult + Sync),
+    par: &dyn Parallel,
+) -> Vec<WorkerResult> {
+    if ids.len() < 2 {
+        return ids.map(work).collect();
+    }
+    let mid = ids.start + ids.len() / 2;
+    let (mut upper, mut lower) = (Some(ids.start..mid), Some(mid..ids.end));
     let (mut a, mut b) = (Vec::new(), Vec::new());
-    par.join(&mut || a = upper.take().map_or_else(Vec::new, |o| run_all(o, run, par)), &mut || {
-        b = lower.take().map_or_else(Vec::new, |o| run_all(o, run, par))
+    par.join(&mut || a = upper.take().map_or_else(Vec::new, |r| run_workers(r, work, par)), &mut || {
+        b = lower.take().map_or_else(Vec::new, |r| run_workers(r, work, par))
     });
     // Should a `Parallel` have skipped a half: on this thread.
-    if let Some(o) = upper {
-        a = run_all(o, run, par);
+    if let Some(r) = upper {
+        a = run_workers(r, work, par);
     }
-    if let Some(o) = lower {
-        b = run_all(o, run, par);
+    if let Some(r) = lower {
+        b = run_workers(r, work, par);
     }
     a.extend(b);
     a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` chunks of one byte of view each, over `buf`.
+    fn parts(buf: &mut [MaybeUninit<u8>]) -> Vec<ChunkOut<'_>> {
+        buf.chunks_mut(1)
+            .enumerate()
+            .map(|(index, view)| ChunkOut { index, rows: index..index + 1, view, masks: Vec::new() })
+            .collect()
+    }
+
+    #[test]
+    fn a_worker_alone_goes_down_its_segment_then_up_the_others() {
+        let mut buf = vec![MaybeUninit::new(0u8); 10];
+        let chunks = Chunks::new(parts(&mut buf), &[4, 7]);
+        let mut taken = Vec::new();
+        let mut robbing = None;
+        while let Some((c, way)) = chunks.next(1, &mut robbing) {
+            taken.push((c.index, way));
+        }
+        use Way::{Down, Up};
+        // Its own 4..7 down, then the fullest (0..4) up, then 7..10 up.
+        let want = [(4, Down), (5, Down), (6, Down), (3, Up), (2, Up), (1, Up), (0, Up), (9, Up), (8, Up), (7, Up)];
+        assert_eq!(taken, want);
+    }
+
+    #[test]
+    fn workers_at_once_take_every_chunk_once() {
+        for round in 0..200 {
+            let n = 1 + round % 57;
+            let mut buf = vec![MaybeUninit::new(0u8); n];
+            let cuts = [n / 3, n / 2, n - n / 5];
+            let chunks = Chunks::new(parts(&mut buf), &cuts);
+            let taken: Vec<Vec<(usize, Way)>> = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..chunks.segments())
+                    .map(|me| {
+                        let chunks = &chunks;
+                        s.spawn(move || {
+                            let mut robbing = None;
+                            std::iter::from_fn(|| chunks.next(me, &mut robbing).map(|(c, w)| (c.index, w))).collect()
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap()).collect()
+            });
+            let mut all: Vec<usize> = taken.iter().flatten().map(|&(i, _)| i).collect();
+            all.sort_unstable();
+            assert_eq!(all, (0..n).collect::<Vec<_>>(), "round {round}");
+            // Each worker's own segment goes down from its top, in order.
+            for (me, t) in taken.iter().enumerate() {
+                let down: Vec<usize> = t.iter().filter(|(_, w)| *w == Way::Down).map(|&(i, _)| i).collect();
+                assert!(down.windows(2).all(|p| p[1] == p[0] + 1), "worker {me}: {down:?}");
+            }
+        }
+    }
 }

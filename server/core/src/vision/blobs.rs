@@ -4,13 +4,15 @@
 //! Runs of set pixels are found per row and joined to the runs of the previous row they touch
 //! (overlap widened by one pixel for 8-connectivity). Statistics of a run have closed forms, so
 //! each run is visited once for labelling and once for accumulation; no label image is written.
-//! A mask's rows can be labelled in bands, each on its own thread, and the bands stitched along
-//! the cuts ([`stitch`]): the result is that of the whole mask, bit for bit.
+//! A mask's rows can be labelled in bands, each on its own thread and fed down or up the mask
+//! a row at a time ([`Labeller`]), and the bands joined along the cuts ([`join`]): the result
+//! is that of the whole mask, bit for bit, since each component's sums are integers and the
+//! components are listed in an order of their own (size, box, first pixel), not in labelling
+//! order.
 
 use std::ops::Range;
 
 use crate::frame::Mask;
-use crate::parallel::Parallel;
 
 /// One connected component.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,10 +112,14 @@ pub(super) struct Acc {
     syy: u64,
     min: [u32; 2],
     max: [u32; 2],
+    /// Its first pixel in raster order, `y << 32 | x`: the order components are listed in,
+    /// whichever way and in whatever pieces the rows were labelled.
+    first: u64,
 }
 
 impl Acc {
-    const EMPTY: Acc = Acc { n: 0, sx: 0, sy: 0, sxx: 0, sxy: 0, syy: 0, min: [u32::MAX; 2], max: [0; 2] };
+    const EMPTY: Acc =
+        Acc { n: 0, sx: 0, sy: 0, sxx: 0, sxy: 0, syy: 0, min: [u32::MAX; 2], max: [0; 2], first: u64::MAX };
 
     /// Adds the run of pixels `x0..x1` of row `y`, by the closed forms of its sums.
     fn add_run(&mut self, y: u32, x0: u32, x1: u32) {
@@ -131,6 +137,7 @@ impl Acc {
         self.syy += yy * yy * n;
         self.min = [self.min[0].min(x0), self.min[1].min(y)];
         self.max = [self.max[0].max(x1 - 1), self.max[1].max(y)];
+        self.first = self.first.min(yy << 32 | a);
     }
 
     /// Adds another part of the same component.
@@ -143,6 +150,7 @@ impl Acc {
         self.syy += o.syy;
         self.min = [self.min[0].min(o.min[0]), self.min[1].min(o.min[1])];
         self.max = [self.max[0].max(o.max[0]), self.max[1].max(o.max[1])];
+        self.first = self.first.min(o.first);
     }
 
     fn blob(&self) -> Blob {
@@ -165,27 +173,44 @@ struct Edge {
     comp: u32,
 }
 
-/// A band of rows labelled on its own: each component's sums, in the order of its first run,
-/// and the runs of the band's first and last rows, to join it to the bands beside it.
+/// A band of rows labelled on its own: each component's sums, and the runs of the band's top
+/// and bottom rows, to join it to the bands above and below it.
 pub(super) struct Band {
     pub(super) accs: Vec<Acc>,
-    first: Vec<Edge>,
-    last: Vec<Edge>,
+    top: Vec<Edge>,
+    bottom: Vec<Edge>,
     rows: Range<usize>,
 }
 
-/// Labels a band of a mask's rows, `rows[i]` being row `first + i`, each run joined to the runs
-/// of the row above it in the band, and sums each component.
-pub(super) fn label_band(rows: &[&[u8]], first: usize) -> Band {
-    let mut runs: Vec<Run> = Vec::new();
-    let mut parent: Vec<u32> = Vec::new();
-    let mut prev_start = 0usize;
-    for (y, row) in (first..).zip(rows) {
+/// A band of a mask's rows being labelled, fed one row at a time, each row next to the one
+/// before, going down or up the mask (connectivity is the same both ways): each run is joined
+/// to the touching runs of the row fed before it.
+pub(super) struct Labeller {
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    /// The runs of the row fed last, and of the row fed first.
+    prev: Range<usize>,
+    first: Range<usize>,
+    /// The rows fed so far, and the first.
+    rows: Range<usize>,
+    first_y: usize,
+}
+
+impl Labeller {
+    /// A band with no rows yet.
+    pub fn new() -> Self {
+        Self { runs: Vec::new(), parent: Vec::new(), prev: 0..0, first: 0..0, rows: 0..0, first_y: 0 }
+    }
+
+    /// Labels row `y` of the mask, `row`, which is the row just above or below the rows fed
+    /// before, on the side the band grows.
+    pub fn push_row(&mut self, y: usize, row: &[u8]) {
+        debug_assert!(self.rows.is_empty() || y + 1 == self.rows.start || y == self.rows.end, "row {y} not next");
         let w = row.len();
-        let row_start = runs.len();
+        let row_start = self.runs.len();
         let mut x = 0usize;
         // The previous row's runs, scanned with a moving cursor since both rows are sorted by x.
-        let mut cursor = prev_start;
+        let mut cursor = 0;
         while x < w {
             match next_set(row, x) {
                 None => break,
@@ -193,35 +218,68 @@ pub(super) fn label_band(rows: &[&[u8]], first: usize) -> Band {
             }
             let x0 = x;
             x = next_clear(row, x);
-            let label = parent.len() as u32;
-            parent.push(label);
-            let above = &runs[..row_start];
-            cursor = join_touching(&mut parent, above, cursor, label, x0 as u32, x as u32, |r| (r.x0, r.x1, r.label));
-            runs.push(Run { y: y as u32, x0: x0 as u32, x1: x as u32, label });
+            let label = self.parent.len() as u32;
+            self.parent.push(label);
+            let above = &self.runs[self.prev.clone()];
+            cursor =
+                join_touching(&mut self.parent, above, cursor, label, x0 as u32, x as u32, |r| (r.x0, r.x1, r.label));
+            self.runs.push(Run { y: y as u32, x0: x0 as u32, x1: x as u32, label });
         }
-        prev_start = row_start;
-    }
-    let band = first..first + rows.len();
-    let mut comp_of_root = vec![u32::MAX; parent.len()];
-    let mut accs: Vec<Acc> = Vec::new();
-    let (mut top, mut bottom) = (Vec::new(), Vec::new());
-    for run in &runs {
-        let r = find(&mut parent, run.label) as usize;
-        if comp_of_root[r] == u32::MAX {
-            comp_of_root[r] = accs.len() as u32;
-            accs.push(Acc::EMPTY);
-        }
-        let comp = comp_of_root[r];
-        accs[comp as usize].add_run(run.y, run.x0, run.x1);
-        let edge = Edge { x0: run.x0, x1: run.x1, comp };
-        if run.y as usize == band.start {
-            top.push(edge);
-        }
-        if run.y as usize + 1 == band.end {
-            bottom.push(edge);
+        self.prev = row_start..self.runs.len();
+        if self.rows.is_empty() {
+            self.first = self.prev.clone();
+            self.rows = y..y + 1;
+            self.first_y = y;
+        } else {
+            self.rows = self.rows.start.min(y)..self.rows.end.max(y + 1);
         }
     }
-    Band { accs, first: top, last: bottom, rows: band }
+
+    /// The band's components, each summed; of those that touch neither of its edge rows that
+    /// another band could join (a row other than the mask's first or last of its `height`),
+    /// only those of at least `min_area` pixels, since nothing can make them larger.
+    pub fn finish(mut self, min_area: u64, height: usize) -> Band {
+        let mut comp_of_root = vec![u32::MAX; self.parent.len()];
+        let mut accs: Vec<Acc> = Vec::new();
+        let mut comp_of_run = Vec::with_capacity(self.runs.len());
+        for run in &self.runs {
+            let r = find(&mut self.parent, run.label) as usize;
+            if comp_of_root[r] == u32::MAX {
+                comp_of_root[r] = accs.len() as u32;
+                accs.push(Acc::EMPTY);
+            }
+            let comp = comp_of_root[r];
+            accs[comp as usize].add_run(run.y, run.x0, run.x1);
+            comp_of_run.push(comp);
+        }
+        let (top_row, bottom_row) = (self.rows.start, self.rows.end.saturating_sub(1));
+        // Fed downwards, the first row fed is the top; upwards, the bottom.
+        let (top, bottom) = if self.first_y == top_row {
+            (self.first.clone(), self.prev.clone())
+        } else {
+            (self.prev.clone(), self.first.clone())
+        };
+        let edge = |i: usize| Edge { x0: self.runs[i].x0, x1: self.runs[i].x1, comp: comp_of_run[i] };
+        let mut top: Vec<Edge> = if top_row > 0 { top.map(edge).collect() } else { Vec::new() };
+        let mut bottom: Vec<Edge> = if bottom_row + 1 < height { bottom.map(edge).collect() } else { Vec::new() };
+        // Keep what may grow or is large enough, renumbered.
+        let mut keep: Vec<bool> = accs.iter().map(|a| a.n >= min_area).collect();
+        for e in top.iter().chain(&bottom) {
+            keep[e.comp as usize] = true;
+        }
+        let mut renumber = vec![u32::MAX; accs.len()];
+        let mut kept = Vec::with_capacity(accs.len());
+        for (i, a) in accs.iter().enumerate() {
+            if keep[i] {
+                renumber[i] = kept.len() as u32;
+                kept.push(*a);
+            }
+        }
+        for e in top.iter_mut().chain(bottom.iter_mut()) {
+            e.comp = renumber[e.comp as usize];
+        }
+        Band { accs: kept, top, bottom, rows: self.rows }
+    }
 }
 
 /// Unions `label` (a run `[x0, x1)`) with the runs of `above` (sorted by x) from `cursor` on
@@ -251,21 +309,37 @@ fn join_touching<T>(
     cursor
 }
 
-/// The band of two, `bottom` starting on the row after `top` ends: components touching across
-/// the cut joined. Each comes out at its first part's place (the top's parts first), the order
-/// of their first runs, which is the order labelling the rows as one band gives.
-pub(super) fn stitch(top: Band, bottom: Band) -> Band {
-    let offset = top.accs.len() as u32;
-    let mut parent: Vec<u32> = (0..offset + bottom.accs.len() as u32).collect();
-    let mut cursor = 0;
-    for e in &bottom.first {
-        cursor = join_touching(&mut parent, &top.last, cursor, offset + e.comp, e.x0, e.x1, |a| (a.x0, a.x1, a.comp));
+/// The components of bands that together tile a mask's rows (in any order; bands without
+/// rows are skipped), those touching across each cut joined.
+pub(super) fn join(mut bands: Vec<Band>) -> Vec<Acc> {
+    bands.retain(|b| !b.rows.is_empty());
+    if bands.len() < 2 {
+        return bands.pop().map_or_else(Vec::new, |b| b.accs);
     }
-    // A union keeps the lower index as the root, so each component's root is its first part,
-    // met first in this loop.
+    bands.sort_unstable_by_key(|b| b.rows.start);
+    let offsets: Vec<u32> = bands
+        .iter()
+        .scan(0u32, |at, b| {
+            let o = *at;
+            *at += b.accs.len() as u32;
+            Some(o)
+        })
+        .collect();
+    let total = offsets.last().copied().unwrap_or(0) + bands.last().map_or(0, |b| b.accs.len() as u32);
+    let mut parent: Vec<u32> = (0..total).collect();
+    for i in 1..bands.len() {
+        debug_assert_eq!(bands[i - 1].rows.end, bands[i].rows.start, "bands must tile the rows");
+        let (above, off_above, off) = (&bands[i - 1].bottom, offsets[i - 1], offsets[i]);
+        let mut cursor = 0;
+        for e in &bands[i].top {
+            cursor = join_touching(&mut parent, above, cursor, off + e.comp, e.x0, e.x1, |a| {
+                (a.x0, a.x1, off_above + a.comp)
+            });
+        }
+    }
     let mut slot = vec![u32::MAX; parent.len()];
     let mut accs: Vec<Acc> = Vec::with_capacity(parent.len());
-    for (i, part) in top.accs.iter().chain(&bottom.accs).enumerate() {
+    for (i, part) in bands.iter().flat_map(|b| &b.accs).enumerate() {
         let root = find(&mut parent, i as u32) as usize;
         if slot[root] == u32::MAX {
             slot[root] = accs.len() as u32;
@@ -273,53 +347,34 @@ pub(super) fn stitch(top: Band, bottom: Band) -> Band {
         } else {
             accs[slot[root] as usize].absorb(part);
         }
-        slot[i] = slot[root];
     }
-    let moved = |edges: Vec<Edge>, from: u32| -> Vec<Edge> {
-        edges.into_iter().map(|e| Edge { comp: slot[(from + e.comp) as usize], ..e }).collect()
-    };
-    // An empty band has no edge rows: the other's stand in.
-    let first = if top.rows.is_empty() { moved(bottom.first, offset) } else { moved(top.first, 0) };
-    let last = if bottom.rows.is_empty() { moved(top.last, 0) } else { moved(bottom.last, offset) };
-    Band { accs, first, last, rows: top.rows.start..bottom.rows.end.max(top.rows.end) }
+    accs
 }
-
-/// As [`label_band`], the rows halved and the halves labelled at once through `par` when
-/// there are enough of them to pay for it.
-pub(super) fn label_band_on(rows: &[&[u8]], first: usize, par: &dyn Parallel) -> Band {
-    if par.threads() < 2 || rows.len() < 2 * MIN_STRIP_ROWS {
-        return label_band(rows, first);
-    }
-    let (upper, lower) = rows.split_at(rows.len() / 2);
-    let (mut top, mut bottom) = (None, None);
-    par.join(&mut || top = Some(label_band(upper, first)), &mut || {
-        bottom = Some(label_band(lower, first + upper.len()))
-    });
-    let top = top.unwrap_or_else(|| label_band(upper, first));
-    let bottom = bottom.unwrap_or_else(|| label_band(lower, first + upper.len()));
-    stitch(top, bottom)
-}
-
-/// Fewest rows a strip labelled on its own has: a split costs a few microseconds of handing
-/// over, worth it only for the work of tens of rows.
-const MIN_STRIP_ROWS: usize = 64;
 
 /// All components of `mask` with at least `min_area_px` pixels, largest first.
 pub fn find_blobs(mask: &Mask, min_area_px: u32) -> Vec<Blob> {
-    blobs_of(&label_band(&mask_rows(mask), 0).accs, min_area_px)
+    blobs_of(&label_rows(mask, 0..mask.height as usize, false, min_area_px).accs, min_area_px)
 }
 
-/// Each row of `mask`.
-fn mask_rows(mask: &Mask) -> Vec<&[u8]> {
-    if mask.width == 0 { Vec::new() } else { mask.data.chunks_exact(mask.width as usize).collect() }
+/// `rows` of `mask` labelled as one band, fed top down or, if `upwards`, bottom up.
+fn label_rows(mask: &Mask, rows: Range<usize>, upwards: bool, min_area: u32) -> Band {
+    let mut l = Labeller::new();
+    let w = mask.width as usize;
+    let mut feed = |y: usize| l.push_row(y, &mask.data[y * w..(y + 1) * w]);
+    if upwards {
+        rows.rev().for_each(&mut feed);
+    } else {
+        rows.for_each(&mut feed);
+    }
+    l.finish(u64::from(min_area), mask.height as usize)
 }
 
-/// The components of at least `min_area_px` pixels, largest first (then top to bottom, left
-/// to right, then in labelling order).
+/// The components of at least `min_area_px` pixels, largest first, then top to bottom, left
+/// to right, then by their first pixel: a total order, whatever order `accs` come in.
 pub(super) fn blobs_of(accs: &[Acc], min_area_px: u32) -> Vec<Blob> {
-    let mut blobs: Vec<Blob> = accs.iter().filter(|a| a.n >= u64::from(min_area_px)).map(Acc::blob).collect();
-    blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px).then(a.bbox[1].cmp(&b.bbox[1])).then(a.bbox[0].cmp(&b.bbox[0])));
-    blobs
+    let mut big: Vec<&Acc> = accs.iter().filter(|a| a.n >= u64::from(min_area_px)).collect();
+    big.sort_unstable_by_key(|a| (std::cmp::Reverse(a.n), a.min[1], a.min[0], a.first));
+    big.into_iter().map(Acc::blob).collect()
 }
 
 /// Gap in pixels between two bounding boxes (0 when they touch or overlap).
@@ -459,46 +514,27 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
-        /// Bands labelled apart and stitched, at every cut and at two cuts either way round,
-        /// give the components labelling the mask whole gives, in its order, bit for bit.
+        /// Bands labelled apart, each down or up the mask, small components that cannot grow
+        /// dropped, and joined, at every cut and at two cuts, give the components labelling the
+        /// mask whole gives, in its order, bit for bit.
         #[test]
-        fn bands_stitched_at_any_cut_equal_the_whole(mask in arb_mask()) {
-            let (all, h) = (mask_rows(&mask), mask.height as usize);
-            let band = |rows: Range<usize>| label_band(&all[rows.clone()], rows.start);
-            let blobs = |b: Band| b.accs.iter().map(Acc::blob).collect::<Vec<_>>();
-            let whole = blobs(band(0..h));
+        fn bands_joined_at_any_cut_equal_the_whole(mask in arb_mask(), min_area in 1u32..6) {
+            let h = mask.height as usize;
+            let band = |rows: Range<usize>, up: bool| label_rows(&mask, rows, up, min_area);
+            let blobs = |bands: Vec<Band>| blobs_of(&join(bands), min_area);
+            let whole = find_blobs(&mask, min_area);
+            prop_assert_eq!(&blobs(vec![band(0..h, true)]), &whole, "labelled upwards");
             for cut in 0..=h {
-                prop_assert_eq!(&blobs(stitch(band(0..cut), band(cut..h))), &whole, "cut at {}", cut);
-            }
-            for (a, b) in [(h / 3, 2 * h / 3), (0, h / 2), (h / 2, h)] {
-                let left = stitch(stitch(band(0..a), band(a..b)), band(b..h));
-                let right = stitch(band(0..a), stitch(band(a..b), band(b..h)));
-                prop_assert_eq!(&blobs(left), &whole, "cuts at {} and {}", a, b);
-                prop_assert_eq!(&blobs(right), &whole, "cuts at {} and {}", a, b);
-            }
-        }
-    }
-
-    #[test]
-    fn a_tall_mask_labelled_in_strips_at_once_equals_it_whole() {
-        // Rows enough for strips; blobs crossing the cut, and one touching it only diagonally.
-        let (w, h) = (90usize, 300usize);
-        let mut m = Mask::new(w as u32, h as u32);
-        for y in 0..h {
-            for x in 0..w {
-                let ring = ((x as f64 - 45.0).hypot(y as f64 - 150.0) - 30.0).abs() < 3.0;
-                let noise = (x * 7 + y * 13) % 11 == 0;
-                if ring || noise {
-                    m.data[y * w + x] = 255;
+                for (a, b) in [(false, false), (true, false), (false, true), (true, true)] {
+                    let got = blobs(vec![band(0..cut, a), band(cut..h, b)]);
+                    prop_assert_eq!(&got, &whole, "cut at {} ({}, {})", cut, a, b);
                 }
             }
+            for (a, b) in [(h / 3, 2 * h / 3), (0, h / 2), (h / 2, h)] {
+                let got = blobs(vec![band(b..h, false), band(0..a, true), band(a..b, true)]);
+                prop_assert_eq!(&got, &whole, "cuts at {} and {}", a, b);
+            }
         }
-        m.data[149 * w + 3] = 255;
-        m.data[150 * w + 4] = 255;
-        let want = find_blobs(&m, 1);
-        assert!(want.iter().any(|b| b.bbox[1] < 150 && b.bbox[1] + b.bbox[3] > 150), "a blob crosses the cut");
-        let got = blobs_of(&label_band_on(&mask_rows(&m), 0, &crate::parallel::InTurn(2)).accs, 1);
-        assert_eq!(got, want);
     }
 
     #[test]

@@ -14,7 +14,7 @@ mod colour;
 mod dewarp;
 mod preprocess;
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 pub use blobs::{Blob, find_blobs, merge_nearby};
 pub use classify::{ClassDef, ClassTable, ClassifyError, ColourBox, MAX_BOXES, MAX_CLASSES};
@@ -26,11 +26,9 @@ use crate::coords;
 use crate::frame::{CropRect, Downscale, Mask, RgbImage, scaled_dims, source_index};
 use crate::parallel::{Parallel, Serial, balanced_cuts};
 
-/// Fewest rows of the crop a band has: a split costs more than it saves below it.
-const MIN_BAND_ROWS: usize = 64;
-
-/// Bands the crop's rows are cut into per thread of the pool.
-const BANDS_PER_THREAD: usize = 2;
+/// Fewest chunks of the crop's rows a thread's segment has: a split costs more than it saves
+/// below it.
+const MIN_SEGMENT_CHUNKS: usize = 4;
 
 /// One detected object candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -189,7 +187,8 @@ impl VisionParams {
     }
 }
 
-/// The rows the crop is cut before into bands, keyed by the crop size and the band count.
+/// The chunks the crop's rows are cut before into the threads' segments, keyed by the crop
+/// size and the segment count.
 type BandCuts = (([u32; 2], usize), Vec<usize>);
 
 /// A config compiled for fast per-frame use.
@@ -197,8 +196,8 @@ type BandCuts = (([u32; 2], usize), Vec<usize>);
 pub struct Vision {
     cfg: VisionParams,
     groups: Vec<Group>,
-    /// Where the crop's rows are cut into bands, for the crop size and band count they were
-    /// worked out for (the groups' spans, which weigh the rows, change only with them).
+    /// Where the crop's chunks are cut into segments, for the crop size and segment count they
+    /// were worked out for (the groups' spans, which weigh the rows, change only with them).
     cuts: Option<BandCuts>,
 }
 
@@ -286,37 +285,39 @@ impl Vision {
         let (cfg, groups) = (&self.cfg, &self.groups);
         let mut outputs = band::Outputs::new(groups, cfg.classes.len(), crop);
         let alloc_us = started.elapsed().as_micros() as u32;
-        // Bands of about equal work and a few dozen rows on average, two a thread: a thread
-        // slowed by other work on its core leaves its second band to one that has finished.
-        let n = if par.threads() > 1 { (par.threads() * BANDS_PER_THREAD).min(h / MIN_BAND_ROWS).max(1) } else { 1 };
+        // A segment of about equal work a thread, each a few chunks at least.
+        let n = par.threads().clamp(1, h.div_ceil(band::CHUNK_ROWS * MIN_SEGMENT_CHUNKS).max(1));
         if self.cuts.as_ref().is_none_or(|(key, _)| *key != ([crop.width, crop.height], n)) {
-            let work = band::row_work(groups, crop.width, crop.height);
+            let work = band::chunk_work(groups, crop.width, crop.height);
             self.cuts = Some((([crop.width, crop.height], n), balanced_cuts(&work, n)));
         }
         let cuts = self.cuts.as_ref().map_or(&[][..], |(_, c)| c.as_slice());
-        let run = |out: band::BandOut<'_>| band::run(cfg, groups, frame, crop, out, par);
-        let bands = band::run_all(outputs.split(groups, cuts), &run, par);
-        let (view, masks) = outputs.finish(&bands);
+        let chunks = band::Chunks::new(outputs.split(groups), cuts);
+        let f = band::Frame { cfg, groups, image: frame, crop };
+        let workers = band::run_workers(0..chunks.segments(), &|me| band::work(&f, &chunks, me), par);
+        drop(chunks);
+        let (view, masks) = outputs.finish(workers.iter().map(|w| w.written).sum());
         let t_blobs = Instant::now();
         let mut labels: Vec<Vec<blobs::Band>> = (0..cfg.classes.len()).map(|_| Vec::new()).collect();
-        let mut elapsed_us = [0u32; 3];
-        for b in bands {
-            for (i, t) in b.elapsed_us.iter().enumerate() {
-                elapsed_us[i] = elapsed_us[i].max(*t);
+        let mut elapsed = [Duration::ZERO; 3];
+        for w in workers {
+            for (i, t) in w.elapsed.iter().enumerate() {
+                elapsed[i] = elapsed[i].max(*t);
             }
-            for (id, l) in b.labels.into_iter().enumerate() {
+            for (id, l) in w.labels.into_iter().enumerate() {
                 labels[id].extend(l);
             }
         }
         let mut found: Vec<Vec<Blob>> = vec![Vec::new(); cfg.classes.len()];
-        for (id, parts) in labels.into_iter().enumerate() {
-            let Some(whole) = parts.into_iter().reduce(blobs::stitch) else { continue };
+        for (id, bands) in labels.into_iter().enumerate() {
             let class = &cfg.classes[id];
-            let s = class.downscale;
-            // Threshold in the class's own pixels, so min_area_px always means crop pixels.
-            let min_area = ((f64::from(class.min_area_px) * s * s).round() as u32).max(1);
+            if !class.blobs {
+                continue;
+            }
             let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
-            let blobs = merge_nearby(blobs::blobs_of(&whole.accs, min_area), class.merge_within_px * s);
+            let accs = blobs::join(bands);
+            let blobs =
+                merge_nearby(blobs::blobs_of(&accs, band::min_area(class)), class.merge_within_px * class.downscale);
             found[id] = blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect();
         }
         let mut detections = Vec::new();
@@ -328,11 +329,12 @@ impl Vision {
         }
         // A stage's time is its slower band's, the allocations counted with the crop and what
         // joins the bands with the blobs.
-        let joined = t_blobs.elapsed().as_micros() as u32;
+        let us = |d: Duration| d.as_micros() as u32;
+        let joined = us(t_blobs.elapsed());
         let timings = vec![
-            StageTime { stage: "crop", elapsed_us: alloc_us + elapsed_us[0] },
-            StageTime { stage: "classify", elapsed_us: elapsed_us[1] },
-            StageTime { stage: "blobs", elapsed_us: elapsed_us[2] + joined },
+            StageTime { stage: "crop", elapsed_us: alloc_us + us(elapsed[0]) },
+            StageTime { stage: "classify", elapsed_us: us(elapsed[1]) },
+            StageTime { stage: "blobs", elapsed_us: us(elapsed[2]) + joined },
         ];
         VisionOutput { view, masks, detections, timings, crop }
     }

@@ -294,15 +294,8 @@ fn finish_band(f: &Frame<'_>, band: Option<Current>, labels: &mut [Vec<Band>]) {
         let class = &f.cfg.classes[id];
         let height = f.groups.iter().find(|g| g.class_ids.contains(&id)).and_then(|g| g.spans.as_ref());
         let height = height.map_or(0, |(_, s, _)| s.height() as usize);
-        labels[id].push(l.finish(u64::from(min_area(class)), height));
+        labels[id].push(l.finish(u64::from(class.min_area_own_px()), height));
     }
-}
-
-/// A class's fewest pixels a blob has, in the class's own pixels, so that `min_area_px` always
-/// means crop pixels.
-pub(super) fn min_area(class: &super::ClassParams) -> u32 {
-    let s = class.downscale;
-    ((f64::from(class.min_area_px) * s * s).round() as u32).max(1)
 }
 
 /// One chunk through the crop, downscales, classify and labelling (rows fed the way the band

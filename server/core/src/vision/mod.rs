@@ -157,6 +157,15 @@ pub struct ClassParams {
     pub height_cm: f64,
 }
 
+impl ClassParams {
+    /// The fewest pixels a blob has in the class's own (downscaled) pixels, so that
+    /// `min_area_px` always means crop pixels.
+    pub fn min_area_own_px(&self) -> u32 {
+        let s = self.downscale;
+        ((f64::from(self.min_area_px) * s * s).round() as u32).max(1)
+    }
+}
+
 /// What the vision needs: the crop, the mirror and its model, the classes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisionParams {
@@ -265,12 +274,13 @@ impl Vision {
         self.process_on(frame, &Serial)
     }
 
-    /// As [`Vision::process`], the crop's rows cut in a band a thread of `par`, each band taken
-    /// through the crop, downscales, classify and labelling at once (`band.rs`), and the bands'
-    /// components joined after; the output is the same bit for bit.
+    /// As [`Vision::process`], the crop's rows taken a chunk at a time through the crop,
+    /// downscales, classify and labelling by the threads of `par` as each is free (`band.rs`),
+    /// and their bands' components joined after; the output is the same bit for bit.
     pub fn process_on(&mut self, frame: &RgbImage, par: &dyn Parallel) -> VisionOutput {
         let mut out = None;
-        // Its splits come 0.1-0.3 ms apart, long enough for an idle thread to fall asleep.
+        // The pool's other threads woken as the frame starts, so that they are up to take
+        // their segments when the split comes, after the frame's allocations.
         par.awake(&mut || out = Some(self.process_here(frame, par)));
         out.unwrap_or_else(|| self.process_here(frame, &Serial))
     }
@@ -317,7 +327,7 @@ impl Vision {
             let round_enough = |b: &Blob| class.min_roundness <= 0.0 || b.roundness() >= class.min_roundness;
             let accs = blobs::join(bands);
             let blobs =
-                merge_nearby(blobs::blobs_of(&accs, band::min_area(class)), class.merge_within_px * class.downscale);
+                merge_nearby(blobs::blobs_of(&accs, class.min_area_own_px()), class.merge_within_px * class.downscale);
             found[id] = blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect();
         }
         let mut detections = Vec::new();

@@ -63,8 +63,8 @@ pub(super) fn chunk_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> 
         let classified: u64 = spans.iter().flat_map(|s| s.row(y)).map(|&(a, b)| u64::from(b - a)).sum();
         u64::from(width) / 4 + classified
     };
-    let rows: Vec<usize> = (0..height as usize).collect();
-    rows.chunks(CHUNK_ROWS).map(|c| c.iter().map(|&y| weight(y)).sum()).collect()
+    let h = height as usize;
+    (0..h).step_by(CHUNK_ROWS).map(|start| (start..(start + CHUNK_ROWS).min(h)).map(weight).sum()).collect()
 }
 
 /// A group's image width (that of its masks).

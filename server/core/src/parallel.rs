@@ -79,27 +79,6 @@ impl Parallel for Spawned {
     }
 }
 
-/// Where to cut a list of items of these weights into two parts of about equal weight: the
-/// first part is `..cut`. Both parts are non-empty for two items or more; ties go to the middle.
-pub fn balanced_split(weights: &[u64]) -> usize {
-    if weights.len() < 2 {
-        return weights.len();
-    }
-    let total: u64 = weights.iter().sum();
-    let prefix = |i: usize| weights[..i].iter().sum::<u64>();
-    let mid = weights.len() / 2;
-    let mut best = ((2 * prefix(mid)).abs_diff(total), mid);
-    let mut acc = 0;
-    for i in 1..weights.len() {
-        acc += weights[i - 1];
-        let diff = (2 * acc).abs_diff(total);
-        if diff < best.0 {
-            best = (diff, i);
-        }
-    }
-    best.1
-}
-
 /// Where to cut a list of items of these weights into `n` parts of about equal weight: part `i`
 /// ends before the `i`-th cut (the last part runs to the end); fewer cuts when there are fewer
 /// items than parts.
@@ -132,11 +111,7 @@ mod tests {
     }
 
     #[test]
-    fn splits_at_half_the_weight() {
-        assert_eq!(balanced_split(&[1, 1, 1, 1]), 2);
-        assert_eq!(balanced_split(&[1, 1, 1, 5]), 3);
-        assert_eq!(balanced_split(&[5, 1, 1, 1]), 1);
-        assert_eq!(balanced_split(&[0, 0, 0, 0]), 2);
+    fn serial_runs_both_halves_in_order() {
         let mut order = Vec::new();
         let (mut x, mut y) = (0, 0);
         Serial.join(&mut || x += 1, &mut || y += 2);

@@ -12,7 +12,6 @@ use std::sync::OnceLock;
 
 use super::colour::ColourSpace;
 use crate::frame::{Mask, RgbImage, RgbRows};
-use crate::parallel::{Parallel, Serial, balanced_split};
 use crate::vision::preprocess::RowSpans;
 
 /// A box in a class's colour space, inclusive; for HSV a hue `min` above `max` wraps through 0.
@@ -318,27 +317,12 @@ impl ClassTable {
 
     /// Classifies the pixels inside `spans` into one mask per class, sized like the image.
     pub fn classify(&self, image: &RgbImage, spans: &RowSpans, out: &mut Vec<Mask>) {
-        self.classify_on(image, spans, out, &Serial);
-    }
-
-    /// As [`ClassTable::classify`], the rows split into bands of about equal pixel count run
-    /// through `par` (each band writes its own rows of every mask, so the masks are the same).
-    pub fn classify_on(&self, image: &RgbImage, spans: &RowSpans, out: &mut Vec<Mask>, par: &dyn Parallel) {
-        out.resize_with(self.class_in.len(), || Mask::new(0, 0));
-        let (w, h) = (image.width as usize, image.height as usize);
-        // Masks of the last frame are cleared, by each band its own rows; new ones come zeroed.
-        let mut clear = false;
-        for m in out.iter_mut() {
-            if m.width as usize != w || m.height as usize != h {
-                *m = Mask::new(image.width, image.height);
-            } else {
-                clear = true;
-            }
-        }
-        let bands: Vec<&mut [u8]> = out.iter_mut().map(|m| m.data.as_mut_slice()).collect();
-        let depth = par.threads().next_power_of_two().trailing_zeros();
+        out.clear();
+        out.resize_with(self.class_in.len(), || Mask::new(image.width, image.height));
         let rows = image.row_refs();
-        self.classify_bands(RgbRows { width: w, first: 0, rows: &rows }, spans, 0..h, bands, par, depth, clear);
+        let mut masks: Vec<&mut [u8]> = out.iter_mut().map(|m| m.data.as_mut_slice()).collect();
+        let image = RgbRows { width: image.width as usize, first: 0, rows: &rows };
+        self.classify_rows(image, spans, 0..rows.len(), &mut masks);
     }
 
     /// Sets the masks' bytes of the pixels of `spans` in `rows` that are in each class (255) and
@@ -350,54 +334,6 @@ impl ClassTable {
             Some(small) => classify_small(small, image, spans, rows, out),
             None => self.classify_general(image, spans, rows, out),
         }
-    }
-
-    /// Classifies `rows` into `out` (each class's mask from `rows.start`), halving the band
-    /// `depth` times.
-    #[allow(clippy::too_many_arguments)] // one band: what to read, where to write, how far to split
-    fn classify_bands(
-        &self,
-        image: RgbRows<'_>,
-        spans: &RowSpans,
-        rows: Range<usize>,
-        mut out: Vec<&mut [u8]>,
-        par: &dyn Parallel,
-        depth: u32,
-        clear: bool,
-    ) {
-        if depth == 0 || rows.len() < 2 {
-            if clear {
-                for band in out.iter_mut() {
-                    band.fill(0);
-                }
-            }
-            self.classify_rows(image, spans, rows, &mut out);
-            return;
-        }
-        let weights: Vec<u64> =
-            rows.clone().map(|y| spans.row(y).iter().map(|&(a, b)| u64::from(b - a)).sum()).collect();
-        let mid = rows.start + balanced_split(&weights);
-        let w = image.width;
-        let (mut top, mut bottom) = (Vec::with_capacity(out.len()), Vec::with_capacity(out.len()));
-        for band in out.drain(..) {
-            let (a, b) = band.split_at_mut((mid - rows.start) * w);
-            top.push(a);
-            bottom.push(b);
-        }
-        let (mut top, mut bottom) = (Some(top), Some(bottom));
-        let (upper, lower) = (rows.start..mid, mid..rows.end);
-        par.join(
-            &mut || {
-                if let Some(t) = top.take() {
-                    self.classify_bands(image, spans, upper.clone(), t, par, depth - 1, clear);
-                }
-            },
-            &mut || {
-                if let Some(b) = bottom.take() {
-                    self.classify_bands(image, spans, lower.clone(), b, par, depth - 1, clear);
-                }
-            },
-        );
     }
 
     fn classify_general(&self, image: RgbRows<'_>, spans: &RowSpans, rows: Range<usize>, out: &mut [&mut [u8]]) {
@@ -587,11 +523,22 @@ mod tests {
             let img = RgbImage::from_raw(w, h, data).unwrap();
             let spans = RowSpans::annulus(w, h, [18.0, 11.0], 14.0, 3.0);
             let out = classified_as_classes_of(&table, &img, &spans)?;
-            // Split into 2 to 8 bands (run in turn here): the same masks, byte for byte.
-            for bands in [2, 3, 8] {
-                let mut split = vec![Mask::new(1, 1); 1];
-                table.classify_on(&img, &spans, &mut split, &crate::parallel::InTurn(bands));
-                prop_assert_eq!(&split, &out, "{} bands", bands);
+            // In two bands of rows, each written from its first row: the same masks, byte for byte.
+            let rows = img.row_refs();
+            for cut in [0, 1, 11, 22, 23] {
+                let mut split: Vec<Mask> = out.iter().map(|_| Mask::new(w, h)).collect();
+                let mut tops = Vec::new();
+                let mut bottoms = Vec::new();
+                for m in &mut split {
+                    let (t, b) = m.data.split_at_mut(cut * w as usize);
+                    tops.push(t);
+                    bottoms.push(b);
+                }
+                let image = RgbRows { width: w as usize, first: 0, rows: &rows };
+                table.classify_rows(image, &spans, 0..cut, &mut tops);
+                let lower = RgbRows { width: w as usize, first: cut, rows: &rows[cut..] };
+                table.classify_rows(lower, &spans, cut..h as usize, &mut bottoms);
+                prop_assert_eq!(&split, &out, "cut at {}", cut);
             }
         }
     }

@@ -67,6 +67,11 @@ pub(super) fn chunk_work(groups: &[Group], width: u32, height: u32) -> Vec<u64> 
     (0..h).step_by(CHUNK_ROWS).map(|start| (start..(start + CHUNK_ROWS).min(h)).map(weight).sum()).collect()
 }
 
+/// The group class `id` is classified in.
+fn group_of(groups: &[Group], id: usize) -> Option<&Group> {
+    groups.iter().find(|g| g.class_ids.contains(&id))
+}
+
 /// A group's image width (that of its masks).
 fn group_width(g: &Group) -> usize {
     g.spans.as_ref().map_or(0, |(_, s, _)| s.width() as usize)
@@ -88,7 +93,7 @@ impl Outputs {
     pub fn new(groups: &[Group], classes: usize, crop: CropRect) -> Self {
         let masks = (0..classes)
             .map(|id| {
-                let size = groups.iter().find(|g| g.class_ids.contains(&id)).and_then(|g| g.spans.as_ref());
+                let size = group_of(groups, id).and_then(|g| g.spans.as_ref());
                 let (w, h) = size.map_or((0, 0), |(_, s, _)| (s.width(), s.height()));
                 (Vec::with_capacity(w as usize * h as usize), w, h)
             })
@@ -101,8 +106,7 @@ impl Outputs {
     pub fn split(&mut self, groups: &[Group]) -> Vec<ChunkOut<'_>> {
         let (w, h) = (self.crop.width as usize, self.crop.height as usize);
         let widths: Vec<usize> = self.masks.iter().map(|(_, mw, _)| *mw as usize).collect();
-        let group_of: Vec<Option<&Group>> =
-            (0..self.masks.len()).map(|id| groups.iter().find(|g| g.class_ids.contains(&id))).collect();
+        let group_of: Vec<Option<&Group>> = (0..self.masks.len()).map(|id| group_of(groups, id)).collect();
         self.chunks = h.div_ceil(CHUNK_ROWS);
         let mut view_rest = &mut self.view.spare_capacity_mut()[..w * h * 3];
         let mut mask_rest: Vec<&mut [MaybeUninit<u8>]> = self
@@ -265,8 +269,7 @@ pub(super) fn work(f: &Frame<'_>, chunks: &Chunks<'_>, me: usize) -> WorkerResul
         WorkerResult { labels: (0..classes).map(|_| Vec::new()).collect(), elapsed: [Duration::ZERO; 3], written: 0 };
     let mut current: Option<Current> = None;
     let mut robbing = None;
-    let mut rows: Vec<&[u8]> = Vec::with_capacity(CHUNK_ROWS);
-    let mut scratch: Vec<u8> = Vec::new();
+    let mut scratch = Scratch { rows: Vec::with_capacity(CHUNK_ROWS), pixels: Vec::new(), outs: Vec::new() };
     while let Some((chunk, way)) = chunks.next(me, &mut robbing) {
         let next = match way {
             Way::Down => chunk.index.checked_sub(1),
@@ -278,7 +281,7 @@ pub(super) fn work(f: &Frame<'_>, chunks: &Chunks<'_>, me: usize) -> WorkerResul
         }
         if let Some(c) = current.as_mut() {
             c.last = chunk.index;
-            let whole = run_chunk(f, chunk, way, &mut c.labellers, &mut rows, &mut scratch, &mut out.elapsed);
+            let whole = run_chunk(f, chunk, way, &mut c.labellers, &mut scratch, &mut out.elapsed);
             out.written += usize::from(whole);
         }
     }
@@ -292,24 +295,31 @@ fn finish_band(f: &Frame<'_>, band: Option<Current>, labels: &mut [Vec<Band>]) {
     for (id, l) in band.labellers.into_iter().enumerate() {
         let Some(l) = l else { continue };
         let class = &f.cfg.classes[id];
-        let height = f.groups.iter().find(|g| g.class_ids.contains(&id)).and_then(|g| g.spans.as_ref());
+        let height = group_of(f.groups, id).and_then(|g| g.spans.as_ref());
         let height = height.map_or(0, |(_, s, _)| s.height() as usize);
         labels[id].push(l.finish(u64::from(class.min_area_own_px()), height));
     }
 }
 
+/// A worker's buffers, kept from chunk to chunk: the chunk's rows of the view, a downscaled
+/// group's rows, and the masks' rows of the group being classified.
+struct Scratch<'a> {
+    rows: Vec<&'a [u8]>,
+    pixels: Vec<u8>,
+    outs: Vec<&'a mut [u8]>,
+}
+
 /// One chunk through the crop, downscales, classify and labelling (rows fed the way the band
 /// grows): whether it wrote every byte of its parts of the outputs.
-#[allow(clippy::too_many_arguments)] // one chunk: what to read, where to write, the band it adds to
 fn run_chunk<'a>(
     f: &Frame<'_>,
     chunk: ChunkOut<'a>,
     way: Way,
     labellers: &mut [Option<Labeller>],
-    rows: &mut Vec<&'a [u8]>,
-    scratch: &mut Vec<u8>,
+    scratch: &mut Scratch<'a>,
     elapsed: &mut [Duration; 3],
 ) -> bool {
+    let Scratch { rows, pixels, outs } = scratch;
     let ChunkOut { rows: range, view, mut masks, .. } = chunk;
     let cfg = f.cfg;
     let flips = (cfg.flip_horizontal, cfg.flip_vertical);
@@ -319,7 +329,6 @@ fn run_chunk<'a>(
     let full = RgbRows { width: f.crop.width as usize, first: range.start, rows };
     let t1 = Instant::now();
     let mut label_time = Duration::ZERO;
-    let mut outs: Vec<&mut [u8]> = Vec::with_capacity(cfg.classes.len());
     for g in f.groups {
         let Some((_, spans, robot)) = &g.spans else { continue };
         let w = group_width(g);
@@ -327,9 +336,9 @@ fn run_chunk<'a>(
         let mut small_rows: [&[u8]; CHUNK_ROWS] = [&[]; CHUNK_ROWS];
         let img = match g.sampling.as_ref().filter(|_| g.scale != 1.0) {
             Some(sampling) => {
-                scratch.resize(g_rows.len() * w * 3, 0);
-                sampling.rows_into(full, g_rows.clone(), scratch);
-                for (r, row) in small_rows.iter_mut().zip(scratch.chunks_exact((w * 3).max(1))) {
+                pixels.resize(g_rows.len() * w * 3, 0);
+                sampling.rows_into(full, g_rows.clone(), pixels);
+                for (r, row) in small_rows.iter_mut().zip(pixels.chunks_exact((w * 3).max(1))) {
                     *r = row;
                 }
                 RgbRows { width: w, first: g_rows.start, rows: &small_rows[..g_rows.len()] }
@@ -340,7 +349,7 @@ fn run_chunk<'a>(
         for &id in &g.class_ids {
             outs.push(zeroed(std::mem::take(&mut masks[id])));
         }
-        g.table.classify_rows(img, spans, g_rows.clone(), &mut outs);
+        g.table.classify_rows(img, spans, g_rows.clone(), outs);
         // One pass for the whole group, then the robot disc cleared from the classes that
         // mask it: cheaper than a second pass over the frame.
         for (&id, m) in g.class_ids.iter().zip(outs.drain(..)) {

@@ -7,6 +7,21 @@ use crate::coords::Pose;
 use crate::core::PublishedFrame;
 use crate::localise::{Step, TrackStatus, Update};
 
+/// A refusal as the protocol names it.
+fn rejection(r: crate::vision::Rejection) -> pb::Rejection {
+    use crate::vision::Rejection as R;
+    match r {
+        R::TooSmall => pb::Rejection::TooSmall,
+        R::TooLarge => pb::Rejection::TooLarge,
+        R::Elongated => pb::Rejection::Elongated,
+        R::NotSolid => pb::Rejection::NotSolid,
+        R::OffFloor => pb::Rejection::OffFloor,
+        R::FloorBeyond => pb::Rejection::FloorBeyond,
+        R::SecondGoal => pb::Rejection::SecondGoal,
+        R::OnRobot => pb::Rejection::OnRobot,
+    }
+}
+
 /// The frame's message without JPEG or masks (each client's stream adds its own); the view's
 /// size is the unscaled crop.
 pub fn frame_message(frame: &PublishedFrame) -> pb::Frame {
@@ -14,15 +29,16 @@ pub fn frame_message(frame: &PublishedFrame) -> pb::Frame {
     let view = &frame.vision.view;
     let crop = frame.vision.crop;
     let fused = frame.localisation.as_ref().and_then(|l| l.pose);
-    let detections = frame
-        .vision
-        .detections
-        .iter()
-        .map(|d| {
+    let passed = frame.vision.detections.iter().map(|d| (d, pb::Rejection::None));
+    let refused = frame.vision.rejected.iter().map(|r| (&r.detection, rejection(r.reason)));
+    let detections = passed
+        .chain(refused)
+        .map(|(d, rejection)| {
             let field_xy = fused.map(|p| p.field_from_robot(d.robot_xy_cm));
             pb::Detection {
                 class_id: d.class_id,
-                visible: true,
+                visible: rejection == pb::Rejection::None,
+                rejection: rejection.into(),
                 area_px: d.area_px,
                 bbox: Some(pb::Rect { x: d.bbox[0], y: d.bbox[1], width: d.bbox[2], height: d.bbox[3] }),
                 centroid_x_px: d.centroid_px[0] as f32,

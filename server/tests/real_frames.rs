@@ -31,7 +31,94 @@ fn config_2020(data: &std::path::Path) -> Config {
         c.min_area_px = 1;
         c.max_candidates = 5;
     }
+    // Nor did it check its candidates.
+    cfg.vision.checks.enabled = false;
     cfg
+}
+
+/// The 2020 config as `omicam import-ini` gives it to a user (its minimum areas, the candidate
+/// checks on), on the already cropped frames.
+fn imported(data: &std::path::Path) -> Config {
+    let text = std::fs::read_to_string(data.join("config/omicam.ini")).expect("omicam.ini readable");
+    let mut cfg = omicam::ini::import_ini(&text).expect("2020 ini imports");
+    cfg.vision.crop = CropRect { x: 0, y: 0, width: 791, height: 711 };
+    assert!(cfg.vision.checks.enabled, "checks are on by default");
+    cfg
+}
+
+fn vision_on(data: &std::path::Path, cfg: &Config, frame: &str) -> omicam::vision::VisionOutput {
+    let image = omicam::source::decode_image_file(&data.join("real").join(frame)).expect("frame decodes");
+    Vision::new(&(&cfg.vision).into()).expect("compiles").process(&image)
+}
+
+#[test]
+fn on_real_frames_the_checks_leave_the_real_ball_first_no_cable_as_a_ball_and_one_goal_of_each_colour() {
+    let Some(data) = shared() else { return };
+    let cfg = imported(&data);
+    // Where the goals are in each frame (the 2020 thresholds' largest components, checked by eye).
+    let goals = [
+        ("frame5.jpg", [695.9, 457.6], [114.6, 487.6]),
+        ("frame6.jpg", [705.3, 380.1], [100.1, 394.0]),
+        ("frame8.jpg", [88.5, 329.6], [677.9, 347.7]),
+    ];
+    for (frame, yellow, blue) in goals {
+        let out = vision_on(&data, &cfg, frame);
+        let of = |class: &str| out.detections.iter().filter(|d| d.class == class).collect::<Vec<_>>();
+        for (class, at) in [("yellow_goal", yellow), ("blue_goal", blue)] {
+            let found = of(class);
+            assert_eq!(
+                found.len(),
+                1,
+                "{frame}: one {class}, got {:?}",
+                found.iter().map(|d| d.centroid_px).collect::<Vec<_>>()
+            );
+            let d = found[0];
+            assert!(
+                (d.centroid_px[0] - at[0]).hypot(d.centroid_px[1] - at[1]) < 1.0,
+                "{frame} {class} at {:?}",
+                d.centroid_px
+            );
+        }
+        let balls = of("ball");
+        if frame == "frame8.jpg" {
+            // The real ball, as OpenCV finds it with the 2020 thresholds.
+            assert!((balls[0].centroid_px[0] - 591.71).hypot(balls[0].centroid_px[1] - 354.52) < 0.05, "{balls:?}");
+            assert!(
+                balls.len() <= 1,
+                "frame8: only the ball, got {:?}",
+                balls.iter().map(|d| d.centroid_px).collect::<Vec<_>>()
+            );
+        } else {
+            assert!(
+                balls.is_empty(),
+                "{frame} has no ball, got {:?}",
+                balls.iter().map(|d| d.centroid_px).collect::<Vec<_>>()
+            );
+        }
+        // Whatever was refused says why, and nothing refused is also reported as found.
+        for r in &out.rejected {
+            assert!(
+                !out.detections
+                    .iter()
+                    .any(|d| d.class == r.detection.class && d.centroid_px == r.detection.centroid_px)
+            );
+        }
+    }
+    // frame5's cable, the largest orange component, is refused for its shape.
+    let out = vision_on(&data, &cfg, "frame5.jpg");
+    let cable =
+        out.rejected.iter().find(|r| r.detection.class == "ball" && r.detection.rank == 0).expect("cable refused");
+    assert!(cable.detection.area_px > 1000, "{cable:?}");
+    assert!(
+        matches!(
+            cable.reason,
+            omicam::vision::Rejection::TooLarge
+                | omicam::vision::Rejection::Elongated
+                | omicam::vision::Rejection::NotSolid
+        ),
+        "{:?}",
+        cable.reason
+    );
 }
 
 fn best<'a>(dets: &'a [Detection], class: &str) -> &'a Detection {

@@ -53,7 +53,7 @@ fn ball_distance_is_within_2cm_or_2_percent_up_to_150cm() {
                 .detections
                 .iter()
                 .find(|det| det.class == "ball" && det.rank == 0)
-                .unwrap_or_else(|| panic!("no ball at {d} cm, {bearing}°"));
+                .unwrap_or_else(|| panic!("no ball at {d} cm, {bearing}°; refused: {:?}", out.rejected));
             let got = [ball.centroid_px[0] + off[0], ball.centroid_px[1] + off[1]];
             assert!((got[0] - px[0]).hypot(got[1] - px[1]) < 1.0, "{d} cm {bearing}°: {got:?} vs truth {px:?}");
             let err = (ball.distance_cm - t.distance_cm).abs();

@@ -253,7 +253,7 @@ impl CameraView {
             }
         };
         if self.show_detections {
-            for d in self.shown.detections.iter().filter(|d| d.rank == 0) {
+            for d in self.shown.detections.iter().filter(|d| d.rank == 0 && d.visible) {
                 let c = classes.iter().find(|c| c.id == d.class_id).map_or(0xFF_FF_FF, |c| c.rgb);
                 if let Some(b) = &d.bbox {
                     rect(b, [(c >> 16) as u8, (c >> 8) as u8, c as u8]);
@@ -393,7 +393,8 @@ impl CameraView {
                 dashed.color,
             );
         }
-        for d in self.shown.detections.iter().filter(|d| d.rank == 0) {
+        self.draw_refused(painter, classes, to_screen);
+        for d in self.shown.detections.iter().filter(|d| d.rank == 0 && d.visible) {
             let class = classes.iter().find(|c| c.id == d.class_id);
             let colour = class
                 .map_or(Color32::WHITE, |c| Color32::from_rgb((c.rgb >> 16) as u8, (c.rgb >> 8) as u8, c.rgb as u8));
@@ -414,6 +415,29 @@ impl CameraView {
                 );
             }
             painter.circle_filled(to_screen(d.centroid_x_px, d.centroid_y_px), 3.0, colour);
+        }
+    }
+
+    /// Candidates the robot's checks refused: a thin grey box with the class and the reason,
+    /// so a user sees why the cable is not the ball.
+    fn draw_refused(&self, painter: &egui::Painter, classes: &[pb::ClassInfo], to_screen: &dyn Fn(f32, f32) -> Pos2) {
+        let grey = Color32::from_gray(170);
+        for d in self.shown.detections.iter().filter(|d| !d.visible) {
+            let Some(b) = &d.bbox else { continue };
+            let r = Rect::from_min_max(
+                to_screen(b.x as f32, b.y as f32),
+                to_screen((b.x + b.width) as f32, (b.y + b.height) as f32),
+            );
+            painter.rect_stroke(r, 0.0, Stroke::new(1.0, grey), StrokeKind::Outside);
+            let name = classes.iter().find(|c| c.id == d.class_id).map_or("?", |c| c.name.as_str());
+            let label = format!("not {name}: {}", refusal_text(d.rejection()));
+            painter.text(
+                r.left_bottom() + vec2(0.0, 2.0),
+                egui::Align2::LEFT_TOP,
+                label,
+                egui::FontId::proportional(11.0),
+                grey,
+            );
         }
     }
 
@@ -535,5 +559,20 @@ impl CameraView {
             rect.min + vec2(px[2] as f32, px[3] as f32) * k,
         );
         painter.rect_stroke(r, 0.0, Stroke::new(1.5, colour), StrokeKind::Outside);
+    }
+}
+
+/// What a refusal means, for the overlay.
+pub fn refusal_text(r: pb::Rejection) -> &'static str {
+    match r {
+        pb::Rejection::None => "refused",
+        pb::Rejection::TooSmall => "too small for its distance",
+        pb::Rejection::TooLarge => "too large for its distance",
+        pb::Rejection::Elongated => "long and thin",
+        pb::Rejection::NotSolid => "not solid",
+        pb::Rejection::OffFloor => "not on the floor",
+        pb::Rejection::FloorBeyond => "floor behind it",
+        pb::Rejection::SecondGoal => "a larger one is the goal",
+        pb::Rejection::OnRobot => "on the robot itself",
     }
 }

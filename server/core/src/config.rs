@@ -96,6 +96,8 @@ pub struct LocalisationConfig {
     pub max_run_cm: f64,
     /// Keep a line point only with carpet on both sides (NUbots' green-white-green test).
     pub green_white_green: bool,
+    /// The carpet's colour for that test: `learnt` from each frame, or the `hsv` box below.
+    pub floor: crate::localise::FloorSource,
     /// Carpet colour, HSV lower corner (hue deg, saturation %, value %).
     pub floor_hsv_min: [f64; 3],
     /// Carpet colour, HSV upper corner.
@@ -131,7 +133,8 @@ impl Default for LocalisationConfig {
             rays: 64,
             max_distance_cm: 200.0,
             max_run_cm: 8.0,
-            green_white_green: false,
+            green_white_green: true,
+            floor: crate::localise::FloorSource::Learnt,
             floor_hsv_min: o.floor_hsv_min,
             floor_hsv_max: o.floor_hsv_max,
             use_imu_heading: false,
@@ -227,6 +230,10 @@ pub struct VisionConfig {
     pub camera_height_cm: Option<f64>,
     /// Colour classes, in id order.
     pub classes: Vec<ClassConfig>,
+    /// Ball and goal candidates checked against the objects' sizes and the floor around them
+    /// (`[vision.checks]`: `enabled`, `ball_diameter_cm`, `goal_width_cm`). Optional section.
+    #[serde(default)]
+    pub checks: crate::vision::CandidateChecks,
 }
 
 /// One colour class.
@@ -537,6 +544,13 @@ impl Config {
         {
             bad("vision.camera_height_cm".into(), format!("expected a height in (0, 500] cm, got {h}"));
         }
+        let ch = &v.checks;
+        if !(ch.ball_diameter_cm > 0.0 && ch.ball_diameter_cm <= 100.0) {
+            bad("vision.checks.ball_diameter_cm".into(), format!("expected (0, 100] cm, got {}", ch.ball_diameter_cm));
+        }
+        if !(ch.goal_width_cm > 0.0 && ch.goal_width_cm <= 1000.0) {
+            bad("vision.checks.goal_width_cm".into(), format!("expected (0, 1000] cm, got {}", ch.goal_width_cm));
+        }
         self.validate_localisation(&mut bad);
         let c = &self.camera;
         let range = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
@@ -788,6 +802,7 @@ impl From<&LocalisationConfig> for crate::localise::TrackerParams {
             max_distance_cm: l.max_distance_cm,
             max_run_cm: l.max_run_cm,
             green_white_green: l.green_white_green,
+            floor: l.floor,
             floor_hsv_min: l.floor_hsv_min,
             floor_hsv_max: l.floor_hsv_max,
             use_imu_heading: l.use_imu_heading,
@@ -841,6 +856,7 @@ impl From<&VisionConfig> for VisionParams {
             dewarp: v.dewarp.clone(),
             camera_height_cm: v.camera_height_cm,
             classes: v.classes.iter().map(ClassParams::from).collect(),
+            checks: v.checks.clone(),
         }
     }
 }
@@ -931,7 +947,8 @@ exclude = [{ min = [0, 50, 90], max = [10, 60, 100] }]
         let roleless = renamed.replacen("role = \"line\"\n", "", 1);
         let err = Config::from_toml_str(&roleless, "roleless.toml").unwrap_err().to_string();
         assert!(err.contains("localisation.enabled") && err.contains("role = \"line\""), "{err}");
-        let off = roleless.replacen("enabled = true", "enabled = false", 1);
+        let off = roleless.replacen("[localisation]\nenabled = true", "[localisation]\nenabled = false", 1);
+        assert_ne!(off, roleless);
         assert!(Config::from_toml_str(&off, "off.toml").is_ok(), "without localisation no line class is needed");
         // Two line classes are refused by name.
         let two = DEFAULT_CONFIG_TOML.replacen("role = \"blue_goal\"", "role = \"line\"", 1);

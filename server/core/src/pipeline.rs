@@ -346,6 +346,8 @@ mod tests {
     #[test]
     fn the_vision_in_bands_gives_what_one_pass_gives_bit_for_bit() {
         let mut params = VisionParams::from(&Config::default().vision);
+        // The pattern's ring of the ball's colour is no ball: the bands are compared, not the checks.
+        params.checks.enabled = false;
         // A downscaled group beside the full-size one, and a class masking the robot beside
         // others that do not.
         params.classes[1].downscale = 0.5;

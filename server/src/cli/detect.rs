@@ -32,6 +32,19 @@ pub fn run(
                 "bbox": [d.bbox[0] + out.crop.x, d.bbox[1] + out.crop.y, d.bbox[2], d.bbox[3]],
                 "centroid_px": [d.centroid_px[0] + ox, d.centroid_px[1] + oy],
                 "bearing_deg": d.bearing_deg, "distance_cm": d.distance_cm, "robot_xy_cm": d.robot_xy_cm,
+                "axes_px": d.axes_px,
+            })
+        })
+        .collect();
+    let rejected: Vec<serde_json::Value> = out
+        .rejected
+        .iter()
+        .map(|r| {
+            let d = &r.detection;
+            serde_json::json!({
+                "class": d.class, "rank": d.rank, "reason": r.reason, "area_px": d.area_px,
+                "centroid_px": [d.centroid_px[0] + ox, d.centroid_px[1] + oy],
+                "axes_px": d.axes_px, "bearing_deg": d.bearing_deg, "distance_cm": d.distance_cm,
             })
         })
         .collect();
@@ -44,7 +57,10 @@ pub fn run(
     if json {
         println!(
             "{}",
-            serde_json::json!({ "image": image.display().to_string(), "width": width, "height": height, "detections": dets, "timings_us": timings })
+            serde_json::json!({
+                "image": image.display().to_string(), "width": width, "height": height, "detections": dets,
+                "rejected": rejected, "floor": out.floor, "timings_us": timings,
+            })
         );
     } else {
         println!("{} ({width}x{height}), crop {:?}", image.display(), out.crop);
@@ -62,6 +78,18 @@ pub fn run(
         }
         if out.detections.is_empty() {
             println!("no objects found");
+        }
+        for r in &out.rejected {
+            let d = &r.detection;
+            println!(
+                "refused {:<12} area {:>6} px  centroid ({:>7.2}, {:>7.2})  distance {:>7.1} cm: {}",
+                d.class,
+                d.area_px,
+                d.centroid_px[0] + ox,
+                d.centroid_px[1] + oy,
+                d.distance_cm,
+                r.reason.name()
+            );
         }
     }
     Ok(())

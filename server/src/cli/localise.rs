@@ -51,12 +51,15 @@ pub fn run(
     let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
     let fix = localiser.locate(&out, estimate, heading);
     let s = fix.solution.as_ref();
+    let goals = goal_bearings(&out, &cfg.vision, localiser.field(), s.map(|s| s.pose));
+    let worst = goals.iter().filter_map(|g| g.error_deg.map(f64::abs)).reduce(f64::max);
     if json {
         let v = serde_json::json!({
             "x_cm": s.map(|s| s.pose.x_cm), "y_cm": s.map(|s| s.pose.y_cm),
             "heading_deg": s.map(|s| s.pose.heading_deg), "status": fix.status, "method": fix.method,
             "sigma": s.map(|s| s.sigma), "iterations": s.map(|s| s.iterations), "cost": s.map(|s| s.cost),
             "inliers": s.map(|s| s.inliers), "points": fix.points.len(), "time_us": fix.time_us,
+            "goals": goals, "goal_bearing_error_deg_max": worst,
         });
         println!("{v}");
     } else {
@@ -80,4 +83,45 @@ pub fn run(
         }
     }
     Ok(())
+}
+
+/// A goal the vision saw, against where the fix puts it.
+#[derive(serde::Serialize)]
+struct GoalBearing {
+    class: String,
+    detected_bearing_deg: f64,
+    predicted_bearing_deg: Option<f64>,
+    error_deg: Option<f64>,
+}
+
+/// Each goal class's best detection with the bearing the pose predicts for its mouth.
+fn goal_bearings(
+    out: &omicam::vision::VisionOutput,
+    vision: &omicam::config::VisionConfig,
+    field: &omicam::field::FieldModel,
+    pose: Option<Pose>,
+) -> Vec<GoalBearing> {
+    use omicam::field::GoalColour;
+    use omicam::vision::ClassRole;
+    out.detections
+        .iter()
+        .filter(|d| d.rank == 0)
+        .filter_map(|d| {
+            let colour = match vision.classes.get(d.class_id as usize)?.role() {
+                ClassRole::YellowGoal => GoalColour::Yellow,
+                ClassRole::BlueGoal => GoalColour::Blue,
+                _ => return None,
+            };
+            let predicted = pose.zip(field.goal(colour)).map(|(p, g)| {
+                let rel = p.robot_from_field(g.mouth_centre());
+                omicam::coords::bearing_deg(rel[0], rel[1])
+            });
+            Some(GoalBearing {
+                class: d.class.clone(),
+                detected_bearing_deg: d.bearing_deg,
+                predicted_bearing_deg: predicted,
+                error_deg: predicted.map(|p| omicam::coords::heading_diff_deg(d.bearing_deg, p)),
+            })
+        })
+        .collect()
 }

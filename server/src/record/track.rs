@@ -649,6 +649,7 @@ mod tests {
                 has_field_position: with_pose,
                 field_x_cm: if with_pose { f[0] as f32 } else { 0.0 },
                 field_y_cm: if with_pose { f[1] as f32 } else { 0.0 },
+                rejection: 0,
             }
         };
         let f = pb::Frame {

@@ -7,6 +7,7 @@
 mod costmap;
 mod filter;
 mod goal_fix;
+mod landmarks;
 mod observe;
 mod obstacles;
 mod parity;
@@ -17,6 +18,7 @@ mod tracker;
 pub use costmap::{CostGrid, CostMapError, CostModel, MAX_CELLS};
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use goal_fix::goal_estimate;
+pub use landmarks::{Landmark, LandmarkError, LandmarkFit, pose_from_landmarks};
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
 pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{Parity2020, ParityConfig, ParitySolution, RAYS_2020, observed_rays};
@@ -39,6 +41,17 @@ pub enum Status {
     Tracking,
     /// Too few points or too few of them on lines: the pose is not to be trusted.
     Lost,
+}
+
+/// Where the green-white-green test's carpet colour comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FloorSource {
+    /// Learnt from each frame by the vision (the dominant colour around the robot).
+    #[default]
+    Learnt,
+    /// The fixed `floor_hsv_min` to `floor_hsv_max` box.
+    Hsv,
 }
 
 /// How a fix was found.
@@ -99,6 +112,8 @@ pub struct Localiser {
     floor_table: FloorTable,
     /// Keep line points only with carpet on both sides.
     pub green_white_green: bool,
+    /// What the carpet is to that test.
+    pub floor_source: FloorSource,
     /// Solver settings.
     pub solver: SolverConfig,
     /// Global search settings.
@@ -126,6 +141,8 @@ pub struct TrackerParams {
     pub max_run_cm: f64,
     /// Keep a line point only with carpet on both sides.
     pub green_white_green: bool,
+    /// Where that test's carpet colour comes from.
+    pub floor: FloorSource,
     /// The carpet's HSV box, low corner.
     pub floor_hsv_min: [f64; 3],
     /// The carpet's HSV box, high corner.
@@ -196,6 +213,7 @@ impl Localiser {
             floor_table: FloorTable::new(&floor),
             floor,
             green_white_green: loc.green_white_green,
+            floor_source: loc.floor,
             ball_class,
             solver: SolverConfig::default(),
             search: SearchConfig::default(),
@@ -251,7 +269,13 @@ impl Localiser {
         let start = std::time::Instant::now();
         let points = match self.line_class.and_then(|i| out.masks.get(i)) {
             Some(mask) if mask.width > 0 => {
-                let green = self.green_white_green.then_some((&out.view, &self.floor_table));
+                let hsv = |p: [u8; 3]| self.floor_table.contains(p);
+                let learnt = |p: [u8; 3]| out.floor.is_some_and(|f| f.contains(p));
+                let is_floor: &dyn Fn([u8; 3]) -> bool = match self.floor_source {
+                    FloorSource::Learnt => &learnt,
+                    FloorSource::Hsv => &hsv,
+                };
+                let green = self.green_white_green.then_some((&out.view, is_floor));
                 self.rays.observe(mask, &self.observe, green).unwrap_or_else(|| observe(mask, &self.observe))
             }
             _ => Vec::new(),

@@ -1,6 +1,5 @@
 //! Line points: where each ray from the mirror centre crosses a painted line in the line mask.
 
-use super::obstacles::FloorTable;
 use crate::coords;
 use crate::frame::{Mask, RgbImage};
 use crate::vision::DewarpModel;
@@ -90,14 +89,14 @@ impl RayTable {
 
     /// Line crossings in `mask` (which must be this table's size), as [`observe`] finds them.
     ///
-    /// With `green` (the view and the carpet's colour), a crossing counts only if the pixels
+    /// With `green` (the view and a test of the carpet's colour), a crossing counts only if the pixels
     /// `GREEN_GAP` beyond both ends of its run are carpet (NUbots' green-white-green test): the
     /// edge of a white robot or wall has no carpet behind it.
     pub fn observe(
         &self,
         mask: &Mask,
         cfg: &ObserveConfig,
-        green: Option<(&RgbImage, &FloorTable)>,
+        green: Option<(&RgbImage, &dyn Fn([u8; 3]) -> bool)>,
     ) -> Option<Vec<LinePoint>> {
         if [mask.width, mask.height] != self.size {
             return None;
@@ -109,9 +108,9 @@ impl RayTable {
             let (f, l) = (bearing.cos(), bearing.sin());
             let is_green = |k: Option<usize>| match (green, k.and_then(|k| samples.get(k))) {
                 (None, _) => true,
-                (Some((view, floor)), Some(&(idx, _))) => {
+                (Some((view, is_floor)), Some(&(idx, _))) => {
                     let i = idx as usize * 3;
-                    floor.contains([view.data[i], view.data[i + 1], view.data[i + 2]])
+                    is_floor([view.data[i], view.data[i + 1], view.data[i + 2]])
                 }
                 (Some(_), None) => false,
             };
@@ -242,8 +241,8 @@ mod tests {
                 view.data[i..i + 3].copy_from_slice(&px);
             }
         }
-        let floor = FloorTable::new(&super::super::ObstacleConfig::default());
-        let gwg = RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &floor))).unwrap();
+        let floor = super::super::FloorTable::new(&super::super::ObstacleConfig::default());
+        let gwg = RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &|p| floor.contains(p)))).unwrap();
         assert_eq!(gwg.len(), 16);
         assert!(gwg.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 45.0).abs() < 1.0));
     }

@@ -9,17 +9,21 @@
 mod band;
 mod blobs;
 mod box_ranges;
+mod checks;
 mod classify;
 mod colour;
 mod dewarp;
+mod floor;
 mod preprocess;
 
 use std::time::{Duration, Instant};
 
 pub use blobs::{Blob, find_blobs, merge_nearby};
+pub use checks::{Candidate, CandidateChecks, Rejection, Surroundings, check_ball, check_goal, ellipse_axes};
 pub use classify::{ClassDef, ClassTable, ClassifyError, ColourBox, MAX_BOXES, MAX_CLASSES};
 pub use colour::ColourSpace;
 pub use dewarp::DewarpModel;
+pub use floor::{FloorColour, luma_chroma, ycbcr};
 pub use preprocess::RowSpans;
 
 use crate::coords;
@@ -29,6 +33,9 @@ use crate::parallel::{Parallel, Serial, balanced_cuts};
 /// Fewest chunks of the crop's rows a thread's segment has: a split costs more than it saves
 /// below it.
 const MIN_SEGMENT_CHUNKS: usize = 4;
+
+/// Blobs of a checked class looked at beyond those it reports.
+const CHECKED_EXTRA: usize = 6;
 
 /// One detected object candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -51,6 +58,17 @@ pub struct Detection {
     pub distance_cm: f64,
     /// Robot-relative position in cm (x ahead, y left).
     pub robot_xy_cm: [f64; 2],
+    /// Full lengths `[major, minor]` of the blob's moment ellipse, crop pixels.
+    pub axes_px: [f64; 2],
+}
+
+/// A candidate the checks refused, with the reason.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Rejected {
+    /// The candidate (its rank among the class's refused candidates).
+    pub detection: Detection,
+    /// Why it is not the object.
+    pub reason: Rejection,
 }
 
 /// Time spent in one stage.
@@ -69,8 +87,12 @@ pub struct VisionOutput {
     pub view: RgbImage,
     /// One mask per class, in class order, at the class's resolution.
     pub masks: Vec<Mask>,
-    /// Ranked candidates of every blob class.
+    /// Ranked candidates of every blob class that passed the checks.
     pub detections: Vec<Detection>,
+    /// Candidates the checks refused, ranked per class, each with its reason.
+    pub rejected: Vec<Rejected>,
+    /// The carpet's colour learnt from this frame, if a floor was in view.
+    pub floor: Option<FloorColour>,
     /// Per-stage timings.
     pub timings: Vec<StageTime>,
     /// The crop actually applied (clamped to the frame).
@@ -187,6 +209,8 @@ pub struct VisionParams {
     pub camera_height_cm: Option<f64>,
     /// Classes in id order.
     pub classes: Vec<ClassParams>,
+    /// Ball and goal candidate checks.
+    pub checks: CandidateChecks,
 }
 
 impl VisionParams {
@@ -328,15 +352,10 @@ impl Vision {
             let accs = blobs::join(bands);
             let blobs =
                 merge_nearby(blobs::blobs_of(&accs, class.min_area_own_px()), class.merge_within_px * class.downscale);
-            found[id] = blobs.into_iter().filter(round_enough).take(class.max_candidates as usize).collect();
+            found[id] = blobs.into_iter().filter(round_enough).take(self.candidates_looked_at(class)).collect();
         }
-        let mut detections = Vec::new();
-        for (id, blobs) in found.iter().enumerate() {
-            let class = &self.cfg.classes[id];
-            for (rank, b) in blobs.iter().enumerate() {
-                detections.push(self.detection(id as u32, &class.name, rank as u32, b, class.downscale, &masks[id]));
-            }
-        }
+        let floor = self.learn_floor(&view);
+        let (detections, rejected) = self.screened(&found, &view, &masks, floor.as_ref());
         // A stage's time is its slower band's, the allocations counted with the crop and what
         // joins the bands with the blobs.
         let us = |d: Duration| d.as_micros() as u32;
@@ -346,11 +365,81 @@ impl Vision {
             StageTime { stage: "classify", elapsed_us: us(elapsed[1]) },
             StageTime { stage: "blobs", elapsed_us: us(elapsed[2]) + joined },
         ];
-        VisionOutput { view, masks, detections, timings, crop }
+        VisionOutput { view, masks, detections, rejected, floor, timings, crop }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn detection(&self, class_id: u32, class: &str, rank: u32, b: &Blob, scale: f64, mask: &Mask) -> Detection {
+    /// How many of a class's largest blobs are made detections: the checked classes look at
+    /// more than they report, so that a cable larger than the ball does not push the ball out.
+    fn candidates_looked_at(&self, class: &ClassParams) -> usize {
+        let checked = self.cfg.checks.enabled
+            && matches!(class.role, ClassRole::Ball | ClassRole::YellowGoal | ClassRole::BlueGoal);
+        let n = class.max_candidates as usize;
+        if checked { n + CHECKED_EXTRA } else { n }
+    }
+
+    /// The carpet of this frame, learnt from the ring just outside the robot's body (where the
+    /// floor is nearest and least distorted).
+    fn learn_floor(&self, view: &RgbImage) -> Option<FloorColour> {
+        let (robot, mirror) = (self.cfg.robot_mask_radius_px.max(0.0), self.cfg.mirror_radius_px);
+        FloorColour::learn(view, self.cfg.mirror_centre_px, robot + 4.0, robot + 0.55 * (mirror - robot))
+    }
+
+    /// The blobs as detections, each ball and goal candidate checked: those that pass ranked
+    /// first to last per class, and those refused, with their reasons, ranked apart.
+    fn screened(
+        &self,
+        found: &[Vec<Blob>],
+        view: &RgbImage,
+        masks: &[Mask],
+        floor: Option<&FloorColour>,
+    ) -> (Vec<Detection>, Vec<Rejected>) {
+        let lines = self
+            .cfg
+            .class_with_role(ClassRole::Line)
+            .filter(|&i| self.cfg.classes[i].downscale == 1.0)
+            .and_then(|i| masks.get(i));
+        let around = Surroundings {
+            view,
+            floor,
+            lines,
+            centre_px: self.cfg.mirror_centre_px,
+            mirror_radius_px: self.cfg.mirror_radius_px,
+            robot_radius_px: self.cfg.robot_mask_radius_px,
+        };
+        let (mut detections, mut rejected) = (Vec::new(), Vec::new());
+        for (id, blobs) in found.iter().enumerate() {
+            let class = &self.cfg.classes[id];
+            let (mut kept, mut refused) = (0u32, 0u32);
+            for b in blobs {
+                let (mut d, candidate) = self.detection(id as u32, &class.name, b, class.downscale, &masks[id]);
+                let checks = &self.cfg.checks;
+                let reason = match class.role {
+                    _ if !checks.enabled => None,
+                    ClassRole::Ball => check_ball(&candidate, &around, checks),
+                    ClassRole::YellowGoal | ClassRole::BlueGoal if kept > 0 => Some(Rejection::SecondGoal),
+                    ClassRole::YellowGoal | ClassRole::BlueGoal => check_goal(&candidate, &around, checks),
+                    ClassRole::Line | ClassRole::Other => None,
+                };
+                match reason {
+                    None if kept >= class.max_candidates => {}
+                    None => {
+                        d.rank = kept;
+                        kept += 1;
+                        detections.push(d);
+                    }
+                    Some(reason) => {
+                        d.rank = refused;
+                        refused += 1;
+                        rejected.push(Rejected { detection: d, reason });
+                    }
+                }
+            }
+        }
+        (detections, rejected)
+    }
+
+    /// A blob as a detection (ranked 0) and as the checks see it.
+    fn detection(&self, class_id: u32, class: &str, b: &Blob, scale: f64, mask: &Mask) -> (Detection, Candidate) {
         let centroid = [b.centroid[0] / scale, b.centroid[1] / scale];
         let dx = centroid[0] - self.cfg.mirror_centre_px[0];
         let dy = centroid[1] - self.cfg.mirror_centre_px[1];
@@ -359,16 +448,20 @@ impl Vision {
         let params = &self.cfg.classes[class_id as usize];
         let height = params.height_cm;
         let is_goal = matches!(params.role, ClassRole::YellowGoal | ClassRole::BlueGoal);
+        let radial = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
+        let [near, far] = radial;
         let distance_cm = match self.cfg.camera_height_cm {
             // A goal's walls rise from the floor, so its centroid (high on the walls) dewarps
             // far too far; the blob's edge nearest the mirror centre is where the walls meet the
             // floor, a true floor point.
             _ if is_goal => {
-                let [near, _] = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
-                if near > self.cfg.robot_mask_radius_px + 1.0 { self.cfg.dewarp.distance_cm(near) } else { floor_cm }
+                if near > self.cfg.robot_mask_radius_px + 1.0 {
+                    self.cfg.dewarp.distance_cm(near)
+                } else {
+                    floor_cm
+                }
             }
             Some(h) if h > 0.0 && height > 0.0 => {
-                let [near, far] = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
                 if near > self.cfg.robot_mask_radius_px + 1.0 {
                     self.cfg.dewarp.sphere_distance_cm(h, height, near, far)
                 } else {
@@ -380,17 +473,21 @@ impl Vision {
             _ => floor_cm,
         };
         let up = |v: u32| (f64::from(v) / scale).round() as u32;
-        Detection {
+        let axes_px = ellipse_axes(b.moments).map(|a| a / scale);
+        let detection = Detection {
             class_id,
             class: class.to_string(),
-            rank,
+            rank: 0,
             area_px: (f64::from(b.area_px) / (scale * scale)).round() as u32,
             bbox: [up(b.bbox[0]), up(b.bbox[1]), up(b.bbox[2]), up(b.bbox[3])],
             centroid_px: centroid,
             bearing_deg: coords::bearing_deg(fwd, left),
             distance_cm,
             robot_xy_cm: [fwd * distance_cm, left * distance_cm],
-        }
+            axes_px,
+        };
+        let area_px = f64::from(detection.area_px);
+        (detection, Candidate { centroid_px: centroid, axes_px, radial_px: radial, distance_cm, area_px })
     }
 }
 

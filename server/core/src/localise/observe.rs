@@ -96,7 +96,7 @@ impl RayTable {
         &self,
         mask: &Mask,
         cfg: &ObserveConfig,
-        green: Option<(&RgbImage, &dyn Fn([u8; 3]) -> bool)>,
+        green: Option<(&RgbImage, &IsFloor<'_>)>,
     ) -> Option<Vec<LinePoint>> {
         if [mask.width, mask.height] != self.size {
             return None;
@@ -143,6 +143,9 @@ impl RayTable {
         Some(out)
     }
 }
+
+/// A test of whether a pixel is carpet.
+pub type IsFloor<'a> = dyn Fn([u8; 3]) -> bool + 'a;
 
 /// Pixels beyond a line's run where the green-white-green test looks for carpet (past the
 /// anti-aliased edge).

@@ -147,7 +147,7 @@ pub fn check_ball(c: &Candidate, around: &Surroundings, checks: &CandidateChecks
             return Some(Rejection::TooLarge);
         }
     }
-    if !(c.distance_cm <= FLOOR_AROUND_MAX_CM) {
+    if c.distance_cm.is_nan() || c.distance_cm > FLOOR_AROUND_MAX_CM {
         return None;
     }
     let floor = around.floor?;

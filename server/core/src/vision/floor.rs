@@ -133,7 +133,7 @@ fn chroma_peak(samples: &[[f32; 3]]) -> Option<[f32; 2]> {
             }
         }
     }
-    (best.0 > 0).then(|| [best.1 as f32 * 4.0 - 126.0, best.2 as f32 * 4.0 - 126.0])
+    (best.0 > 0).then_some([best.1 as f32 * 4.0 - 126.0, best.2 as f32 * 4.0 - 126.0])
 }
 
 #[cfg(test)]

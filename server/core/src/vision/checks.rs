@@ -72,7 +72,8 @@ pub struct Candidate {
     pub centroid_px: [f64; 2],
     /// Full lengths of the moment ellipse's axes, `[major, minor]`.
     pub axes_px: [f64; 2],
-    /// Nearest and farthest mask pixel from the mirror centre.
+    /// Nearest and farthest mask pixel from the mirror centre (for goals and raised objects;
+    /// otherwise the centroid's radius twice).
     pub radial_px: [f64; 2],
     /// Ground distance the mirror model gives it, cm.
     pub distance_cm: f64,
@@ -153,20 +154,11 @@ pub fn check_ball(c: &Candidate, around: &Surroundings, checks: &CandidateChecks
     let floor = around.floor?;
     // A ring a fifth of the ball's size outside its edge.
     let ring = 0.5 * major + (0.2 * major).max(2.0);
-    let (mut floorish, mut counted) = (0u32, 0u32);
-    for k in 0..24 {
+    let points = (0..24).map(|k| {
         let a = std::f64::consts::TAU * f64::from(k) / 24.0;
-        let p = [c.centroid_px[0] + ring * a.cos(), c.centroid_px[1] + ring * a.sin()];
-        match sample(around, floor, p) {
-            Sample::Unknown => {}
-            Sample::Floor => {
-                floorish += 1;
-                counted += 1;
-            }
-            Sample::Other => counted += 1,
-        }
-    }
-    (counted >= 8 && f64::from(floorish) < MIN_FLOOR_AROUND * f64::from(counted)).then_some(Rejection::OffFloor)
+        [c.centroid_px[0] + ring * a.cos(), c.centroid_px[1] + ring * a.sin()]
+    });
+    floor_share(around, floor, points, 8).is_some_and(|s| s < MIN_FLOOR_AROUND).then_some(Rejection::OffFloor)
 }
 
 /// Why a goal candidate is not a goal, if it is not.
@@ -184,46 +176,52 @@ pub fn check_goal(c: &Candidate, around: &Surroundings, checks: &CandidateChecks
         }
     }
     let floor = around.floor?;
-    let (mut on_floor, mut counted) = (0u32, 0u32);
+    // Five rays across the goal, five samples on each just beyond its far edge.
     let base = dy.atan2(dx);
-    for k in -2..=2 {
+    let points = (-2..=2).flat_map(|k| {
         let a = base + f64::from(k) * 0.15 * span;
-        for step in 1..=5 {
+        (1..=5).map(move |step| {
             let rr = c.radial_px[1] + 4.0 * f64::from(step);
-            let p = [around.centre_px[0] + rr * a.cos(), around.centre_px[1] + rr * a.sin()];
-            match sample(around, floor, p) {
-                Sample::Unknown => {}
-                Sample::Floor => {
-                    on_floor += 1;
-                    counted += 1;
-                }
-                Sample::Other => counted += 1,
-            }
+            [around.centre_px[0] + rr * a.cos(), around.centre_px[1] + rr * a.sin()]
+        })
+    });
+    floor_share(around, floor, points, 5).is_some_and(|s| s > MAX_FLOOR_BEYOND).then_some(Rejection::FloorBeyond)
+}
+
+/// The share of `points` that are floor (or line), of those that say anything (not on the
+/// robot's body); `None` when fewer than `at_least` do.
+fn floor_share(
+    around: &Surroundings,
+    floor: &FloorColour,
+    points: impl Iterator<Item = [f64; 2]>,
+    at_least: u32,
+) -> Option<f64> {
+    let (mut on_floor, mut counted) = (0u32, 0u32);
+    for p in points {
+        if let Some(is_floor) = is_floor_at(around, floor, p) {
+            counted += 1;
+            on_floor += u32::from(is_floor);
         }
     }
-    (counted >= 5 && f64::from(on_floor) > MAX_FLOOR_BEYOND * f64::from(counted)).then_some(Rejection::FloorBeyond)
+    (counted >= at_least).then(|| f64::from(on_floor) / f64::from(counted))
 }
 
-enum Sample {
-    Floor,
-    Other,
-    Unknown,
-}
-
-fn sample(around: &Surroundings, floor: &FloorColour, p: [f64; 2]) -> Sample {
+/// Whether the pixel at `p` is floor or line; `None` on the robot's own body, which says
+/// nothing. Beyond the mirror or the view is not floor.
+fn is_floor_at(around: &Surroundings, floor: &FloorColour, p: [f64; 2]) -> Option<bool> {
     let r = radius(p, around.centre_px);
     if r <= around.robot_radius_px {
-        return Sample::Unknown;
+        return None;
     }
     let (w, h) = (around.view.width, around.view.height);
     let (x, y) = (p[0].round(), p[1].round());
     if r >= around.mirror_radius_px || x < 0.0 || y < 0.0 || x >= f64::from(w) || y >= f64::from(h) {
-        return Sample::Other;
+        return Some(false);
     }
     let i = (y as usize) * w as usize + x as usize;
     let rgb = [around.view.data[3 * i], around.view.data[3 * i + 1], around.view.data[3 * i + 2]];
     let line = around.lines.is_some_and(|m| m.data.get(i).is_some_and(|&v| v != 0));
-    if line || floor.contains(rgb) { Sample::Floor } else { Sample::Other }
+    Some(line || floor.contains(rgb))
 }
 
 fn radius(p: [f64; 2], c: [f64; 2]) -> f64 {

@@ -3,23 +3,14 @@
 //! default one), while the floor is the one thing a camera on a robot standing on a field always
 //! sees most of near it.
 
+use super::ColourSpace;
 use crate::frame::RgbImage;
 
-/// Luma and chroma (BT.601, full range) of a pixel.
-pub fn ycbcr(rgb: [u8; 3]) -> [f32; 3] {
-    let [r, g, b] = rgb.map(f32::from);
-    [
-        0.299 * r + 0.587 * g + 0.114 * b,
-        128.0 - 0.168_736 * r - 0.331_264 * g + 0.5 * b,
-        128.0 + 0.5 * r - 0.418_688 * g - 0.081_312 * b,
-    ]
-}
-
-/// Luma and chroma scaled to a mid-grey luma (`(c - 128) * 128 / y`), the space the floor is
+/// Luma and chroma (the YUV class space, BT.601) with the chroma scaled to a mid-grey luma (`(c - 128) * 128 / y`), the space the floor is
 /// learnt in: a shadow, the vignette or a highlight scales a pixel's chroma with its luma, so
 /// the carpet's colour stays put there while its brightness moves.
 pub fn luma_chroma(rgb: [u8; 3]) -> [f32; 3] {
-    let [y, cb, cr] = ycbcr(rgb);
+    let [y, cb, cr] = ColourSpace::Yuv.from_rgb(rgb).map(|v| v as f32);
     let k = 128.0 / y.max(16.0);
     [y, (cb - 128.0) * k, (cr - 128.0) * k]
 }

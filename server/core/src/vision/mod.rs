@@ -23,7 +23,7 @@ pub use checks::{Candidate, CandidateChecks, Rejection, Surroundings, check_ball
 pub use classify::{ClassDef, ClassTable, ClassifyError, ColourBox, MAX_BOXES, MAX_CLASSES};
 pub use colour::ColourSpace;
 pub use dewarp::DewarpModel;
-pub use floor::{FloorColour, luma_chroma, ycbcr};
+pub use floor::{FloorColour, luma_chroma};
 pub use preprocess::RowSpans;
 
 use crate::coords;
@@ -448,7 +448,10 @@ impl Vision {
         let params = &self.cfg.classes[class_id as usize];
         let height = params.height_cm;
         let is_goal = matches!(params.role, ClassRole::YellowGoal | ClassRole::BlueGoal);
-        let radial = radial_extent(mask, b, scale, self.cfg.mirror_centre_px);
+        let raised = self.cfg.camera_height_cm.is_some_and(|h| h > 0.0) && height > 0.0;
+        // A scan of the blob's box: only where a goal's far edge or a raised object's extent is
+        // needed (goal boxes hold thousands of pixels).
+        let radial = if is_goal || raised { radial_extent(mask, b, scale, self.cfg.mirror_centre_px) } else { [r, r] };
         let [near, far] = radial;
         let distance_cm = match self.cfg.camera_height_cm {
             // A goal's walls rise from the floor, so its centroid (high on the walls) dewarps

@@ -880,6 +880,10 @@ impl RobotScreen {
                     ui.separator();
                     controller_link_label(ui, l);
                 }
+                if let Some(c) = self.track.latest().and_then(|e| e.localisation.mirror_correction.as_ref()) {
+                    ui.separator();
+                    mirror_correction_label(ui, c);
+                }
                 if let Some(c) = stats.camera.as_ref().filter(|c| c.auto_exposure || c.exposure != 1.0 || c.gain != 1.0)
                 {
                     ui.separator();
@@ -1477,6 +1481,17 @@ fn hover_ui(ui: &mut egui::Ui, hovered: Option<([u32; 2], [u8; 3])>, raw: Option
 }
 
 /// The robot's link to its controller in the status bar: up with its rates, or why it is down.
+/// The mirror correction the localiser needed this frame: a hint that the mirror moved.
+fn mirror_correction_label(ui: &mut egui::Ui, c: &pb::MirrorCorrection) {
+    ui.label(RichText::new(format!("mirror corrected x{:.3}", c.scale)).color(Color32::from_rgb(255, 190, 60)))
+        .on_hover_text(format!(
+            "The configured mirror model did not fit this frame's lines; the pose was found with its distances x{:.3}, \
+             aspect {:.3} and the centre moved ({:+.1}, {:+.1}) px. The mirror may have moved since it was \
+             calibrated: recalibrate it (Mirror tab).",
+            c.scale, c.aspect, c.centre_shift_x_px, c.centre_shift_y_px
+        ));
+}
+
 fn controller_link_label(ui: &mut egui::Ui, l: &pb::LinkState) {
     let (text, colour) = if l.up {
         (format!("controller {:.0} Hz out, {:.0} Hz in", l.sent_hz, l.received_hz), Color32::from_rgb(120, 220, 140))

@@ -123,6 +123,12 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
         update: step.update.map_or("", Update::name).to_string(),
         estimate: step.estimate.map(pose_pb),
         goal_pose: step.fix.goal_estimate.map(pose_pb),
+        mirror_correction: step.fix.mirror_correction.map(|c| pb::MirrorCorrection {
+            scale: c.scale as f32,
+            aspect: c.aspect as f32,
+            centre_shift_x_px: c.centre_shift_px[0] as f32,
+            centre_shift_y_px: c.centre_shift_px[1] as f32,
+        }),
         bound_cm: step.bound_cm as f32,
         line_points_cm: step.fix.points.iter().flat_map(|p| [p.xy_cm[0] as f32, p.xy_cm[1] as f32]).collect(),
         rays: step

@@ -216,10 +216,18 @@ enum Command {
         /// Start from this position, X,Y in cm; without it the whole field is searched.
         #[arg(long, allow_hyphen_values = true)]
         estimate: Option<String>,
+        /// Correct the mirror's scale, aspect and centre from the lines when the fix is lost
+        /// (as the config's `localisation.mirror_fit = true` does): how far the mirror is off.
+        #[arg(long)]
+        mirror_fit: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
     },
+    /// The robot's pose from three or more image points matched by hand to field points
+    /// (`--pair U,V=X,Y`), through the config's mirror model: the pose, each pair's residual and
+    /// the scale that would make the mirror model's distances fit
+    PoseFromLandmarks(cli::landmarks::Args),
     /// Run a server on the synthetic camera for a long time with three clients (one reading every
     /// frame, one stalled after its Hello, one reconnecting every second), sampling the frame
     /// loop's rate, resident memory and open files.
@@ -385,10 +393,11 @@ fn run(cli: Cli) -> Result<()> {
             };
             cli::render::run(&scene, placement, &out, truth.as_deref(), rays)
         }
-        Command::Localise { image, config, scene, heading, estimate, json } => {
+        Command::Localise { image, config, scene, heading, estimate, mirror_fit, json } => {
             let estimate = estimate.as_deref().map(cli::localise::parse_xy).transpose()?;
-            cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, json)
+            cli::localise::run(&image, config.as_deref(), scene.as_deref(), heading, estimate, mirror_fit, json)
         }
+        Command::PoseFromLandmarks(args) => cli::landmarks::run(&args),
         Command::BenchExposure { scene, frames, json } => cli::bench::exposure(&scene, frames, json),
         Command::Soak { seconds, scene, fps, sample_s, json } => {
             cli::soak::run(seconds, &scene, fps, sample_s.max(1), json)

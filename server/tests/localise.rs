@@ -371,3 +371,46 @@ fn the_2020_method_tracks_as_the_2020_code_did_and_fails_where_it_failed() {
     let lm = track_scene(&kidnap, 20, Method::Lm { filter: omicam::localise::FilterKind::None }).expect("track");
     assert!(lm.max_cm < 1.0, "{lm:?}");
 }
+
+#[test]
+fn a_mirror_that_moved_since_calibration_is_corrected_from_the_lines_and_the_pose_found() {
+    // The config keeps the calibrated model; the rendered mirror reads distances 7 % farther
+    // and is squeezed to an ellipse of 0.97 (a knocked, slightly tilted mirror).
+    let mut scene = Scene::load("centre-still").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let omicam::vision::DewarpModel::Exp { a, b } = scene.spec.camera.profile else { panic!("exp profile") };
+    scene.spec.camera.profile = omicam::vision::DewarpModel::Exp { a: a * 1.07, b };
+    scene.spec.camera.ellipse_ratio = 0.97;
+    let renderer = Renderer::new(&scene, 2);
+    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
+    let params: omicam::localise::TrackerParams = (&cfg.localisation).into();
+    let mut localiser = Localiser::with_config(scene.field.clone(), &(&cfg.vision).into(), &params);
+    let truths = [
+        Pose { x_cm: 30.0, y_cm: -20.0, heading_deg: 40.0 },
+        Pose { x_cm: -45.0, y_cm: 25.0, heading_deg: -120.0 },
+        Pose { x_cm: 10.0, y_cm: 5.0, heading_deg: 95.0 },
+    ];
+    for truth in truths {
+        let (img, _) = renderer.render(&scene.state_at_pose(truth), &mut Scratch::default());
+        let out = vision.process(&img);
+        localiser.mirror_fit = None;
+        let plain = localiser.locate(&out, None, None);
+        localiser.mirror_fit = Some(localise::CorrectionBounds::default());
+        let fix = localiser.locate(&out, None, None);
+        let s = fix.solution.as_ref().expect("a solution");
+        let err = (s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm);
+        eprintln!(
+            "{truth:?}: uncorrected {:?} {:?}; corrected {:?} {:?} ({err:.2} cm)",
+            plain.status,
+            plain.solution.as_ref().map(|s| (s.pose, s.inliers, s.points)),
+            fix.mirror_correction,
+            (s.pose, s.inliers, s.points)
+        );
+        assert_eq!(plain.status, Status::Lost, "the moved mirror loses the plain localiser at {truth:?}");
+        assert_eq!(fix.status, Status::Tracking, "{truth:?}");
+        let c = fix.mirror_correction.expect("corrected");
+        assert!((c.scale - 1.07).abs() < 0.03, "{c:?}");
+        assert!(err < 2.0 && heading_err(s.pose.heading_deg, truth.heading_deg) < 1.0, "{truth:?}: {s:?}");
+    }
+}

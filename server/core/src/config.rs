@@ -98,6 +98,10 @@ pub struct LocalisationConfig {
     pub green_white_green: bool,
     /// The carpet's colour for that test: `learnt` from each frame, or the `hsv` box below.
     pub floor: crate::localise::FloorSource,
+    /// When a fix is lost, correct the mirror model's scale, aspect and centre from the lines
+    /// and take the corrected fix if it is trusted (reported as `mirror_correction`). Off by
+    /// default: from one frame the correction trades against the pose on many views.
+    pub mirror_fit: bool,
     /// Carpet colour, HSV lower corner (hue deg, saturation %, value %).
     pub floor_hsv_min: [f64; 3],
     /// Carpet colour, HSV upper corner.
@@ -135,6 +139,7 @@ impl Default for LocalisationConfig {
             max_run_cm: 8.0,
             green_white_green: true,
             floor: crate::localise::FloorSource::Learnt,
+            mirror_fit: false,
             floor_hsv_min: o.floor_hsv_min,
             floor_hsv_max: o.floor_hsv_max,
             use_imu_heading: false,
@@ -803,6 +808,7 @@ impl From<&LocalisationConfig> for crate::localise::TrackerParams {
             max_run_cm: l.max_run_cm,
             green_white_green: l.green_white_green,
             floor: l.floor,
+            mirror_fit: l.mirror_fit,
             floor_hsv_min: l.floor_hsv_min,
             floor_hsv_max: l.floor_hsv_max,
             use_imu_heading: l.use_imu_heading,

@@ -29,6 +29,7 @@ pub fn run(
     scene: Option<&str>,
     heading: Option<f64>,
     estimate: Option<[f64; 2]>,
+    mirror_fit: bool,
     json: bool,
 ) -> Result<()> {
     let mut cfg = match config {
@@ -47,7 +48,10 @@ pub fn run(
     // One fix from the given estimate, not tracking: the pipeline's vision, then the solver.
     let processed = Pipeline::vision_only(&cfg).context("vision config")?.step(&FrameInput::new(frame, 1, 0));
     let out = processed.vision;
-    let localiser = Localiser::with_config(field, &(&cfg.vision).into(), &(&cfg.localisation).into());
+    let mut localiser = Localiser::with_config(field, &(&cfg.vision).into(), &(&cfg.localisation).into());
+    if mirror_fit {
+        localiser.mirror_fit = Some(omicam::localise::CorrectionBounds::default());
+    }
     let estimate = estimate.map(|[x, y]| Pose { x_cm: x, y_cm: y, heading_deg: heading.unwrap_or(0.0) });
     let fix = localiser.locate(&out, estimate, heading);
     let s = fix.solution.as_ref();
@@ -59,7 +63,8 @@ pub fn run(
             "heading_deg": s.map(|s| s.pose.heading_deg), "status": fix.status, "method": fix.method,
             "sigma": s.map(|s| s.sigma), "iterations": s.map(|s| s.iterations), "cost": s.map(|s| s.cost),
             "inliers": s.map(|s| s.inliers), "points": fix.points.len(), "time_us": fix.time_us,
-            "goals": goals, "goal_bearing_error_deg_max": worst,
+            "goals": goals, "goal_bearing_error_deg_max": worst, "mirror_correction": fix.mirror_correction,
+            "line_points": line_points(&fix, &localiser),
         });
         println!("{v}");
     } else {
@@ -80,6 +85,12 @@ pub fn run(
                 fix.time_us as f64 / 1e3
             ),
             None => println!("lost: only {} line points seen", fix.points.len()),
+        }
+        if let Some(c) = fix.mirror_correction {
+            println!(
+                "with the mirror corrected: distances x {:.3}, aspect {:.3}, centre moved ({:+.1}, {:+.1}) px",
+                c.scale, c.aspect, c.centre_shift_px[0], c.centre_shift_px[1]
+            );
         }
     }
     Ok(())
@@ -122,6 +133,20 @@ fn goal_bearings(
                 predicted_bearing_deg: predicted,
                 error_deg: predicted.map(|p| omicam::coords::heading_diff_deg(d.bearing_deg, p)),
             })
+        })
+        .collect()
+}
+
+/// The fix's line points, robot-relative and placed on the field by the fix's pose with their
+/// distance to the nearest line (what makes a fix trusted or lost).
+fn line_points(fix: &omicam::localise::Fix, localiser: &Localiser) -> Vec<serde_json::Value> {
+    let pose = fix.solution.as_ref().map(|s| s.pose);
+    fix.points
+        .iter()
+        .map(|p| {
+            let field = pose.map(|pose| pose.field_from_robot(p.xy_cm));
+            let residual = field.map(|f| localiser.field().nearest_line(f).0);
+            serde_json::json!({ "robot_xy_cm": p.xy_cm, "radius_px": p.radius_px, "field_xy_cm": field, "residual_cm": residual })
         })
         .collect()
 }

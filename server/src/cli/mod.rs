@@ -13,6 +13,7 @@ pub mod detect;
 pub mod field;
 pub mod fit_dewarp;
 pub mod import_ini;
+pub mod landmarks;
 pub mod localise;
 pub mod recording;
 pub mod render;

@@ -695,6 +695,7 @@ mod tests {
                 update: "accepted".into(),
                 estimate: None,
                 goal_pose: None,
+                mirror_correction: None,
                 bound_cm: 50.0,
                 line_points_cm: vec![1.0, 2.0],
                 rays: vec![pb::RayObservation::default()],

@@ -8,6 +8,7 @@ mod costmap;
 mod filter;
 mod goal_fix;
 mod landmarks;
+mod mirror_fit;
 mod observe;
 mod obstacles;
 mod parity;
@@ -19,6 +20,7 @@ pub use costmap::{CostGrid, CostMapError, CostModel, MAX_CELLS};
 pub use filter::{FilterConfig, FilterKind, PoseFilter, Update};
 pub use goal_fix::goal_estimate;
 pub use landmarks::{Landmark, LandmarkError, LandmarkFit, pose_from_landmarks};
+pub use mirror_fit::{CorrectionBounds, MirrorCorrection, fit_mirror};
 pub use observe::{LinePoint, ObserveConfig, RayTable, observe};
 pub use obstacles::{FloorTable, FreeRay, Obstacle, ObstacleConfig, detect, expected_floor, free_floor, quartiles};
 pub use parity::{Parity2020, ParityConfig, ParitySolution, RAYS_2020, observed_rays};
@@ -32,6 +34,9 @@ use crate::coords::Pose;
 use crate::field::{DistanceMap, FieldModel, GoalColour};
 use crate::vision::VisionOutput;
 use crate::vision::{ClassRole, VisionParams};
+
+/// Least share of line points on lines for a fix found with a mirror correction.
+const MIRROR_FIT_MIN_SHARE: f64 = 0.85;
 
 /// Whether the localiser knows where it is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -96,6 +101,9 @@ pub struct Fix {
     /// The pose the seen goals imply (both goals, or one with the IMU's heading): the global
     /// search's first guess, and evidence to compare a fix with.
     pub goal_estimate: Option<Pose>,
+    /// The mirror correction the fix was found with, if one was needed (`points` are then the
+    /// corrected ones).
+    pub mirror_correction: Option<MirrorCorrection>,
 }
 
 /// Localises frames on one field with one vision config.
@@ -127,6 +135,9 @@ pub struct Localiser {
     pub min_points: usize,
     /// A seen goal this far (degrees) from where the pose puts it makes the fix lost.
     pub max_goal_error_deg: f64,
+    /// When a fix is lost, correct the mirror's scale and centre from the lines (within
+    /// these bounds) and take the corrected fix if it is trusted; `None`: never.
+    pub mirror_fit: Option<CorrectionBounds>,
 }
 
 /// What the localiser and the tracker need beyond the vision's geometry (made from the
@@ -143,6 +154,8 @@ pub struct TrackerParams {
     pub green_white_green: bool,
     /// Where that test's carpet colour comes from.
     pub floor: FloorSource,
+    /// Correct the mirror from the lines when a fix is lost.
+    pub mirror_fit: bool,
     /// The carpet's HSV box, low corner.
     pub floor_hsv_min: [f64; 3],
     /// The carpet's HSV box, high corner.
@@ -222,6 +235,7 @@ impl Localiser {
             min_inlier_share: loc.min_inlier_share,
             min_points: 12,
             max_goal_error_deg: 30.0,
+            mirror_fit: loc.mirror_fit.then(CorrectionBounds::default),
         }
     }
 
@@ -330,16 +344,24 @@ impl Localiser {
                 })
             })
         };
-        let status = match &solution {
-            Some(s)
-                if s.points > 0
-                    && s.inliers as f64 >= self.min_inlier_share * s.points as f64
-                    && goals_agree(&s.pose) =>
-            {
-                Status::Tracking
-            }
-            _ => Status::Lost,
+        let trusted = |s: &Solution| {
+            s.points > 0 && s.inliers as f64 >= self.min_inlier_share * s.points as f64 && goals_agree(&s.pose)
         };
-        Fix { solution, status, method, points, time_us: start.elapsed().as_micros() as u64, solve_us, goal_estimate }
+        let (mut solution, mut points, mut mirror_correction) = (solution, points, None);
+        if let (Some(bounds), Some(s)) = (&self.mirror_fit, &solution)
+            && !trusted(s)
+        {
+            let (c, fit) = fit_mirror(&self.map, &points, &self.observe, s.pose, &self.solver, bounds);
+            // Four more unknowns bend a wrong pose onto the lines too: a corrected fix needs
+            // more of its points on lines than a plain one.
+            let share = self.min_inlier_share.max(MIRROR_FIT_MIN_SHARE);
+            if trusted(&fit) && fit.inliers as f64 >= share * fit.points as f64 {
+                points = c.apply(&points, &self.observe);
+                (solution, mirror_correction) = (Some(fit), Some(c));
+            }
+        }
+        let status = if solution.as_ref().is_some_and(trusted) { Status::Tracking } else { Status::Lost };
+        let time_us = start.elapsed().as_micros() as u64;
+        Fix { solution, status, method, points, time_us, solve_us, goal_estimate, mirror_correction }
     }
 }

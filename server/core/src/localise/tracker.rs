@@ -163,6 +163,7 @@ impl Tracker {
                 time_us: 0,
                 solve_us: 0,
                 goal_estimate: None,
+                mirror_correction: None,
             }
         } else {
             self.localiser.locate_hinted(out, estimate, heading, imu)

@@ -30,8 +30,9 @@ pub struct FloorColour {
 
 /// Chroma histogram bins per axis (4 chroma units a bin).
 const BINS: usize = 64;
-/// Samples are taken every this many pixels in x and y.
-const STRIDE: usize = 4;
+/// Samples are taken every this many pixels in x and y (about 3,000 on a 791x711 crop: the
+/// carpet is most of them, and more change its statistics by less than JPEG noise does).
+const STRIDE: usize = 8;
 /// Least share of the ring that must be carpet for a floor to be learnt at all.
 const MIN_SHARE: f32 = 0.2;
 /// The carpet's chroma radius reaches at most this share of the way to grey.
@@ -49,27 +50,38 @@ impl FloorColour {
             return None;
         }
         let peak = chroma_peak(&samples)?;
-        let near: Vec<[f32; 3]> =
-            samples.iter().copied().filter(|s| (s[1] - peak[0]).hypot(s[2] - peak[1]) <= GATHER).collect();
-        if near.len() < 16 {
+        // Squared distances throughout: this runs on every frame, over thousands of samples.
+        let within = |s: &[f32; 3], c: [f32; 2], r: f32| (s[1] - c[0]).powi(2) + (s[2] - c[1]).powi(2) <= r * r;
+        let (mut n, mut sum, mut sum2) = (0u32, [0.0f32; 2], 0.0f32);
+        for s in samples.iter().filter(|s| within(s, peak, GATHER)) {
+            n += 1;
+            sum = [sum[0] + s[1], sum[1] + s[2]];
+            sum2 += s[1] * s[1] + s[2] * s[2];
+        }
+        if n < 16 {
             return None;
         }
-        let n = near.len() as f32;
-        let mean = [near.iter().map(|s| s[1]).sum::<f32>() / n, near.iter().map(|s| s[2]).sum::<f32>() / n];
-        let var = near.iter().map(|s| (s[1] - mean[0]).powi(2) + (s[2] - mean[1]).powi(2)).sum::<f32>() / n;
+        let n = n as f32;
+        let mean = [sum[0] / n, sum[1] / n];
+        let var = (sum2 / n - mean[0] * mean[0] - mean[1] * mean[1]).max(0.0);
         // Three sigma of the carpet's own spread, but never so tight that JPEG noise drops
         // carpet or so wide that a white line's faint tint passes.
         // Nor reaching grey: a pale carpet's spread would take in the grey wall and the hall.
         let to_grey = mean[0].hypot(mean[1]);
         let chroma_radius = (3.0 * var.sqrt()).min(NEAREST_GREY * to_grey).clamp(10.0, 20.0);
-        let mut lumas: Vec<f32> =
-            samples.iter().filter(|s| (s[1] - mean[0]).hypot(s[2] - mean[1]) <= chroma_radius).map(|s| s[0]).collect();
-        lumas.sort_by(f32::total_cmp);
-        let at = |q: f32| lumas[((lumas.len() - 1) as f32 * q) as usize];
+        let mut lumas: Vec<f32> = samples.iter().filter(|s| within(s, mean, chroma_radius)).map(|s| s[0]).collect();
+        if lumas.is_empty() {
+            return None;
+        }
+        let mut at = |q: f32| {
+            let k = ((lumas.len() - 1) as f32 * q) as usize;
+            *lumas.select_nth_unstable_by(k, f32::total_cmp).1
+        };
+        let (low, high) = (at(0.02), at(0.98));
+        let share = lumas.len() as f32 / samples.len() as f32;
         // Shadows on carpet are darker than its 2nd percentile; a line is far brighter than its
         // 98th: the luma range is widened below more than above.
-        let luma = [at(0.02) * 0.6, (at(0.98) * 1.3).min(at(0.98) + 50.0)];
-        let share = lumas.len() as f32 / samples.len() as f32;
+        let luma = [low * 0.6, (high * 1.3).min(high + 50.0)];
         (share >= MIN_SHARE).then_some(FloorColour { chroma: mean, chroma_radius, luma, share })
     }
 
@@ -87,12 +99,14 @@ impl FloorColour {
 /// mirror's surround, dark robots) and the clipped white, whose chroma says nothing.
 fn ring_samples(view: &RgbImage, c: [f64; 2], inner: f64, outer: f64) -> Vec<[f32; 3]> {
     let (w, h) = (view.width as usize, view.height as usize);
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity((w / STRIDE + 1) * (h / STRIDE + 1));
+    let (inner2, outer2) = (inner * inner, outer * outer);
     for y in (0..h).step_by(STRIDE) {
         let dy = y as f64 - c[1];
         for x in (0..w).step_by(STRIDE) {
-            let d = (x as f64 - c[0]).hypot(dy);
-            if d <= inner || d >= outer {
+            let dx = x as f64 - c[0];
+            let d2 = dx * dx + dy * dy;
+            if d2 <= inner2 || d2 >= outer2 {
                 continue;
             }
             let i = (y * w + x) * 3;

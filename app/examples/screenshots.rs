@@ -115,6 +115,35 @@ fn calibration(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> 
     Ok(())
 }
 
+/// The camera view on a real 2020 frame (`frame5.jpg`, no ball in it) with the 2020 robot's
+/// imported config: the cable and hands its ball thresholds fire on, drawn grey with why each
+/// was refused. Skipped, saying so, without `../shared/data/omicron-2020`.
+fn real_frame(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/omicron-2020");
+    if !data.is_dir() {
+        eprintln!("real.png not made: {} not found", data.display());
+        return Ok(());
+    }
+    let mut cfg = omicam::ini::import_ini(&std::fs::read_to_string(data.join("config/omicam.ini"))?)?;
+    // The v5 frames are saved already cropped.
+    cfg.vision.crop = omicam::frame::CropRect { x: 0, y: 0, width: 791, height: 711 };
+    cfg.stream.masks = vec!["ball".into()];
+    cfg.server.robot_name = "2020 robot, frame5.jpg".into();
+    let spec = omicam::source::SourceSpec::Image(data.join("real/frame5.jpg"));
+    let source = omicam::source::open(&spec, None)?;
+    let server = omicam::net::EmbeddedServer::start(cfg, source, ([127, 0, 0, 1], 0).into())?;
+    let mut app = OmicontrolApp::new(RecentRobots::in_memory(Vec::new()))?;
+    app.connect_with_token(&egui::Context::default(), server.addr().to_string(), server.token().to_string(), false);
+    let mut h: H =
+        Harness::builder().with_size([1440.0, 900.0]).build_ui_state(|ui, app: &mut OmicontrolApp| app.draw(ui), app);
+    wait(&mut h, "frames of frame5.jpg", |app| {
+        app.robot().is_some_and(|r| r.camera.frames_shown >= 10 && r.session.is_some())
+    })?;
+    h.run_steps(3);
+    h.render()?.save(out.join("real-checks.png"))?;
+    Ok(())
+}
+
 /// The field view with two demo robots: the match-like robot selected with its line points by
 /// residual, the optimiser's path, the prediction and bound, and the cost heatmap.
 fn field(out: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
@@ -256,8 +285,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     calibration(&out)?;
     field(&out)?;
     replay(&out)?;
+    real_frame(&out)?;
     println!(
-        "wrote {}/connect.png, camera.png, threshold.png, config.png, camera-settings.png, calibration.png, field.png, replay.png and replay-ab.png",
+        "wrote {}/connect.png, camera.png, threshold.png, config.png, camera-settings.png, calibration.png, field.png, replay.png, replay-ab.png and real-checks.png",
         out.display()
     );
     Ok(())

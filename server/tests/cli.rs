@@ -489,3 +489,54 @@ fn the_token_is_kept_in_its_file_and_never_logged() {
     assert!(log.iter().all(|l| !l.contains(token)), "the token is in the log: {log:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn pose_from_landmarks_finds_the_pose_a_render_was_made_at_and_refuses_too_few_pairs() {
+    let dir = temp_dir("landmarks");
+    let scene = omicam::world::Scene::load("centre-still").expect("scene");
+    let cam = &scene.spec.camera;
+    let mut cfg = omicam::config::Config::default();
+    cam.apply_to(&mut cfg.vision);
+    let config = dir.join("robot.toml");
+    std::fs::write(&config, toml::to_string(&cfg).expect("config serialises")).unwrap();
+    let image = dir.join("frame.png");
+    image::RgbImage::new(cam.frame_size[0], cam.frame_size[1]).save(&image).unwrap();
+    let truth = omicam::coords::Pose { x_cm: 31.0, y_cm: -4.0, heading_deg: 93.0 };
+    // Field features a user would click: where the penalty area meets the goal line, its
+    // front line, a point of the side line.
+    let pairs: Vec<String> = [[96.5, 35.0], [96.5, -35.0], [71.5, 20.0], [0.0, 66.0]]
+        .iter()
+        .map(|&f| {
+            let [fw, l] = truth.robot_from_field(f);
+            let px = cam.project([fw, l, 0.0]).expect("in view");
+            format!("{:.2},{:.2}={},{}", px[0], px[1], f[0], f[1])
+        })
+        .collect();
+    let run = |pairs: &[String]| {
+        let mut cmd = Command::new(BIN);
+        cmd.args(["pose-from-landmarks", image.to_str().unwrap(), "--config", config.to_str().unwrap(), "--json"]);
+        for p in pairs {
+            cmd.args(["--pair", p]);
+        }
+        cmd.output().unwrap()
+    };
+    let out = run(&pairs);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let (x, y, h) = (v["x_cm"].as_f64().unwrap(), v["y_cm"].as_f64().unwrap(), v["heading_deg"].as_f64().unwrap());
+    assert!((x - truth.x_cm).hypot(y - truth.y_cm) < 0.5, "{v}");
+    assert!(omicam::coords::heading_diff_deg(h, truth.heading_deg).abs() < 0.3, "{v}");
+    assert!(v["rms_cm"].as_f64().unwrap() < 0.3 && (v["model_scale"].as_f64().unwrap() - 1.0).abs() < 0.01, "{v}");
+    assert_eq!(v["pairs"].as_array().map(Vec::len), Some(4));
+    let out = run(&pairs[..2]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("at least 3 landmark pairs"), "{err}");
+    let out = run(&["1,2=3".to_string(), pairs[0].clone(), pairs[1].clone()]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--pair `1,2=3`"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -123,10 +123,7 @@ fn goal_bearings(
                 ClassRole::BlueGoal => GoalColour::Blue,
                 _ => return None,
             };
-            let predicted = pose.zip(field.goal(colour)).map(|(p, g)| {
-                let rel = p.robot_from_field(g.mouth_centre());
-                omicam::coords::bearing_deg(rel[0], rel[1])
-            });
+            let predicted = pose.zip(field.goal(colour)).map(|(p, g)| g.bearing_from_deg(&p));
             Some(GoalBearing {
                 class: d.class.clone(),
                 detected_bearing_deg: d.bearing_deg,

@@ -279,6 +279,13 @@ impl Goal {
     pub fn mouth_centre(&self) -> [f64; 2] {
         [self.mouth_x_cm, 0.0]
     }
+
+    /// Bearing of the mouth's centre seen from `pose`, degrees counter-clockwise from ahead:
+    /// where the vision should see this goal.
+    pub fn bearing_from_deg(&self, pose: &crate::coords::Pose) -> f64 {
+        let rel = pose.robot_from_field(self.mouth_centre());
+        crate::coords::bearing_deg(rel[0], rel[1])
+    }
 }
 
 /// The walls around the board.

@@ -135,7 +135,7 @@ pub struct Localiser {
     pub min_points: usize,
     /// A seen goal this far (degrees) from where the pose puts it makes the fix lost.
     pub max_goal_error_deg: f64,
-    /// When a fix is lost, correct the mirror's scale and centre from the lines (within
+    /// When a fix is lost, correct the mirror's scale, aspect and centre from the lines (within
     /// these bounds) and take the corrected fix if it is trusted; `None`: never.
     pub mirror_fit: Option<CorrectionBounds>,
 }
@@ -338,9 +338,8 @@ impl Localiser {
         let goals_agree = |pose: &Pose| {
             goals.iter().all(|g| {
                 self.field.goal(g.colour).is_none_or(|goal| {
-                    let rel = pose.robot_from_field(goal.mouth_centre());
-                    let expected = crate::coords::bearing_deg(rel[0], rel[1]);
-                    crate::coords::heading_diff_deg(expected, g.bearing_deg).abs() <= self.max_goal_error_deg
+                    crate::coords::heading_diff_deg(goal.bearing_from_deg(pose), g.bearing_deg).abs()
+                        <= self.max_goal_error_deg
                 })
             })
         };

@@ -104,9 +104,7 @@ fn goal_penalty(field: &FieldModel, goals: &[GoalSighting], pose: &Pose, scale: 
     goals
         .iter()
         .filter_map(|g| {
-            let goal = field.goal(g.colour)?;
-            let rel = pose.robot_from_field(goal.mouth_centre());
-            let expected = coords::bearing_deg(rel[0], rel[1]);
+            let expected = field.goal(g.colour)?.bearing_from_deg(pose);
             Some(scale * (1.0 - (expected - g.bearing_deg).to_radians().cos()))
         })
         .sum()

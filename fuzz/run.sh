@@ -4,11 +4,16 @@
 # without libFuzzer's comparison tracing, in a target dir of its own: for long runs of the
 # numeric targets (`calibration_csv`, `config`), whose tight loops it slows 2-7x. New inputs go
 # to fuzz/corpus/TARGET, crashes to fuzz/artifacts/TARGET; the run fails on the first crash, hang
-# or allocation over the limits. Needs a nightly toolchain and cargo-fuzz; without a nightly it says so and exits 0.
+# or allocation over the limits. Needs a nightly toolchain and cargo-fuzz; without a nightly it
+# says so and exits 0, except under CI (`CI` set), where a fuzz run that cannot happen fails.
 set -euo pipefail
 cd "$(dirname "$0")"
 
 if ! rustup run nightly rustc --version >/dev/null 2>&1; then
+  if [ -n "${CI:-}" ]; then
+    echo "fuzz: no nightly toolchain on this machine, and CI must fuzz (rustup toolchain install nightly)" >&2
+    exit 1
+  fi
   echo "fuzz: no nightly toolchain on this machine: skipped (cargo fuzz needs nightly)"
   exit 0
 fi

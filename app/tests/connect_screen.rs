@@ -49,6 +49,7 @@ fn a_refused_connection_says_so_and_stays_on_the_connect_screen() {
 
 #[test]
 fn connecting_shows_live_frames_and_remembers_the_robot() {
+    let before_the_server = std::time::SystemTime::now();
     let server = server();
     let mut h = harness(OmicontrolApp::new(temp_recent("live")).unwrap());
     h.run();
@@ -70,8 +71,14 @@ fn connecting_shows_live_frames_and_remembers_the_robot() {
         app.connection().is_some_and(|c| c.link_stats().rtt_ms.is_some())
     });
     assert!(h.query_by_label_contains("rtt").is_some(), "status bar shows the round trip");
+    // From capture to decoded on one host: positive, and no longer than the server has existed
+    // (a unit or clock mistake breaks one or the other; a busy machine breaks neither).
     let latency = robot_screen(h.state()).camera.latency_ms();
-    assert!(latency > 0.0 && latency < 5000.0, "capture-to-decoded latency on one host: {latency} ms");
+    let lived_ms = before_the_server.elapsed().expect("the clock runs forward").as_secs_f64() * 1000.0;
+    assert!(
+        latency > 0.0 && latency <= lived_ms,
+        "capture-to-decoded latency {latency} ms, server up {lived_ms:.0} ms"
+    );
     h.get_by_label("Overlays").click();
     h.run_steps(2);
     h.get_by_label("Masks").click();

@@ -96,12 +96,15 @@ fn stepping_ten_frames_shows_what_the_recording_holds_for_that_frame() {
     let robot = h.state().robot().expect("robot");
     let (w, hgt) = (robot.camera.pixels().width, robot.camera.pixels().height);
     assert_eq!((img.width(), img.height()), (w, hgt));
-    let ball = recorded.detections.iter().find(|d| d.class_id == 0 && d.rank == 0).and_then(|d| d.bbox);
-    if let Some(b) = ball {
-        let k = robot.camera.scale();
-        let corner = img.get_pixel((b.x as f32 * k) as u32, (b.y as f32 * k) as u32).0;
-        assert_eq!(corner, [255, 255, 255], "the box corner is drawn (A's white over B's)");
-    }
+    let b = recorded
+        .detections
+        .iter()
+        .find(|d| d.class_id == 0 && d.rank == 0)
+        .and_then(|d| d.bbox)
+        .expect("the recording's frame shows the ball");
+    let k = robot.camera.scale();
+    let corner = img.get_pixel((b.x as f32 * k) as u32, (b.y as f32 * k) as u32).0;
+    assert_eq!(corner, [255, 255, 255], "the box corner is drawn (A's white over B's)");
     let _ = std::fs::remove_file(&png);
 }
 
@@ -164,11 +167,28 @@ fn ab_with_a_changed_ball_threshold_counts_what_omicam_replay_counts() {
     // The same config through `omicam replay`'s re-run, on its own.
     let b = omicam::config::Config::from_toml_str(&result.config_toml, "B").expect("B loads");
     assert_eq!(b.vision.classes[0].boxes[0].max[0], 20.0, "B is the edited config");
-    let cli = omicam::record::rerun(&rec, Some(b), None, |_, _| {}).expect("re-runs");
-    assert_eq!(result.differing.len() as u64, cli.frames_differing);
-    assert!(cli.frames_differing > 0, "a narrower ball box changes some frames");
+    let cli = omicam::record::rerun(&rec, Some(b.clone()), None, |_, _| {}).expect("re-runs");
+    assert_eq!(result.differing.len() as u64, cli.frames_differing, "the app and `omicam replay` agree");
+    // An oracle of its own: each recorded picture through the vision alone with A (the config it
+    // was recorded with) and with B; the frames whose balls differ.
+    let a = omicam::config::Config::default();
+    let ball_of =
+        |cfg: &omicam::config::Config, image: &omicam::frame::RgbImage, n: u64| {
+            let out = omicam::core::Pipeline::vision_only(cfg)
+                .expect("a pipeline")
+                .step(&omicam::core::FrameInput::new(image.clone(), n, 0));
+            out.vision.detections.into_iter().filter(|d| d.class_id == 0).collect::<Vec<_>>()
+        };
+    let mut balls_differ = 0;
+    for f in &rec.frames {
+        let encoded = rec.image(f.image.expect("every frame kept its picture")).expect("its picture reads");
+        let image = omicam::source::decode_recorded(&encoded).expect("its picture decodes");
+        balls_differ += u64::from(ball_of(&a, &image, f.frame_number) != ball_of(&b, &image, f.frame_number));
+    }
+    assert!(balls_differ > 0, "a narrower ball box changes some frames");
     let ball = result.by_class.iter().find(|c| c.class == "ball").expect("a ball row");
-    assert!(ball.differing > 0 && ball.differing <= result.differing.len() as u64);
+    assert_eq!(ball.differing, balls_differ, "frames whose ball differs");
+    assert!(ball.differing <= result.differing.len() as u64);
     for other in result.by_class.iter().filter(|c| c.class != "ball") {
         assert_eq!(other.differing, 0, "{} is unchanged by a ball threshold", other.class);
     }

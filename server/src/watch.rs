@@ -29,6 +29,8 @@ pub struct WatchSummary {
     pub masks: u64,
     /// Detections received (all classes and ranks).
     pub detections: u64,
+    /// What the server's camera is, as the last frame said (a device, a file, a scene).
+    pub source: String,
 }
 
 /// Why a watched frame is unusable.
@@ -88,6 +90,7 @@ pub async fn watch(
     let mut latencies = Vec::new();
     let mut bytes = 0usize;
     let (mut width, mut height, mut dropped, mut masks, mut detections) = (0, 0, 0, 0, 0);
+    let mut source = first.stats.as_ref().and_then(|s| s.camera.as_ref()).map(|c| c.source.clone()).unwrap_or_default();
     let start = Instant::now();
     let mut last = start;
     for _ in 0..frames {
@@ -101,6 +104,9 @@ pub async fn watch(
         dropped = f.stats.as_ref().map_or(0, |s| s.dropped_frames);
         masks += f.masks.len() as u64;
         detections += f.detections.len() as u64;
+        if let Some(camera) = f.stats.as_ref().and_then(|s| s.camera.as_ref()) {
+            source.clone_from(&camera.source);
+        }
         each(&f, latency_ms);
     }
     let secs = last.duration_since(start).max(Duration::from_micros(1)).as_secs_f64();
@@ -117,5 +123,6 @@ pub async fn watch(
         dropped_frames: dropped,
         masks,
         detections,
+        source,
     })
 }

@@ -89,7 +89,7 @@ fn config(k: &Knobs) -> Config {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
     fn every_accepted_config_runs_the_whole_step(a in knobs(), b in knobs()) {

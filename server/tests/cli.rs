@@ -1,9 +1,9 @@
 //! The `omicam` binary end to end: `serve` on an ephemeral port, `watch` against it.
 
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::support::{BIN, serve, temp_dir};
+use crate::support::{BIN, output_within, serve, temp_dir};
 
 #[test]
 fn watch_reports_full_resolution_frames_as_json() {
@@ -77,12 +77,15 @@ fn a_bad_config_is_refused_naming_file_and_key() {
 #[test]
 fn watch_against_a_closed_port_fails_clearly() {
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let started = Instant::now();
-    let out = Command::new(BIN).args(["watch", &format!("127.0.0.1:{port}"), "--timeout", "2"]).output().unwrap();
+    // It gives up by itself (waited for up to 60 s, far past its 2 s timeout), naming the port.
+    let out = output_within(
+        Command::new(BIN).args(["watch", &format!("127.0.0.1:{port}"), "--timeout", "2"]),
+        Duration::from_secs(60),
+    )
+    .expect("watch gives up on a closed port instead of waiting for ever");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("cannot connect") && err.contains(&port.to_string()), "{err}");
-    assert!(started.elapsed() < Duration::from_secs(10));
 }
 
 #[test]
@@ -115,9 +118,18 @@ fn cameras_lists_the_machines_v4l2_devices_and_none_is_not_an_error() {
 
 #[test]
 fn a_camera_that_is_not_plugged_in_is_waited_for_and_a_wrong_one_is_named() {
-    // Not there yet: the server serves (and keeps trying it every second).
-    let server = serve(&["--source", "v4l2:/dev/omicam-test-no-video9?width=640&height=480&fps=30"]);
+    // Not there yet: the server serves, and keeps trying it every second: when something
+    // appears at the path, the next try opens it and says what is wrong with it.
+    let dir = temp_dir("cli-late-camera");
+    let device = dir.join("video9");
+    let spec = format!("v4l2:{}?width=640&height=480&fps=30", device.display());
+    let server = serve(&["--source", &spec]);
     assert!(std::net::TcpStream::connect(&server.1).is_ok(), "serving without its camera");
+    std::fs::write(&device, b"not a camera").expect("written");
+    let said = server.wait_for_log("not a V4L2 device", Duration::from_secs(30));
+    assert!(said.as_ref().is_ok_and(|line| line.contains("video9")), "the retry did not open the new file: {said:?}");
+    drop(server);
+    std::fs::remove_dir_all(dir).ok();
     // There but not a camera, or asked for nonsense: refused, saying what is wrong.
     for (spec, says) in [
         ("v4l2:/dev/null", "not a V4L2 device"),
@@ -207,11 +219,15 @@ fn field_exports_a_ff_file_that_reads_back() {
 
 #[test]
 fn serve_plays_a_named_scene() {
-    let server = serve(&["--source", "synthetic:lap"]);
-    let out = Command::new(BIN).args(["watch", &server.1, "--frames", "3", "--json"]).output().expect("watch runs");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    assert_eq!(v["frames"], 3);
+    for scene in ["lap", "centre-still"] {
+        let server = serve(&["--source", &format!("synthetic:{scene}")]);
+        let out = Command::new(BIN).args(["watch", &server.1, "--frames", "3", "--json"]).output().expect("watch runs");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        assert_eq!(v["frames"], 3);
+        let source = v["source"].as_str().expect("the watch summary names the source");
+        assert!(source.starts_with(&format!("synthetic scene `{scene}`")), "{scene}: {source}");
+    }
 }
 
 #[test]

@@ -142,8 +142,7 @@ fn private_mounts() -> bool {
     if !ok {
         let msg = "`unshare --user --map-root-user --mount` is refused here (util-linux missing, or user \
                    namespaces disabled): the full-disk and read-only tests need a tmpfs of their own";
-        assert!(std::env::var_os("CI").is_none(), "{msg}");
-        eprintln!("SKIPPED: {msg}");
+        crate::support::not_run(msg);
     }
     ok
 }

@@ -10,8 +10,7 @@ fn shared(name: &str) -> Option<PathBuf> {
         return Some(p);
     }
     let msg = format!("shared 2020 data missing: {} (this test compares against it)", p.display());
-    assert!(std::env::var_os("CI").is_none(), "{msg}");
-    eprintln!("SKIPPED: {msg}");
+    crate::support::not_run(&msg);
     None
 }
 

@@ -357,11 +357,17 @@ fn kidnapped_while_the_goals_are_hidden_it_recovers_within_the_frame() {
 #[test]
 fn the_2020_method_tracks_as_the_2020_code_did_and_fails_where_it_failed() {
     use omicam::world::{Method, track_scene};
-    // Tracking the still robot: the real 2020 code gave a 0.29 cm median here (cells of 1 cm,
-    // the IMU's heading); the cell-free LM gives 0.03 cm.
+    // Tracking the still robot. The real 2020 code, run once outside this repository on these
+    // renders, gave a 0.29 cm median here (`../shared/reference/omicam-2020-facts.md`, "Measured:
+    // the real 2020 localiser on this project's renders"; cells of 1 cm, the true heading). This
+    // repository cannot run that code: the test checks that the re-implemented method lands in
+    // a band around that figure (its cells alone cost it a tenth of a cm or more, so it cannot
+    // match the cell-free LM), not that it reproduces it.
     let still = Scene::load("centre-still").expect("scene");
     let r = track_scene(&still, 30, Method::NelderMead { fix_zero_cells: false }).expect("track");
     assert!(r.median_cm > 0.1 && r.median_cm < 0.6, "{r:?}");
+    let lm = track_scene(&still, 30, Method::Lm { filter: omicam::localise::FilterKind::None }).expect("track");
+    assert!(lm.median_cm < r.median_cm / 2.0, "the cell-free LM is far closer: {lm:?} vs {r:?}");
     // With no estimate the 2020 code started at the field centre over the whole grid and
     // stopped on the first zero of its objective (a line or an edge cell): it never finds the
     // robot of `kidnap`, whose first frame has no estimate.

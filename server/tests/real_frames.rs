@@ -14,10 +14,7 @@ fn shared() -> Option<PathBuf> {
         return Some(p);
     }
     let msg = format!("shared data not found at {}: real-frame tests did not run", p.display());
-    if std::env::var_os("CI").is_some() {
-        panic!("{msg}");
-    }
-    eprintln!("SKIPPED: {msg}");
+    crate::support::not_run(&msg);
     None
 }
 

@@ -1,7 +1,8 @@
 //! With the `rerun` feature (`cargo test -p omicam --features rerun --test rerun_sdk`): a
 //! recording exported with Rerun's SDK, and a live server's frames saved by `--rerun-save`, hold
 //! the drawn entities, as Rerun's own `rerun rrd print` lists them. Needs the `rerun` command
-//! (`pip install rerun-sdk==0.36.*`); without it each test says so and checks nothing.
+//! (`pip install rerun-sdk==0.36.*`); without it each test says so and checks nothing, and
+//! under CI fails.
 #![cfg(feature = "rerun")]
 
 use std::process::Command;
@@ -9,7 +10,10 @@ use std::process::Command;
 /// Entity path to the components Rerun lists for it.
 fn entities(rrd: &std::path::Path) -> Option<std::collections::BTreeMap<String, String>> {
     let Some(rerun) = omicam::record::find_rerun() else {
-        eprintln!("SKIPPED: no `rerun` on the PATH ({})", omicam::record::RERUN_INSTALL_HINT);
+        let why = format!("no `rerun` on the PATH ({})", omicam::record::RERUN_INSTALL_HINT);
+        // A binary of its own (the `rerun` feature), so the integration tests' helper is not here.
+        assert!(std::env::var_os("CI").is_none(), "{why} (CI must run this test)");
+        eprintln!("SKIPPED: {why}");
         return None;
     };
     let verify = Command::new(&rerun).args(["rrd", "verify"]).arg(rrd).output().expect("rerun runs");
@@ -65,13 +69,29 @@ fn serve_saves_live_frames_for_rerun() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let rrd = dir.join("live.rrd");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_omicam"))
+    let bin = env!("CARGO_BIN_EXE_omicam");
+    let mut child = Command::new(bin)
         .args(["serve", "--listen", "127.0.0.1:0", "--source", "synthetic:centre-still", "--fps", "10"])
         .arg("--rerun-save")
         .arg(&rrd)
+        .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("omicam starts");
-    std::thread::sleep(std::time::Duration::from_secs(6));
+    // Its address from its log; the rest of the log is drained so the server never blocks on it.
+    let stderr = child.stderr.take().expect("stderr is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(addr) = line.split("listening on ").nth(1) {
+                let _ = tx.send(addr.trim().to_string());
+            }
+        }
+    });
+    let addr = rx.recv_timeout(std::time::Duration::from_secs(60)).expect("the server logs its address");
+    // Twenty frames streamed to a watcher were twenty frames processed, and logged to Rerun.
+    let watched = Command::new(bin).args(["watch", &addr, "--frames", "20", "--timeout", "60"]).output().expect("runs");
+    assert!(watched.status.success(), "{}", String::from_utf8_lossy(&watched.stderr));
     let _ = Command::new("kill").args(["-INT", &child.id().to_string()]).status();
     let status = child.wait().expect("exits");
     assert!(status.success(), "{status:?}");

@@ -80,3 +80,20 @@ pub fn start_still(path: &std::path::Path, fps: f64) -> EmbeddedServer {
     EmbeddedServer::start(Config::default(), source, SocketAddr::from(([127, 0, 0, 1], 0)))
         .expect("embedded server starts")
 }
+
+/// Waits up to `bound` for the server to close `stream` (a read gives end of file or an error),
+/// reading and discarding whatever it sends first; true if it closed.
+pub async fn closed_by_server(stream: &mut tokio::net::TcpStream, bound: Duration) -> bool {
+    use tokio::io::AsyncReadExt;
+    let mut buf = vec![0u8; 64 * 1024];
+    tokio::time::timeout(bound, async {
+        loop {
+            match stream.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => continue,
+            }
+        }
+    })
+    .await
+    .is_ok()
+}

@@ -59,8 +59,10 @@ async fn idle_and_watch_only_connections_cannot_lock_the_owner_out() {
     let owner = try_connect(s.addr(), TOKEN).await.expect("the owner connects past 20 idle sockets");
     drop(owner);
     // ...and are dropped after the handshake budget.
+    // Not before the budget (a lower bound, which load cannot break), and within a generous
+    // bound on waiting for it.
     let started = Instant::now();
-    assert!(closed_within(&mut idle[0], Duration::from_secs(4)).await, "an idle socket is closed");
+    assert!(closed_within(&mut idle[0], Duration::from_secs(30)).await, "an idle socket is closed");
     assert!(started.elapsed() >= omicam::net::HANDSHAKE_BUDGET - Duration::from_millis(300));
     drop(idle);
     // Watchers take at most max_clients - reserved_control_slots places.
@@ -260,13 +262,15 @@ async fn watching_a_stream_that_stops_returns_instead_of_waiting_forever() {
     let mut c = omicron_e2e::connect(s.addr()).await;
     c.next_frame().await.expect("streaming");
     s.core().paused.store(true, std::sync::atomic::Ordering::Release);
-    let started = Instant::now();
     let gap = Duration::from_millis(800);
-    match omicam::watch::watch(&mut c, 1000, gap, |_, _| {}, |_| {}).await {
+    let watched =
+        tokio::time::timeout(Duration::from_secs(60), omicam::watch::watch(&mut c, 1000, gap, |_, _| {}, |_| {}))
+            .await
+            .expect("watch gave up by itself, long before 60 s");
+    match watched {
         Err(omicam::watch::WatchError::Stalled(d)) => assert_eq!(d, gap),
         other => panic!("expected Stalled, got {:?}", other.map(|s| s.frames)),
     }
-    assert!(started.elapsed() < Duration::from_secs(5), "it gave up after the gap");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -274,25 +278,31 @@ async fn a_flood_of_requests_is_answered_at_the_sustained_rate_and_others_are_no
     let _serial = serial().await;
     let s = server(|_| {});
     let mut flood = omicron_e2e::connect(s.addr()).await;
-    let n = omicam::net::REQUEST_BURST as u64 + 300;
+    // Past the burst, 1,000 more at 200 a second take at least 5 s to answer.
+    let past = 1_000u64;
+    let n = omicam::net::REQUEST_BURST as u64 + past;
     let started = Instant::now();
     for _ in 0..n {
         flood.send(Body::Ping(pb::Ping { client_time_us: 1 })).await.expect("sent");
     }
-    // Another client on the same robot is answered at once meanwhile.
-    let mut other = connect_with_token(s.addr(), TOKEN).await;
-    let t = Instant::now();
-    assert!(matches!(other.request(Body::Ping(pb::Ping { client_time_us: 2 })).await.expect("pong"), Body::Pong(_)));
-    assert!(t.elapsed() < Duration::from_secs(1), "the other client waited {:?}", t.elapsed());
-    let mut pongs = 0;
-    while pongs < n {
-        if let Some(Body::Pong(_)) = flood.next_message().await.expect("a message").body {
-            pongs += 1;
+    let drained = tokio::spawn(async move {
+        let mut pongs = 0;
+        while pongs < n {
+            if let Some(Body::Pong(_)) = flood.next_message().await.expect("a message").body {
+                pongs += 1;
+            }
         }
-    }
-    // Past the burst, 300 more at 200 a second take at least 1.5 s.
-    let least = Duration::from_secs_f64(300.0 / omicam::net::REQUESTS_PER_S);
-    assert!(started.elapsed() >= least - Duration::from_millis(100), "{n} answered in {:?}", started.elapsed());
+        Instant::now()
+    });
+    // Another client on the same robot is answered meanwhile: before the flood's last answer,
+    // which it would follow if the two shared one queue or one rate.
+    let mut other = connect_with_token(s.addr(), TOKEN).await;
+    assert!(matches!(other.request(Body::Ping(pb::Ping { client_time_us: 2 })).await.expect("pong"), Body::Pong(_)));
+    let answered = Instant::now();
+    let last = drained.await.expect("the flood's answers");
+    assert!(answered < last, "the other client was answered {:?} after the flood's last", answered - last);
+    let least = Duration::from_secs_f64(past as f64 / omicam::net::REQUESTS_PER_S);
+    assert!(last - started >= least - Duration::from_millis(100), "{n} answered in {:?}", last - started);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -26,11 +26,10 @@ async fn frames_carry_the_pose_and_placing_the_robot_restarts_from_it() {
         assert!(l.points >= 12 && l.line_points_cm.len() == 2 * l.points as usize);
         assert!(l.rays.len() == 96 && l.rays.iter().all(|r| r.expected_cm > 0.0));
         assert_eq!(l.filter, "kalman");
-        // The ball is ahead-left; its field position comes from the pose.
-        if let Some(ball) = f.detections.iter().find(|d| d.class_id == 0 && d.rank == 0) {
-            assert!(ball.has_field_position);
-            assert!((ball.field_x_cm - 45.0).hypot(ball.field_y_cm - 20.0) < 6.0, "{ball:?}");
-        }
+        // The ball lies still ahead-left; its field position comes from the pose.
+        let ball = f.detections.iter().find(|d| d.class_id == 0 && d.rank == 0).expect("the ball is seen");
+        assert!(ball.has_field_position);
+        assert!((ball.field_x_cm - 45.0).hypot(ball.field_y_cm - 20.0) < 6.0, "{ball:?}");
         tracked += 1;
     }
     assert!(tracked >= 15, "tracking in {tracked} of 20 frames");
@@ -65,12 +64,34 @@ async fn frames_carry_the_pose_and_placing_the_robot_restarts_from_it() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn odometry_is_accepted_and_a_bad_value_is_refused_by_name() {
+async fn odometry_moves_the_prediction_and_a_bad_value_is_refused_by_name() {
     let _serial = serial().await;
     let server = start_scene("centre-still", 30.0);
     let mut client = connect_with_token(server.addr(), server.token()).await;
-    let ok = pb::Odometry { forward_cm: 0.0, left_cm: 0.0, turn_deg: 0.0, has_imu: true, imu_heading_deg: 0.0 };
+    let pose_of = |f: &pb::Frame| f.localisation.as_ref().and_then(|l| l.pose);
+    let mut f = client.next_frame().await.unwrap();
+    while pose_of(&f).is_none() {
+        f = client.next_frame().await.unwrap();
+    }
+    // The robot stands still; told it drove 10 cm forward, the localiser predicts it 10 cm on
+    // from its last pose, then finds it where it is.
+    let ok = pb::Odometry { forward_cm: 10.0, left_cm: 0.0, turn_deg: 0.0, has_imu: false, imu_heading_deg: 0.0 };
     assert!(matches!(client.request(Body::Odometry(ok)).await.unwrap(), Body::Ack(_)));
+    let mut moved = None;
+    for _ in 0..90 {
+        let before = pose_of(&f);
+        f = client.next_frame().await.unwrap();
+        let estimate = f.localisation.as_ref().and_then(|l| l.estimate);
+        if let (Some(b), Some(e)) = (before, estimate) {
+            let d = (e.x_cm - b.x_cm).hypot(e.y_cm - b.y_cm);
+            if d > 5.0 {
+                moved = Some(d);
+                break;
+            }
+        }
+    }
+    let moved = moved.expect("no frame's prediction moved by the odometry");
+    assert!((moved - 10.0).abs() < 1.5, "predicted {moved:.2} cm on for 10 cm of odometry");
     let bad = pb::Odometry { turn_deg: f32::INFINITY, has_imu: true, imu_heading_deg: f32::NAN, ..ok };
     match client.request(Body::Odometry(bad)).await.unwrap() {
         Body::Error(e) => {
@@ -79,9 +100,17 @@ async fn odometry_is_accepted_and_a_bad_value_is_refused_by_name() {
         }
         other => panic!("expected an error, got {other:?}"),
     }
-    // The server still tracks after both.
-    let f = client.next_frame().await.unwrap();
-    assert!(f.localisation.and_then(|l| l.pose).is_some());
+    // The lines say otherwise: within a few frames (the filter refuses one 10 cm jump, then
+    // resets to the fix) the pose is back where the robot stands, on the centre spot.
+    let mut back = None;
+    for _ in 0..30 {
+        let f = client.next_frame().await.unwrap();
+        back = pose_of(&f).filter(|p| p.x_cm.hypot(p.y_cm) < 1.0);
+        if back.is_some() {
+            break;
+        }
+    }
+    assert!(back.is_some(), "the pose never came back to the centre spot");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -78,10 +78,18 @@ async fn the_frame_a_client_shows_can_be_sampled_until_it_falls_out_of_the_ring(
     };
     let Body::Pixels(p) = client.request(ask(shown)).await.expect("a reply") else { panic!("expected Pixels") };
     assert_eq!(p.frame_number, shown, "the frame asked for, not the newest");
-    // Long gone frames are refused by field, naming what is held.
+    // Once RECENT_FRAMES newer frames are made, `shown` has fallen out of the ring: refused by
+    // field, naming what is held.
+    let ring = omicam::core::RECENT_FRAMES as u64;
+    while client.next_frame().await.expect("a frame").frame_number < shown + ring {}
+    let Body::Error(e) = client.request(ask(shown)).await.expect("a reply") else {
+        panic!("frame {shown} is {ring} frames old and should have left the ring")
+    };
+    assert_eq!(e.fields[0].field, "frame_number", "{e:?}");
+    assert!(e.fields[0].reason.contains(&format!("frame {shown} is not held")), "{e:?}");
+    // A frame not made yet is refused the same way.
     let Body::Error(e) = client.request(ask(shown + 1_000_000)).await.expect("a reply") else {
         panic!("expected a refusal")
     };
     assert_eq!(e.fields[0].field, "frame_number", "{e:?}");
-    assert!(e.fields[0].reason.contains("held"), "{e:?}");
 }

@@ -1,12 +1,12 @@
 //! The stream end to end: a real server, real TCP, real JPEG and zlib.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use futures_util::{SinkExt, StreamExt};
 use omicam::watch::verify_frame;
 use omicam_protocol::pb::{self, Envelope, envelope::Body};
 use omicam_protocol::{EnvelopeCodec, PROTOCOL_VERSION};
-use omicron_e2e::{connect, rendered_still, serial, start_server, start_still};
+use omicron_e2e::{closed_by_server, connect, rendered_still, serial, start_server, start_still};
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
@@ -55,28 +55,24 @@ async fn a_stalled_client_does_not_slow_another() {
     // Let A's socket buffers fill, so the server's sends to it block.
     tokio::time::sleep(Duration::from_millis(1500)).await;
 
+    // Whether the frame loop waited on A shows in the frame numbers: the healthy client must see
+    // the loop go on (45 frames at 15 fps, with a bound of 20 s for a loaded machine) and get
+    // nearly every frame it makes.
     let mut client = connect(server.addr()).await;
-    client.next_frame().await.unwrap();
-    let start = Instant::now();
-    let mut n = 0;
-    let mut server_fps = 0.0;
-    let mut first = None;
-    let mut last = 0;
-    while start.elapsed() < Duration::from_secs(3) {
-        let f = client.next_frame().await.unwrap();
-        first.get_or_insert(f.frame_number);
-        last = f.frame_number;
-        server_fps = f.stats.unwrap().fps;
-        n += 1;
-    }
-    let received_fps = f64::from(n) / start.elapsed().as_secs_f64();
-    let produced = last - first.unwrap() + 1;
-    assert!(server_fps > 12.0, "the frame loop keeps its rate with a stalled client: {server_fps:.1} fps");
-    assert!(
-        received_fps > 0.8 * f64::from(server_fps),
-        "the healthy client gets {received_fps:.1} fps of the server's {server_fps:.1}"
-    );
-    assert!(n as u64 >= produced * 8 / 10, "received {n} of {produced} frames produced meanwhile");
+    let first = client.next_frame().await.unwrap().frame_number;
+    let (n, last) = tokio::time::timeout(Duration::from_secs(20), async {
+        let (mut n, mut last) = (1u64, first);
+        while n < 45 {
+            let f = client.next_frame().await.unwrap();
+            assert!(f.frame_number > last, "frames arrive in order");
+            (n, last) = (n + 1, f.frame_number);
+        }
+        (n, last)
+    })
+    .await
+    .expect("the frame loop goes on while a client stalls");
+    let produced = last - first + 1;
+    assert!(n >= produced * 8 / 10, "the healthy client got {n} of the {produced} frames made meanwhile");
     drop(stalled);
     drop(server);
     std::fs::remove_dir_all(still.parent().expect("dir")).ok();
@@ -97,17 +93,7 @@ async fn garbage_and_oversized_clients_are_dropped_and_the_server_keeps_serving(
     // Both connections are closed by the server: the oversized one at once, the HTTP one (whose
     // `G` reads as a 71-byte length prefix that never completes) at the 5 s Hello timeout.
     for mut s in [g, o] {
-        let mut buf = vec![0u8; 4096];
-        let closed = tokio::time::timeout(Duration::from_secs(10), async {
-            loop {
-                match tokio::io::AsyncReadExt::read(&mut s, &mut buf).await {
-                    Ok(0) | Err(_) => return true,
-                    Ok(_) => continue,
-                }
-            }
-        })
-        .await;
-        assert_eq!(closed, Ok(true), "server closed the bad connection");
+        assert!(closed_by_server(&mut s, Duration::from_secs(30)).await, "server closed the bad connection");
     }
     // A well-behaved client still gets frames.
     let mut client = connect(server.addr()).await;
@@ -123,8 +109,13 @@ async fn garbage_after_the_handshake_drops_only_that_client() {
     let mut bad = Framed::new(tcp, EnvelopeCodec::default());
     let hello = pb::Hello { protocol_version: PROTOCOL_VERSION, client_name: "bad".into(), ..Default::default() };
     bad.send(Envelope { request_id: 1, body: Some(Body::Hello(hello)) }).await.unwrap();
+    // Five zero bytes: field number 0, which no Envelope can hold.
     let mut raw = bad.into_inner();
     raw.write_all(&[5, 0, 0, 0, 0, 0]).await.unwrap();
+    assert!(
+        closed_by_server(&mut raw, Duration::from_secs(30)).await,
+        "the server closes the client that sent garbage"
+    );
     for _ in 0..10 {
         verify_frame(&good.next_frame().await.unwrap()).unwrap();
     }

@@ -167,26 +167,23 @@ async fn a_paused_robot_reprocesses_its_held_frame_when_a_class_changes() {
     // Frames in flight arrive, then the held one: the newest frame always reaches a client.
     let held = frame_numbered(&mut client, paused.held_frame).await;
     assert!(ball_pixels(&held) > 20, "the ball is in the held frame");
-    let started = std::time::Instant::now();
+    // A paused camera gives no new frame: a server that waited for one would never answer.
     let a = ack(client
         .request(set(&[("vision.classes[ball].boxes", "[{ min = [200, 99, 99], max = [201, 100, 100] }]")]))
         .await
-        .expect("reply"));
+        .expect("answered while paused"));
     assert_eq!(a.effective_frame, held.frame_number + 1, "the held frame is processed again at once");
-    assert!(started.elapsed() < std::time::Duration::from_secs(3), "no wait for a camera frame");
     let f = frame_numbered(&mut client, a.effective_frame).await;
     assert_eq!(ball_pixels(&f), 0, "with the new class");
     assert!(!f.jpeg.is_empty() && !held.jpeg.is_empty(), "both frames carry the picture");
     // Same picture: the robot did not move while paused.
     let pose = |f: &pb::Frame| f.localisation.as_ref().and_then(|l| l.pose);
-    if let (Some(a), Some(b)) = (pose(&held), pose(&f)) {
-        assert!((a.x_cm - b.x_cm).abs() < 0.5 && (a.y_cm - b.y_cm).abs() < 0.5, "{a:?} vs {b:?}");
-    }
+    let (a, b) = (pose(&held).expect("the held frame's pose"), pose(&f).expect("the re-run's pose"));
+    assert!((a.x_cm - b.x_cm).abs() < 0.5 && (a.y_cm - b.y_cm).abs() < 0.5, "{a:?} vs {b:?}");
     // Placing the robot while paused is answered at once too, from the held frame.
-    let started = std::time::Instant::now();
     let placed = pb::Pose { x_cm: 5.0, y_cm: 5.0, heading_deg: 0.0 };
-    let a = ack(client.request(Body::SetPose(pb::SetPose { pose: Some(placed) })).await.expect("reply"));
-    assert!(started.elapsed() < std::time::Duration::from_secs(3), "no wait for a camera frame");
+    let a =
+        ack(client.request(Body::SetPose(pb::SetPose { pose: Some(placed) })).await.expect("answered while paused"));
     loop {
         let f = client.next_frame().await.expect("frame");
         if f.frame_number < a.effective_frame {

@@ -119,37 +119,38 @@ impl CalibrationView {
         self.points.last().map_or(self.first_cm, |p| p.distance_cm + self.step_cm)
     }
 
+    /// A mark clicked at `r` px from the centre: it gets the next distance, and the marks stay in
+    /// order outward (a skipped mark clicked late is put in its place and the evenly spaced
+    /// marks renumbered).
+    fn add_mark(&mut self, r: f64) {
+        let on_grid = |pts: &[CalPoint]| {
+            pts.iter()
+                .enumerate()
+                .all(|(i, p)| (p.distance_cm - (self.first_cm + self.step_cm * i as f64)).abs() < 1e-9)
+        };
+        let numbered = on_grid(&self.points);
+        let outward = self.points.last().is_none_or(|p| r > p.radius_px);
+        self.points.push(CalPoint { radius_px: r, distance_cm: self.next_cm() });
+        self.points.sort_by(|a, b| a.radius_px.total_cmp(&b.radius_px));
+        if !outward {
+            if numbered {
+                for (i, p) in self.points.iter_mut().enumerate() {
+                    p.distance_cm = self.first_cm + self.step_cm * i as f64;
+                }
+                self.message = Some((false, format!("mark at {r:.1} px inserted; marks renumbered outward")));
+            } else {
+                self.message =
+                    Some((true, format!("mark at {r:.1} px is inside earlier marks: check its distance in the table")));
+            }
+        }
+        self.fit = None;
+    }
+
     /// A plain click at `at` (crop pixels) on the frame `pixels` (crop pixels scaled by `scale`).
     pub fn click(&mut self, session: &Session, at: [f64; 2], pixels: &RgbImage, scale: f64) {
         let c = self.centre(session);
         match self.tool {
-            Tool::ClickMarks => {
-                let r = (at[0] - c[0]).hypot(at[1] - c[1]);
-                let on_grid = |pts: &[CalPoint]| {
-                    pts.iter()
-                        .enumerate()
-                        .all(|(i, p)| (p.distance_cm - (self.first_cm + self.step_cm * i as f64)).abs() < 1e-9)
-                };
-                let numbered = on_grid(&self.points);
-                let outward = self.points.last().is_none_or(|p| r > p.radius_px);
-                self.points.push(CalPoint { radius_px: r, distance_cm: self.next_cm() });
-                self.points.sort_by(|a, b| a.radius_px.total_cmp(&b.radius_px));
-                if !outward {
-                    if numbered {
-                        // A skipped mark clicked late: the marks stay evenly numbered outward.
-                        for (i, p) in self.points.iter_mut().enumerate() {
-                            p.distance_cm = self.first_cm + self.step_cm * i as f64;
-                        }
-                        self.message = Some((false, format!("mark at {r:.1} px inserted; marks renumbered outward")));
-                    } else {
-                        self.message = Some((
-                            true,
-                            format!("mark at {r:.1} px is inside earlier marks: check its distance in the table"),
-                        ));
-                    }
-                }
-                self.fit = None;
-            }
+            Tool::ClickMarks => self.add_mark((at[0] - c[0]).hypot(at[1] - c[1])),
             Tool::DetectAlongRay => {
                 let v = &session.config().vision;
                 let end = (at[0] - c[0]).hypot(at[1] - c[1]);
@@ -712,10 +713,24 @@ mod tests {
     fn clicked_marks_get_the_next_distance_and_are_kept_outward() {
         let mut v = CalibrationView::default();
         assert_eq!(v.next_cm(), 5.0);
-        v.points.push(CalPoint { radius_px: 100.0, distance_cm: 5.0 });
+        v.add_mark(100.0);
         assert_eq!(v.next_cm(), 10.0);
+        v.add_mark(160.0);
+        // A skipped mark clicked late goes between, and the marks are renumbered outward.
+        v.add_mark(130.0);
+        let marks: Vec<(f64, f64)> = v.points.iter().map(|p| (p.radius_px, p.distance_cm)).collect();
+        assert_eq!(marks, [(100.0, 5.0), (130.0, 10.0), (160.0, 15.0)]);
+        assert!(v.message.as_ref().is_some_and(|(error, m)| !error && m.contains("renumbered")), "{:?}", v.message);
+        // Distances typed by hand are not renumbered: a mark inside them is put in order and
+        // the user is asked to check it.
+        v.points[2].distance_cm = 17.0;
+        v.add_mark(115.0);
+        let radii: Vec<f64> = v.points.iter().map(|p| p.radius_px).collect();
+        assert_eq!(radii, [100.0, 115.0, 130.0, 160.0]);
+        assert_eq!(v.points[3].distance_cm, 17.0, "a typed distance is kept");
+        assert!(v.message.as_ref().is_some_and(|(error, _)| *error), "{:?}", v.message);
         v.step_cm = 2.5;
-        assert_eq!(v.next_cm(), 7.5);
+        assert_eq!(v.next_cm(), 19.5);
     }
 
     #[test]

@@ -867,9 +867,21 @@ mod tests {
 
     #[test]
     fn colour_scales_run_from_good_to_bad() {
-        assert_eq!(residual_colour(0.0), Color32::from_rgb(60, 230, 90));
-        assert_eq!(residual_colour(100.0), Color32::from_rgb(255, 50, 40));
-        assert_eq!(cost_colour(0.0), Color32::from_rgb(20, 10, 80));
-        assert_eq!(cost_colour(1.0), Color32::from_rgb(250, 230, 50));
+        // Residuals: from green to red, every step at least as red (red minus green) as the one
+        // before, and flat beyond the scale.
+        let redness = |c: Color32| i32::from(c.r()) - i32::from(c.g());
+        let residuals: Vec<i32> = (0..=200).map(|k| redness(residual_colour(f64::from(k) * 0.5))).collect();
+        assert!(residuals.windows(2).all(|w| w[0] <= w[1]), "{residuals:?}");
+        assert!(residuals[0] < -100 && *residuals.last().expect("steps") > 100, "green to red: {residuals:?}");
+        assert_eq!(residual_colour(RESIDUAL_SCALE_CM * 3.0), residual_colour(RESIDUAL_SCALE_CM));
+        assert!(redness(residual_colour(INLIER_CM * 0.5)) < redness(residual_colour(INLIER_CM * 2.0)));
+        // Cost: dark to bright (BT.601 luma), every step at least as bright as the one before.
+        let luma = |c: Color32| 0.299 * f32::from(c.r()) + 0.587 * f32::from(c.g()) + 0.114 * f32::from(c.b());
+        let costs: Vec<f32> = (0..=100).map(|k| luma(cost_colour(k as f32 / 100.0))).collect();
+        // (Within the one level each channel loses to rounding.)
+        assert!(costs.windows(2).all(|w| w[0] <= w[1] + 1.0), "{costs:?}");
+        assert!(costs[0] < 40.0 && costs[100] > 180.0, "dark to bright: {costs:?}");
+        assert_eq!(cost_colour(-1.0), cost_colour(0.0));
+        assert_eq!(cost_colour(2.0), cost_colour(1.0));
     }
 }

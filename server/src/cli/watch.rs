@@ -58,14 +58,15 @@ pub fn run(
             println!("{}", serde_json::to_string(&summary)?);
         } else {
             println!(
-                "{} frames, {:.1} fps, {:.0} kB/s, {}x{}, median latency {:.1} ms, {} dropped",
+                "{} frames, {:.1} fps, {:.0} kB/s, {}x{}, median latency {:.1} ms, {} dropped, from {}",
                 summary.frames,
                 summary.fps,
                 summary.bytes_per_s / 1000.0,
                 summary.width,
                 summary.height,
                 summary.latency_ms_median,
-                summary.dropped_frames
+                summary.dropped_frames,
+                summary.source.escape_debug()
             );
         }
         Ok(())

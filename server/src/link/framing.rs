@@ -176,23 +176,46 @@ mod tests {
         assert_eq!(d.pending(), 0);
     }
 
+    /// Whether `want` appears in `got` in order, other items allowed between.
+    fn in_order_within(want: &[Vec<u8>], got: &[Vec<u8>]) -> bool {
+        let mut rest = got.iter();
+        want.iter().all(|w| rest.any(|g| g == w))
+    }
+
+    /// Line noise rich in the sync's bytes, so it forms false syncs with random lengths.
+    fn noise() -> impl Strategy<Value = Vec<u8>> {
+        proptest::collection::vec(prop_oneof![Just(SYNC[0]), Just(SYNC[1]), any::<u8>()], 0..24)
+    }
+
     proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2048))]
+
         #[test]
         fn every_frame_between_random_noise_is_found(
             payloads in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 1..64), 1..8),
-            noise in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 0..20), 8),
+            noise in proptest::collection::vec(noise(), 8),
             chunk in 1usize..40,
         ) {
             let mut stream = Vec::new();
             for (p, n) in payloads.iter().zip(&noise) {
-                // Noise without the sync pattern (which could frame a real-looking message).
-                let clean: Vec<u8> = n.iter().map(|b| if *b == 0xA5 { 0 } else { *b }).collect();
-                stream.extend_from_slice(&clean);
+                stream.extend_from_slice(n);
                 stream.extend_from_slice(&frame(p).unwrap());
             }
+            stream.extend_from_slice(&noise[7]);
             let mut d = Deframer::default();
-            let got: Vec<Vec<u8>> = stream.chunks(chunk).flat_map(|c| d.push(c)).collect();
-            prop_assert_eq!(got, payloads);
+            let mut got: Vec<Vec<u8>> = stream.chunks(chunk).flat_map(|c| d.push(c)).collect();
+            // The line goes quiet: a false sync whose length ran past the end lets go.
+            loop {
+                let before = d.pending();
+                got.extend(d.idle());
+                if d.pending() == before {
+                    break;
+                }
+            }
+            // A real frame may be lost only where noise formed a frame with a valid CRC (one
+            // false sync in 65,536), and then that false frame was delivered.
+            let extras = got.iter().filter(|g| !payloads.contains(g)).count();
+            prop_assert!(in_order_within(&payloads, &got) || extras > 0, "lost a frame: {:?} from {:?}", got, payloads);
         }
 
         #[test]

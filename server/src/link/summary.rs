@@ -116,10 +116,11 @@ mod tests {
                 MAX_OBSTACLES
             ],
         };
-        let bytes = largest.encode_to_vec().len() + crate::link::OVERHEAD;
-        assert_eq!(bytes, 145);
-        // 8N1: 11520 bytes a second at 115200 baud.
-        assert!(bytes * 60 <= crate::link::serial_bytes_per_s(115_200) as usize);
+        // What goes on the line is the framed message: it must frame at all (one length byte),
+        // and 60 a second must fit the line's rate (8N1: 11,520 bytes a second at 115,200 baud).
+        let on_the_line = crate::link::frame(&largest.encode_to_vec()).expect("the largest summary frames").len();
+        let per_s = crate::link::serial_bytes_per_s(115_200) as usize;
+        assert!(on_the_line * 60 <= per_s, "{on_the_line} bytes a frame, 60 a second, over {per_s} bytes/s");
     }
 
     #[test]

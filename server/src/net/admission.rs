@@ -135,25 +135,37 @@ impl Admission {
     /// How long to hold back the answer to a Hello from `ip` given its recent wrong tokens:
     /// nothing for the first two, then doubling from 250 ms to 8 s.
     pub fn token_delay(&self, ip: IpAddr) -> Duration {
+        self.token_delay_at(ip, Instant::now())
+    }
+
+    /// [`Admission::token_delay`] at `now`.
+    fn token_delay_at(&self, ip: IpAddr, now: Instant) -> Duration {
         let m = self.wrong_tokens.lock().unwrap_or_else(|p| p.into_inner());
         match m.get(&ip) {
-            Some(&(n, at)) if at.elapsed() < BURST && n >= 2 => Duration::from_millis(250u64 << (n - 2).min(5)),
+            Some(&(n, at)) if now.saturating_duration_since(at) < BURST && n >= 2 => {
+                Duration::from_millis(250u64 << (n - 2).min(5))
+            }
             _ => Duration::ZERO,
         }
     }
 
     /// Counts a wrong token from `ip`; true when it starts a burst (log it then, not each time).
     pub fn wrong_token(&self, ip: IpAddr) -> bool {
+        self.wrong_token_at(ip, Instant::now())
+    }
+
+    /// [`Admission::wrong_token`] at `now`.
+    fn wrong_token_at(&self, ip: IpAddr, now: Instant) -> bool {
         let mut m = self.wrong_tokens.lock().unwrap_or_else(|p| p.into_inner());
         if m.len() > 4096 {
-            m.retain(|_, (_, at)| at.elapsed() < BURST);
+            m.retain(|_, (_, at)| now.saturating_duration_since(*at) < BURST);
         }
-        let e = m.entry(ip).or_insert((0, Instant::now()));
-        if e.1.elapsed() >= BURST {
-            *e = (0, Instant::now());
+        let e = m.entry(ip).or_insert((0, now));
+        if now.saturating_duration_since(e.1) >= BURST {
+            *e = (0, now);
         }
         e.0 += 1;
-        e.1 = Instant::now();
+        e.1 = now;
         e.0 == 1
     }
 }
@@ -177,7 +189,12 @@ impl Default for RequestRate {
 impl RequestRate {
     /// How long to wait before answering the next request (zero while within the budget).
     pub fn take(&mut self) -> Duration {
-        self.0.spend(1.0, Instant::now())
+        self.take_at(Instant::now())
+    }
+
+    /// [`RequestRate::take`] at `now`.
+    fn take_at(&mut self, now: Instant) -> Duration {
+        self.0.spend(1.0, now)
     }
 }
 
@@ -193,7 +210,11 @@ pub const QUIET_FOR: Duration = Duration::from_secs(10);
 impl Quiet {
     /// Whether to log this one.
     pub fn note(&mut self) -> bool {
-        let now = Instant::now();
+        self.note_at(Instant::now())
+    }
+
+    /// [`Quiet::note`] at `now`.
+    fn note_at(&mut self, now: Instant) -> bool {
         if self.last.is_some_and(|t| now.duration_since(t) < QUIET_FOR) {
             return false;
         }
@@ -258,28 +279,53 @@ mod tests {
     }
 
     #[test]
-    fn wrong_tokens_slow_down_and_are_logged_once_per_burst() {
+    fn wrong_tokens_slow_down_are_logged_once_per_burst_and_are_forgotten_after_it() {
         let a = Admission::default();
         let ip: IpAddr = "10.0.0.9".parse().unwrap();
-        assert!(a.wrong_token(ip), "the first starts a burst");
-        assert_eq!(a.token_delay(ip), Duration::ZERO);
-        assert!(!a.wrong_token(ip));
-        assert_eq!(a.token_delay(ip), Duration::from_millis(250));
-        for _ in 0..10 {
-            a.wrong_token(ip);
+        let t0 = Instant::now();
+        assert!(a.wrong_token_at(ip, t0), "the first starts a burst");
+        assert_eq!(a.token_delay_at(ip, t0), Duration::ZERO);
+        assert!(!a.wrong_token_at(ip, t0));
+        assert_eq!(a.token_delay_at(ip, t0), Duration::from_millis(250));
+        assert!(!a.wrong_token_at(ip, t0));
+        assert_eq!(a.token_delay_at(ip, t0), Duration::from_millis(500), "doubling");
+        for k in 0..10 {
+            a.wrong_token_at(ip, t0 + Duration::from_secs(k));
         }
-        assert_eq!(a.token_delay(ip), Duration::from_secs(8), "capped");
-        assert_eq!(a.token_delay("10.0.0.10".parse().unwrap()), Duration::ZERO);
+        let last = t0 + Duration::from_secs(9);
+        assert_eq!(a.token_delay_at(ip, last), Duration::from_secs(8), "capped");
+        assert_eq!(a.token_delay_at("10.0.0.10".parse().unwrap(), last), Duration::ZERO, "per address");
+        // The burst's window runs from its last wrong token.
+        assert_eq!(a.token_delay_at(ip, last + BURST - Duration::from_millis(1)), Duration::from_secs(8));
+        assert_eq!(a.token_delay_at(ip, last + BURST), Duration::ZERO, "forgotten after the window");
+        assert!(a.wrong_token_at(ip, last + BURST), "and the next wrong token starts a new burst");
     }
 
     #[test]
     fn requests_past_the_burst_wait_for_the_sustained_rate() {
         let mut r = RequestRate::default();
+        let t0 = Instant::now();
         for _ in 0..REQUEST_BURST as usize {
-            assert_eq!(r.take(), Duration::ZERO);
+            assert_eq!(r.take_at(t0), Duration::ZERO);
         }
-        let wait = r.take();
-        assert!(wait > Duration::ZERO && wait <= Duration::from_secs_f64(1.5 / REQUESTS_PER_S), "{wait:?}");
+        let one = Duration::from_secs_f64(1.0 / REQUESTS_PER_S);
+        let close = |a: Duration, b: Duration| a.abs_diff(b) < Duration::from_micros(1);
+        let wait = r.take_at(t0);
+        assert!(close(wait, one), "the next waits one request's share of a second: {wait:?}");
+        assert!(close(r.take_at(t0), 2 * one), "and the one after it two");
+        // A second later, a second's worth of requests is back, and no more.
+        let later = t0 + Duration::from_secs(1);
+        let free = (0..1000).take_while(|_| r.take_at(later) == Duration::ZERO).count();
+        assert_eq!(free, REQUESTS_PER_S as usize - 2, "the two that waited were paid from it");
+    }
+
+    #[test]
+    fn a_repeated_line_is_logged_once_per_quiet_period() {
+        let mut q = Quiet::default();
+        let t0 = Instant::now();
+        assert!(q.note_at(t0));
+        assert!(!q.note_at(t0 + QUIET_FOR - Duration::from_millis(1)));
+        assert!(q.note_at(t0 + QUIET_FOR));
     }
 
     #[test]

@@ -21,7 +21,8 @@ enum Piece {
     IntMap(usize),
 }
 
-/// The pieces up to a record's last string, for every record that holds one.
+/// The pieces up to a record's last string, for every record that holds one, and the fixed
+/// fields after it that mcap slices without checking.
 fn layout(op: u8) -> &'static [Piece] {
     use Piece::{Fixed, IntMap, Str, StrMap};
     match op {
@@ -30,7 +31,9 @@ fn layout(op: u8) -> &'static [Piece] {
         op::CHANNEL => &[Fixed(4), Str, Str, StrMap],
         op::CHUNK => &[Fixed(28), Str],
         op::CHUNK_INDEX => &[Fixed(32), IntMap(10), Fixed(8), Str],
-        op::ATTACHMENT => &[Fixed(16), Str, Str],
+        // The data's u64 length and the CRC's 4 bytes: mcap slices `body[header..len - 4]` and
+        // panics on an attachment cut inside them.
+        op::ATTACHMENT => &[Fixed(16), Str, Str, Fixed(12)],
         op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
         op::METADATA => &[Str, StrMap],
         op::METADATA_INDEX => &[Fixed(16), Str],
@@ -142,6 +145,16 @@ mod tests {
                 op::CHUNK_INDEX,
                 Body::default().fixed(32).raw(&10u32.to_le_bytes()).raw(&map_entry).fixed(8).str("zstd").fixed(16),
             ),
+            (
+                op::ATTACHMENT,
+                Body::default()
+                    .fixed(16)
+                    .str("notes.txt")
+                    .str("text/plain")
+                    .raw(&3u64.to_le_bytes())
+                    .raw(b"abc")
+                    .fixed(4),
+            ),
             (op::ATTACHMENT_INDEX, Body::default().fixed(40).str("notes.txt").str("text/plain")),
             (op::METADATA, Body::default().str("calibration").str_map(&[("model", "tan")])),
             (op::METADATA_INDEX, Body::default().fixed(16).str("calibration")),
@@ -160,7 +173,10 @@ mod tests {
     #[test]
     fn well_formed_records_parse_as_mcap_parses_them() {
         for (op, body) in records() {
-            assert!(record(op, &body.bytes).is_ok(), "op {op:#x}: {:?}", record(op, &body.bytes).err());
+            let ours = record(op, &body.bytes);
+            let theirs = mcap::parse_record(op, &body.bytes);
+            assert!(theirs.is_ok(), "op {op:#x}: the test's record is not well formed: {theirs:?}");
+            assert_eq!(format!("{ours:?}"), format!("{:?}", theirs.map_err(|e| e.to_string())), "op {op:#x}");
         }
         let body = Body::default().fixed(4).str("/omicam/frame").str("protobuf").str_map(&[("a", "1"), ("bb", "22")]);
         let Ok(Record::Channel(c)) = record(op::CHANNEL, &body.bytes) else { panic!("a channel") };
@@ -187,6 +203,31 @@ mod tests {
             for cut in 0..body.bytes.len() {
                 assert!(record(op, &body.bytes[..cut]).is_err(), "op {op:#x} cut to {cut} bytes parsed");
             }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4096))]
+
+        /// Any bytes as any record: refused or parsed, never a panic (a damaged file must not
+        /// take down the reader, the app or a replaying server).
+        #[test]
+        fn any_bytes_as_any_record_never_panic(op in 0u8..=0x10, body in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..80)) {
+            let _ = record(op, &body);
+        }
+
+        /// Each well-formed record cut anywhere and with any byte changed: never a panic.
+        #[test]
+        fn damaged_records_never_panic(which in 0usize..9, at in 0usize..200, byte in proptest::prelude::any::<u8>(), cut in 0usize..200) {
+            let all = records();
+            let (op, body) = &all[which % all.len()];
+            let mut bytes = body.bytes.clone();
+            if !bytes.is_empty() {
+                let i = at % bytes.len();
+                bytes[i] = byte;
+            }
+            bytes.truncate(cut % (bytes.len() + 1));
+            let _ = record(*op, &bytes);
         }
     }
 }

@@ -68,7 +68,12 @@ impl FrameSource for Waiting {
                 Some(source)
             }
             Err(e) => {
-                self.reason = e.to_string();
+                // Said once per change: a device that appears but is the wrong thing is news.
+                let reason = e.to_string();
+                if reason != self.reason {
+                    tracing::warn!("{}: {reason}; trying again every second", self.spec);
+                    self.reason = reason;
+                }
                 None
             }
         }

@@ -456,15 +456,21 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
-        /// The compiled table equals the direct definition over the quantised RGB cube (every
-        /// colour whose channels are multiples of 2, the cube's cell corners), in all spaces.
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The compiled table equals the direct definition at the cube's cell corners (colours
+        /// whose channels are multiples of 2), in all spaces: each case checks one of the 27
+        /// interleaved thirds-per-channel of the corners, chosen by `phase`, so the cases
+        /// together cover all of them.
         #[test]
-        fn table_equals_direct_definition(classes in proptest::collection::vec(arb_class(), 1..5)) {
+        fn table_equals_direct_definition_at_the_cubes_cell_corners(
+            classes in proptest::collection::vec(arb_class(), 1..5),
+            phase in [0u8..3, 0u8..3, 0u8..3],
+        ) {
             let table = ClassTable::compile(&classes).unwrap();
-            for r in (0..=255u8).step_by(6) {
-                for g in (0..=255u8).step_by(6) {
-                    for b in (0..=255u8).step_by(6) {
+            let corners = |c: usize| (2 * phase[c]..=254u8).step_by(6);
+            for r in corners(0) {
+                for g in corners(1) {
+                    for b in corners(2) {
                         let got = table.classes_of([r, g, b]);
                         for (k, c) in classes.iter().enumerate() {
                             prop_assert_eq!(got >> k & 1 == 1, c.contains([r, g, b]), "class {} ({:?}) at {:?}", k, c.space, [r, g, b]);
@@ -476,7 +482,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(16))]
+        #![proptest_config(ProptestConfig::with_cases(48))]
         /// A table compiled reusing a previous one's unchanged classes equals a fresh compile,
         /// whichever class was edited, removed, inserted or moved.
         #[test]
@@ -511,7 +517,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(40))]
+        #![proptest_config(ProptestConfig::with_cases(256))]
         /// `classify` (byte-table fast path or general path) writes exactly the pixels whose
         /// colour `classes_of` puts in each class.
         #[test]
@@ -582,7 +588,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig::with_cases(256))]
         /// RGB classes take the vectorised box ranges, which write exactly the pixels the byte
         /// tables (`classes_of`) put in each class: 32-pixel runs and the ragged ends of spans
         /// (two classes of at most four boxes each: the 8 box bits of the fast path).

@@ -317,22 +317,7 @@ impl FrameSource for V4l2Source {
     }
 
     fn device_controls(&self) -> Vec<omicam_protocol::pb::CameraControl> {
-        self.controls
-            .iter()
-            .map(|c| omicam_protocol::pb::CameraControl {
-                key: c.key.clone(),
-                name: c.name.clone(),
-                kind: c.kind.to_string(),
-                min: c.min,
-                max: c.max,
-                step: c.step,
-                default_value: c.default,
-                value: self.applied.get(&c.key).copied().or(c.value).unwrap_or(c.default),
-                inactive: c.inactive,
-                menu_values: c.menu.iter().map(|(v, _)| *v).collect(),
-                menu_names: c.menu.iter().map(|(_, n)| n.clone()).collect(),
-            })
-            .collect()
+        wire_controls(&self.controls, &self.applied)
     }
 
     fn replacement(&mut self) -> Option<Box<dyn FrameSource>> {
@@ -394,6 +379,30 @@ pub fn plan_controls(controls: &CameraControls, available: &[ControlInfo]) -> Ve
 fn scaled(c: &ControlInfo, factor: f64) -> i64 {
     let base = if c.default > 0 { c.default as f64 } else { c.min.max(1) as f64 };
     ((base * factor).round() as i64).clamp(c.min, c.max)
+}
+
+/// A device's controls as every frame carries them: each at the value this server set, else the
+/// value the driver reported, else its default.
+fn wire_controls(
+    controls: &[ControlInfo],
+    applied: &std::collections::HashMap<String, i64>,
+) -> Vec<omicam_protocol::pb::CameraControl> {
+    controls
+        .iter()
+        .map(|c| omicam_protocol::pb::CameraControl {
+            key: c.key.clone(),
+            name: c.name.clone(),
+            kind: c.kind.to_string(),
+            min: c.min,
+            max: c.max,
+            step: c.step,
+            default_value: c.default,
+            value: applied.get(&c.key).copied().or(c.value).unwrap_or(c.default),
+            inactive: c.inactive,
+            menu_values: c.menu.iter().map(|(v, _)| *v).collect(),
+            menu_names: c.menu.iter().map(|(_, n)| n.clone()).collect(),
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -498,25 +507,22 @@ mod tests {
                 ..control(n, 0x0098_0900 + i as u32, -64, 10_000, 128)
             })
             .collect();
-        let state = omicam_protocol::pb::CameraState {
-            controls: source_controls
-                .iter()
-                .map(|c| omicam_protocol::pb::CameraControl {
-                    key: c.key.clone(),
-                    name: c.name.clone(),
-                    kind: c.kind.into(),
-                    min: c.min,
-                    max: c.max,
-                    step: c.step,
-                    default_value: c.default,
-                    value: c.default,
-                    inactive: c.inactive,
-                    menu_values: c.menu.iter().map(|(v, _)| *v).collect(),
-                    menu_names: c.menu.iter().map(|(_, n)| n.clone()).collect(),
-                })
-                .collect(),
-            ..Default::default()
-        };
+        // Two set by this server: the list carries what was set, the driver's value otherwise.
+        let applied = [("gain".to_string(), 200), ("brightness".to_string(), -3)].into_iter().collect();
+        let controls = wire_controls(&source_controls, &applied);
+        assert_eq!(controls.len(), names.len());
+        for (wire, info) in controls.iter().zip(&source_controls) {
+            assert_eq!((&wire.key, &wire.name, wire.min, wire.max), (&info.key, &info.name, info.min, info.max));
+            let want = match info.key.as_str() {
+                "gain" => 200,
+                "brightness" => -3,
+                _ => 128,
+            };
+            assert_eq!(wire.value, want, "{}", info.key);
+            assert_eq!(wire.menu_names.len(), info.menu.len(), "{}", info.key);
+        }
+        assert_eq!(controls.iter().find(|c| c.key == "gain").map(|c| c.value), Some(200));
+        let state = omicam_protocol::pb::CameraState { controls, ..Default::default() };
         let bytes = prost::Message::encoded_len(&state);
         assert!((1000..2500).contains(&bytes), "{bytes} bytes a frame for 20 controls");
     }

@@ -39,20 +39,21 @@ mod tests {
 
     #[test]
     fn matches_the_floating_point_conversion_within_one_level() {
-        let mut bytes = Vec::new();
-        let mut expect = Vec::new();
-        for y in (0..=255u8).step_by(15) {
-            for (u, v) in [(128u8, 128u8), (40, 200), (230, 30), (90, 90)] {
-                bytes.extend([y, u, y.saturating_add(7), v]);
-                expect.push(reference(y, u, v));
-                expect.push(reference(y.saturating_add(7), u, v));
-            }
-        }
-        let w = (bytes.len() / 2) as u32;
-        let img = yuyv_to_rgb(&bytes, w, 1, 0).unwrap();
-        for (px, e) in img.data.chunks(3).zip(&expect) {
-            for k in 0..3 {
-                assert!((f64::from(px[k]) - e[k]).abs() <= 1.5, "{px:?} vs {e:?}");
+        // Every Y, U and V: one row per luma level, a pixel pair per chroma pair (the pair's
+        // second pixel one level brighter, so each quad's two lumas are both checked).
+        let chroma: Vec<(u8, u8)> = (0..=255u8).flat_map(|u| (0..=255u8).map(move |v| (u, v))).collect();
+        let w = (chroma.len() * 2) as u32;
+        for y in 0..=255u8 {
+            let y2 = y.saturating_add(1);
+            let bytes: Vec<u8> = chroma.iter().flat_map(|&(u, v)| [y, u, y2, v]).collect();
+            let img = yuyv_to_rgb(&bytes, w, 1, 0).unwrap();
+            for (pair, &(u, v)) in img.data.chunks_exact(6).zip(&chroma) {
+                for (px, e) in pair.chunks_exact(3).zip([reference(y, u, v), reference(y2, u, v)]) {
+                    for k in 0..3 {
+                        let off = (f64::from(px[k]) - e[k]).abs();
+                        assert!(off <= 1.0, "Y {y} U {u} V {v}: {px:?} vs {e:?}");
+                    }
+                }
             }
         }
         assert_eq!(&yuyv_to_rgb(&[16, 128, 235, 128], 2, 1, 0).unwrap().data, &[0, 0, 0, 255, 255, 255]);

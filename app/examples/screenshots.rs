@@ -1,4 +1,4 @@
-//! Writes the README's screenshots: `cargo run -p omicontrol --example screenshots`.
+//! Writes the screenshots the README and docs/ show: `cargo run -p omicontrol --example screenshots`.
 //!
 //! Renders the real app with egui_kittest's wgpu renderer (headless; llvmpipe works) against an
 //! embedded server on the synthetic camera, drives it with real pointer events, and saves PNGs

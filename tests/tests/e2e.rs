@@ -3,6 +3,7 @@
 
 mod authorisation;
 mod camera_controls;
+mod docs;
 mod frame_set;
 mod hardening;
 mod localisation;

@@ -1,9 +1,116 @@
 //! `omicam bench` (the vision timed per stage on a source's frames) and `omicam bench-localise`
 //! (the localiser tracked over a rendered scene, scored against its ground truth).
 
+use std::path::PathBuf;
+
 use anyhow::Result;
 use omicam::core::Pipeline;
 use omicam::source::{self, SourceSpec};
+
+/// The flags of `omicam bench`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Frames to time: `image:PATH`, `dir:PATH`, `mjpeg:PATH` or `synthetic`.
+    #[arg(long)]
+    pub source: String,
+    /// Config file (TOML); defaults to the built-in one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Timed runs after 20 warm-up runs.
+    #[arg(long, default_value_t = 300)]
+    pub frames: usize,
+    /// Threads the vision is split over (bands of rows, then classes), 1 to 16; the results
+    /// are the same as on one.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// The whole frame, from the camera's JPEG bytes to the published message: decode, the
+    /// vision, localisation and obstacles, and the message; JSON `fps`, `total_ms_median`,
+    /// `total_ms_p95`, `stages_ms_median`, `stream_encode_ms_median`, `threads`.
+    #[arg(long)]
+    pub end_to_end: bool,
+    /// With `--end-to-end`: decode each JPEG whole, as before the decode of the crop alone,
+    /// to compare the two in one run.
+    #[arg(long)]
+    pub whole_decode: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        if self.end_to_end {
+            end_to_end(&self.source, self.config.as_deref(), self.frames, self.threads, self.whole_decode, self.json)
+        } else {
+            vision(&self.source, self.config.as_deref(), self.frames, self.threads, self.json)
+        }
+    }
+}
+
+/// The flags of `omicam bench-exposure`.
+#[derive(clap::Args)]
+pub struct ExposureArgs {
+    /// Built-in scene or scene TOML.
+    #[arg(long, default_value = "lights")]
+    pub scene: String,
+    /// Frames (default: the whole scene).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ExposureArgs {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        exposure(&self.scene, self.frames, self.json)
+    }
+}
+
+/// The flags of `omicam bench-localise`.
+#[derive(clap::Args)]
+pub struct LocaliseArgs {
+    /// Built-in scene or scene TOML.
+    #[arg(long)]
+    pub scene: String,
+    /// Frames to render and localise (default: the whole scene).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// `all`, `lm` (fixes as is), `lm-kalman`, `lm-average`, `nelder-mead` (the 2020 method, flaws kept) or `nelder-mead-fixed`;
+    /// with `--estimate-offset-cm`: `all`, `lm` (coarse to fine, then more starts when few points fit), `lm-wide` (coarse to fine only), `lm-single` (one fine solve, the earlier localiser), `nelder-mead` or `nelder-mead-fixed`.
+    #[arg(long, default_value = "all")]
+    pub method: String,
+    /// Instead of tracking, solve every frame once from its true pose plus a seeded offset
+    /// of up to this many cm (the same offsets for every method): the basin of convergence.
+    #[arg(long)]
+    pub estimate_offset_cm: Option<f64>,
+    /// With `--estimate-offset-cm`: offset the heading by up to this many degrees and solve
+    /// it (default 0: every method is given the IMU's heading).
+    #[arg(long, default_value_t = 0.0)]
+    pub heading_offset_deg: f64,
+    /// Seed of the offsets.
+    #[arg(long, default_value_t = 20)]
+    pub seed: u64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl LocaliseArgs {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        match self.estimate_offset_cm {
+            Some(d) => {
+                let offsets =
+                    omicam::world::Offsets { max_cm: d, max_heading_deg: self.heading_offset_deg, seed: self.seed };
+                basin(&self.scene, self.frames, &self.method, &offsets, self.json)
+            }
+            None => localise(&self.scene, self.frames, &self.method, self.json),
+        }
+    }
+}
 
 /// `omicam bench`: the vision pipeline stepped over eight frames of `source`, per stage.
 pub fn vision(source: &str, config: Option<&std::path::Path>, frames: usize, threads: usize, json: bool) -> Result<()> {

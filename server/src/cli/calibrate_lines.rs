@@ -3,12 +3,39 @@
 
 use std::path::Path;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use omicam::calibrate::auto::{self, AutoConfig};
 use omicam::calibrate::snippet;
 use omicam::coords::Pose;
 use omicam::core::{FrameInput, Pipeline};
 use omicam::world::{Renderer, Scene, Scratch};
+
+/// The flags of `omicam calibrate-lines`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Config to start from (mirror centre, model, line class); default: the built-in one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// `synthetic:SCENE` (rendered at --pose) or `image:PATH` (field from localisation.field).
+    #[arg(long)]
+    pub source: String,
+    /// The robot's pose X,Y,HEADING (cm, cm, degrees).
+    #[arg(long, allow_hyphen_values = true)]
+    pub pose: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let pose = super::render::parse_pose(&self.pose)?;
+        run(self.config.as_deref(), &self.source, pose, self.json)
+    }
+}
 
 /// Runs the calibration and prints the result.
 pub fn run(config: Option<&Path>, source: &str, pose: Pose, json: bool) -> Result<()> {

@@ -3,6 +3,21 @@
 use anyhow::Result;
 use omicam::source::v4l2::{CameraListing, list_cameras};
 
+/// The flags of `omicam cameras`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        run(self.json)
+    }
+}
+
 /// Lists `/dev/video*`; an empty list (not an error) on a machine with none.
 pub fn run(json: bool) -> Result<()> {
     let cameras = list_cameras(std::path::Path::new("/dev"));

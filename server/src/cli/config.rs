@@ -9,6 +9,32 @@ use omicam_protocol::pb::{self, envelope::Body};
 
 use omicam::client::{Client, describe_error};
 
+/// The flags of `omicam config`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Server address, HOST or HOST:PORT (default port 42708).
+    pub addr: String,
+    /// The command and its arguments.
+    #[arg(required = true, num_args = 1..)]
+    pub command: Vec<String>,
+    /// The robot's token (default: $OMICAM_TOKEN); `get` works without one.
+    #[arg(long)]
+    pub token: Option<String>,
+    /// Print the reply as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let Self { addr, command, token, json } = self;
+        let action = parse_action(&command)?;
+        let token = token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
+        super::runtime()?.block_on(run(&addr, action, &token, json))
+    }
+}
+
 /// One command, parsed from the words after the address.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {

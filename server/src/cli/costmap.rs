@@ -8,6 +8,34 @@ use omicam_protocol::pb::{self, envelope::Body};
 
 use omicam::client::{Client, describe_error};
 
+/// The flags of `omicam costmap`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Server address, HOST or HOST:PORT (default port 42708).
+    pub addr: String,
+    /// Half the window's side, cm.
+    #[arg(long, default_value_t = omicam::net::DEFAULT_WINDOW_CM)]
+    pub window: f32,
+    /// Cell spacing, cm (at most 201 x 201 cells).
+    #[arg(long, default_value_t = omicam::net::DEFAULT_STEP_CM)]
+    pub step: f32,
+    /// Heading to evaluate at, degrees (default: the robot's).
+    #[arg(long, allow_negative_numbers = true)]
+    pub heading: Option<f32>,
+    /// Print the grid as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let Self { addr, window, step, heading, json } = self;
+        let req = Request { window_cm: window, step_cm: step, heading_deg: heading };
+        super::runtime()?.block_on(run(&addr, req, json))
+    }
+}
+
 /// What to ask for.
 #[derive(Debug, Clone, Copy)]
 pub struct Request {

@@ -1,8 +1,33 @@
 //! `omicam detect`: the vision on one image, its detections as text or JSON, debug images.
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
 use omicam::core::{FrameInput, Pipeline};
 use omicam::source;
+
+/// The flags of `omicam detect`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Image file (JPEG or PNG), a full camera frame or an already cropped one.
+    pub image: PathBuf,
+    /// Config file (TOML); defaults to the built-in one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write each class mask and an annotated image as PNG into this directory.
+    #[arg(long)]
+    pub debug_out: Option<PathBuf>,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        run(&self.image, self.config.as_deref(), self.json, self.debug_out.as_deref())
+    }
+}
 
 /// Runs the vision on `image` and prints what it found.
 pub fn run(

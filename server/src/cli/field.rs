@@ -1,8 +1,33 @@
 //! `omicam field`: inspect a field preset, TOML or 2020 `.ff` file, export `.ff`, compare.
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use omicam::field::{FieldGrid, FieldModel};
 use std::path::Path;
+
+/// The flags of `omicam field`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Preset (international, australian, superteam, msl), field TOML, or a .ff file.
+    pub field: String,
+    /// Write the field rasterised at 1 cm as a 2020 .ff file.
+    #[arg(long)]
+    pub ff_out: Option<PathBuf>,
+    /// Compare the field with a .ff file cell by cell.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        run(&self.field, self.ff_out.as_deref(), self.compare.as_deref(), self.json)
+    }
+}
 
 /// Prints a summary of `field` and writes or compares `.ff` files.
 pub fn run(field: &str, ff_out: Option<&Path>, compare: Option<&Path>, json: bool) -> Result<()> {

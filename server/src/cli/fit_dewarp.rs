@@ -5,11 +5,66 @@
 use std::path::Path;
 use std::time::Duration;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use omicam::calibrate::{self, FitReport, ModelChoice, ModelKind, snippet};
 use omicam::client::{Client, describe_error};
 use omicam::vision::DewarpModel;
 use omicam_protocol::pb::{self, envelope::Body};
+
+/// The flags of `omicam fit-dewarp`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The calibration CSV (as the 2020 Omicontrol and omicontrol save it).
+    pub points: PathBuf,
+    /// poly1 to poly7, exp, exp_offset, tan, spline, or auto (the monotonic model with the
+    /// lowest leave-one-out RMSE).
+    #[arg(long, default_value = "auto")]
+    pub model: String,
+    /// Mirror radius in pixels (default: `vision.mirror_radius_px` of --config or the built-in config).
+    #[arg(long)]
+    pub mirror_radius: Option<f64>,
+    /// Config to take the mirror radius from.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also print every model's figures.
+    #[arg(long)]
+    pub all: bool,
+    /// Send the model to this server (HOST or HOST:PORT) as a `vision.dewarp` edit.
+    #[arg(long)]
+    pub apply: Option<String>,
+    /// The robot's token for --apply (default: $OMICAM_TOKEN).
+    #[arg(long, requires = "apply")]
+    pub token: Option<String>,
+    /// With --apply, also save the config on the robot.
+    #[arg(long, requires = "apply")]
+    pub save: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let mirror_radius_px = match self.mirror_radius {
+            Some(r) => r,
+            None => super::load_config(self.config.as_deref())?.vision.mirror_radius_px,
+        };
+        let token = self.token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).unwrap_or_default();
+        run(&Options {
+            points: &self.points,
+            model: &self.model,
+            mirror_radius_px,
+            json: self.json,
+            all: self.all,
+            apply: self.apply.as_deref(),
+            token: &token,
+            save: self.save,
+        })
+    }
+}
 
 /// What `fit-dewarp` was asked to do.
 pub struct Options<'a> {

@@ -2,7 +2,23 @@
 
 use std::path::Path;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
+
+/// The flags of `omicam import-ini`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The INI file.
+    pub ini: PathBuf,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        run(&self.ini)
+    }
+}
 
 /// Converts `ini` and prints the config TOML.
 pub fn run(ini: &Path) -> Result<()> {

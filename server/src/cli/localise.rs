@@ -1,5 +1,7 @@
 //! `omicam localise`: where is the robot in this still?
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use omicam::config::Config;
 use omicam::coords::Pose;
@@ -8,6 +10,48 @@ use omicam::localise::Localiser;
 use omicam::source::decode_image_file;
 use omicam::world::Scene;
 use std::path::Path;
+
+/// The flags of `omicam localise`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Image file: a full camera frame or a crop, as `detect` takes.
+    pub image: PathBuf,
+    /// Config file (TOML); defaults to the built-in one.
+    #[arg(long, conflicts_with = "scene")]
+    pub config: Option<PathBuf>,
+    /// Take the camera, mirror model and field from this scene (for frames it rendered).
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Heading from the IMU, degrees (fixes the heading).
+    #[arg(long, allow_hyphen_values = true)]
+    pub heading: Option<f64>,
+    /// Start from this position, X,Y in cm; without it the whole field is searched.
+    #[arg(long, allow_hyphen_values = true)]
+    pub estimate: Option<String>,
+    /// Correct the mirror's scale, aspect and centre from the lines when the fix is lost
+    /// (as the config's `localisation.mirror_fit = true` does): how far the mirror is off.
+    #[arg(long)]
+    pub mirror_fit: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let estimate = self.estimate.as_deref().map(parse_xy).transpose()?;
+        run(
+            &self.image,
+            self.config.as_deref(),
+            self.scene.as_deref(),
+            self.heading,
+            estimate,
+            self.mirror_fit,
+            self.json,
+        )
+    }
+}
 
 /// Parses `X,Y` in cm.
 pub fn parse_xy(text: &str) -> Result<[f64; 2]> {

@@ -3,9 +3,35 @@
 use std::io::Write;
 use std::path::Path;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
 use omicam::config::Config;
 use omicam::record::{Recording, rerun};
+
+/// The flags of `omicam replay`.
+#[derive(clap::Args)]
+pub struct ReplayArgs {
+    /// The recording (.mcap).
+    pub input: PathBuf,
+    /// A config to re-run with instead of the recorded ones.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write the re-run as a new recording (same pictures, new results).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON: frames, fps, frames_differing, differing_by_class,
+    /// pose_difference_cm {median, max}.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ReplayArgs {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        replay(&self.input, self.config.as_deref(), self.out.as_deref(), self.json)
+    }
+}
 
 /// Subcommands of `omicam recording`.
 #[derive(Debug, clap::Subcommand)]
@@ -44,6 +70,17 @@ pub enum RecordingCommand {
         #[command(flatten)]
         range: Range,
     },
+}
+
+impl RecordingCommand {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        match self {
+            Self::Info { file, json } => info(&file, json),
+            Self::ExportRrd { input, output, range, converter } => export_rrd(&input, &output, &range, converter),
+            Self::Cut { input, output, range } => cut(&input, &output, &range),
+        }
+    }
 }
 
 /// A part of a recording, by game clock from its first frame.

@@ -1,9 +1,45 @@
 //! `omicam render`: one synthetic frame and its ground truth.
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result, bail};
 use omicam::coords::Pose;
 use omicam::world::{self, Renderer, Scene, Scratch};
 use std::path::Path;
+
+/// The flags of `omicam render`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Built-in scene (centre-still, lap, match-like, kidnap, tape) or a scene TOML file.
+    #[arg(long)]
+    pub scene: String,
+    /// Frame of the scene's trajectory (default 0).
+    #[arg(long, conflicts_with = "pose")]
+    pub frame: Option<u64>,
+    /// Place the robot at X,Y,HEADING (cm, cm, degrees) on the scene's field instead.
+    #[arg(long, allow_hyphen_values = true)]
+    pub pose: Option<String>,
+    /// Output image (.png or .jpg).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Write the ground truth as JSON here.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Rays for the true line points in the truth file.
+    #[arg(long, default_value_t = 64)]
+    pub rays: usize,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let placement = match self.pose {
+            Some(p) => Placement::Pose(parse_pose(&p)?),
+            None => Placement::Frame(self.frame.unwrap_or(0)),
+        };
+        run(&self.scene, placement, &self.out, self.truth.as_deref(), self.rays)
+    }
+}
 
 /// Where to place the robot.
 pub enum Placement {

@@ -11,6 +11,51 @@ use omicam::record::{Rate, RecordOptions, Recorder};
 use omicam::source::{self, SourceSpec};
 use tokio_util::sync::CancellationToken;
 
+/// The flags of `omicam serve`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Config file (TOML); defaults to the built-in assets/omicam.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Camera: `synthetic` (the `match-like` scene, looped), `synthetic:SCENE` (a built-in
+    /// scene name or a scene TOML), `image:PATH` (one image, looped), `dir:PATH` (sorted
+    /// images, looped), `mjpeg:PATH` (concatenated JPEGs, looped), `replay:FILE.mcap` (a
+    /// recording at its recorded pace; without --config it runs with the recorded config) or
+    /// `v4l2:/dev/videoN[?width=1280&height=720&fps=60&format=mjpeg|yuyv]` (a camera; see
+    /// `omicam cameras`).
+    #[arg(long, default_value = "synthetic")]
+    pub source: String,
+    /// Address to listen on; overrides `server.listen` in the config (default 0.0.0.0:42708).
+    #[arg(long)]
+    pub listen: Option<SocketAddr>,
+    /// Frame rate of file sources (default 30) and synthetic scenes (default: the scene's).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Token that state-changing commands need (default: $OMICAM_TOKEN, else the one in
+    /// omicam.token next to --config, made on first start; without --config a new one per run).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// The robot's controller: `serial:/dev/ttyS1[?baud=115200]` or `udp:HOST:PORT`. Each frame's
+    /// ball, goals, pose and obstacles go there (proto/robot_link.proto, framed with a CRC);
+    /// its odometry and IMU heading come back. A missing device is retried every second.
+    #[arg(long)]
+    pub robot_link: Option<omicam::link::LinkTarget>,
+    #[command(flatten)]
+    pub record: RecordArgs,
+    /// Threads the vision is split over (a pool made at start: bands of rows, then classes),
+    /// 1 to 16. One leaves the robot's other cores to its other software.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let Self { config, source, listen, fps, token, robot_link, record, threads } = self;
+        run(config, &source, listen, fps, token, robot_link, &record, threads)
+    }
+}
+
 /// Recording and replay flags of `omicam serve`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RecordArgs {

@@ -14,6 +14,33 @@ use omicam::config::Config;
 use omicam::net::EmbeddedServer;
 use omicam::source::SyntheticCamera;
 
+/// The flags of `omicam soak`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// How long, seconds (after a 20 s measure with no clients).
+    #[arg(long, default_value_t = 3600)]
+    pub seconds: u64,
+    /// Built-in scene or scene TOML.
+    #[arg(long, default_value = "match-like")]
+    pub scene: String,
+    /// Camera rate.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Seconds per sample.
+    #[arg(long, default_value_t = 60)]
+    pub sample_s: u64,
+    /// Print one JSON summary (with every sample) instead of a line per sample.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        run(self.seconds, &self.scene, self.fps, self.sample_s.max(1), self.json)
+    }
+}
+
 /// One sample of the run.
 #[derive(Debug, Clone, serde::Serialize)]
 struct Sample {

@@ -5,6 +5,40 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use omicam::client::Client;
 
+/// The flags of `omicam watch`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Server address, HOST or HOST:PORT (default port 42708).
+    pub addr: String,
+    /// Number of frames to receive (after one warm-up frame).
+    #[arg(long, default_value_t = 60)]
+    pub frames: u64,
+    /// Print one JSON summary instead of a line per frame.
+    #[arg(long)]
+    pub json: bool,
+    /// JPEG quality to request (1-100; default: the server's).
+    #[arg(long)]
+    pub quality: Option<u32>,
+    /// Image scale to request, (0, 1] (default: the server's).
+    #[arg(long)]
+    pub scale: Option<f32>,
+    /// Most frames per second to request (default: the server's).
+    #[arg(long)]
+    pub max_fps: Option<f32>,
+    /// Seconds to wait for the connection and handshake, and for each frame: a stream that
+    /// stops for that long ends the run with an error.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout: f64,
+}
+
+impl Args {
+    /// Runs the command.
+    pub fn run(self) -> Result<()> {
+        let Self { addr, frames, json, quality, scale, max_fps, timeout } = self;
+        run(&addr, frames, json, quality, scale, max_fps, timeout)
+    }
+}
+
 /// Watches `addr` for `frames` frames with the given stream settings (0 = the server's).
 pub fn run(
     addr: &str,

@@ -466,6 +466,22 @@ impl Config {
     pub fn validate(&self) -> Vec<FieldProblem> {
         let mut p = Vec::new();
         let mut bad = |field: String, reason: String| p.push(FieldProblem { field, reason });
+        self.validate_server(&mut bad);
+        self.validate_stream(&mut bad);
+        self.validate_vision(&mut bad);
+        self.validate_localisation(&mut bad);
+        self.validate_camera(&mut bad);
+        self.validate_classes(&mut bad);
+        p
+    }
+
+    /// The crop's diagonal, px: radii and distances in pixels are bounded by it, since nothing
+    /// beyond the crop is seen.
+    fn crop_diagonal_px(&self) -> f64 {
+        f64::from(self.vision.crop.width).hypot(f64::from(self.vision.crop.height)).max(1.0)
+    }
+
+    fn validate_server(&self, bad: &mut impl FnMut(String, String)) {
         let srv = &self.server;
         if !(1..=256).contains(&srv.max_clients) {
             bad("server.max_clients".into(), format!("expected 1 to 256, got {}", srv.max_clients));
@@ -498,6 +514,9 @@ impl Config {
             let shown: String = srv.listen.chars().take(MAX_NAME_CHARS).collect();
             bad("server.listen".into(), format!("expected an address such as 0.0.0.0:42708, got `{shown}`"));
         }
+    }
+
+    fn validate_stream(&self, bad: &mut impl FnMut(String, String)) {
         if !(1..=100).contains(&self.stream.jpeg_quality) {
             bad("stream.jpeg_quality".into(), format!("expected 1 to 100, got {}", self.stream.jpeg_quality));
         }
@@ -512,6 +531,9 @@ impl Config {
                 bad(format!("stream.masks[{i}]"), format!("no class named `{m}` in vision.classes"));
             }
         }
+    }
+
+    fn validate_vision(&self, bad: &mut impl FnMut(String, String)) {
         let v = &self.vision;
         if v.crop.width == 0 || v.crop.height == 0 {
             bad("vision.crop".into(), "width and height must be at least 1".into());
@@ -519,8 +541,7 @@ impl Config {
         if v.crop.width > 8192 || v.crop.height > 8192 || v.crop.x > 8192 || v.crop.y > 8192 {
             bad("vision.crop".into(), "expected x, y, width and height of at most 8192 pixels".into());
         }
-        // Radii and distances in pixels are bounded by the crop: nothing beyond it is seen.
-        let diagonal = f64::from(v.crop.width).hypot(f64::from(v.crop.height)).max(1.0);
+        let diagonal = self.crop_diagonal_px();
         if !(v.mirror_radius_px > 0.0 && v.mirror_radius_px <= diagonal) {
             bad(
                 "vision.mirror_radius_px".into(),
@@ -556,7 +577,9 @@ impl Config {
         if !(ch.goal_width_cm > 0.0 && ch.goal_width_cm <= 1000.0) {
             bad("vision.checks.goal_width_cm".into(), format!("expected (0, 1000] cm, got {}", ch.goal_width_cm));
         }
-        self.validate_localisation(&mut bad);
+    }
+
+    fn validate_camera(&self, bad: &mut impl FnMut(String, String)) {
         let c = &self.camera;
         let range = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
         for (k, v, lo, hi) in [
@@ -604,94 +627,18 @@ impl Config {
                 bad(format!("camera.controls.{key}"), format!("expected a 32-bit value, got {value}"));
             }
         }
+    }
+
+    fn validate_classes(&self, bad: &mut impl FnMut(String, String)) {
+        let v = &self.vision;
         let mut seen = std::collections::HashSet::new();
         let mut total_boxes = 0;
         for (i, c) in v.classes.iter().enumerate() {
             if c.name.is_empty() || !seen.insert(c.name.as_str()) {
                 bad(format!("vision.classes[{i}].name"), format!("expected a unique non-empty name, got `{}`", c.name));
             }
-            if parse_hex_colour(&c.colour).is_none() {
-                bad(format!("vision.classes[{i}].colour"), format!("expected `#rrggbb`, got `{}`", c.colour));
-            }
-            if !(c.merge_within_px >= 0.0 && c.merge_within_px <= diagonal) {
-                bad(
-                    format!("vision.classes[{i}].merge_within_px"),
-                    format!("expected 0 to {diagonal:.0} px (the crop's diagonal), got {}", c.merge_within_px),
-                );
-            }
-            if c.name.chars().count() > MAX_NAME_CHARS {
-                bad(format!("vision.classes[{i}].name"), format!("expected at most {MAX_NAME_CHARS} characters"));
-            }
-            if !(1..=64).contains(&c.max_candidates) {
-                bad(
-                    format!("vision.classes[{i}].max_candidates"),
-                    format!("expected 1 to 64, got {}", c.max_candidates),
-                );
-            }
-            for (list, n) in [("boxes", c.boxes.len()), ("exclude", c.exclude.len())] {
-                if n > MAX_BOXES_PER_LIST {
-                    bad(
-                        format!("vision.classes[{i}].{list}"),
-                        format!("expected at most {MAX_BOXES_PER_LIST} boxes, got {n}"),
-                    );
-                }
-            }
-            if c.samples.len() > MAX_SAMPLES {
-                bad(
-                    format!("vision.classes[{i}].samples"),
-                    format!("expected at most {MAX_SAMPLES} samples, got {}", c.samples.len()),
-                );
-            }
-            let max_height = v.camera_height_cm.unwrap_or(f64::INFINITY);
-            if !(c.height_cm >= 0.0 && c.height_cm < max_height) {
-                bad(
-                    format!("vision.classes[{i}].height_cm"),
-                    format!("expected 0 or more and below vision.camera_height_cm, got {}", c.height_cm),
-                );
-            }
-            if !(c.sample_radius >= 0.0 && c.sample_radius.is_finite())
-                || (!c.samples.is_empty() && c.sample_radius == 0.0)
-            {
-                bad(
-                    format!("vision.classes[{i}].sample_radius"),
-                    format!("expected a positive radius when samples are given, got {}", c.sample_radius),
-                );
-            }
-            if !(0.0..=1.0).contains(&c.min_roundness) {
-                bad(format!("vision.classes[{i}].min_roundness"), format!("expected 0 to 1, got {}", c.min_roundness));
-            }
-            if !(c.downscale >= 0.05 && c.downscale <= 1.0) {
-                bad(
-                    format!("vision.classes[{i}].downscale"),
-                    format!("expected a value in [0.05, 1], got {}", c.downscale),
-                );
-            }
-            let ranges = c.space.ranges();
-            for (list, boxes) in [("boxes", &c.boxes), ("exclude", &c.exclude)] {
-                for (j, b) in boxes.iter().enumerate() {
-                    let wraps = c.space == ColourSpace::Hsv;
-                    if (0..3).any(|k| b.min[k] > b.max[k] && !(wraps && k == 0)) {
-                        bad(
-                            format!("vision.classes[{i}].{list}[{j}]"),
-                            format!("min {:?} is above max {:?} on a channel", b.min, b.max),
-                        );
-                    }
-                    for (k, &(lo, hi)) in ranges.iter().enumerate() {
-                        for v in [b.min[k], b.max[k]] {
-                            if !(v.is_finite() && v >= lo && v <= hi) {
-                                bad(
-                                    format!("vision.classes[{i}].{list}[{j}]"),
-                                    format!(
-                                        "channel {} value {v} is outside {lo} to {hi} for {:?}",
-                                        c.space.channels()[k],
-                                        c.space
-                                    ),
-                                );
-                            }
-                        }
-                    }
-                }
-            }
+            self.validate_class(i, c, bad);
+            validate_boxes(i, c, bad);
             if c.space == ColourSpace::Rgb {
                 total_boxes += c.boxes.len() + c.exclude.len();
             }
@@ -705,7 +652,94 @@ impl Config {
                 format!("at most {} RGB boxes over all classes, got {total_boxes}", crate::vision::MAX_BOXES),
             );
         }
-        p
+    }
+
+    /// One class's own keys (its boxes apart).
+    fn validate_class(&self, i: usize, c: &ClassConfig, bad: &mut impl FnMut(String, String)) {
+        let v = &self.vision;
+        let diagonal = self.crop_diagonal_px();
+        if parse_hex_colour(&c.colour).is_none() {
+            bad(format!("vision.classes[{i}].colour"), format!("expected `#rrggbb`, got `{}`", c.colour));
+        }
+        if !(c.merge_within_px >= 0.0 && c.merge_within_px <= diagonal) {
+            bad(
+                format!("vision.classes[{i}].merge_within_px"),
+                format!("expected 0 to {diagonal:.0} px (the crop's diagonal), got {}", c.merge_within_px),
+            );
+        }
+        if c.name.chars().count() > MAX_NAME_CHARS {
+            bad(format!("vision.classes[{i}].name"), format!("expected at most {MAX_NAME_CHARS} characters"));
+        }
+        if !(1..=64).contains(&c.max_candidates) {
+            bad(format!("vision.classes[{i}].max_candidates"), format!("expected 1 to 64, got {}", c.max_candidates));
+        }
+        for (list, n) in [("boxes", c.boxes.len()), ("exclude", c.exclude.len())] {
+            if n > MAX_BOXES_PER_LIST {
+                bad(
+                    format!("vision.classes[{i}].{list}"),
+                    format!("expected at most {MAX_BOXES_PER_LIST} boxes, got {n}"),
+                );
+            }
+        }
+        if c.samples.len() > MAX_SAMPLES {
+            bad(
+                format!("vision.classes[{i}].samples"),
+                format!("expected at most {MAX_SAMPLES} samples, got {}", c.samples.len()),
+            );
+        }
+        let max_height = v.camera_height_cm.unwrap_or(f64::INFINITY);
+        if !(c.height_cm >= 0.0 && c.height_cm < max_height) {
+            bad(
+                format!("vision.classes[{i}].height_cm"),
+                format!("expected 0 or more and below vision.camera_height_cm, got {}", c.height_cm),
+            );
+        }
+        if !(c.sample_radius >= 0.0 && c.sample_radius.is_finite()) || (!c.samples.is_empty() && c.sample_radius == 0.0)
+        {
+            bad(
+                format!("vision.classes[{i}].sample_radius"),
+                format!("expected a positive radius when samples are given, got {}", c.sample_radius),
+            );
+        }
+        if !(0.0..=1.0).contains(&c.min_roundness) {
+            bad(format!("vision.classes[{i}].min_roundness"), format!("expected 0 to 1, got {}", c.min_roundness));
+        }
+        if !(c.downscale >= 0.05 && c.downscale <= 1.0) {
+            bad(
+                format!("vision.classes[{i}].downscale"),
+                format!("expected a value in [0.05, 1], got {}", c.downscale),
+            );
+        }
+    }
+}
+
+/// A class's boxes and exclusion boxes: ordered, and within its colour space's ranges.
+fn validate_boxes(i: usize, c: &ClassConfig, bad: &mut impl FnMut(String, String)) {
+    let ranges = c.space.ranges();
+    for (list, boxes) in [("boxes", &c.boxes), ("exclude", &c.exclude)] {
+        for (j, b) in boxes.iter().enumerate() {
+            let wraps = c.space == ColourSpace::Hsv;
+            if (0..3).any(|k| b.min[k] > b.max[k] && !(wraps && k == 0)) {
+                bad(
+                    format!("vision.classes[{i}].{list}[{j}]"),
+                    format!("min {:?} is above max {:?} on a channel", b.min, b.max),
+                );
+            }
+            for (k, &(lo, hi)) in ranges.iter().enumerate() {
+                for v in [b.min[k], b.max[k]] {
+                    if !(v.is_finite() && v >= lo && v <= hi) {
+                        bad(
+                            format!("vision.classes[{i}].{list}[{j}]"),
+                            format!(
+                                "channel {} value {v} is outside {lo} to {hi} for {:?}",
+                                c.space.channels()[k],
+                                c.space
+                            ),
+                        );
+                    }
+                }
+            }
+        }
     }
 }
 

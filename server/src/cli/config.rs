@@ -125,7 +125,13 @@ pub fn parse_action(words: &[String]) -> Result<Action> {
 /// Connects, sends the command and prints the reply.
 pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<()> {
     let mut client = Client::connect_with_token(addr, "omicam config", token, None, Duration::from_secs(5)).await?;
-    let body = match &action {
+    let reply = client.request(request_of(&action)?).await?;
+    print_reply(reply, &action, json)
+}
+
+/// The request an action sends.
+fn request_of(action: &Action) -> Result<Body> {
+    Ok(match action {
         Action::Get(key) => Body::GetConfig(pb::GetConfig { key: key.clone().unwrap_or_default() }),
         Action::Set(edits) => Body::SetConfig(pb::SetConfig {
             edits: edits.iter().map(|(k, v)| pb::ConfigEdit { key: k.clone(), value_toml: v.clone() }).collect(),
@@ -145,8 +151,12 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
             let toml = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
             Body::ApplySections(pb::ApplySections { toml, origin: file.display().to_string() })
         }
-    };
-    match client.request(body).await? {
+    })
+}
+
+/// Prints the server's reply to `action`; a refusal is an error naming what was refused.
+fn print_reply(reply: Body, action: &Action, json: bool) -> Result<()> {
+    match reply {
         Body::ConfigReply(r) => {
             if json {
                 let v = serde_json::json!({
@@ -177,34 +187,7 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
             Ok(())
         }
         Body::FrameSetReport(r) => {
-            if json {
-                let frames: Vec<_> = r
-                    .frames
-                    .iter()
-                    .map(|f| {
-                        let classes: serde_json::Map<String, serde_json::Value> =
-                            f.classes.iter().map(|c| (c.class.clone(), c.pixels.into())).collect();
-                        serde_json::json!({
-                            "file": f.file, "classes": classes, "ball": f.ball,
-                            "yellow_goal": f.yellow_goal, "blue_goal": f.blue_goal,
-                        })
-                    })
-                    .collect();
-                println!("{}", serde_json::json!({ "frames": frames }));
-            } else {
-                let yes = |b: bool| if b { "found" } else { "MISSING" };
-                for f in &r.frames {
-                    let counts: Vec<String> = f.classes.iter().map(|c| format!("{} {}", c.class, c.pixels)).collect();
-                    println!(
-                        "{}: ball {}, yellow goal {}, blue goal {}; pixels: {}",
-                        f.file,
-                        yes(f.ball),
-                        yes(f.yellow_goal),
-                        yes(f.blue_goal),
-                        counts.join(", ")
-                    );
-                }
-            }
+            print_frame_set(&r, json);
             Ok(())
         }
         Body::ProfileList(l) => {
@@ -247,6 +230,38 @@ pub async fn run(addr: &str, action: Action, token: &str, json: bool) -> Result<
             bail!("{}", describe_error(&e))
         }
         other => bail!("unexpected reply {}", omicam_protocol::body_name(Some(&other))),
+    }
+}
+
+/// A frame set's check, frame by frame.
+fn print_frame_set(r: &pb::FrameSetReport, json: bool) {
+    if json {
+        let frames: Vec<_> = r
+            .frames
+            .iter()
+            .map(|f| {
+                let classes: serde_json::Map<String, serde_json::Value> =
+                    f.classes.iter().map(|c| (c.class.clone(), c.pixels.into())).collect();
+                serde_json::json!({
+                    "file": f.file, "classes": classes, "ball": f.ball,
+                    "yellow_goal": f.yellow_goal, "blue_goal": f.blue_goal,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::json!({ "frames": frames }));
+    } else {
+        let yes = |b: bool| if b { "found" } else { "MISSING" };
+        for f in &r.frames {
+            let counts: Vec<String> = f.classes.iter().map(|c| format!("{} {}", c.class, c.pixels)).collect();
+            println!(
+                "{}: ball {}, yellow goal {}, blue goal {}; pixels: {}",
+                f.file,
+                yes(f.ball),
+                yes(f.yellow_goal),
+                yes(f.blue_goal),
+                counts.join(", ")
+            );
+        }
     }
 }
 

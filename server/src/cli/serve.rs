@@ -111,65 +111,9 @@ pub fn run(
 ) -> Result<()> {
     let parallel = omicam::workers::lend(threads).map_err(anyhow::Error::msg)?;
     let spec: SourceSpec = source.parse()?;
-    let (src, recorded): (Box<dyn source::FrameSource>, _) = match &spec {
-        SourceSpec::Replay(path) => {
-            use omicam_protocol::pb::replay_control::Op;
-            use source::FrameSource;
-            let mut replay = source::ReplaySource::open(path)?;
-            replay.control(&Op::Speed(record.speed)).map_err(anyhow::Error::msg).context("--speed")?;
-            replay.control(&Op::Looping(record.looping)).map_err(anyhow::Error::msg)?;
-            let recorded = match &config {
-                Some(_) => None,
-                None => {
-                    let first = replay.recording().configs.first();
-                    let first = first.with_context(|| format!("{} holds no /omicam/config message", path.display()))?;
-                    tracing::info!("running with the config recorded in {}", path.display());
-                    Some(omicam::record::config_from_record(first).map_err(anyhow::Error::msg)?)
-                }
-            };
-            (Box::new(replay), recorded)
-        }
-        // A camera or file that is not there yet is waited for: the server serves meanwhile.
-        _ => (source::open_or_wait(&spec, fps)?, None),
-    };
-    let (cfg, editor) = match (&config, recorded) {
-        (Some(p), _) => {
-            let stale = omicam::atomic_file::remove_stale_temporaries(p)
-                + omicam::atomic_file::remove_stale_temporaries(&omicam::token::path_for(p));
-            if stale > 0 {
-                tracing::info!("removed {stale} temporary files an interrupted save left beside {}", p.display());
-            }
-            let cfg = Config::load(p)?;
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.clone()))?)
-        }
-        (None, recorded) => {
-            let cfg = recorded.unwrap_or_default();
-            let editor = omicam::config_edit::ConfigEditor::detached(&cfg);
-            (cfg, editor)
-        }
-    };
-    let control_token = match token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).filter(|t| !t.is_empty()) {
-        Some(t) => t,
-        None => match &config {
-            Some(p) => {
-                let (t, created) = omicam::token::load_or_create(p)
-                    .with_context(|| format!("cannot read or create {}", omicam::token::path_for(p).display()))?;
-                // The path, never the token: logs travel further than a 0600 file.
-                let where_ = omicam::token::path_for(p);
-                let made = if created { "made now, " } else { "" };
-                tracing::info!("control token in {} ({made}mode 0600)", where_.display());
-                t
-            }
-            None => {
-                let t = omicam::token::generate().context("cannot make a token")?;
-                // Nowhere else to find it: on the terminal once, not in the log.
-                println!("control token for this run: {t} (pass --config to keep one in a file)");
-                tracing::info!("control token made for this run (printed on standard output, not logged)");
-                t
-            }
-        },
-    };
+    let (src, recorded) = open_source(&spec, fps, record, config.is_some())?;
+    let (cfg, editor) = config_and_editor(config.as_deref(), recorded)?;
+    let control_token = control_token(token, config.as_deref())?;
     let listen: SocketAddr = match listen {
         Some(a) => a,
         None => cfg
@@ -178,17 +122,7 @@ pub fn run(
             .parse()
             .with_context(|| format!("server.listen `{}` is not an address", cfg.server.listen))?,
     };
-    let recorder = match &record.record {
-        Some(path) => {
-            let options = RecordOptions {
-                images: record.record_images,
-                evidence: record.record_evidence,
-                frames: record.record_frames,
-            };
-            Some(Recorder::start(path, options)?)
-        }
-        None => None,
-    };
+    let recorder = recorder(record)?;
     let record_dir = record.record_dir.clone().unwrap_or_else(|| match &config {
         Some(p) => p.parent().unwrap_or(std::path::Path::new(".")).join("recordings"),
         None => PathBuf::from("recordings"),
@@ -220,6 +154,101 @@ pub fn run(
         drop(link);
         drop(core);
         Ok(())
+    })
+}
+
+/// The source `spec` names and, for a replay run without `--config`, the config it recorded.
+fn open_source(
+    spec: &SourceSpec,
+    fps: Option<f64>,
+    record: &RecordArgs,
+    config_given: bool,
+) -> Result<(Box<dyn source::FrameSource>, Option<Config>)> {
+    Ok(match spec {
+        SourceSpec::Replay(path) => {
+            use omicam_protocol::pb::replay_control::Op;
+            use source::FrameSource;
+            let mut replay = source::ReplaySource::open(path)?;
+            replay.control(&Op::Speed(record.speed)).map_err(anyhow::Error::msg).context("--speed")?;
+            replay.control(&Op::Looping(record.looping)).map_err(anyhow::Error::msg)?;
+            let recorded = if config_given {
+                None
+            } else {
+                let first = replay.recording().configs.first();
+                let first = first.with_context(|| format!("{} holds no /omicam/config message", path.display()))?;
+                tracing::info!("running with the config recorded in {}", path.display());
+                Some(omicam::record::config_from_record(first).map_err(anyhow::Error::msg)?)
+            };
+            (Box::new(replay), recorded)
+        }
+        // A camera or file that is not there yet is waited for: the server serves meanwhile.
+        _ => (source::open_or_wait(spec, fps)?, None),
+    })
+}
+
+/// The config at `config` with an editor that saves to it, else `recorded` (or the shipped
+/// one) with a detached editor.
+fn config_and_editor(
+    config: Option<&std::path::Path>,
+    recorded: Option<Config>,
+) -> Result<(Config, omicam::config_edit::ConfigEditor)> {
+    Ok(match (config, recorded) {
+        (Some(p), _) => {
+            let stale = omicam::atomic_file::remove_stale_temporaries(p)
+                + omicam::atomic_file::remove_stale_temporaries(&omicam::token::path_for(p));
+            if stale > 0 {
+                tracing::info!("removed {stale} temporary files an interrupted save left beside {}", p.display());
+            }
+            let cfg = Config::load(p)?;
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            (cfg, omicam::config_edit::ConfigEditor::new(&text, Some(p.to_path_buf()))?)
+        }
+        (None, recorded) => {
+            let cfg = recorded.unwrap_or_default();
+            let editor = omicam::config_edit::ConfigEditor::detached(&cfg);
+            (cfg, editor)
+        }
+    })
+}
+
+/// The control token: `--token`, else `$OMICAM_TOKEN`, else the file beside `config` (made on
+/// first start), else a fresh one for this run, printed once.
+fn control_token(token: Option<String>, config: Option<&std::path::Path>) -> Result<String> {
+    Ok(match token.or_else(|| std::env::var("OMICAM_TOKEN").ok()).filter(|t| !t.is_empty()) {
+        Some(t) => t,
+        None => match config {
+            Some(p) => {
+                let (t, created) = omicam::token::load_or_create(p)
+                    .with_context(|| format!("cannot read or create {}", omicam::token::path_for(p).display()))?;
+                // The path, never the token: logs travel further than a 0600 file.
+                let where_ = omicam::token::path_for(p);
+                let made = if created { "made now, " } else { "" };
+                tracing::info!("control token in {} ({made}mode 0600)", where_.display());
+                t
+            }
+            None => {
+                let t = omicam::token::generate().context("cannot make a token")?;
+                // Nowhere else to find it: on the terminal once, not in the log.
+                println!("control token for this run: {t} (pass --config to keep one in a file)");
+                tracing::info!("control token made for this run (printed on standard output, not logged)");
+                t
+            }
+        },
+    })
+}
+
+/// The recorder `--record` asks for.
+fn recorder(record: &RecordArgs) -> Result<Option<Recorder>> {
+    Ok(match &record.record {
+        Some(path) => {
+            let options = RecordOptions {
+                images: record.record_images,
+                evidence: record.record_evidence,
+                frames: record.record_frames,
+            };
+            Some(Recorder::start(path, options)?)
+        }
+        None => None,
     })
 }
 

@@ -556,3 +556,28 @@ fn pose_from_landmarks_finds_the_pose_a_render_was_made_at_and_refuses_too_few_p
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn bench_localise_surveys_the_whole_field_and_refuses_a_bad_grid() {
+    let out = Command::new(BIN)
+        .args(["bench-localise", "--scene", "centre-still", "--grid", "60", "--headings", "2", "--method", "search"])
+        .arg("--json")
+        .output()
+        .expect("bench-localise runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!((v["grid_cm"].as_f64(), v["headings"].as_u64()), (Some(60.0), Some(2)));
+    let m = &v["methods"]["search"];
+    assert_eq!(m["poses"], 18, "{m}");
+    for key in ["1", "2", "5", "10", "25"] {
+        assert!(m["share_within_cm"][key].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{key}: {m}");
+    }
+    assert_eq!(m["histogram_10cm"].as_array().map(|h| h.iter().filter_map(|n| n.as_u64()).sum::<u64>()), Some(18));
+    for key in ["median_cm", "max_cm", "search_ms_median", "search_ms_max"] {
+        assert!(m[key].is_f64(), "{key}: {m}");
+    }
+    let out =
+        Command::new(BIN).args(["bench-localise", "--scene", "centre-still", "--grid", "1"]).output().expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--grid 1: expected a step of 5 to 200 cm"));
+}

@@ -93,6 +93,16 @@ pub struct LocaliseArgs {
     /// Seed of the offsets.
     #[arg(long, default_value_t = 20)]
     pub seed: u64,
+    /// Instead of the scene's frames, one frame rendered at every pose of a grid this many cm
+    /// apart over the whole field, localised with no estimate (`search`) and from an estimate
+    /// 20 cm off (`estimate-20cm`), and by the 2020 method both ways (`nelder-mead`,
+    /// `nelder-mead-20cm`): `poses`, `share_within_cm`, `histogram_10cm`, `median_cm`,
+    /// `max_cm`, `search_ms_median`, `search_ms_max` per method.
+    #[arg(long, conflicts_with_all = ["estimate_offset_cm", "frames"])]
+    pub grid: Option<f64>,
+    /// With `--grid`: headings per grid position, evenly spaced from 0.
+    #[arg(long, default_value_t = 8, requires = "grid")]
+    pub headings: u32,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -101,6 +111,9 @@ pub struct LocaliseArgs {
 impl LocaliseArgs {
     /// Runs the command.
     pub fn run(self) -> Result<()> {
+        if let Some(step) = self.grid {
+            return survey(&self.scene, step, self.headings, &self.method, self.json);
+        }
         match self.estimate_offset_cm {
             Some(d) => {
                 let offsets =
@@ -110,6 +123,42 @@ impl LocaliseArgs {
             None => localise(&self.scene, self.frames, &self.method, self.json),
         }
     }
+}
+
+/// `omicam bench-localise --grid`: the localiser at every pose of a grid over the field.
+fn survey(scene: &str, step_cm: f64, headings: u32, method: &str, json: bool) -> Result<()> {
+    use omicam::world::SurveyMethod;
+    if !(step_cm.is_finite() && (5.0..=200.0).contains(&step_cm)) {
+        anyhow::bail!("--grid {step_cm}: expected a step of 5 to 200 cm");
+    }
+    if !(1..=72).contains(&headings) {
+        anyhow::bail!("--headings {headings}: expected 1 to 72");
+    }
+    let all = SurveyMethod::all();
+    let methods: Vec<_> = match method {
+        "all" => all,
+        name => match all.iter().find(|(n, _)| *n == name) {
+            Some(m) => vec![*m],
+            None => anyhow::bail!(
+                "--method {name}: with --grid, expected all, search, estimate-20cm, nelder-mead or nelder-mead-20cm"
+            ),
+        },
+    };
+    let scene = omicam::world::Scene::load(scene)?;
+    let reports = omicam::world::survey_scene(&scene, step_cm, headings, &methods)?;
+    let mut out = serde_json::Map::new();
+    for (name, r) in reports {
+        out.insert(name.to_string(), serde_json::to_value(r)?);
+    }
+    let v = serde_json::json!({
+        "scene": scene.spec.name, "grid_cm": step_cm, "headings": headings, "methods": out,
+    });
+    if json {
+        println!("{v}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
+    Ok(())
 }
 
 /// `omicam bench`: the vision pipeline stepped over eight frames of `source`, per stage.

@@ -10,6 +10,7 @@ mod exposure_bench;
 mod objects;
 mod render;
 mod scene;
+mod survey;
 mod texture;
 mod track;
 mod truth;
@@ -23,6 +24,7 @@ pub use scene::{
     DEFAULT_SCENE, HandSpec, HeadingSpec, ImuNoise, Kidnap, Lighting, Noise, OdometryDelta, OdometryNoise, OtherRobot,
     PathSpec, RobotSpec, SCENE_NAMES, Scene, SceneError, SceneSpec, SceneState, TapeSpec, Wear,
 };
+pub use survey::{SurveyMethod, SurveyReport, WITHIN_CM, WorstPose, grid_poses, survey_scene};
 pub use texture::FloorTexture;
 pub use track::{Method, TrackReport, track_scene};
 pub use truth::{FrameTruth, LinePoint, ObjectTruth, line_points};

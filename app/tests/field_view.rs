@@ -241,3 +241,56 @@ fn the_field_view_draws_the_evidence_it_is_given() {
     assert_eq!((ball, who), ([60.0, 10.0], vec![0]));
     h.snapshot("field_view_evidence");
 }
+
+#[test]
+fn a_lost_robot_lists_the_poses_it_considered_and_why_each_was_refused() {
+    use egui_kittest::kittest::Queryable;
+    use omicam_protocol::pb;
+    use omicontrol::views::{FieldView, RobotOnField};
+    let mut track = omicontrol::field_track::FieldTrack::default();
+    let roles = omicontrol::field_track::Roles { ball: None, goals: Vec::new() };
+    let pose = |x: f32, y: f32, h: f32| Some(pb::Pose { x_cm: x, y_cm: y, heading_deg: h });
+    let loc = pb::Localisation {
+        status: pb::LocaliserStatus::Lost as i32,
+        fix: pose(4.7, -49.1, -95.5),
+        candidates: vec![
+            pb::Candidate {
+                pose: pose(4.7, -49.1, -95.5),
+                share_on_lines: 0.48,
+                cost: 9.17,
+                refusal: pb::CandidateRefusal::FewOnLines as i32,
+            },
+            pb::Candidate {
+                pose: pose(-4.7, 49.1, 84.5),
+                share_on_lines: 0.81,
+                cost: 2.5,
+                refusal: pb::CandidateRefusal::GoalsDisagree as i32,
+            },
+        ],
+        ..Default::default()
+    };
+    track.push(7, 1_000_000, &[], &loc, &roles);
+    let mut h = Harness::builder().with_size([420.0, 700.0]).build_ui_state(
+        |ui, (view, track): &mut (FieldView, omicontrol::field_track::FieldTrack)| {
+            let robot = RobotOnField {
+                index: 0,
+                name: "lost",
+                colour: egui::Color32::from_rgb(90, 200, 255),
+                connected: true,
+                can_control: false,
+                track,
+            };
+            view.controls_ui(ui, Some(&robot));
+        },
+        (FieldView::default(), track),
+    );
+    h.run();
+    assert!(h.query_by_label_contains("Poses considered").is_some(), "the lost robot's candidates are listed");
+    assert!(
+        h.query_by_label_contains("(4.7, -49.1) cm, -96°: 48 % on lines, cost 9.17: too few points on lines").is_some()
+    );
+    assert!(
+        h.query_by_label_contains("(-4.7, 49.1) cm, 84°: 81 % on lines, cost 2.50: a goal is seen where it has none")
+            .is_some()
+    );
+}

@@ -95,6 +95,21 @@ fn pose_pb(p: Pose) -> pb::Pose {
     pb::Pose { x_cm: p.x_cm as f32, y_cm: p.y_cm as f32, heading_deg: p.heading_deg as f32 }
 }
 
+fn candidate_pb(c: &omicam_core::localise::Candidate) -> pb::Candidate {
+    use omicam_core::localise::Refusal;
+    let refusal = match c.refusal {
+        Refusal::FewOnLines => pb::CandidateRefusal::FewOnLines,
+        Refusal::GoalsDisagree => pb::CandidateRefusal::GoalsDisagree,
+        Refusal::Outranked => pb::CandidateRefusal::Outranked,
+    };
+    pb::Candidate {
+        pose: Some(pose_pb(c.pose)),
+        share_on_lines: c.share_on_lines as f32,
+        cost: c.cost as f32,
+        refusal: refusal as i32,
+    }
+}
+
 /// One frame's localisation as its protocol message.
 pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
     let status = match step.status {
@@ -129,6 +144,7 @@ pub fn localisation_to_pb(step: &Step) -> pb::Localisation {
             centre_shift_x_px: c.centre_shift_px[0] as f32,
             centre_shift_y_px: c.centre_shift_px[1] as f32,
         }),
+        candidates: step.fix.candidates.iter().map(candidate_pb).collect(),
         bound_cm: step.bound_cm as f32,
         line_points_cm: step.fix.points.iter().flat_map(|p| [p.xy_cm[0] as f32, p.xy_cm[1] as f32]).collect(),
         rays: step

@@ -414,7 +414,25 @@ fn a_mirror_that_moved_since_calibration_is_corrected_from_the_lines_and_the_pos
             (s.pose, s.inliers, s.points)
         );
         assert_eq!(plain.status, Status::Lost, "the moved mirror loses the plain localiser at {truth:?}");
+        // Lost, it still says what it considered: the refused fix first, each pose once, each
+        // with why (here too few points on lines, since both goals agree with every one).
+        let refused = plain.solution.as_ref().expect("a refused fix");
+        let first = plain.candidates.first().expect("candidates when lost");
+        assert_eq!(first.pose, refused.pose);
+        assert!(plain.candidates.len() <= localise::MAX_CANDIDATES);
+        for (i, c) in plain.candidates.iter().enumerate() {
+            let on_lines = (c.share_on_lines < 0.75) == (c.refusal == localise::Refusal::FewOnLines);
+            assert!(on_lines || c.refusal == localise::Refusal::GoalsDisagree, "{c:?}");
+            for d in &plain.candidates[..i] {
+                assert!(
+                    (c.pose.x_cm - d.pose.x_cm).hypot(c.pose.y_cm - d.pose.y_cm) >= 5.0
+                        || heading_err(c.pose.heading_deg, d.pose.heading_deg) >= 5.0,
+                    "listed twice: {c:?}"
+                );
+            }
+        }
         assert_eq!(fix.status, Status::Tracking, "{truth:?}");
+        assert!(fix.candidates.is_empty(), "a trusted fix lists none");
         let c = fix.mirror_correction.expect("corrected");
         assert!((c.scale - 1.07).abs() < 0.03, "{c:?}");
         assert!(err < 2.0 && heading_err(s.pose.heading_deg, truth.heading_deg) < 1.0, "{truth:?}: {s:?}");

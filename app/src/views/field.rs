@@ -463,6 +463,11 @@ impl FieldView {
 
     fn draw_evidence(&self, painter: &egui::Painter, field: &FieldModel, t: &FieldTransform, e: &Evidence) {
         let l = &e.localisation;
+        if e.status() == pb::LocaliserStatus::Lost {
+            for c in &l.candidates {
+                draw_candidate(painter, t, c);
+            }
+        }
         let pose = e.pose().or_else(|| l.fix.as_ref().map(FieldPose::of));
         if self.show.estimate
             && let Some(est) = &l.estimate
@@ -627,6 +632,36 @@ impl FieldView {
     }
 }
 
+/// A pose a lost localiser considered: a grey robot with its heading and why it was refused.
+fn draw_candidate(painter: &egui::Painter, t: &FieldTransform, c: &pb::Candidate) {
+    let Some(p) = c.pose.as_ref().map(FieldPose::of) else { return };
+    let centre = t.to_screen([p.x, p.y]);
+    let grey = Color32::from_gray(150);
+    let radius = (ROBOT_RADIUS_CM as f32 * t.scale).max(5.0);
+    painter.circle_stroke(centre, radius, Stroke::new(1.5, grey));
+    let (s, co) = p.heading_deg.to_radians().sin_cos();
+    let tip = t.to_screen([p.x + co * ROBOT_RADIUS_CM * 1.6, p.y + s * ROBOT_RADIUS_CM * 1.6]);
+    painter.line_segment([centre, tip], Stroke::new(1.5, grey));
+    painter.text(
+        centre + vec2(radius + 3.0, radius + 3.0),
+        egui::Align2::LEFT_TOP,
+        candidate_text(c),
+        egui::FontId::proportional(11.0),
+        grey,
+    );
+}
+
+/// A candidate's figures and why it was not taken, for a person.
+pub fn candidate_text(c: &pb::Candidate) -> String {
+    let why = match pb::CandidateRefusal::try_from(c.refusal).unwrap_or(pb::CandidateRefusal::Unspecified) {
+        pb::CandidateRefusal::FewOnLines => "too few points on lines",
+        pb::CandidateRefusal::GoalsDisagree => "a goal is seen where it has none",
+        pb::CandidateRefusal::Outranked => "another pose fitted better",
+        pb::CandidateRefusal::Unspecified => "refused",
+    };
+    format!("{:.0} % on lines, cost {:.2}: {why}", 100.0 * c.share_on_lines, c.cost)
+}
+
 fn evidence_summary(ui: &mut egui::Ui, e: &Evidence) {
     let l = &e.localisation;
     let status = match e.status() {
@@ -660,6 +695,14 @@ fn evidence_summary(ui: &mut egui::Ui, e: &Evidence) {
         .monospace()
         .small(),
     );
+    if e.status() == pb::LocaliserStatus::Lost && !l.candidates.is_empty() {
+        ui.label(RichText::new("Lost. Poses considered (grey on the field):").small());
+        for c in &l.candidates {
+            let p = c.pose.as_ref().map(FieldPose::of).unwrap_or_default();
+            let text = format!("({:.1}, {:.1}) cm, {:.0}°: {}", p.x, p.y, p.heading_deg, candidate_text(c));
+            ui.label(RichText::new(text).monospace().small().color(Color32::from_gray(170)));
+        }
+    }
 }
 
 /// The selected robot's last 30 s; a click returns the frame under the pointer.

@@ -108,7 +108,7 @@ pub fn run(
             "sigma": s.map(|s| s.sigma), "iterations": s.map(|s| s.iterations), "cost": s.map(|s| s.cost),
             "inliers": s.map(|s| s.inliers), "points": fix.points.len(), "time_us": fix.time_us,
             "goals": goals, "goal_bearing_error_deg_max": worst, "mirror_correction": fix.mirror_correction,
-            "line_points": line_points(&fix, &localiser),
+            "line_points": line_points(&fix, &localiser), "candidates": fix.candidates,
         });
         println!("{v}");
     } else {
@@ -130,6 +130,17 @@ pub fn run(
             ),
             None => println!("lost: only {} line points seen", fix.points.len()),
         }
+        for c in &fix.candidates {
+            println!(
+                "  considered ({:.1}, {:.1}) cm heading {:.1}°: {:.0} % of points on lines, cost {:.2}: {}",
+                c.pose.x_cm,
+                c.pose.y_cm,
+                c.pose.heading_deg,
+                100.0 * c.share_on_lines,
+                c.cost,
+                refusal_text(c.refusal)
+            );
+        }
         if let Some(c) = fix.mirror_correction {
             println!(
                 "with the mirror corrected: distances x {:.3}, aspect {:.3}, centre moved ({:+.1}, {:+.1}) px",
@@ -138,6 +149,15 @@ pub fn run(
         }
     }
     Ok(())
+}
+
+/// Why a candidate was refused, for a person.
+fn refusal_text(r: omicam::localise::Refusal) -> &'static str {
+    match r {
+        omicam::localise::Refusal::FewOnLines => "too few points on lines",
+        omicam::localise::Refusal::GoalsDisagree => "a goal is seen where the pose has none",
+        omicam::localise::Refusal::Outranked => "another pose fitted better",
+    }
 }
 
 /// A goal the vision saw, against where the fix puts it.

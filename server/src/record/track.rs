@@ -696,6 +696,7 @@ mod tests {
                 estimate: None,
                 goal_pose: None,
                 mirror_correction: None,
+                candidates: Vec::new(),
                 bound_cm: 50.0,
                 line_points_cm: vec![1.0, 2.0],
                 rays: vec![pb::RayObservation::default()],

@@ -104,6 +104,37 @@ pub struct Fix {
     /// The mirror correction the fix was found with, if one was needed (`points` are then the
     /// corrected ones).
     pub mirror_correction: Option<MirrorCorrection>,
+    /// When lost: the best poses considered (the refused fix first), each with why it was not
+    /// trusted, at most [`MAX_CANDIDATES`]; empty otherwise.
+    pub candidates: Vec<Candidate>,
+}
+
+/// The most candidate poses a lost fix reports.
+pub const MAX_CANDIDATES: usize = 3;
+
+/// Why a pose the localiser considered was not trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refusal {
+    /// Too few of its line points lie on lines.
+    FewOnLines,
+    /// A goal is seen where the pose says no goal of its colour is.
+    GoalsDisagree,
+    /// It fits, but another pose fitted better (the field's symmetry, or two close fits).
+    Outranked,
+}
+
+/// A pose the localiser considered and did not take: what a user sees of a lost robot.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Candidate {
+    /// The pose.
+    pub pose: Pose,
+    /// Share of the line points it puts on lines.
+    pub share_on_lines: f64,
+    /// Its robust cost per point.
+    pub cost: f64,
+    /// Why it was not taken.
+    pub refusal: Refusal,
 }
 
 /// Localises frames on one field with one vision config.
@@ -305,6 +336,7 @@ impl Localiser {
             .collect();
         let goal_estimate = goal_estimate(&self.field, &goals, heading_deg);
         let solve_start = std::time::Instant::now();
+        let mut considered = Vec::new();
         let (solution, method) = if points.len() < self.min_points {
             (None, FixMethod::None)
         } else {
@@ -328,7 +360,8 @@ impl Localiser {
                         fresh = SearchMap::new(&self.map, self.solver.loss);
                         &fresh
                     };
-                    (search(&self.map, lookup, &self.field, &points, &goals, &cfg, &self.solver), FixMethod::Search)
+                    considered = search(&self.map, lookup, &self.field, &points, &goals, &cfg, &self.solver);
+                    (considered.first().cloned(), FixMethod::Search)
                 }
             }
         };
@@ -360,7 +393,36 @@ impl Localiser {
             }
         }
         let status = if solution.as_ref().is_some_and(trusted) { Status::Tracking } else { Status::Lost };
+        let candidates = match status {
+            Status::Tracking => Vec::new(),
+            Status::Lost => {
+                let share = |s: &Solution| s.inliers as f64 / s.points.max(1) as f64;
+                let refusal = |s: &Solution| match () {
+                    () if !goals_agree(&s.pose) => Refusal::GoalsDisagree,
+                    () if share(s) < self.min_inlier_share => Refusal::FewOnLines,
+                    () => Refusal::Outranked,
+                };
+                // The refused fix, then the search's other poses.
+                // Searches from several seeds often end on one pose: each is listed once.
+                let mut listed: Vec<Candidate> = Vec::new();
+                for s in solution.iter().chain(&considered) {
+                    let same = |c: &Candidate| {
+                        (c.pose.x_cm - s.pose.x_cm).hypot(c.pose.y_cm - s.pose.y_cm) < 5.0
+                            && crate::coords::heading_diff_deg(c.pose.heading_deg, s.pose.heading_deg).abs() < 5.0
+                    };
+                    if listed.len() < MAX_CANDIDATES && !listed.iter().any(same) {
+                        listed.push(Candidate {
+                            pose: s.pose,
+                            share_on_lines: share(s),
+                            cost: s.cost,
+                            refusal: refusal(s),
+                        });
+                    }
+                }
+                listed
+            }
+        };
         let time_us = start.elapsed().as_micros() as u64;
-        Fix { solution, status, method, points, time_us, solve_us, goal_estimate, mirror_correction }
+        Fix { solution, status, method, points, time_us, solve_us, goal_estimate, mirror_correction, candidates }
     }
 }

@@ -112,6 +112,8 @@ fn goal_penalty(field: &FieldModel, goals: &[GoalSighting], pose: &Pose, scale: 
 
 /// Finds the pose from line points (and goals, if seen) with no estimate: first from the pose
 /// the goals imply, then, when that does not fit, over a grid of poses scored on `lookup`.
+/// Every pose it finished solving, best first (the best is the answer; the others are what a
+/// user is shown when even the best is not trusted).
 #[allow(clippy::too_many_arguments)]
 pub fn search(
     map: &DistanceMap,
@@ -121,9 +123,9 @@ pub fn search(
     goals: &[GoalSighting],
     cfg: &SearchConfig,
     solver: &SolverConfig,
-) -> Option<Solution> {
+) -> Vec<Solution> {
     if points.len() < 3 {
-        return None;
+        return Vec::new();
     }
     let c = match solver.loss {
         super::Loss::Cauchy { c } | super::Loss::Lauer { c } => c,
@@ -144,7 +146,7 @@ pub fn search(
         && s.inliers as f64 >= cfg.goal_fix_share * s.points as f64
         && goal_penalty(field, goals, &s.pose, 1.0) < 1.0 - 20f64.to_radians().cos()
     {
-        return from_goals;
+        return from_goals.into_iter().collect();
     }
     // Score on at most ~48 points: enough to rank, cheap enough for thousands of poses.
     let stride = points.len().div_ceil(48).max(1);
@@ -236,7 +238,7 @@ pub fn search(
         })
         .collect();
     coarse_fits.sort_by(|a, b| a.0.total_cmp(&b.0));
-    coarse_fits
+    let mut ranked = coarse_fits
         .iter()
         .take(2)
         .map(|(_, p, seed)| {
@@ -246,6 +248,7 @@ pub fn search(
         })
         .chain(from_goals)
         .map(|s| (total(&s), s))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, s)| s)
+        .collect::<Vec<_>>();
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    ranked.into_iter().map(|(_, s)| s).collect()
 }

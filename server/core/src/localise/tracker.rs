@@ -85,6 +85,8 @@ pub struct Tracker {
     since_fix: u32,
     search_wait: u32,
     placed: bool,
+    /// What the last fix considered, while the robot is lost (empty once it is not).
+    last_candidates: Vec<super::Candidate>,
 }
 
 impl Tracker {
@@ -106,6 +108,7 @@ impl Tracker {
             since_fix: u32::MAX,
             search_wait: 0,
             placed: false,
+            last_candidates: Vec::new(),
         }
     }
 
@@ -164,6 +167,8 @@ impl Tracker {
                 solve_us: 0,
                 goal_estimate: None,
                 mirror_correction: None,
+                // Between searches a lost robot still shows what the last search considered.
+                candidates: self.last_candidates.clone(),
             }
         } else {
             self.localiser.locate_hinted(out, estimate, heading, imu)
@@ -180,6 +185,7 @@ impl Tracker {
                 fix.solve_us += again.solve_us;
             }
         }
+        self.last_candidates.clone_from(&fix.candidates);
         let mut update = None;
         let placed = std::mem::take(&mut self.placed);
         match (&fix.solution, fix.status) {

@@ -125,6 +125,21 @@ impl LocaliseArgs {
     }
 }
 
+/// The methods `--method` names from `all`: `all`, or one by its name; an unknown name is
+/// refused with the names there are.
+fn pick<M: Copy>(all: Vec<(&'static str, M)>, method: &str, mode: &str) -> Result<Vec<(&'static str, M)>> {
+    if method == "all" {
+        return Ok(all);
+    }
+    match all.iter().find(|(n, _)| *n == method) {
+        Some(m) => Ok(vec![*m]),
+        None => {
+            let names: Vec<&str> = all.iter().map(|(n, _)| *n).collect();
+            anyhow::bail!("--method {method}: {mode}, expected all, {}", names.join(", "))
+        }
+    }
+}
+
 /// `omicam bench-localise --grid`: the localiser at every pose of a grid over the field.
 fn survey(scene: &str, step_cm: f64, headings: u32, method: &str, json: bool) -> Result<()> {
     use omicam::world::SurveyMethod;
@@ -134,16 +149,7 @@ fn survey(scene: &str, step_cm: f64, headings: u32, method: &str, json: bool) ->
     if !(1..=72).contains(&headings) {
         anyhow::bail!("--headings {headings}: expected 1 to 72");
     }
-    let all = SurveyMethod::all();
-    let methods: Vec<_> = match method {
-        "all" => all,
-        name => match all.iter().find(|(n, _)| *n == name) {
-            Some(m) => vec![*m],
-            None => anyhow::bail!(
-                "--method {name}: with --grid, expected all, search, estimate-20cm, nelder-mead or nelder-mead-20cm"
-            ),
-        },
-    };
+    let methods = pick(SurveyMethod::all(), method, "with --grid")?;
     let scene = omicam::world::Scene::load(scene)?;
     let reports = omicam::world::survey_scene(&scene, step_cm, headings, &methods)?;
     let mut out = serde_json::Map::new();
@@ -300,17 +306,7 @@ pub fn basin(
     if !(offsets.max_heading_deg.is_finite() && (0.0..=180.0).contains(&offsets.max_heading_deg)) {
         anyhow::bail!("--heading-offset-deg {}: expected 0 to 180 degrees", offsets.max_heading_deg);
     }
-    let all = BasinMethod::all();
-    let methods: Vec<_> = match method {
-        "all" => all,
-        name => match all.iter().find(|(n, _)| *n == name) {
-            Some(m) => vec![*m],
-            None => anyhow::bail!(
-                "--method {name}: with --estimate-offset-cm, expected all, lm, lm-wide, lm-single, nelder-mead or \
-                 nelder-mead-fixed"
-            ),
-        },
-    };
+    let methods = pick(BasinMethod::all(), method, "with --estimate-offset-cm")?;
     let scene = omicam::world::Scene::load(scene)?;
     let frames = frames.unwrap_or(scene.len()).min(scene.len());
     let reports = omicam::world::basin_scene(&scene, frames, offsets, &methods)?;

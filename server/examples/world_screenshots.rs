@@ -22,20 +22,20 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&out)?;
     let crop = Config::default().vision.crop;
     // (scene, frame): the hand reaches in at 20-24 s of match-like.
-    let shots = [("centre-still", 0), ("lap", 75), ("match-like", 660), ("kidnap", 150)];
-    let mut match_like = None;
+    let shots = [("centre-still", 0), ("lap", 75), ("match-like", 660), ("realistic-match", 660), ("kidnap", 150)];
+    let mut realistic = None;
     for (name, frame) in shots {
         let scene = Scene::load(name)?;
         let renderer = Renderer::new(&scene, 2);
         let (img, _) = renderer.render(scene.state(frame), &mut Scratch::default());
         let view = img.crop(crop);
         save(&view, &out.join(format!("world-{name}.png")))?;
-        if name == "match-like" {
-            match_like = Some(view);
+        if name == "realistic-match" {
+            realistic = Some(view);
         }
     }
     let real = root.join("../shared/data/omicron-2020/real/frame8.jpg");
-    match (real.exists(), match_like) {
+    match (real.exists(), realistic) {
         (true, Some(ours)) => {
             let theirs = decode_image_file(&real)?;
             let (w, h) = (theirs.width + 8 + ours.width, theirs.height.max(ours.height));

@@ -438,3 +438,35 @@ fn a_mirror_that_moved_since_calibration_is_corrected_from_the_lines_and_the_pos
         assert!(err < 2.0 && heading_err(s.pose.heading_deg, truth.heading_deg) < 1.0, "{truth:?}: {s:?}");
     }
 }
+
+#[test]
+fn at_a_venue_the_hall_in_the_mirrors_rim_gives_no_line_points_and_the_lines_still_place_the_robot() {
+    // `realistic-match`: the hall (ceiling lights, banners, people) beyond the horizon at 0.92 of
+    // the mirror's radius, glare at the rim, blur, noise and the camera's JPEG.
+    let scene = Scene::load("realistic-match").expect("scene");
+    let mut cfg = Config::default();
+    scene.spec.camera.apply_to(&mut cfg.vision);
+    let renderer = Renderer::new(&scene, 2);
+    let mut vision = Vision::new(&(&cfg.vision).into()).expect("vision");
+    let params: omicam::localise::TrackerParams = (&cfg.localisation).into();
+    let localiser = Localiser::with_config(scene.field.clone(), &(&cfg.vision).into(), &params);
+    let horizon_px = scene.spec.venue.horizon_share * scene.spec.camera.radius_px;
+    let state = scene.state(300);
+    let (img, _) = renderer.render(state, &mut Scratch::default());
+    let out = vision.process(&img);
+    let line = cfg.class_with_role(omicam::config::ClassRole::Line).expect("a line class");
+    let [cx, cy] = cfg.vision.mirror_centre_px;
+    let mask = &out.masks[line];
+    let in_hall = (0..mask.height)
+        .flat_map(|y| (0..mask.width).map(move |x| (x, y)))
+        .filter(|&(x, y)| mask.data[(y * mask.width + x) as usize] != 0)
+        .filter(|&(x, y)| (f64::from(x) - cx).hypot(f64::from(y) - cy) > horizon_px)
+        .count();
+    assert!(in_hall > 1000, "the hall's lights are what a line class takes for lines: {in_hall} px");
+    let fix = localiser.locate(&out, None, None);
+    let s = fix.solution.as_ref().expect("a fix");
+    assert_eq!(fix.status, Status::Tracking, "{fix:?}");
+    assert!(fix.points.iter().all(|p| p.radius_px < horizon_px), "a line point from the hall");
+    let err = (s.pose.x_cm - state.pose.x_cm).hypot(s.pose.y_cm - state.pose.y_cm);
+    assert!(err < 3.0 && heading_err(s.pose.heading_deg, state.pose.heading_deg) < 2.0, "{err:.2} cm: {s:?}");
+}

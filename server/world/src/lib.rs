@@ -14,6 +14,7 @@ mod survey;
 mod texture;
 mod track;
 mod truth;
+mod venue;
 
 pub use basin::{BasinMethod, BasinReport, Offsets, basin_scene, offset};
 pub use camera::{MirrorCamera, PixelRay};
@@ -28,6 +29,7 @@ pub use survey::{SurveyMethod, SurveyReport, WITHIN_CM, WorstPose, grid_poses, s
 pub use texture::FloorTexture;
 pub use track::{Method, TrackReport, track_scene};
 pub use truth::{FrameTruth, LinePoint, ObjectTruth, line_points};
+pub use venue::{HallKind, Venue, VenueLayer};
 
 /// Threads the renderer uses by default: the machine's cores, at most 4.
 pub fn default_render_threads() -> usize {

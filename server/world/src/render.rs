@@ -81,6 +81,8 @@ pub struct Renderer {
     /// Per frame row, the `[x0, x1)` the mirror covers.
     row_spans: Vec<[u32; 2]>,
     threads: usize,
+    /// The hall in the mirror's rim and its glare.
+    venue: crate::VenueLayer,
 }
 
 #[derive(Clone, Copy)]
@@ -110,6 +112,7 @@ impl Renderer {
         let mut base = RgbImage::new(w, h);
         let mut rays = Vec::new();
         let mut pixel_ray = vec![NO_RAY; (w * h) as usize];
+        let venue = crate::VenueLayer::build(&camera, &spec.venue);
         let k0 = texture.texels_per_cm();
         let max_mip = (texture.levels() - 1) as f64;
         for y in 0..h {
@@ -123,6 +126,9 @@ impl Renderer {
                     let shade = if (r as u32 / 12).is_multiple_of(2) { 0 } else { 14 };
                     let i = idx as usize * 3;
                     base.data[i..i + 3].copy_from_slice(&BODY_RGB.map(|c| c + shade));
+                    continue;
+                }
+                if venue.sees_hall(r) {
                     continue;
                 }
                 let Some(ray) = camera.ray(px) else { continue };
@@ -210,6 +216,7 @@ impl Renderer {
             noise_table,
             row_spans,
             threads,
+            venue,
         }
     }
 
@@ -337,6 +344,7 @@ impl Renderer {
                 ];
             }
         }
+        self.venue.apply(&mut img, state.pose.heading_deg, state.light);
         if self.noise.blur_px > 0 {
             box_blur(&mut img, &self.camera, self.noise.blur_px);
         }

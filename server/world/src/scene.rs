@@ -11,7 +11,8 @@ use omicam_core::field::{FieldError, FieldModel};
 use serde::{Deserialize, Serialize};
 
 /// Names of the built-in scenes (files in `assets/scenes/`).
-pub const SCENE_NAMES: &[&str] = &["centre-still", "lap", "match-like", "kidnap", "hidden-goals", "lights", "tape"];
+pub const SCENE_NAMES: &[&str] =
+    &["centre-still", "lap", "match-like", "realistic-match", "kidnap", "hidden-goals", "lights", "tape"];
 
 /// The scene the plain `synthetic` source loops.
 pub const DEFAULT_SCENE: &str = "match-like";
@@ -21,6 +22,7 @@ fn builtin(name: &str) -> Option<&'static str> {
         "centre-still" => include_str!("../../../assets/scenes/centre-still.toml"),
         "lap" => include_str!("../../../assets/scenes/lap.toml"),
         "match-like" => include_str!("../../../assets/scenes/match-like.toml"),
+        "realistic-match" => include_str!("../../../assets/scenes/realistic-match.toml"),
         "kidnap" => include_str!("../../../assets/scenes/kidnap.toml"),
         "hidden-goals" => include_str!("../../../assets/scenes/hidden-goals.toml"),
         "lights" => include_str!("../../../assets/scenes/lights.toml"),
@@ -423,6 +425,9 @@ pub struct SceneSpec {
     /// IMU errors.
     #[serde(default)]
     pub imu: ImuNoise,
+    /// A venue's hall in the mirror's rim and the mirror's glare (off by default).
+    #[serde(default)]
+    pub venue: crate::Venue,
 }
 
 pub use omicam_core::coords::OdometryDelta;
@@ -543,6 +548,7 @@ impl Scene {
             return Err(bad("frames", "expected 1 to 1000000 frames"));
         }
         spec.camera.validate().map_err(|e| bad("camera", &e))?;
+        spec.venue.validate().map_err(|e| bad("venue", &e))?;
         if let Some(k) = spec.goals_hidden.iter().position(|w| !(w[0].is_finite() && w[1].is_finite() && w[0] <= w[1]))
         {
             return Err(bad(&format!("goals_hidden[{k}]"), "expected [from_s, to_s] with from_s <= to_s"));

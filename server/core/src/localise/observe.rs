@@ -89,9 +89,9 @@ impl RayTable {
 
     /// Line crossings in `mask` (which must be this table's size), as [`observe`] finds them.
     ///
-    /// With `green` (the view and a test of the carpet's colour), a crossing counts only if the pixels
-    /// `GREEN_GAP` beyond both ends of its run are carpet (NUbots' green-white-green test): the
-    /// edge of a white robot or wall has no carpet behind it.
+    /// With `green` (the view and a test of the carpet's colour), a crossing counts only if there
+    /// is carpet within [`GREEN_REACH`] pixels past the edge beyond both ends of its run (NUbots'
+    /// green-white-green test): the edge of a white robot or wall has no carpet behind it.
     pub fn observe(
         &self,
         mask: &Mask,
@@ -126,12 +126,16 @@ impl RayTable {
                         let d = cfg.dewarp.distance_cm(mid);
                         let run_cm =
                             cfg.dewarp.distance_cm(f64::from(r1) + 0.5) - cfg.dewarp.distance_cm(f64::from(r0) - 0.5);
+                        // A JPEG's subsampled chroma and a soft lens blend the line into the
+                        // carpet for a few pixels: the carpet is looked for a little way out.
+                        let inward = (GREEN_GAP..GREEN_GAP + GREEN_REACH).any(|g| is_green(k0.checked_sub(g)));
+                        let outward = (GREEN_GAP..GREEN_GAP + GREEN_REACH).any(|g| is_green(Some(k - 1 + g)));
                         if d.is_finite()
                             && d > 0.0
                             && d <= cfg.max_distance_cm
                             && run_cm <= cfg.max_run_cm
-                            && is_green(k0.checked_sub(GREEN_GAP))
-                            && is_green(Some(k - 1 + GREEN_GAP))
+                            && inward
+                            && outward
                         {
                             out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
                         }
@@ -147,9 +151,13 @@ impl RayTable {
 /// A test of whether a pixel is carpet.
 pub type IsFloor<'a> = dyn Fn([u8; 3]) -> bool + 'a;
 
-/// Pixels beyond a line's run where the green-white-green test looks for carpet (past the
-/// anti-aliased edge).
+/// Pixels beyond a line's run where the green-white-green test starts looking for carpet (past
+/// the anti-aliased edge).
 const GREEN_GAP: usize = 2;
+
+/// How many pixels from there it looks: a JPEG's 4:2:0 chroma spreads a white line's greyness
+/// two to four pixels into the carpet, and a white robot's body is far wider than this.
+pub const GREEN_REACH: usize = 4;
 
 /// Every line crossing along every ray (the centre of each run of line pixels, not only the
 /// first), dewarped to the floor.
@@ -248,5 +256,41 @@ mod tests {
         let gwg = RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &|p| floor.contains(p)))).unwrap();
         assert_eq!(gwg.len(), 16);
         assert!(gwg.iter().all(|p| (p.xy_cm[0].hypot(p.xy_cm[1]) - 45.0).abs() < 1.0));
+    }
+
+    #[test]
+    fn a_line_blended_into_the_carpet_still_counts_and_a_white_body_does_not() {
+        // A 3 px line at 70-72 px, each side blended to grey for 3 px (a JPEG's chroma), carpet
+        // beyond; then the same line against a grey body 20 px deep (a white robot).
+        let (w, h) = (201u32, 201u32);
+        let cfg = ObserveConfig {
+            rays: 16,
+            centre_px: [100.0, 100.0],
+            start_px: 10.0,
+            end_px: 95.0,
+            max_distance_cm: 1e9,
+            dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
+            max_run_cm: 20.0,
+        };
+        let floor = super::super::FloorTable::new(&super::super::ObstacleConfig::default());
+        let found = |body_px: f64| {
+            let mut mask = Mask::new(w, h);
+            let mut view = RgbImage::new(w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    let r = (f64::from(x) - 100.0).hypot(f64::from(y) - 100.0);
+                    let k = (y * w + x) as usize;
+                    if (70.0..=72.0).contains(&r) {
+                        mask.data[k] = 255;
+                    }
+                    let grey = (67.0..70.0).contains(&r) || (72.0..72.0 + body_px).contains(&r);
+                    let px = if (70.0..=72.0).contains(&r) || grey { [170, 175, 170] } else { [38, 135, 62] };
+                    view.data[k * 3..k * 3 + 3].copy_from_slice(&px);
+                }
+            }
+            RayTable::new(&cfg, w, h).observe(&mask, &cfg, Some((&view, &|p| floor.contains(p)))).map_or(0, |v| v.len())
+        };
+        assert_eq!(found(3.0), 16, "carpet within reach past the blend on both sides");
+        assert_eq!(found(20.0), 0, "no carpet behind a white body");
     }
 }

@@ -463,10 +463,31 @@ fn at_a_venue_the_hall_in_the_mirrors_rim_gives_no_line_points_and_the_lines_sti
         .filter(|&(x, y)| (f64::from(x) - cx).hypot(f64::from(y) - cy) > horizon_px)
         .count();
     assert!(in_hall > 1000, "the hall's lights are what a line class takes for lines: {in_hall} px");
+    // Its yellow and blue banners are goal-coloured, and refused as goals (a goal stands on the
+    // carpet, and there is one of each colour).
+    let refused_in_hall = out
+        .rejected
+        .iter()
+        .filter(|r| r.detection.class.ends_with("_goal"))
+        .filter(|r| (r.detection.centroid_px[0] - cx).hypot(r.detection.centroid_px[1] - cy) > horizon_px)
+        .count();
+    assert!(refused_in_hall > 0, "no banner among the refused goals: {:?}", out.rejected);
+    for d in out.detections.iter().filter(|d| d.class.ends_with("_goal")) {
+        let r = (d.centroid_px[0] - cx).hypot(d.centroid_px[1] - cy);
+        assert!(r < horizon_px, "a goal reported in the hall: {d:?}");
+    }
     let fix = localiser.locate(&out, None, None);
     let s = fix.solution.as_ref().expect("a fix");
     assert_eq!(fix.status, Status::Tracking, "{fix:?}");
     assert!(fix.points.iter().all(|p| p.radius_px < horizon_px), "a line point from the hall");
     let err = (s.pose.x_cm - state.pose.x_cm).hypot(s.pose.y_cm - state.pose.y_cm);
     assert!(err < 3.0 && heading_err(s.pose.heading_deg, state.pose.heading_deg) < 2.0, "{err:.2} cm: {s:?}");
+    // Here a yellow banner outranked the real yellow goal, and the right pose was refused for
+    // disagreeing with it, until a goal had to stand on the carpet.
+    let truth = Pose { x_cm: 40.0, y_cm: 20.0, heading_deg: 45.0 };
+    let (img, _) = renderer.render(&scene.state_at_pose(truth), &mut Scratch::default());
+    let fix = localiser.locate(&vision.process(&img), None, None);
+    assert_eq!(fix.status, Status::Tracking, "{:?}", fix.candidates);
+    let s = fix.solution.as_ref().expect("a fix");
+    assert!((s.pose.x_cm - truth.x_cm).hypot(s.pose.y_cm - truth.y_cm) < 3.0, "{s:?}");
 }

@@ -120,6 +120,10 @@ const MIN_BALL_FILL: f64 = 0.7;
 /// A goal spans at least this share of the angle it spans seen face on at its distance (seen
 /// from a corner, or partly hidden by a keeper).
 const MIN_GOAL_SPAN: f64 = 0.25;
+/// At least this share of the samples just inside a goal's near edge is floor or line: a goal
+/// stands on the carpet, where a banner in the hall has the wall below it and a robot's
+/// coloured part the robot (a robot in front of the goal may hide some of it).
+const MIN_FLOOR_BEFORE_GOAL: f64 = 0.3;
 
 /// Why a ball candidate is not the ball, if it is not.
 pub fn check_ball(c: &Candidate, around: &Surroundings, checks: &CandidateChecks) -> Option<Rejection> {
@@ -176,8 +180,15 @@ pub fn check_goal(c: &Candidate, around: &Surroundings, checks: &CandidateChecks
         }
     }
     let floor = around.floor?;
-    // Five rays across the goal, five samples on each just beyond its far edge.
     let base = dy.atan2(dx);
+    let across = |k: i32| base + f64::from(k) * 0.15 * span;
+    let at = |a: f64, rr: f64| [around.centre_px[0] + rr * a.cos(), around.centre_px[1] + rr * a.sin()];
+    // Five rays across the goal, three samples on each just inside its near edge.
+    let before = (-2..=2).flat_map(|k| (1..=3).map(move |step| at(across(k), c.radial_px[0] - 3.0 * f64::from(step))));
+    if floor_share(around, floor, before, 5).is_some_and(|s| s < MIN_FLOOR_BEFORE_GOAL) {
+        return Some(Rejection::OffFloor);
+    }
+    // Five rays across the goal, five samples on each just beyond its far edge.
     let points = (-2..=2).flat_map(|k| {
         let a = base + f64::from(k) * 0.15 * span;
         (1..=5).map(move |step| {
@@ -304,7 +315,7 @@ mod tests {
     }
 
     #[test]
-    fn a_goal_at_the_wall_is_kept_and_a_marker_or_tape_on_the_floor_is_not() {
+    fn a_goal_at_the_wall_is_kept_and_a_marker_tape_or_banner_in_the_hall_is_not() {
         let f = floor();
         // Beyond radius 170 px: the black wall.
         let wall = view_with(|x, y| ((x - 200.0).hypot(y - 200.0) > 170.0).then_some([20, 20, 24]));
@@ -335,6 +346,13 @@ mod tests {
             area_px: 150.0,
         };
         assert_eq!(check_goal(&tape, &around(&wall, &f), &CandidateChecks::default()), Some(Rejection::FloorBeyond));
+        // A banner in the hall, seen beyond the wall's band: the wall below it, no carpet.
+        let hall = view_with(|x, y| ((x - 200.0).hypot(y - 200.0) > 140.0).then_some([20, 20, 24]));
+        let banner = Candidate { radial_px: [175.0, 190.0], centroid_px: [382.0, 200.0], ..goal };
+        assert_eq!(check_goal(&banner, &around(&hall, &f), &CandidateChecks::default()), Some(Rejection::OffFloor));
+        // The real goal in front of the same wall stands on the carpet.
+        let on_carpet = Candidate { radial_px: [135.0, 150.0], centroid_px: [342.0, 200.0], ..goal };
+        assert_eq!(check_goal(&on_carpet, &around(&hall, &f), &CandidateChecks::default()), None);
     }
 
     #[test]

@@ -442,7 +442,7 @@ fn a_mirror_that_moved_since_calibration_is_corrected_from_the_lines_and_the_pos
 #[test]
 fn at_a_venue_the_hall_in_the_mirrors_rim_gives_no_line_points_and_the_lines_still_place_the_robot() {
     // `realistic-match`: the hall (ceiling lights, banners, people) beyond the horizon at 0.92 of
-    // the mirror's radius, glare at the rim, blur, noise and the camera's JPEG.
+    // the mirror's radius, glare at the rim, the robot's cables, blur, noise and the camera's JPEG.
     let scene = Scene::load("realistic-match").expect("scene");
     let mut cfg = Config::default();
     scene.spec.camera.apply_to(&mut cfg.vision);
@@ -452,8 +452,20 @@ fn at_a_venue_the_hall_in_the_mirrors_rim_gives_no_line_points_and_the_lines_sti
     let localiser = Localiser::with_config(scene.field.clone(), &(&cfg.vision).into(), &params);
     let horizon_px = scene.spec.venue.horizon_share * scene.spec.camera.radius_px;
     let state = scene.state(300);
-    let (img, _) = renderer.render(state, &mut Scratch::default());
+    let (img, truth) = renderer.render(state, &mut Scratch::default());
     let out = vision.process(&img);
+    // The robot's orange cable is refused as the ball (elongated); the real ball comes first.
+    assert!(
+        out.rejected.iter().any(|r| r.detection.class == "ball" && r.reason == omicam::vision::Rejection::Elongated),
+        "{:?}",
+        out.rejected
+    );
+    let ball = out.detections.iter().find(|d| d.class == "ball" && d.rank == 0).expect("the ball");
+    let true_ball = truth.objects.iter().find(|o| o.class == "ball").expect("the ball's truth");
+    assert!(
+        (ball.distance_cm - true_ball.distance_cm).abs() < 0.1 * true_ball.distance_cm,
+        "{ball:?} vs {true_ball:?}"
+    );
     let line = cfg.class_with_role(omicam::config::ClassRole::Line).expect("a line class");
     let [cx, cy] = cfg.vision.mirror_centre_px;
     let mask = &out.masks[line];

@@ -112,7 +112,7 @@ impl Renderer {
         let mut base = RgbImage::new(w, h);
         let mut rays = Vec::new();
         let mut pixel_ray = vec![NO_RAY; (w * h) as usize];
-        let venue = crate::VenueLayer::build(&camera, &spec.venue);
+        let venue = crate::VenueLayer::build(&camera, &spec.venue, spec.seed);
         let k0 = texture.texels_per_cm();
         let max_mip = (texture.levels() - 1) as f64;
         for y in 0..h {

@@ -33,6 +33,9 @@ pub struct Venue {
     pub glare: f64,
     /// Where the glare sits on the mirror, degrees from the robot's front, counter-clockwise.
     pub glare_bearing_deg: f64,
+    /// The robot's own cables hanging into view around its body (red, black, orange and white,
+    /// a few centimetres long): what the 2020 robot's camera saw around its mount.
+    pub cables: u32,
 }
 
 impl Venue {
@@ -46,6 +49,9 @@ impl Venue {
         }
         if !self.glare_bearing_deg.is_finite() {
             return Err("venue.glare_bearing_deg: expected a finite angle".into());
+        }
+        if self.cables > 16 {
+            return Err(format!("venue.cables: expected at most 16, got {}", self.cables));
         }
         Ok(())
     }
@@ -67,11 +73,13 @@ pub struct VenueLayer {
     hall: Vec<HallPixel>,
     /// Pixel and how far toward white it goes.
     glare: Vec<(u32, f32)>,
+    /// Pixel and colour of the robot's own cables, fixed in the picture.
+    cables: Vec<(u32, [u8; 3])>,
 }
 
 impl VenueLayer {
-    /// The layer `venue` makes for `camera`.
-    pub fn build(camera: &MirrorCamera, venue: &Venue) -> Self {
+    /// The layer `venue` makes for `camera`; `seed` places the cables.
+    pub fn build(camera: &MirrorCamera, venue: &Venue, seed: u64) -> Self {
         let horizon_px = (venue.hall == HallKind::Busy && venue.horizon_share > 0.0)
             .then_some(venue.horizon_share * camera.radius_px);
         let [w, h] = camera.frame_size;
@@ -104,6 +112,7 @@ impl VenueLayer {
                 }
             }
         }
+        layer.cables = cables(camera, venue.cables, seed);
         layer
     }
 
@@ -123,6 +132,12 @@ impl VenueLayer {
                 img.data[i + k] = (v * light).min(255.0) as u8;
             }
         }
+        for &(pixel, rgb) in &self.cables {
+            let i = pixel as usize * 3;
+            for (k, v) in rgb.iter().enumerate() {
+                img.data[i + k] = (f32::from(*v) * light).min(255.0) as u8;
+            }
+        }
         for &(pixel, g) in &self.glare {
             let i = pixel as usize * 3;
             for (k, white) in [255.0f32, 253.0, 246.0].into_iter().enumerate() {
@@ -131,6 +146,36 @@ impl VenueLayer {
             }
         }
     }
+}
+
+/// `n` cables from the body's edge outward, each a bent stroke 3-5 px wide and 30-90 px long.
+fn cables(camera: &MirrorCamera, n: u32, seed: u64) -> Vec<(u32, [u8; 3])> {
+    const COLOURS: [[u8; 3]; 4] = [[190, 40, 32], [28, 28, 32], [225, 110, 35], [205, 205, 200]];
+    let [w, h] = camera.frame_size;
+    let mut out = Vec::new();
+    for k in 0..n {
+        let mut rng = crate::Rng::new(seed, 0xCAB1E + u64::from(k));
+        let colour = COLOURS[k as usize % COLOURS.len()];
+        let (mut a, len) = (rng.range(0.0, std::f64::consts::TAU), rng.range(30.0, 90.0));
+        let (bend, half) = (rng.range(-0.012, 0.012), rng.range(1.5, 2.5));
+        let mut r = camera.body_radius_px - 2.0;
+        let mut t = 0.0;
+        while t < len {
+            // Along the stroke one pixel at a time, a little across it each way.
+            let [cx, cy] = camera.centre_px;
+            let (dx, dy) = (a.cos(), a.sin());
+            for across in -(half.ceil() as i32)..=half.ceil() as i32 {
+                let (x, y) = (cx + dx * r - dy * f64::from(across), cy + dy * r + dx * f64::from(across));
+                if f64::from(across).abs() <= half && x >= 0.0 && y >= 0.0 && x < f64::from(w) && y < f64::from(h) {
+                    out.push(((y as u32) * w + x as u32, colour));
+                }
+            }
+            r += 1.0;
+            a += bend;
+            t += 1.0;
+        }
+    }
+    out
 }
 
 /// A small integer hash, so a sector of the hall keeps its look from frame to frame.
@@ -193,7 +238,7 @@ mod tests {
     fn a_busy_hall_fills_the_ring_beyond_the_horizon_and_turns_with_the_robot() {
         let camera = MirrorCamera::default();
         let venue = Venue { hall: HallKind::Busy, horizon_share: 0.9, ..Venue::default() };
-        let layer = VenueLayer::build(&camera, &venue);
+        let layer = VenueLayer::build(&camera, &venue, 1);
         assert!(layer.sees_hall(0.95 * camera.radius_px) && !layer.sees_hall(0.85 * camera.radius_px));
         let ring = std::f64::consts::PI * (1.0 - 0.81) * camera.radius_px * camera.radius_px;
         // The frame clips the top and bottom of the ring; nothing else is taken out of it.
@@ -214,7 +259,7 @@ mod tests {
     fn glare_whitens_an_arc_at_the_rim_where_it_is_put_and_nothing_else() {
         let camera = MirrorCamera::default();
         let venue = Venue { glare: 0.9, glare_bearing_deg: 90.0, ..Venue::default() };
-        let layer = VenueLayer::build(&camera, &venue);
+        let layer = VenueLayer::build(&camera, &venue, 1);
         let [w, h] = camera.frame_size;
         let mut img = RgbImage::new(w, h);
         layer.apply(&mut img, 0.0, 1.0);
@@ -225,5 +270,23 @@ mod tests {
         assert_eq!(at(cx + 0.99 * camera.radius_px, cy), [0, 0, 0], "the other side is untouched");
         assert_eq!(at(cx - 0.5 * camera.radius_px, cy), [0, 0, 0], "inside the mirror is untouched");
         assert!(Venue { glare: 1.5, ..Venue::default() }.validate().is_err_and(|e| e.contains("venue.glare")));
+    }
+
+    #[test]
+    fn cables_hang_from_the_body_into_the_floor_and_stay_put() {
+        let camera = MirrorCamera::default();
+        let venue = Venue { cables: 4, ..Venue::default() };
+        let layer = VenueLayer::build(&camera, &venue, 7);
+        assert!(layer.cables.len() > 4 * 30 * 3, "{} cable pixels", layer.cables.len());
+        let [w, _] = camera.frame_size;
+        let [cx, cy] = camera.centre_px;
+        let radii: Vec<f64> =
+            layer.cables.iter().map(|(p, _)| (f64::from(p % w) - cx).hypot(f64::from(p / w) - cy)).collect();
+        let outside = radii.iter().filter(|r| **r > camera.body_radius_px + 20.0).count();
+        assert!(outside > radii.len() / 3, "they reach onto the floor: {outside} of {}", radii.len());
+        assert!(radii.iter().all(|r| *r < camera.body_radius_px + 100.0), "a few centimetres, not across the field");
+        let again = VenueLayer::build(&camera, &venue, 7);
+        assert_eq!(layer.cables, again.cables, "the same seed, the same cables");
+        assert!(Venue { cables: 17, ..Venue::default() }.validate().is_err_and(|e| e.contains("venue.cables")));
     }
 }

@@ -200,6 +200,19 @@ pub fn observe(mask: &Mask, cfg: &ObserveConfig) -> Vec<LinePoint> {
 mod tests {
     use super::*;
 
+    /// 16 rays over a 201 px frame centred at (100, 100), one pixel per centimetre.
+    fn one_px_per_cm() -> ObserveConfig {
+        ObserveConfig {
+            rays: 16,
+            centre_px: [100.0, 100.0],
+            start_px: 10.0,
+            end_px: 95.0,
+            max_distance_cm: 1e9,
+            dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
+            max_run_cm: 20.0,
+        }
+    }
+
     #[test]
     fn every_crossing_is_found_and_the_table_agrees_with_the_direct_walk() {
         // Two rings of "line" around the centre: every ray crosses both.
@@ -213,15 +226,7 @@ mod tests {
                 }
             }
         }
-        let cfg = ObserveConfig {
-            rays: 16,
-            centre_px: [100.0, 100.0],
-            start_px: 10.0,
-            end_px: 95.0,
-            max_distance_cm: 1e9,
-            dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
-            max_run_cm: 20.0,
-        };
+        let cfg = one_px_per_cm();
         let direct = observe(&mask, &cfg);
         assert_eq!(direct.len(), 32);
         for p in &direct {
@@ -263,15 +268,7 @@ mod tests {
         // A 3 px line at 70-72 px, each side blended to grey for 3 px (a JPEG's chroma), carpet
         // beyond; then the same line against a grey body 20 px deep (a white robot).
         let (w, h) = (201u32, 201u32);
-        let cfg = ObserveConfig {
-            rays: 16,
-            centre_px: [100.0, 100.0],
-            start_px: 10.0,
-            end_px: 95.0,
-            max_distance_cm: 1e9,
-            dewarp: DewarpModel::Polynomial { coefficients: vec![0.0, 1.0] },
-            max_run_cm: 20.0,
-        };
+        let cfg = one_px_per_cm();
         let floor = super::super::FloorTable::new(&super::super::ObstacleConfig::default());
         let found = |body_px: f64| {
             let mut mask = Mask::new(w, h);

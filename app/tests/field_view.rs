@@ -290,7 +290,9 @@ fn a_lost_robot_lists_the_poses_it_considered_and_why_each_was_refused() {
         h.query_by_label_contains("(4.7, -49.1) cm, -96°: 48 % on lines, cost 9.17: too few points on lines").is_some()
     );
     assert!(
-        h.query_by_label_contains("(-4.7, 49.1) cm, 84°: 81 % on lines, cost 2.50: a goal is seen where it has none")
-            .is_some()
+        h.query_by_label_contains(
+            "(-4.7, 49.1) cm, 84°: 81 % on lines, cost 2.50: a goal is seen where the pose has none"
+        )
+        .is_some()
     );
 }

@@ -655,7 +655,7 @@ fn draw_candidate(painter: &egui::Painter, t: &FieldTransform, c: &pb::Candidate
 pub fn candidate_text(c: &pb::Candidate) -> String {
     let why = match pb::CandidateRefusal::try_from(c.refusal).unwrap_or(pb::CandidateRefusal::Unspecified) {
         pb::CandidateRefusal::FewOnLines => "too few points on lines",
-        pb::CandidateRefusal::GoalsDisagree => "a goal is seen where it has none",
+        pb::CandidateRefusal::GoalsDisagree => "a goal is seen where the pose has none",
         pb::CandidateRefusal::Outranked => "another pose fitted better",
         pb::CandidateRefusal::Unspecified => "refused",
     };

@@ -140,6 +140,21 @@ fn pick<M: Copy>(all: Vec<(&'static str, M)>, method: &str, mode: &str) -> Resul
     }
 }
 
+/// Each method's report under its name.
+fn by_method<R: serde::Serialize>(reports: Vec<(&str, R)>) -> Result<serde_json::Map<String, serde_json::Value>> {
+    reports.into_iter().map(|(name, r)| Ok((name.to_string(), serde_json::to_value(r)?))).collect()
+}
+
+/// `v` on one line for `--json`, indented otherwise.
+fn print_json(v: &serde_json::Value, json: bool) -> Result<()> {
+    if json {
+        println!("{v}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(v)?);
+    }
+    Ok(())
+}
+
 /// `omicam bench-localise --grid`: the localiser at every pose of a grid over the field.
 fn survey(scene: &str, step_cm: f64, headings: u32, method: &str, json: bool) -> Result<()> {
     use omicam::world::SurveyMethod;
@@ -152,19 +167,10 @@ fn survey(scene: &str, step_cm: f64, headings: u32, method: &str, json: bool) ->
     let methods = pick(SurveyMethod::all(), method, "with --grid")?;
     let scene = omicam::world::Scene::load(scene)?;
     let reports = omicam::world::survey_scene(&scene, step_cm, headings, &methods)?;
-    let mut out = serde_json::Map::new();
-    for (name, r) in reports {
-        out.insert(name.to_string(), serde_json::to_value(r)?);
-    }
     let v = serde_json::json!({
-        "scene": scene.spec.name, "grid_cm": step_cm, "headings": headings, "methods": out,
+        "scene": scene.spec.name, "grid_cm": step_cm, "headings": headings, "methods": by_method(reports)?,
     });
-    if json {
-        println!("{v}");
-    } else {
-        println!("{}", serde_json::to_string_pretty(&v)?);
-    }
-    Ok(())
+    print_json(&v, json)
 }
 
 /// `omicam bench`: the vision pipeline stepped over eight frames of `source`, per stage.
@@ -265,30 +271,15 @@ pub fn localise(scene: &str, frames: Option<u64>, method: &str, json: bool) -> R
         ("nelder-mead", Method::NelderMead { fix_zero_cells: false }),
         ("nelder-mead-fixed", Method::NelderMead { fix_zero_cells: true }),
     ];
-    let methods: Vec<(&str, Method)> = match method {
-        "all" => all.to_vec(),
-        name => match all.iter().find(|(n, _)| *n == name) {
-            Some(m) => vec![*m],
-            None => anyhow::bail!(
-                "--method {name}: expected all, lm, lm-kalman, lm-average, nelder-mead (the 2020 method) \
-                 or nelder-mead-fixed"
-            ),
-        },
-    };
+    let methods = pick(all.to_vec(), method, "when tracking")?;
     let scene = omicam::world::Scene::load(scene)?;
     let frames = frames.unwrap_or(scene.len()).min(scene.len());
-    let mut out = serde_json::Map::new();
-    for (name, m) in methods {
-        let report = omicam::world::track_scene(&scene, frames, m)?;
-        out.insert(name.to_string(), serde_json::to_value(report)?);
-    }
-    let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": out });
-    if json {
-        println!("{v}");
-    } else {
-        println!("{}", serde_json::to_string_pretty(&v)?);
-    }
-    Ok(())
+    let reports = methods
+        .into_iter()
+        .map(|(name, m)| Ok((name, omicam::world::track_scene(&scene, frames, m)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let v = serde_json::json!({ "scene": scene.spec.name, "frames": frames, "methods": by_method(reports)? });
+    print_json(&v, json)
 }
 
 /// `omicam bench-localise --estimate-offset-cm`: each method's basin of convergence on `scene`.
@@ -310,20 +301,11 @@ pub fn basin(
     let scene = omicam::world::Scene::load(scene)?;
     let frames = frames.unwrap_or(scene.len()).min(scene.len());
     let reports = omicam::world::basin_scene(&scene, frames, offsets, &methods)?;
-    let mut out = serde_json::Map::new();
-    for (name, r) in reports {
-        out.insert(name.to_string(), serde_json::to_value(r)?);
-    }
     let v = serde_json::json!({
         "scene": scene.spec.name, "frames": frames, "estimate_offset_cm": offsets.max_cm,
-        "heading_offset_deg": offsets.max_heading_deg, "seed": offsets.seed, "methods": out,
+        "heading_offset_deg": offsets.max_heading_deg, "seed": offsets.seed, "methods": by_method(reports)?,
     });
-    if json {
-        println!("{v}");
-    } else {
-        println!("{}", serde_json::to_string_pretty(&v)?);
-    }
-    Ok(())
+    print_json(&v, json)
 }
 
 /// `omicam bench-exposure`: the automatic exposure on `scene`, off and on.

@@ -84,7 +84,6 @@ impl VenueLayer {
             .then_some(venue.horizon_share * camera.radius_px);
         let [w, h] = camera.frame_size;
         let mut layer = VenueLayer { horizon_px, ..VenueLayer::default() };
-        let glare_at = venue.glare_bearing_deg.to_radians();
         for y in 0..h {
             for x in 0..w {
                 let o = camera.mirror_offset([f64::from(x), f64::from(y)]);
@@ -103,7 +102,8 @@ impl VenueLayer {
                 }
                 if venue.glare > 0.0 {
                     // An arc along the rim, brightest at its middle.
-                    let da = omicam_core::coords::heading_diff_deg(bearing.to_degrees(), glare_at.to_degrees()) / 22.0;
+                    let da =
+                        omicam_core::coords::heading_diff_deg(bearing.to_degrees(), venue.glare_bearing_deg) / 22.0;
                     let dr = (camera.radius_px - r) / (0.12 * camera.radius_px);
                     let g = venue.glare * (-(da * da) - dr * dr).exp();
                     if g > 0.02 {

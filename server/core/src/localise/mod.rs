@@ -295,6 +295,39 @@ impl Localiser {
         detect(&observed, &self.field, pose, cap, &self.floor)
     }
 
+    /// What a lost fix reports: the poses `considered` (the refused fix first), each once and at
+    /// most [`MAX_CANDIDATES`], with why each was not trusted.
+    fn candidates<'a>(
+        &self,
+        considered: impl Iterator<Item = &'a Solution>,
+        goals_agree: &dyn Fn(&Pose) -> bool,
+    ) -> Vec<Candidate> {
+        let mut listed: Vec<Candidate> = Vec::new();
+        for s in considered {
+            // Searches from several seeds often end on one pose.
+            let same = |c: &Candidate| {
+                (c.pose.x_cm - s.pose.x_cm).hypot(c.pose.y_cm - s.pose.y_cm) < 5.0
+                    && crate::coords::heading_diff_deg(c.pose.heading_deg, s.pose.heading_deg).abs() < 5.0
+            };
+            if listed.len() == MAX_CANDIDATES {
+                break;
+            }
+            if listed.iter().any(same) {
+                continue;
+            }
+            let share_on_lines = s.inliers as f64 / s.points.max(1) as f64;
+            let refusal = if !goals_agree(&s.pose) {
+                Refusal::GoalsDisagree
+            } else if share_on_lines < self.min_inlier_share {
+                Refusal::FewOnLines
+            } else {
+                Refusal::Outranked
+            };
+            listed.push(Candidate { pose: s.pose, share_on_lines, cost: s.cost, refusal });
+        }
+        listed
+    }
+
     /// Localises one frame: from `estimate` if given, else by global search; `heading_deg` (the
     /// IMU's) fixes the heading when given.
     pub fn locate(&self, out: &VisionOutput, estimate: Option<Pose>, heading_deg: Option<f64>) -> Fix {
@@ -395,32 +428,7 @@ impl Localiser {
         let status = if solution.as_ref().is_some_and(trusted) { Status::Tracking } else { Status::Lost };
         let candidates = match status {
             Status::Tracking => Vec::new(),
-            Status::Lost => {
-                let share = |s: &Solution| s.inliers as f64 / s.points.max(1) as f64;
-                let refusal = |s: &Solution| match () {
-                    () if !goals_agree(&s.pose) => Refusal::GoalsDisagree,
-                    () if share(s) < self.min_inlier_share => Refusal::FewOnLines,
-                    () => Refusal::Outranked,
-                };
-                // The refused fix, then the search's other poses.
-                // Searches from several seeds often end on one pose: each is listed once.
-                let mut listed: Vec<Candidate> = Vec::new();
-                for s in solution.iter().chain(&considered) {
-                    let same = |c: &Candidate| {
-                        (c.pose.x_cm - s.pose.x_cm).hypot(c.pose.y_cm - s.pose.y_cm) < 5.0
-                            && crate::coords::heading_diff_deg(c.pose.heading_deg, s.pose.heading_deg).abs() < 5.0
-                    };
-                    if listed.len() < MAX_CANDIDATES && !listed.iter().any(same) {
-                        listed.push(Candidate {
-                            pose: s.pose,
-                            share_on_lines: share(s),
-                            cost: s.cost,
-                            refusal: refusal(s),
-                        });
-                    }
-                }
-                listed
-            }
+            Status::Lost => self.candidates(solution.iter().chain(&considered), &goals_agree),
         };
         let time_us = start.elapsed().as_micros() as u64;
         Fix { solution, status, method, points, time_us, solve_us, goal_estimate, mirror_correction, candidates }

@@ -128,14 +128,14 @@ impl RayTable {
                             cfg.dewarp.distance_cm(f64::from(r1) + 0.5) - cfg.dewarp.distance_cm(f64::from(r0) - 0.5);
                         // A JPEG's subsampled chroma and a soft lens blend the line into the
                         // carpet for a few pixels: the carpet is looked for a little way out.
-                        let inward = (GREEN_GAP..GREEN_GAP + GREEN_REACH).any(|g| is_green(k0.checked_sub(g)));
-                        let outward = (GREEN_GAP..GREEN_GAP + GREEN_REACH).any(|g| is_green(Some(k - 1 + g)));
+                        // Looked at last: most runs a ray crosses fail the cheap tests first.
+                        let reach = GREEN_GAP..GREEN_GAP + GREEN_REACH;
                         if d.is_finite()
                             && d > 0.0
                             && d <= cfg.max_distance_cm
                             && run_cm <= cfg.max_run_cm
-                            && inward
-                            && outward
+                            && reach.clone().any(|g| is_green(k0.checked_sub(g)))
+                            && reach.clone().any(|g| is_green(Some(k - 1 + g)))
                         {
                             out.push(LinePoint { ray, xy_cm: [f * d, l * d], radius_px: mid });
                         }
@@ -157,7 +157,7 @@ const GREEN_GAP: usize = 2;
 
 /// How many pixels from there it looks: a JPEG's 4:2:0 chroma spreads a white line's greyness
 /// two to four pixels into the carpet, and a white robot's body is far wider than this.
-pub const GREEN_REACH: usize = 4;
+const GREEN_REACH: usize = 4;
 
 /// Every line crossing along every ray (the centre of each run of line pixels, not only the
 /// first), dewarped to the floor.
